@@ -1,0 +1,197 @@
+"""Build the four FMUs with pythonfmu, self-contained, with a complete modelDescription.
+
+For each FMU the build
+
+1. copies the library modules the FMU needs (:data:`CORE_FILES`) into a package with a
+   content-addressed name ``dipole_core_<hash>``, and the FMU script with its
+   ``dipole_fmu`` imports pointed at that package.  The FMU then runs where dipole_fmu is not
+   installed, and FMUs built from different sources never share cached modules in one
+   process (Python caches modules by name; FMUs built from the same sources share them
+   harmlessly);
+2. runs pythonfmu's ``FmuBuilder`` (which zips the script, the bundle and its binaries);
+3. rewrites modelDescription.xml with :func:`complete_model_description` (units,
+   descriptions, start values, ModelStructure with true dependencies, InitialUnknowns);
+4. validates the result with ``fmpy.validate_fmu`` and refuses to leave an invalid FMU.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import shutil
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from fmpy.validation import validate_fmu
+
+from .model_description import complete_model_description
+from .models import MODELS
+
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+
+#: Library files bundled into every FMU (relative to the dipole_fmu package).
+CORE_FILES = (
+    "fields.py", "plants.py",
+    "laws/__init__.py", "laws/common.py", "laws/unicycle.py", "laws/brockett.py",
+    "fmi/__init__.py", "fmi/interface.py", "fmi/models.py", "fmi/slave.py",
+)
+
+BUILD_INFO = "resources/dipole_fmu_build.json"
+
+
+@dataclass(frozen=True)
+class FmuSource:
+    """One FMU: its model name, script in fmu_src/ and a default experiment for standalone runs."""
+
+    model_name: str
+    script: str
+    default_experiment: dict
+
+
+FMUS = (
+    FmuSource("DipoleUnicycleController", "dipole_unicycle_controller.py",
+              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
+    FmuSource("UnicyclePlant", "unicycle_plant.py",
+              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
+    FmuSource("DipoleBrockettController", "dipole_brockett_controller.py",
+              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
+    FmuSource("BrockettPlant", "brockett_plant.py",
+              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
+)
+FMUS_BY_NAME = {f.model_name: f for f in FMUS}
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built or did not validate."""
+
+
+def fmu_source_dir():
+    """Directory of the FMU scripts (``fmu_src/``, installed as ``dipole_fmu.fmu_src``)."""
+    return Path(str(resources.files("dipole_fmu.fmu_src")))
+
+
+def source_digest(source: FmuSource):
+    """Content hash of everything that goes into one FMU (library files and script)."""
+    h = hashlib.sha256()
+    for rel in CORE_FILES:
+        h.update(rel.encode() + b"\0" + (PACKAGE_ROOT / rel).read_bytes() + b"\0")
+    h.update((fmu_source_dir() / source.script).read_bytes())
+    return h.hexdigest()
+
+
+def bundle_name(digest):
+    """Package name of the bundled library for a source digest."""
+    return f"dipole_core_{digest[:12]}"
+
+
+_IMPORT = re.compile(r"^(\s*from\s+)dipole_fmu(\.[\w.]+)?(\s+import\b)", re.MULTILINE)
+
+
+def rewrite_imports(script_text, package):
+    """Point the script's ``from dipole_fmu... import`` lines at the bundled package."""
+    return _IMPORT.sub(lambda m: f"{m.group(1)}{package}{m.group(2) or ''}{m.group(3)}", script_text)
+
+
+def _stage(source: FmuSource, digest, stage_dir: Path):
+    package = bundle_name(digest)
+    core = stage_dir / package
+    for rel in CORE_FILES:
+        target = core / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(PACKAGE_ROOT / rel, target)
+    (core / "__init__.py").write_text(
+        f'"""dipole_fmu library modules bundled into the FMU (source digest {digest[:12]})."""\n')
+    script = stage_dir / source.script
+    script.write_text(rewrite_imports((fmu_source_dir() / source.script).read_text(), package))
+    return script, core
+
+
+def _rewrite_zip(fmu_path: Path, replacements):
+    tmp = fmu_path.with_suffix(".tmp")
+    with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename in replacements:
+                continue
+            zout.writestr(item, zin.read(item.filename))
+        for name, data in replacements.items():
+            zout.writestr(name, data)
+    tmp.replace(fmu_path)
+
+
+def _forget_modules(prefixes):
+    for name in list(sys.modules):
+        if any(name == p or name.startswith(p + ".") for p in prefixes):
+            del sys.modules[name]
+
+
+def build_fmu(model_name, out_dir):
+    """Build one FMU.
+
+    Parameters
+    ----------
+    model_name : str
+        One of :data:`FMUS_BY_NAME`.
+    out_dir : path-like
+        Destination directory (created if needed).
+
+    Returns
+    -------
+    pathlib.Path
+        Path of the ``<model_name>.fmu`` written.
+    """
+    from pythonfmu.builder import FmuBuilder
+
+    source = FMUS_BY_NAME[model_name]
+    model_class = MODELS[model_name]
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    digest = source_digest(source)
+    with tempfile.TemporaryDirectory(prefix="dipole_fmu_build_") as tmp:
+        stage = Path(tmp) / "stage"
+        stage.mkdir()
+        script, core = _stage(source, digest, stage)
+        target = Path(tmp) / f"{model_name}.fmu"
+        path_before = list(sys.path)
+        try:
+            FmuBuilder.build_FMU(script, dest=target, project_files=[core])
+        except Exception as exc:  # pythonfmu raises bare exceptions; name the FMU
+            raise BuildError(f"{model_name}: pythonfmu build failed: {exc}") from exc
+        finally:
+            sys.path[:] = path_before
+            _forget_modules([script.stem, bundle_name(digest)])
+        with zipfile.ZipFile(target) as z:
+            xml = z.read("modelDescription.xml")
+        info = {"model_name": model_name, "source_digest": digest, "bundle": bundle_name(digest)}
+        _rewrite_zip(target, {
+            "modelDescription.xml": complete_model_description(xml, model_class, source.default_experiment),
+            BUILD_INFO: json.dumps(info, indent=2),
+        })
+        problems = validate_fmu(str(target))
+        if problems:
+            raise BuildError(f"{model_name}: the built FMU does not validate: " + "; ".join(problems))
+        final = out_dir / f"{model_name}.fmu"
+        shutil.move(str(target), final)
+    return final
+
+
+def build_all(out_dir, names=None):
+    """Build all (or the named) FMUs into ``out_dir``; returns their paths."""
+    return [build_fmu(name, out_dir) for name in (names or FMUS_BY_NAME)]
+
+
+def built_digest(fmu_path):
+    """Source digest recorded in a built FMU, or None if it has none (not built by us)."""
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            return json.loads(z.read(BUILD_INFO))["source_digest"]
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def is_stale(model_name, fmu_path):
+    """True if ``fmu_path`` is missing or was built from other sources than the current ones."""
+    return built_digest(fmu_path) != source_digest(FMUS_BY_NAME[model_name])

@@ -1,0 +1,165 @@
+"""One co-simulation FMU instance through fmpy's ``FMU2Slave``, addressed by variable name.
+
+A thin layer: the FMI calls keep the standard's names (``setReal``, ``doStep``, ...) and go
+straight to fmpy; this class adds a logger that keeps the FMU's messages (so that an error
+can be reported with what the FMU said) and name -> value reference lookup.
+"""
+from __future__ import annotations
+
+import shutil
+from ctypes import byref
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+class FmuInstance:
+    """An instantiated FMU.
+
+    Parameters
+    ----------
+    fmu_path : path-like
+        The .fmu file (or an already extracted directory).
+    instance_name : str
+        Instance name passed to fmi2Instantiate.
+    logging_on : bool
+        Passed to fmi2Instantiate (pythonfmu forwards error details only through the logger).
+
+    Attributes
+    ----------
+    model_description : fmpy.model_description.ModelDescription
+    variables : dict
+        ModelVariable by name.
+    messages : list of (str, str, str)
+        (status, category, message) of every message the FMU logged.
+    fmu : fmpy.fmi2.FMU2Slave
+        The raw fmpy object, for calls this class does not wrap.
+    """
+
+    def __init__(self, fmu_path, instance_name, logging_on=True):
+        fmu_path = Path(fmu_path)
+        self.path = fmu_path
+        self.instance_name = instance_name
+        self.model_description = read_model_description(str(fmu_path))
+        self._own_dir = not fmu_path.is_dir()
+        self.unzip_dir = extract(str(fmu_path)) if self._own_dir else str(fmu_path)
+        self.variables = {v.name: v for v in self.model_description.modelVariables}
+        self.messages = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(byref(self._callbacks))
+        self.fmu = FMU2Slave(guid=self.model_description.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=self.model_description.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        self._freed = False
+        self.failed_status = None
+
+    def failed(self, exc):
+        """Record a failed FMI call (fmpy's FMICallException); returns ``exc`` for re-raising.
+
+        After fmi2Fatal no FMI call is allowed (pythonfmu has released the Python object and
+        fmi2Terminate or fmi2FreeInstance would crash the process), so :meth:`free` then
+        makes none.
+        """
+        if isinstance(exc, FMICallException):
+            self.failed_status = max(self.failed_status or 0, exc.status)
+        return exc
+
+    def _log(self, component, instance_name, status, category, message):
+        self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
+                              category.decode(errors="replace") if category else "",
+                              message.decode(errors="replace") if message else ""))
+
+    def last_message(self):
+        """The FMU's last logged message, or an empty string."""
+        return self.messages[-1][2] if self.messages else ""
+
+    def variable(self, name):
+        """ModelVariable by name, with a readable error for an unknown name."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise KeyError(f"{self.model_description.modelName} has no variable {name!r}; it has: "
+                           + ", ".join(self.variables)) from None
+
+    def vr(self, name):
+        """Value reference of a variable."""
+        return self.variable(name).valueReference
+
+    def set(self, **values):
+        """Set variables by name (Real and Integer)."""
+        for name, value in values.items():
+            var = self.variable(name)
+            try:
+                if var.type == "Integer":
+                    self.fmu.setInteger([var.valueReference], [int(value)])
+                else:
+                    self.fmu.setReal([var.valueReference], [float(value)])
+            except FMICallException as exc:
+                raise self.failed(exc)
+
+    def get(self, *names):
+        """Values of variables by name, in order (Integer variables as int)."""
+        out = []
+        for name in names:
+            var = self.variable(name)
+            try:
+                if var.type == "Integer":
+                    out.append(self.fmu.getInteger([var.valueReference])[0])
+                else:
+                    out.append(self.fmu.getReal([var.valueReference])[0])
+            except FMICallException as exc:
+                raise self.failed(exc)
+        return out
+
+    def initialize(self, start_time=0.0, stop_time=None, **values):
+        """setupExperiment, enterInitializationMode, set ``values``, exitInitializationMode."""
+        try:
+            self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+            self.fmu.enterInitializationMode()
+            self.set(**values)
+            self.fmu.exitInitializationMode()
+        except FMICallException as exc:
+            raise self.failed(exc)
+
+    def doStep(self, current_time, step_size):
+        """fmi2DoStep."""
+        try:
+            return self.fmu.doStep(currentCommunicationPoint=current_time, communicationStepSize=step_size)
+        except FMICallException as exc:
+            raise self.failed(exc)
+
+    def free(self):
+        """fmi2Terminate (if possible), fmi2FreeInstance, and remove the extracted files."""
+        if self._freed:
+            return
+        self._freed = True
+        try:
+            if self.failed_status is not None and self.failed_status >= 4:
+                # FMI 2.0: no call is allowed after fmi2Fatal (pythonfmu has already released
+                # the Python object; terminate or free would touch it again and crash).
+                return
+            try:
+                self.fmu.terminate()
+            except FMICallException:
+                pass  # terminate is refused after an error; freeing is still allowed
+            self.fmu.freeInstance()
+        finally:
+            if self._own_dir:
+                shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()

@@ -1,0 +1,88 @@
+"""Declaration of an FMU's variables, once, for both the running FMU and its modelDescription.
+
+A :class:`Variable` carries everything the FMI 2.0 modelDescription needs (causality,
+variability, unit, description, start, output dependencies); the FMU models in
+:mod:`dipole_fmu.fmi.models` list their variables this way, the slaves register them with
+pythonfmu from the same list, and the build writes the XML from it.
+
+Bundled into the FMUs: standard library only.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+INPUT, OUTPUT, PARAMETER = "input", "output", "parameter"
+CONTINUOUS, DISCRETE, FIXED, TUNABLE = "continuous", "discrete", "fixed", "tunable"
+REAL, INTEGER = "Real", "Integer"
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI 2.0 scalar variable.
+
+    Attributes
+    ----------
+    name : str
+        Variable name (flat, no dots).
+    causality : str
+        ``"input"``, ``"output"`` or ``"parameter"``.
+    variability : str
+        ``"continuous"``, ``"discrete"``, ``"fixed"`` or ``"tunable"``.
+    description : str
+        One-line description for the modelDescription.
+    unit : str or None
+        Unit symbol (one of :data:`UNITS`), None for dimensionless.
+    start : float or int or None
+        Start value; required for inputs and parameters, None for outputs (initial="calculated").
+    type : str
+        ``"Real"`` or ``"Integer"``.
+    depends : tuple of str
+        For outputs: the inputs the output depends on directly (ModelStructure/Outputs).
+    initial_depends : tuple of str
+        For outputs: the parameters their initial value depends on (added to the input
+        dependencies in ModelStructure/InitialUnknowns).
+    min, max : float or None
+        Optional bounds written to the modelDescription.
+    """
+
+    name: str
+    causality: str
+    variability: str
+    description: str
+    unit: Optional[str] = None
+    start: Optional[float] = None
+    type: str = REAL
+    depends: Tuple[str, ...] = ()
+    initial_depends: Tuple[str, ...] = ()
+    min: Optional[float] = None
+    max: Optional[float] = None
+
+
+#: Units used by the FMUs, as FMI 2.0 BaseUnit exponents.
+UNITS = {
+    "m": {"m": 1},
+    "m2": {"m": 2},
+    "rad": {"rad": 1},
+    "m/s": {"m": 1, "s": -1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1/s": {"s": -1},
+    "1/(m.s)": {"m": -1, "s": -1},
+}
+
+
+def real_input(name, description, unit):
+    """A continuous Real input with start 0."""
+    return Variable(name, INPUT, CONTINUOUS, description, unit, 0.0)
+
+
+def parameter(name, description, unit, start, variability=TUNABLE, type=REAL, min=None, max=None):
+    """A parameter (initial="exact") with its start value."""
+    return Variable(name, PARAMETER, variability, description, unit, start, type, min=min, max=max)
+
+
+def output(name, description, unit, depends=(), initial_depends=(), variability=CONTINUOUS, type=REAL,
+           min=None, max=None):
+    """An output (initial="calculated") and the inputs/parameters it depends on."""
+    return Variable(name, OUTPUT, variability, description, unit, None, type, tuple(depends),
+                    tuple(initial_depends), min, max)

@@ -1,0 +1,326 @@
+"""The behaviour behind each FMU, in plain Python: variables, initialization, doStep, state.
+
+Each model wraps the math of :mod:`dipole_fmu.laws` and :mod:`dipole_fmu.plants` and declares
+its FMI variables once (:attr:`FmuModel.interface`).  The pythonfmu slaves in ``fmu_src/`` only
+forward FMI calls here (:mod:`dipole_fmu.fmi.slave`), and the build writes the
+modelDescription from the same declaration.
+
+Controllers are direct feedthrough: outputs are computed from the current inputs when read,
+so a getReal right after a setReal sees the new inputs.  Their only internal state is the
+latched branch of the switching law, advanced in doStep.  Plants hold (x, y, theta) or
+(x1, x2, x3) and advance it exactly in doStep with the inputs held.
+
+Bundled into the FMUs: relative imports and the standard library only.
+"""
+from __future__ import annotations
+
+import math
+
+from ..laws import brockett, unicycle
+from ..laws.common import ParameterError
+from ..plants import brockett_step, unicycle_step
+from .interface import FIXED, INTEGER, OUTPUT, PARAMETER, DISCRETE, output, parameter, real_input
+
+
+class FmuModel:
+    """Base class: variable store, initialization, and the FMU state for get/setFMUstate.
+
+    Subclasses set :attr:`model_name`, :attr:`description`, :attr:`interface` and implement
+    :meth:`outputs` (dict of output values) and :meth:`advance`.
+    """
+
+    model_name = ""
+    description = ""
+    interface = ()
+
+    def __init__(self):
+        self.variables = {v.name: v for v in self.interface}
+        self.values = {v.name: v.start for v in self.interface if v.causality != OUTPUT}
+        self.initialized = False
+        self.reset_internal()
+
+    # -- hooks -------------------------------------------------------------------------
+    def reset_internal(self):
+        """Reset internal state (everything not in :attr:`values`)."""
+
+    def check_parameters(self):
+        """Raise ParameterError if the parameters are invalid."""
+
+    def changed(self, name):
+        """Called after a variable was set."""
+
+    def outputs(self):
+        """Current output values, by name."""
+        raise NotImplementedError
+
+    def advance(self, current_time, step_size):
+        """Advance the internal state over one communication step."""
+        raise NotImplementedError
+
+    def internal_state(self):
+        """JSON-serializable internal state beyond :attr:`values`."""
+        return {}
+
+    def restore_internal(self, state):
+        """Restore what :meth:`internal_state` returned."""
+
+    # -- FMI-facing --------------------------------------------------------------------
+    def get(self, name):
+        """Value of any variable (outputs are computed)."""
+        if name in self.values:
+            return self.values[name]
+        return self.outputs()[name]
+
+    def set(self, name, value):
+        """Set an input or a parameter; fixed parameters only before initialization ends."""
+        var = self.variables[name]
+        if var.causality == OUTPUT:
+            raise ParameterError(f"{self.model_name}: output {name} cannot be set")
+        if self.initialized and var.causality == PARAMETER and var.variability == FIXED:
+            raise ParameterError(
+                f"{self.model_name}: parameter {name} is fixed and cannot be set after initialization")
+        old = self.values[name]
+        self.values[name] = int(value) if var.type == INTEGER else float(value)
+        if self.initialized and var.causality == PARAMETER:
+            try:
+                self.changed(name)
+                self.check_parameters()
+            except ParameterError:
+                self.values[name] = old
+                self.changed(name)
+                raise
+        else:
+            self.changed(name)
+
+    def exit_initialization_mode(self):
+        """Check the parameters (the message names the bad ones) and leave initialization."""
+        self.check_parameters()
+        self.initialized = True
+
+    def do_step(self, current_time, step_size):
+        """fmi2DoStep; returns True (fmi2OK)."""
+        self.advance(current_time, step_size)
+        return True
+
+    def get_state(self):
+        """Snapshot for fmi2GetFMUstate (JSON-serializable, floats round-trip exactly)."""
+        return {"values": dict(self.values), "initialized": self.initialized,
+                "internal": self.internal_state()}
+
+    def set_state(self, state):
+        """Restore a snapshot taken by :meth:`get_state`."""
+        self.values = dict(state["values"])
+        self.initialized = state["initialized"]
+        self.restore_internal(state["internal"])
+
+
+class _ControllerModel(FmuModel):
+    """Shared part of the controllers: lazy evaluation of the law, latched branch."""
+
+    law = None
+    gains_class = None
+    state_inputs = ()
+    check = None
+
+    def reset_internal(self):
+        self.branch = self.law_module.UNSET
+        self._gains = None
+        self._command = None
+
+    def gains(self):
+        if self._gains is None:
+            self._gains = self.gains_class(**{n: self.values[n] for n in self.gain_names})
+        return self._gains
+
+    def check_parameters(self):
+        type(self).check(self.gains())
+
+    def changed(self, name):
+        self._command = None
+        if self.variables[name].causality == PARAMETER:
+            self._gains = None
+
+    def command(self):
+        if self._command is None:
+            state = [self.values[n] for n in self.state_inputs]
+            self._command = type(self).law(*state, self.gains(), self.branch)
+        return self._command
+
+    def outputs(self):
+        return self.command()._asdict()
+
+    def get(self, name):
+        if name in self.values:
+            return self.values[name]
+        return getattr(self.command(), name)
+
+    def advance(self, current_time, step_size):
+        # The branch chosen at this communication point holds over the step.
+        self.branch = self.command().branch
+
+    def internal_state(self):
+        return {"branch": self.branch}
+
+    def restore_internal(self, state):
+        self.branch = state["branch"]
+        self._gains = None
+        self._command = None
+
+
+class UnicycleControllerModel(_ControllerModel):
+    """Dipole law (12)/(13) for the unicycle, to a goal pose (see :mod:`dipole_fmu.laws.unicycle`)."""
+
+    model_name = "DipoleUnicycleController"
+    description = ("Dipole-like vector field controller for the unicycle (Panagou, Tanner, "
+                   "Kyriakopoulos, eq. 12/13 corrected, u1 = tanh r), to a goal pose")
+    law_module = unicycle
+    law = unicycle.unicycle_law
+    gains_class = unicycle.UnicycleGains
+    gain_names = unicycle.UNICYCLE_GAIN_NAMES
+    check = unicycle.check_unicycle_gains
+    state_inputs = ("x", "y", "theta")
+    _q = state_inputs
+    _d = unicycle.UnicycleGains()
+    interface = (
+        real_input("x", "Robot position x (world frame)", "m"),
+        real_input("y", "Robot position y (world frame)", "m"),
+        real_input("theta", "Robot heading (world frame)", "rad"),
+        parameter("k", "Decay rate of the output h (dh/dt = -k h)", "1/s", _d.k),
+        parameter("epsilon", "Band |D| <= epsilon where the switching branch of (13) is used", None,
+                  _d.epsilon),
+        parameter("epsilon_exit", "The band branch, once entered, is left when |D| > epsilon_exit",
+                  None, _d.epsilon_exit),
+        parameter("x_goal", "Goal position x", "m", _d.x_goal),
+        parameter("y_goal", "Goal position y", "m", _d.y_goal),
+        parameter("theta_goal", "Goal heading", "rad", _d.theta_goal),
+        parameter("heading_mode", "0: paper's law (arrives at theta_goal or theta_goal+pi); "
+                  "1: turn in place first, arrive at theta_goal", None, _d.heading_mode, FIXED,
+                  INTEGER, 0, 1),
+        parameter("align_tol", "Heading tolerance that ends the turn-in-place phase", "rad",
+                  _d.align_tol),
+        parameter("r_stop", "Distance to the goal within which the robot is stopped", "m",
+                  _d.r_stop),
+        output("u1", "Forward speed u1 = tanh r", "m/s", _q, gain_names),
+        output("u2", "Turn rate from (12) or the switching branch of (13)", "rad/s", _q, gain_names),
+        output("h", "Output h = 0.5[3 sin(2phi - theta) - sin theta] in the goal frame", None, _q,
+               gain_names),
+        output("d", "Denominator D = 3cos(2phi - theta) + cos theta of (12)", None, _q, gain_names),
+        output("branch", "Active branch: 0 regular (12), 1 band (13), 2 turn in place, 3 at goal",
+               None, _q, gain_names, DISCRETE, INTEGER, 0, 3),
+    )
+
+
+class BrockettControllerModel(_ControllerModel):
+    """Dipole law (17) for Brockett's integrator (see :mod:`dipole_fmu.laws.brockett`)."""
+
+    model_name = "DipoleBrockettController"
+    description = ("Dipole-like vector field switching controller (17) for Brockett's "
+                   "nonholonomic integrator (Panagou, Tanner, Kyriakopoulos)")
+    law_module = brockett
+    law = brockett.brockett_law
+    gains_class = brockett.BrockettGains
+    gain_names = brockett.BROCKETT_GAIN_NAMES
+    check = brockett.check_brockett_gains
+    state_inputs = ("x1", "x2", "x3")
+    _q = state_inputs
+    _d = brockett.BrockettGains()
+    interface = (
+        real_input("x1", "State x1", "m"),
+        real_input("x2", "State x2", "m"),
+        real_input("x3", "State x3", "m2"),
+        parameter("k", "Decay rate of h = x1 x3; must exceed 2*k1", "1/s", _d.k),
+        parameter("k1", "Decay rate of x1, u1 = -k1 x1", "1/s", _d.k1),
+        parameter("k2", "Gain of the x1 = 0 branch, u2 = -k2 x2", "1/s", _d.k2),
+        parameter("k3", "Gain of the x1 = 0 branch, u1 = -k3 x3", "1/(m.s)", _d.k3),
+        parameter("band", "Half-width of the band around x1 = 0 (latched push-off branch)", "m",
+                  _d.band),
+        output("u1", "Input u1 of (17a)", "m/s", _q, gain_names),
+        output("u2", "Input u2 of (17b)", "m/s", _q, gain_names),
+        output("h", "Output h = x1 x3", "m2", ("x1", "x3")),
+        output("branch", "Active branch: 0 regular (x1 != 0), 1 push-off (x1 = 0 band)", None, _q,
+               gain_names, DISCRETE, INTEGER, 0, 1),
+    )
+
+
+class _PlantModel(FmuModel):
+    """Shared part of the plants: state = outputs, initial state from parameters."""
+
+    state_outputs = ()
+    initial_parameters = ()
+    inputs = ("u1", "u2")
+    step = None
+
+    def reset_internal(self):
+        self.state = [self.values[p] for p in self.initial_parameters]
+
+    def changed(self, name):
+        if not self.initialized and name in self.initial_parameters:
+            self.state[self.initial_parameters.index(name)] = self.values[name]
+
+    def check_parameters(self):
+        for name in self.initial_parameters:
+            if not math.isfinite(self.values[name]):
+                raise ParameterError(f"{self.model_name}: parameter {name} = {self.values[name]!r} must be finite")
+
+    def outputs(self):
+        return dict(zip(self.state_outputs, self.state))
+
+    def get(self, name):
+        if name in self.values:
+            return self.values[name]
+        return self.state[self.state_outputs.index(name)]
+
+    def advance(self, current_time, step_size):
+        u1, u2 = self.values["u1"], self.values["u2"]
+        self.state = list(type(self).step(*self.state, u1, u2, step_size))
+
+    def internal_state(self):
+        return {"state": list(self.state)}
+
+    def restore_internal(self, state):
+        self.state = list(state["state"])
+
+
+class UnicyclePlantModel(_PlantModel):
+    """Unicycle kinematics (9), integrated exactly under held inputs."""
+
+    model_name = "UnicyclePlant"
+    description = "Unicycle kinematics (9), solved exactly over each step with the inputs held"
+    state_outputs = ("x", "y", "theta")
+    initial_parameters = ("x0", "y0", "theta0")
+    step = unicycle_step
+    interface = (
+        real_input("u1", "Forward speed", "m/s"),
+        real_input("u2", "Turn rate", "rad/s"),
+        parameter("x0", "Initial position x", "m", 0.1, FIXED),
+        parameter("y0", "Initial position y", "m", 0.5, FIXED),
+        parameter("theta0", "Initial heading", "rad", -math.pi / 2, FIXED),
+        output("x", "Position x", "m", (), ("x0",)),
+        output("y", "Position y", "m", (), ("y0",)),
+        output("theta", "Heading (not wrapped)", "rad", (), ("theta0",)),
+    )
+
+
+class BrockettPlantModel(_PlantModel):
+    """Brockett's nonholonomic integrator (14), integrated exactly under held inputs."""
+
+    model_name = "BrockettPlant"
+    description = "Brockett's nonholonomic integrator (14), solved exactly over each step with the inputs held"
+    state_outputs = ("x1", "x2", "x3")
+    initial_parameters = ("x1_0", "x2_0", "x3_0")
+    step = brockett_step
+    interface = (
+        real_input("u1", "Input u1", "m/s"),
+        real_input("u2", "Input u2", "m/s"),
+        parameter("x1_0", "Initial x1", "m", 1.0, FIXED),
+        parameter("x2_0", "Initial x2", "m", 1.0, FIXED),
+        parameter("x3_0", "Initial x3", "m2", 1.0, FIXED),
+        output("x1", "State x1", "m", (), ("x1_0",)),
+        output("x2", "State x2", "m", (), ("x2_0",)),
+        output("x3", "State x3", "m2", (), ("x3_0",)),
+    )
+
+
+#: Model classes by FMU model name.
+MODELS = {m.model_name: m for m in
+          (UnicycleControllerModel, UnicyclePlantModel, BrockettControllerModel, BrockettPlantModel)}

@@ -1,0 +1,85 @@
+"""The pythonfmu facade shared by the four FMU scripts in ``fmu_src/``.
+
+pythonfmu's binary finds the slave class by the literal text ``class Name(Fmi2Slave):`` in the
+script, so a script cannot derive from a common base class; instead each script assigns the
+methods returned by :func:`slave_methods`, which forward every FMI call to a
+:class:`~dipole_fmu.fmi.models.FmuModel`.
+
+Bundled into the FMUs: relative imports, the standard library and pythonfmu only.
+"""
+from __future__ import annotations
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+from pythonfmu.variables import Integer, Real
+
+from .interface import INTEGER
+
+_SCRIPT_NAMESPACES = []
+
+
+def keep_script_namespace(namespace):
+    """Hold one more reference to an FMU script's module namespace; call it from the script.
+
+    pythonfmu 0.7.0's binary re-executes the script in the module's ``__dict__`` on every
+    fmi2Instantiate and then releases a reference to that dict that it never took
+    (``Py_DECREF`` of the borrowed ``PyModule_GetDict``).  A script whose functions live
+    elsewhere holds few references to its own dict, so the second instance of the same FMU
+    in a process crashed on a freed dict.  Each execution of the script calls this once,
+    which balances the extra release (one list entry per instantiation).
+    """
+    _SCRIPT_NAMESPACES.append(namespace)
+
+
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+
+
+def register_interface(slave, model):
+    """Register every variable of ``model.interface`` with the pythonfmu slave.
+
+    Getters and setters go straight to the model, so the values the host reads are always
+    the model's current ones (no copies to go stale).
+    """
+    for var in model.interface:
+        cls = Integer if var.type == INTEGER else Real
+        slave.register_variable(cls(
+            var.name,
+            start=var.start,
+            causality=_CAUSALITY[var.causality],
+            variability=_VARIABILITY[var.variability],
+            description=var.description,
+            getter=lambda name=var.name: model.get(name),
+            setter=lambda value, name=var.name: model.set(name, value),
+        ))
+
+
+def slave_methods(model_class):
+    """The Fmi2Slave methods that wrap one model class.
+
+    Returns
+    -------
+    tuple
+        ``(__init__, exit_initialization_mode, do_step, _get_fmu_state, _set_fmu_state)``, to be
+        assigned in the slave's class body in that order.
+    """
+
+    def __init__(self, **kwargs):
+        Fmi2Slave.__init__(self, **kwargs)
+        self.description = model_class.description
+        self.model = model_class()
+        register_interface(self, self.model)
+
+    def exit_initialization_mode(self):
+        self.model.exit_initialization_mode()
+
+    def do_step(self, current_time, step_size):
+        return self.model.do_step(current_time, step_size)
+
+    def _get_fmu_state(self):
+        return self.model.get_state()
+
+    def _set_fmu_state(self, state):
+        self.model.set_state(state)
+
+    return __init__, exit_initialization_mode, do_step, _get_fmu_state, _set_fmu_state

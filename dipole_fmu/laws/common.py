@@ -1,0 +1,37 @@
+"""Small helpers shared by the control laws (bundled into the FMUs: standard library only)."""
+from __future__ import annotations
+
+import math
+
+
+class ParameterError(ValueError):
+    """A parameter is outside the range for which the closed loop is analysed to converge.
+
+    The message names the parameter(s); it is raised at FMU initialization and when a
+    tunable parameter is set to a bad value.
+    """
+
+
+def wrap_angle(a):
+    """Wrap an angle to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def raise_problems(owner, problems):
+    """Raise :class:`ParameterError` listing ``problems`` (a list of readable strings), if any."""
+    if problems:
+        raise ParameterError(f"{owner}: " + "; ".join(problems))
+
+
+def positive(name, value):
+    """A list with one problem if ``value`` is not a finite number > 0, else an empty list."""
+    if not (math.isfinite(value) and value > 0.0):
+        return [f"parameter {name} = {value!r} must be a finite number > 0"]
+    return []
+
+
+def finite(name, value):
+    """A list with one problem if ``value`` is not finite, else an empty list."""
+    if not math.isfinite(value):
+        return [f"parameter {name} = {value!r} must be finite"]
+    return []

@@ -1,0 +1,312 @@
+"""Dipole-field control law for the unicycle (9): output h, input u2 from (12)/(13), u1 = tanh r.
+
+Notation (paper, Section IV.A), in the goal frame: ``r = hypot(x, y)``, ``phi = atan2(y, x)``,
+``D = 3 cos(2 phi - theta) + cos(theta)`` (the denominator of (12)).
+
+Derivation, and where it departs from the printed equations
+-----------------------------------------------------------
+* Output.  We keep the printed ``h = 0.5 [3 sin(2 phi - theta) - sin(theta)]``.  With
+  ``a = (sin theta, -cos theta)`` and the field ``F`` of :func:`~dipole_fmu.fields.point_dipole_field`
+  this is ``h = -a^T F`` (the text says ``+a^T F``; the sign does not matter for ``dh/dt = -k h``).
+  Identities (tested): ``D = 2 <g1, F>`` with ``g1 = (cos theta, sin theta)``, and
+  ``h^2 + D^2/4 = |F|^2 = 1 + 3 cos^2 phi``, in [1, 4].
+* Input u2.  Along (9), ``dphi/dt = u1 (x sin theta - y cos theta) / r^2`` and
+  ``dh/dt = 3 cos(2 phi - theta) dphi/dt - (D/2) u2``.  Requiring ``dh/dt = -k h`` gives
+
+      u2 = [2 k h + 6 u1 (x sin theta - y cos theta) cos(2 phi - theta) / r^2] / D.
+
+  The printed (12) has a minus sign on the second term, and the upper branch of (13) in
+  addition divides the whole fraction by r^2; neither regulates h (see the tests, which
+  evaluate :func:`printed_u2_eq12` and :func:`printed_u2_eq13` against ``dh/dt = -k h``).
+  Since ``x sin theta - y cos theta = r sin(theta - phi)`` the second term is
+  ``6 (u1 / r) sin(theta - phi) cos(2 phi - theta)``; with ``u1 = tanh r`` the factor
+  ``tanh(r) / r`` tends to 1 at r = 0, so the law is finite at the goal.
+* Switching (13).  Where ``|D| <= epsilon`` the lower branch ``u2 = k (theta_d - theta)``
+  turns the robot towards the field direction ``theta_d = atan2(F_y, F_x)`` (the angle
+  difference is wrapped to [-pi, pi)).  Implemented literally, the band ``|D| <= epsilon``
+  becomes a sliding surface that chatters: the regular branch drives D back to 0 (near the
+  surface ``dD/dt ~ 1/D``), so the robot slides along D = 0 and, without hysteresis, switches
+  at the rate of the sampling (measured: 186 switches in 5 s at h = 1e-3, 1056 at h = 1e-4).
+  We latch the band branch until ``|D| > epsilon_exit``; the switching rate is then set by
+  the exit threshold, not the step (8 switches at both step sizes with the defaults).  A
+  small relative hysteresis (``epsilon_exit = 2 epsilon``) is not enough, for the same
+  ``1/D`` reason.  Because ``h^2 + D^2/4 >= 1`` and ``|h|`` decays while the
+  regular branch is active, the band is never entered when ``|h(0)| < sqrt(1 - epsilon^2/4)``.
+* Forward speed ``u1 = tanh r`` (the paper's choice), in [0, 1).
+* Final heading.  The law aligns the heading with ``+F`` (``D > 0``) or ``-F`` (``D < 0``); the
+  robot then arrives with ``theta -> 0`` (from x < 0) or ``theta -> pi``: the paper's law reaches
+  the goal heading *or its opposite*.  ``heading_mode = EXACT_HEADING`` adds a first phase that
+  turns in place (``u1 = 0``, ``u2 = k (theta_d - theta)``) until the heading is within
+  ``align_tol`` of ``+F``; from there ``D > 0`` is kept and ``theta -> theta_goal``.
+* At the goal.  phi, hence h, is undefined at r = 0, and within rounding of the goal it is
+  noise: the law would turn the robot away from the heading it reached (seen at r ~ 1e-13).
+  Within ``r <= r_stop`` the controller outputs (0, 0) (branch ``AT_GOAL``).
+* Goal pose.  The law is evaluated on the state expressed in the goal frame (translate by the
+  goal position, rotate by ``-theta_goal``); u1 and u2 are frame independent.
+
+Gains: for which values the loop converges and the inputs stay bounded
+----------------------------------------------------------------------
+* ``k > 0`` gives ``h(t) = h(0) exp(-k t)`` wherever the regular branch is active.
+* ``0 < epsilon < epsilon_exit < 2``: on the flow lines (h = 0) ``|D| = 2 |F| >= 2``, so a robot
+  aligned with the field must be in the regular branch.
+* Bounds: ``0 <= u1 < 1``; in the regular branch ``|u2| <= (4 k + 6) / epsilon`` (``|h| <= 2``,
+  ``|tanh(r)/r| <= 1``), in the band and the turning phase ``|u2| <= k pi``.
+* Convergence is local, not global: the +x axis with ``theta = 0`` is invariant under the
+  closed loop and leads away from the goal, and starts close to it make long loops along flow
+  lines ``r = R sin^2 phi``.  Near the goal ``r`` decays like ``exp(-t)`` but the heading only
+  like ``exp(-t/2)``: judge arrival on position *and* heading.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+from ..fields import point_dipole_field
+from .common import finite, positive, raise_problems, wrap_angle
+
+#: Branch numbers, as exported by the controller FMU's ``branch`` output.
+REGULAR, BAND, TURN, AT_GOAL = 0, 1, 2, 3
+#: Branch not decided yet (before the first evaluation, or after a reset).
+UNSET = -1
+BRANCH_NAMES = {REGULAR: "regular (12)", BAND: "band (13, lower)", TURN: "turn in place",
+                AT_GOAL: "at goal (stopped)"}
+
+#: ``heading_mode`` values.
+PAPER_HEADING, EXACT_HEADING = 0, 1
+
+
+@dataclass
+class UnicycleGains:
+    """Parameters of the unicycle dipole law.
+
+    Attributes
+    ----------
+    k : float
+        Decay rate of h (1/s), > 0.
+    epsilon : float
+        Band half-width on ``|D|`` for the switching branch of (13), > 0.
+    epsilon_exit : float
+        The band branch, once entered, is left when ``|D| > epsilon_exit`` (hysteresis);
+        ``epsilon < epsilon_exit < 2``.
+    x_goal, y_goal, theta_goal : float
+        Goal pose (m, m, rad).
+    heading_mode : int
+        ``PAPER_HEADING`` (0): the paper's law, arrives at theta_goal or theta_goal + pi.
+        ``EXACT_HEADING`` (1): turn in place first, arrives at theta_goal.
+    align_tol : float
+        Heading tolerance (rad) that ends the turn-in-place phase, in (0, pi/2).
+    r_stop : float
+        Distance (m) to the goal within which the robot is stopped, >= 0.
+    """
+
+    k: float = 1.0
+    epsilon: float = 1e-3
+    epsilon_exit: float = 0.5
+    x_goal: float = 0.0
+    y_goal: float = 0.0
+    theta_goal: float = 0.0
+    heading_mode: int = PAPER_HEADING
+    align_tol: float = 0.05
+    r_stop: float = 1e-9
+
+
+def unicycle_gain_problems(g: UnicycleGains):
+    """Readable problems with a parameter set (an empty list if it is valid).
+
+    Parameters
+    ----------
+    g : UnicycleGains
+
+    Returns
+    -------
+    list of str
+    """
+    problems = positive("k", g.k) + positive("epsilon", g.epsilon)
+    problems += positive("epsilon_exit", g.epsilon_exit)
+    if not problems and not g.epsilon < g.epsilon_exit < 2.0:
+        problems.append(
+            f"parameters epsilon = {g.epsilon!r}, epsilon_exit = {g.epsilon_exit!r}: need "
+            "epsilon < epsilon_exit < 2 (|D| = 2|F| >= 2 on the flow lines must lie outside the band)")
+    for name in ("x_goal", "y_goal", "theta_goal"):
+        problems += finite(name, getattr(g, name))
+    if g.heading_mode not in (PAPER_HEADING, EXACT_HEADING):
+        problems.append(f"parameter heading_mode = {g.heading_mode!r} must be 0 (paper) or 1 (exact heading)")
+    if not (0.0 < g.align_tol < math.pi / 2):
+        problems.append(f"parameter align_tol = {g.align_tol!r} must be in (0, pi/2)")
+    if not (math.isfinite(g.r_stop) and g.r_stop >= 0.0):
+        problems.append(f"parameter r_stop = {g.r_stop!r} must be a finite number >= 0")
+    return problems
+
+
+def check_unicycle_gains(g: UnicycleGains):
+    """Raise :class:`~dipole_fmu.laws.common.ParameterError` naming each bad parameter."""
+    raise_problems("DipoleUnicycleController", unicycle_gain_problems(g))
+
+
+UNICYCLE_GAIN_NAMES = tuple(f.name for f in fields(UnicycleGains))
+
+
+def to_goal_frame(x, y, theta, x_goal, y_goal, theta_goal):
+    """Express a pose in the goal frame (origin at the goal position, x axis along theta_goal)."""
+    dx, dy = x - x_goal, y - y_goal
+    c, s = math.cos(theta_goal), math.sin(theta_goal)
+    # "+ 0.0" turns -0.0 into 0.0: at the goal itself atan2(0, -0.0) would be pi, not 0
+    return c * dx + s * dy + 0.0, -s * dx + c * dy + 0.0, theta - theta_goal
+
+
+def dipole_output(x, y, theta):
+    """Output ``h = 0.5 [3 sin(2 phi - theta) - sin theta]`` of Section IV.A (``= -a^T F``)."""
+    phi = math.atan2(y, x)
+    return 0.5 * (3.0 * math.sin(2.0 * phi - theta) - math.sin(theta))
+
+
+def dipole_denominator(x, y, theta):
+    """``D = 3 cos(2 phi - theta) + cos theta``, the denominator of (12) (``= 2 <g1, F>``)."""
+    phi = math.atan2(y, x)
+    return 3.0 * math.cos(2.0 * phi - theta) + math.cos(theta)
+
+
+def tanh_over_r(r):
+    """``tanh(r) / r``, continuous at r = 0 (value 1)."""
+    if r < 1e-4:
+        return 1.0 - r * r / 3.0
+    return math.tanh(r) / r
+
+
+def forward_speed(r):
+    """The paper's forward speed ``u1 = tanh r``."""
+    return math.tanh(r)
+
+
+def regular_u2(x, y, theta, k, u1_over_r):
+    """Corrected (12): the u2 that gives ``dh/dt = -k h`` along (9).
+
+    Parameters
+    ----------
+    x, y, theta : float
+        State in the goal frame.
+    k : float
+        Decay rate of h.
+    u1_over_r : float
+        Forward speed divided by r (``tanh(r)/r`` for the paper's u1), finite at r = 0.
+
+    Returns
+    -------
+    float
+        ``[2 k h + 6 (u1/r) sin(theta - phi) cos(2 phi - theta)] / D``; infinite or huge
+        where D = 0 (the caller switches branch there).
+    """
+    phi = math.atan2(y, x)
+    c2 = math.cos(2.0 * phi - theta)
+    h = 0.5 * (3.0 * math.sin(2.0 * phi - theta) - math.sin(theta))
+    d = 3.0 * c2 + math.cos(theta)
+    num = 2.0 * k * h + 6.0 * u1_over_r * math.sin(theta - phi) * c2
+    return num / d
+
+
+def printed_u2_eq12(x, y, theta, k, u1):
+    """The literal printed (12), kept only to document (in tests) that it does not regulate h."""
+    phi = math.atan2(y, x)
+    r2 = x * x + y * y
+    d = 3.0 * math.cos(2.0 * phi - theta) + math.cos(theta)
+    return (2.0 * k * dipole_output(x, y, theta) / d
+            - 6.0 * u1 * (x * math.sin(theta) - y * math.cos(theta)) * math.cos(2.0 * phi - theta) / (r2 * d))
+
+
+def printed_u2_eq13(x, y, theta, k, u1):
+    """The literal upper branch of the printed (13) (documentation only, see the tests)."""
+    phi = math.atan2(y, x)
+    r2 = x * x + y * y
+    d = 3.0 * math.cos(2.0 * phi - theta) + math.cos(theta)
+    num = (2.0 * k * dipole_output(x, y, theta)
+           - 6.0 * u1 / r2 * (x * math.sin(theta) - y * math.cos(theta)) * math.cos(2.0 * phi - theta))
+    return num / (r2 * d)
+
+
+def next_branch(branch, r, d, misalignment, g: UnicycleGains):
+    """Branch transition of the switching law, with hysteresis and the turn-in-place phase.
+
+    Parameters
+    ----------
+    branch : int
+        Branch latched so far (``UNSET`` before the first evaluation).
+    r : float
+        Distance to the goal.
+    d : float
+        Denominator ``D`` at the current state.
+    misalignment : float
+        Wrapped ``theta_d - theta`` (angle from the heading to the field direction).
+    g : UnicycleGains
+
+    Returns
+    -------
+    int
+        The branch to use now.
+    """
+    if r <= g.r_stop:
+        return AT_GOAL
+    if branch == AT_GOAL:
+        branch = UNSET
+    if branch == TURN or (branch == UNSET and g.heading_mode == EXACT_HEADING):
+        if abs(misalignment) > g.align_tol:
+            return TURN
+        branch = UNSET
+    ad = abs(d)
+    if branch == BAND:
+        return BAND if ad <= g.epsilon_exit else REGULAR
+    return BAND if ad <= g.epsilon else REGULAR
+
+
+class UnicycleCommand(NamedTuple):
+    """Result of :func:`unicycle_law`."""
+
+    u1: float
+    """Forward speed (m/s)."""
+    u2: float
+    """Turn rate (rad/s)."""
+    h: float
+    """Output h at the state (goal frame)."""
+    d: float
+    """Denominator D of (12) at the state."""
+    branch: int
+    """Active branch (REGULAR, BAND, TURN or AT_GOAL); latch it for the next evaluation."""
+
+
+def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET):
+    """The switching dipole law (12)/(13) (corrected, see the module notes) for a goal pose.
+
+    Parameters
+    ----------
+    x, y, theta : float
+        Robot pose in the world frame (m, m, rad; theta need not be wrapped).
+    g : UnicycleGains
+        Gains, goal pose and heading mode.
+    branch : int
+        Branch latched by the previous evaluation (``UNSET`` at the start).
+
+    Returns
+    -------
+    UnicycleCommand
+        Inputs (u1, u2), diagnostics (h, D) and the branch now active.
+    """
+    xr, yr, th = to_goal_frame(x, y, theta, g.x_goal, g.y_goal, g.theta_goal)
+    r = math.hypot(xr, yr)
+    phi = math.atan2(yr, xr)
+    h = 0.5 * (3.0 * math.sin(2.0 * phi - th) - math.sin(th))
+    d = 3.0 * math.cos(2.0 * phi - th) + math.cos(th)
+    fx, fy = point_dipole_field(xr, yr)
+    misalignment = wrap_angle(math.atan2(fy, fx) - th)
+    branch = next_branch(branch, r, d, misalignment, g)
+    if branch == REGULAR:
+        u1 = forward_speed(r)
+        u2 = regular_u2(xr, yr, th, g.k, tanh_over_r(r))
+    elif branch == BAND:
+        u1 = forward_speed(r)
+        u2 = g.k * misalignment
+    elif branch == TURN:
+        u1 = 0.0
+        u2 = g.k * misalignment
+    else:
+        u1 = u2 = 0.0
+    return UnicycleCommand(u1, u2, h, d, branch)

@@ -1,0 +1,152 @@
+"""The build: fmpy validation, modelDescription content, self-contained FMUs, fmpy simulate."""
+import math
+import subprocess
+import sys
+import textwrap
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from dipole_fmu.fmi.build import FMUS_BY_NAME, bundle_name, is_stale, rewrite_imports, source_digest
+from dipole_fmu.plants import brockett_step, unicycle_step
+
+NAMES = list(FMUS_BY_NAME)
+UNITS = {"m", "rad", "m/s", "rad/s", "1/s"}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validate_finds_no_problem(fmu, name):
+    assert validate_fmu(str(fmu(name))) == []
+    result = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(fmu(name))],
+                            capture_output=True, text=True)
+    assert "No problems found" in result.stdout, result.stdout + result.stderr
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_model_description_is_complete(fmu, name):
+    md = read_model_description(str(fmu(name)))
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    units = {u.name for u in md.unitDefinitions}
+    assert units <= UNITS | {"m2", "1/(m.s)"}
+    by_name = {v.name: v for v in md.modelVariables}
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    for v in md.modelVariables:
+        assert v.description
+        if v.causality in ("input", "parameter"):
+            assert v.start is not None
+        if v.type == "Real" and v.name not in ("h", "d", "epsilon", "epsilon_exit"):
+            assert v.unit is not None, v.name
+    outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    assert set(outputs) == {v.name for v in md.modelVariables if v.causality == "output"}
+    initial = {u.variable.name for u in md.initialUnknowns}
+    assert initial == set(outputs)
+    if name.endswith("Plant"):
+        assert all(deps == set() for deps in outputs.values())  # no direct feedthrough
+        assert by_name["u1"].unit == "m/s"
+    else:
+        assert outputs["u1"] and all(deps <= inputs for deps in outputs.values())
+        assert outputs["u2"] == inputs
+
+
+def test_units_match_across_connections(fmu):
+    for ctrl, plant in [("DipoleUnicycleController", "UnicyclePlant"), ("DipoleBrockettController", "BrockettPlant")]:
+        c = {v.name: v for v in read_model_description(str(fmu(ctrl))).modelVariables}
+        p = {v.name: v for v in read_model_description(str(fmu(plant))).modelVariables}
+        for name in ("u1", "u2"):
+            assert c[name].unit == p[name].unit and p[name].causality == "input"
+        for v in p.values():
+            if v.causality == "output":
+                assert c[v.name].unit == v.unit and c[v.name].causality == "input"
+
+
+def _input_file(tmp_path, rows):
+    path = tmp_path / "input.csv"
+    path.write_text("time,u1,u2\n" + "\n".join(",".join(map(repr, r)) for r in rows) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("name,outs,step", [("UnicyclePlant", ("x", "y", "theta"), unicycle_step),
+                                            ("BrockettPlant", ("x1", "x2", "x3"), brockett_step)])
+def test_fmpy_simulate_gives_the_exact_solution(fmu, tmp_path, name, outs, step):
+    inp = _input_file(tmp_path, [(0.0, 0.8, -1.2), (10.0, 0.8, -1.2)])
+    out = tmp_path / "out.csv"
+    cmd = [sys.executable, "-m", "fmpy.cli", "simulate", str(fmu(name)), "--input-file", str(inp),
+           "--stop-time", "3", "--output-interval", "0.5", "--output-file", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    md = read_model_description(str(fmu(name)))
+    start = tuple(float(v.start) for v in md.modelVariables if v.causality == "parameter")
+    for row in data:
+        # exact solution of the kinematics for the constant input (one arc / line)
+        exact = step(*start, 0.8, -1.2, float(row["time"]))
+        assert np.allclose([row[o] for o in outs], exact, rtol=0, atol=1e-12)
+
+
+def test_simulate_fmu_with_piecewise_constant_input(fmu):
+    # input changes at t = 1: fmpy applies the held value per step, our plant is exact per step
+    signal = np.array([(0.0, 1.0, 0.5), (1.0, 1.0, 0.5), (1.0, -0.5, 2.0), (4.0, -0.5, 2.0)],
+                      dtype=[("time", float), ("u1", float), ("u2", float)])
+    res = simulate_fmu(str(fmu("UnicyclePlant")), stop_time=2.0, step_size=0.01, output_interval=0.01,
+                       input=signal, start_values={"x0": 0.0, "y0": 0.0, "theta0": 0.0})
+    q = unicycle_step(0.0, 0.0, 0.0, 1.0, 0.5, 1.0)
+    q = unicycle_step(*q, -0.5, 2.0, 1.0)
+    assert np.allclose([res["x"][-1], res["y"][-1], res["theta"][-1]], q, atol=1e-12)
+
+
+BLOCKED_RUN = textwrap.dedent("""
+    import importlib.abc, sys
+    class Block(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name == "dipole_fmu" or name.startswith("dipole_fmu."):
+                raise ImportError("dipole_fmu is blocked in this test")
+    sys.meta_path.insert(0, Block())
+    for m in [m for m in sys.modules if m.startswith("dipole_fmu")]:
+        del sys.modules[m]
+    from fmpy import simulate_fmu
+    import numpy as np
+    sig = np.array([(0.0, 0.5, 0.1), (5.0, 0.5, 0.1)], dtype=[("time", float), ("u1", float), ("u2", float)])
+    plant = simulate_fmu(sys.argv[1], stop_time=1.0, step_size=0.1, input=sig)
+    ctrl = simulate_fmu(sys.argv[2], stop_time=0.1, step_size=0.1, start_values={"x": -1.0, "y": 0.5})
+    assert "dipole_fmu" not in sys.modules
+    print(repr(float(plant["x"][-1])), repr(float(ctrl["u1"][-1])))
+""")
+
+
+def test_fmus_run_where_dipole_fmu_cannot_be_imported(fmu, tmp_path):
+    script = tmp_path / "blocked.py"
+    script.write_text(BLOCKED_RUN)
+    result = subprocess.run([sys.executable, str(script), str(fmu("UnicyclePlant")),
+                             str(fmu("DipoleUnicycleController"))], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    x, u1 = map(float, result.stdout.split())
+    assert math.isclose(x, unicycle_step(0.1, 0.5, -math.pi / 2, 0.5, 0.1, 1.0)[0], abs_tol=1e-12)
+    assert math.isclose(u1, math.tanh(math.hypot(-1.0, 0.5)))
+
+
+def test_bundle_is_content_addressed_and_imports_are_rewritten(fmu):
+    source = FMUS_BY_NAME["UnicyclePlant"]
+    digest = source_digest(source)
+    with zipfile.ZipFile(fmu("UnicyclePlant")) as z:
+        names = z.namelist()
+        script = z.read("resources/unicycle_plant.py").decode()
+    assert any(n.startswith(f"resources/{bundle_name(digest)}/") for n in names)
+    assert "from dipole_fmu" not in script and f"from {bundle_name(digest)}.fmi.models import" in script
+    assert not is_stale("UnicyclePlant", fmu("UnicyclePlant"))
+    text = "from dipole_fmu.fmi.models import X\nimport os\nfrom dipole_fmu import y\n"
+    assert rewrite_imports(text, "pkg") == "from pkg.fmi.models import X\nimport os\nfrom pkg import y\n"
+
+
+def test_readme_documents_every_variable_with_its_unit():
+    from pathlib import Path
+    from dipole_fmu.fmi.models import MODELS
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    for name, model in MODELS.items():
+        section = readme.split(f"#### {name}\n", 1)[1].split("####", 1)[0]
+        for v in model.interface:
+            row = next((line for line in section.splitlines() if line.startswith(f"| `{v.name}` |")), None)
+            assert row is not None, f"README misses {name}.{v.name}"
+            cells = [c.strip() for c in row.split("|")]
+            assert cells[2:6] == [v.causality, v.variability, v.type, v.unit or "1"], row

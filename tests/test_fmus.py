@@ -1,0 +1,178 @@
+"""The four FMUs through fmpy's FMU2Slave: equal to the library, exact plants, isolation, state."""
+import math
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from dipole_fmu.fmi.instance import FmuInstance
+from dipole_fmu.laws.brockett import BrockettGains, brockett_law
+from dipole_fmu.laws.unicycle import UnicycleGains, dipole_output, unicycle_law
+from dipole_fmu.plants import brockett_step, unicycle_step
+
+UNICYCLE_POINTS = [(0.1, 0.5, -math.pi / 2), (-1.0, 2.0, 0.3), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0),
+                   (1.0, 0.0, math.pi / 2), (3.0, -2.0, 7.0), (1e-12, 1e-12, -2.0)]
+BROCKETT_POINTS = [(1.0, 1.0, 1.0), (0.0, 1.0, 1.0), (-0.3, 0.2, 0.0), (1e-9, -1.0, 2.0), (0.0, 0.0, 0.0)]
+
+
+@pytest.fixture
+def instance(fmu):
+    made = []
+
+    def make(name, instance_name="inst"):
+        inst = FmuInstance(fmu(name), instance_name)
+        made.append(inst)
+        return inst
+    yield make
+    for inst in made:
+        inst.free()
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_unicycle_controller_outputs_equal_the_library(instance, mode):
+    params = dict(k=1.7, epsilon=0.05, x_goal=0.2, y_goal=-0.1, theta_goal=0.4, heading_mode=mode)
+    c = instance("DipoleUnicycleController")
+    c.initialize(**params)
+    g = UnicycleGains(**params)
+    for q in UNICYCLE_POINTS:
+        c.set(x=q[0], y=q[1], theta=q[2])  # outputs must reflect the inputs just set
+        u1, u2, h, d, branch = c.get("u1", "u2", "h", "d", "branch")
+        ref = unicycle_law(*q, g, branch=-1)
+        assert (u1, u2, h, d, branch) == tuple(ref)
+        assert all(math.isfinite(v) for v in (u1, u2, h, d))
+        c.doStep(0.0, 1e-3)
+        c.fmu.reset()
+        c.initialize(**params)
+
+
+def test_brockett_controller_outputs_equal_the_library(instance):
+    params = dict(k=4.0, k1=1.5, k2=2.0, k3=0.5, band=0.01)
+    c = instance("DipoleBrockettController")
+    c.initialize(**params)
+    g = BrockettGains(**params)
+    for q in BROCKETT_POINTS:
+        c.fmu.reset()
+        c.initialize(**params)
+        c.set(x1=q[0], x2=q[1], x3=q[2])
+        out = c.get("u1", "u2", "h", "branch")
+        assert tuple(out) == tuple(brockett_law(*q, g))
+        assert all(math.isfinite(v) for v in out)
+
+
+def test_controller_is_direct_feedthrough(instance):
+    c = instance("DipoleUnicycleController")
+    c.initialize()
+    c.set(x=-1.0, y=0.5, theta=0.0)
+    first = c.get("u1", "u2")
+    c.set(x=2.0, y=-0.5, theta=1.0)  # no doStep in between
+    second = c.get("u1", "u2")
+    assert first != second
+    assert second[0] == math.tanh(math.hypot(2.0, -0.5))
+
+
+@pytest.mark.parametrize("name,x0,step", [
+    ("UnicyclePlant", dict(x0=0.3, y0=-0.2, theta0=1.0), unicycle_step),
+    ("BrockettPlant", dict(x1_0=0.3, x2_0=-0.2, x3_0=1.0), brockett_step),
+])
+def test_plant_doStep_equals_the_closed_form(instance, name, x0, step):
+    p = instance(name)
+    p.initialize(**x0)
+    outs = ("x", "y", "theta") if name == "UnicyclePlant" else ("x1", "x2", "x3")
+    state = tuple(x0.values())
+    assert tuple(p.get(*outs)) == state  # initial outputs come from the parameters
+    t = 0.0
+    for u, dt in [((1.0, 0.5), 0.1), ((-0.5, 2.0), 0.25), ((0.0, -1.0), 0.05), ((2.0, 0.0), 1.0)]:
+        p.set(u1=u[0], u2=u[1])
+        assert tuple(p.get(*outs)) == state  # plant outputs do not depend on the inputs
+        p.doStep(t, dt)
+        t += dt
+        state = step(*state, *u, dt)
+        assert tuple(p.get(*outs)) == state
+
+
+def test_closed_loop_through_fmus_has_dh_dt_equal_minus_k_h(instance):
+    """Sampled-data loop at h = 1e-4: h(t) follows h0 exp(-k t) up to O(step)."""
+    k, dt = 1.3, 1e-4
+    c, p = instance("DipoleUnicycleController", "c"), instance("UnicyclePlant", "p")
+    c.initialize(k=k)
+    p.initialize(x0=0.1, y0=0.5, theta0=-math.pi / 2)
+    h0 = dipole_output(0.1, 0.5, -math.pi / 2)
+    worst = 0.0
+    for i in range(int(2.0 / dt)):
+        x, y, th = p.get("x", "y", "theta")
+        c.set(x=x, y=y, theta=th)
+        u1, u2, h, branch = c.get("u1", "u2", "h", "branch")
+        assert branch == 0
+        worst = max(worst, abs(h - h0 * math.exp(-k * i * dt)))
+        p.set(u1=u1, u2=u2)
+        c.doStep(i * dt, dt)
+        p.doStep(i * dt, dt)
+    assert worst < 5e-3
+
+
+def test_two_instances_with_different_parameters_do_not_interfere(instance):
+    a, b = instance("DipoleUnicycleController", "a"), instance("DipoleUnicycleController", "b")
+    a.initialize(k=1.0)
+    b.initialize(k=5.0, x_goal=1.0)
+    q = (0.3, 0.4, 0.2)
+    a.set(x=q[0], y=q[1], theta=q[2])
+    b.set(x=q[0], y=q[1], theta=q[2])
+    assert tuple(a.get("u1", "u2")) == unicycle_law(*q, UnicycleGains(k=1.0))[:2]
+    assert tuple(b.get("u1", "u2")) == unicycle_law(*q, UnicycleGains(k=5.0, x_goal=1.0))[:2]
+    pa, pb = instance("UnicyclePlant", "pa"), instance("UnicyclePlant", "pb")
+    pa.initialize(x0=0.0, theta0=0.0)
+    pb.initialize(x0=5.0)
+    pa.set(u1=1.0, u2=0.0)
+    pa.doStep(0.0, 1.0)
+    assert pa.get("x")[0] == 1.0 and pb.get("x")[0] == 5.0
+
+
+def test_reset_restores_the_initial_state(instance):
+    p = instance("BrockettPlant")
+    p.initialize(x1_0=2.0)
+    p.set(u1=1.0, u2=1.0)
+    p.doStep(0.0, 0.5)
+    assert p.get("x1")[0] == 2.5
+    p.fmu.reset()
+    assert p.get("x1", "x2", "x3") == [1.0, 1.0, 1.0]  # back to the start values
+    p.initialize(x1_0=2.0)
+    assert p.get("x1")[0] == 2.0
+
+
+@pytest.mark.parametrize("name,inputs,outs", [
+    ("UnicyclePlant", dict(u1=0.7, u2=-1.3), ("x", "y", "theta")),
+    ("BrockettPlant", dict(u1=0.7, u2=-1.3), ("x1", "x2", "x3")),
+])
+def test_get_set_fmu_state_round_trips_the_plant_exactly(instance, name, inputs, outs):
+    p = instance(name)
+    p.initialize()
+    p.set(**inputs)
+    p.doStep(0.0, 0.3)
+    saved_out = p.get(*outs)
+    state = p.fmu.getFMUstate()
+    blob = p.fmu.serializeFMUstate(state)
+    p.doStep(0.3, 0.4)
+    after = p.get(*outs)
+    p.fmu.setFMUstate(state)
+    assert p.get(*outs) == saved_out
+    p.doStep(0.3, 0.4)
+    assert p.get(*outs) == after  # bit for bit
+    restored = p.fmu.deSerializeFMUstate(blob)
+    p.fmu.setFMUstate(restored)
+    assert p.get(*outs) == saved_out
+    p.fmu.freeFMUstate(state)
+    p.fmu.freeFMUstate(restored)
+
+
+@pytest.mark.parametrize("name,params,word", [
+    ("DipoleUnicycleController", dict(k=-1.0), "k"),
+    ("DipoleUnicycleController", dict(epsilon=0.0), "epsilon"),
+    ("DipoleBrockettController", dict(k=2.0, k1=1.0), "k1"),
+    ("DipoleBrockettController", dict(band=-0.1), "band"),
+    ("UnicyclePlant", dict(x0=math.nan), "x0"),
+])
+def test_bad_parameters_are_refused_at_initialization(instance, name, params, word):
+    c = instance(name)
+    with pytest.raises(FMICallException):
+        c.initialize(**params)
+    assert any(word in m[2] and "parameter" in m[2] for m in c.messages), c.messages
