@@ -1,4 +1,4 @@
-"""Command line: ``dipole-fmu build``.
+"""Command line: ``dipole-fmu build`` and ``dipole-fmu run``.
 
 Every failure the user can cause ends in one line on stderr and a non-zero exit status.
 """
@@ -23,6 +23,44 @@ def _build(args):
     return 0
 
 
+def _print_summary(summary, out):
+    print(f"{summary['scenario']}: {summary['status']} at t = {summary['end_time']:.6g} s "
+          f"({summary['steps']} steps of {summary['step']:g} s, {summary['master']}, "
+          f"{summary['wall_time_s']:.2f} s wall)")
+    goal = summary.get("goal")
+    if goal:
+        heading = ""
+        if goal["heading_error"] is not None:
+            heading = f", heading error {goal['heading_error']:.3g} rad ({goal['heading_reached']} heading)"
+        reached = "reached" if goal["reached"] else "NOT reached"
+        when = f" at t = {goal['time_to_tolerance']:.6g} s" if goal["time_to_tolerance"] is not None else ""
+        print(f"  goal {reached}{when}: distance {goal['distance']:.3g}{heading}")
+    for name, ext in summary["input_extremes"].items():
+        print(f"  {name}: min {ext['min']:.4g}, max {ext['max']:.4g}")
+    for name, n in summary["branch_switches"].items():
+        print(f"  {name}: {n} switches")
+    print(f"  results in {out}")
+
+
+def _run(args):
+    from .runner import run_scenario
+    from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
+
+    path = find_scenario(args.scenario or DEFAULT_SCENARIO)
+    scenario = load_scenario(path, args.fmu_dir)
+    scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or ())
+    out = args.out or Path("out") / scenario.name
+    summary, t, data = run_scenario(scenario, out)
+    _print_summary(summary, out)
+    goal = summary.get("goal")
+    if summary["status"] == "interrupted":
+        return 130
+    if goal is not None and not goal["reached"]:
+        print(f"dipole-fmu: goal not reached within {scenario.stop_time:g} s", file=sys.stderr)
+        return 3
+    return 0
+
+
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="dipole-fmu",
@@ -34,6 +72,17 @@ def make_parser():
                    help="build only this FMU (repeatable): DipoleUnicycleController, UnicyclePlant, "
                         "DipoleBrockettController, BrockettPlant")
     b.set_defaults(func=_build)
+    r = sub.add_parser("run", help="co-simulate a scenario (default: the paper's Fig. 3 unicycle run)")
+    r.add_argument("scenario", nargs="?", help="scenario TOML file, or the name of a shipped one")
+    r.add_argument("--master", choices=["gauss-seidel", "jacobi"], help="override the scenario's master")
+    r.add_argument("--step", type=float, help="override the communication step (s)")
+    r.add_argument("--stop-time", type=float, help="override the stop time (s)")
+    r.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE",
+                   help="override a parameter or start value (repeatable)")
+    r.add_argument("--out", type=Path, help="output directory (default out/<scenario name>)")
+    r.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
+                   help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
+    r.set_defaults(func=_run)
     return parser
 
 
@@ -41,7 +90,10 @@ def main(argv=None):
     """Entry point of the ``dipole-fmu`` console script; returns the exit status."""
     parser = make_parser()
     args = parser.parse_args(argv)
+    from .cosim.master import MasterError
+    from .cosim.system import SystemDefinitionError
     from .fmi.build import BuildError, FMUS_BY_NAME
+    from .scenario import ScenarioError
 
     try:
         if getattr(args, "fmu", None):
@@ -49,9 +101,12 @@ def main(argv=None):
             if unknown:
                 raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
         return args.func(args)
-    except UsageError as exc:
+    except (UsageError, ScenarioError, SystemDefinitionError) as exc:
         print(f"dipole-fmu: error: {exc}", file=sys.stderr)
         return 2
+    except MasterError as exc:
+        print(f"dipole-fmu: run failed: {exc} (results up to the failure are on disk)", file=sys.stderr)
+        return 1
     except BuildError as exc:
         print(f"dipole-fmu: build error: {exc}", file=sys.stderr)
         return 1

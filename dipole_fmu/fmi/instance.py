@@ -140,7 +140,10 @@ class FmuInstance:
             raise self.failed(exc)
 
     def free(self):
-        """fmi2Terminate (if possible), fmi2FreeInstance, and remove the extracted files."""
+        """fmi2Terminate (if possible), fmi2FreeInstance, and remove the extracted files.
+
+        The shared library stays loaded until the process ends (see the comment below).
+        """
         if self._freed:
             return
         self._freed = True
@@ -153,7 +156,10 @@ class FmuInstance:
                 self.fmu.terminate()
             except FMICallException:
                 pass  # terminate is refused after an error; freeing is still allowed
-            self.fmu.freeInstance()
+            # fmi2FreeInstance without fmpy's freeLibrary: unloading a pythonfmu binary (whose
+            # interpreter state runs a thread of its own) corrupted the heap now and then
+            # (about 1 run in 7 that loaded and unloaded four FMUs).
+            self.fmu.fmi2FreeInstance(self.fmu.component)
         finally:
             if self._own_dir:
                 shutil.rmtree(self.unzip_dir, ignore_errors=True)

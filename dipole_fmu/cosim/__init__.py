@@ -1,0 +1,2 @@
+"""Co-simulation: systems of FMU instances (:mod:`.system`), fixed-step masters (:mod:`.master`)
+and result files (:mod:`.results`)."""

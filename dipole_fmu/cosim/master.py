@@ -1,0 +1,312 @@
+"""Fixed-step master algorithms on fmpy's FMU2Slave: Gauss-Seidel and Jacobi.
+
+Both use communication points ``t_k = t0 + k h`` (no accumulated drift; the last step is
+shortened to land on the stop time) and FMI 2.0 initialization (setupExperiment, enter
+initialization mode, parameters and start values, propagation of the initial outputs in
+dependency order, exit initialization mode).
+
+* :class:`GaussSeidelMaster` steps the components one after another in the order of their
+  declared output dependencies (:func:`~dipole_fmu.cosim.system.stepping_order`); each
+  component's inputs are set from its sources' newest outputs just before it steps.  For a
+  plant and a direct-feedthrough controller this is the zero-order hold with no delay:
+  ``u_k = law(x_k)``, ``x_{k+1} = Phi(x_k, u_k, h)``.
+* :class:`JacobiMaster` reads every output at ``t_k``, then sets every input, then steps
+  every component: the controller's output seen by the plant is one step old
+  (``x_{k+1} = Phi(x_k, law(x_{k-1}), h)`` for k >= 1).
+
+Everything is prepared before the step loop (value-reference arrays and buffers per pair of
+connected components); the loop makes only FMI calls.  Any FMI status above Warning stops
+the run with a :class:`MasterError` naming the component, the time, the call and the FMU's
+last message; what was recorded up to then stays in the result writer.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from collections import defaultdict
+from ctypes import c_double, c_int, c_uint
+
+from fmpy.fmi1 import FMICallException
+
+from ..fmi.instance import FmuInstance
+from .system import SystemDefinitionError, stepping_order
+
+
+class MasterError(RuntimeError):
+    """An FMU returned a status above Warning; the message says who, when, what and why."""
+
+    def __init__(self, component, time, call, status, fmu_message):
+        self.component, self.time, self.call, self.status = component, time, call, status
+        self.fmu_message = fmu_message
+        detail = f": {fmu_message}" if fmu_message else ""
+        super().__init__(f"{component} at t={time:.9g}: {call} returned {status}{detail}")
+
+
+class _Exchange:
+    """Copy a group of values from one component's outputs to another's inputs, one get and one set."""
+
+    __slots__ = ("src", "dst", "get", "set", "src_c", "dst_c", "src_vr", "dst_vr", "n", "buf", "src_name",
+                 "dst_name")
+
+    def __init__(self, src, dst, pairs, integer):
+        self.src, self.dst = src, dst
+        self.src_name, self.dst_name = src.instance_name, dst.instance_name
+        n = len(pairs)
+        self.n = n
+        self.src_vr = (c_uint * n)(*[src.vr(a) for a, _ in pairs])
+        self.dst_vr = (c_uint * n)(*[dst.vr(b) for _, b in pairs])
+        self.buf = ((c_int if integer else c_double) * n)()
+        self.get = src.fmu.fmi2GetInteger if integer else src.fmu.fmi2GetReal
+        self.set = dst.fmu.fmi2SetInteger if integer else dst.fmu.fmi2SetReal
+        self.src_c, self.dst_c = src.fmu.component, dst.fmu.component
+
+
+class RunStatus:
+    """Why a run ended."""
+
+    COMPLETED, GOAL_REACHED, FAILED, INTERRUPTED = "completed", "goal reached", "failed", "interrupted"
+
+
+class FixedStepMaster:
+    """Base class of the fixed-step masters.
+
+    Parameters
+    ----------
+    components : list of Component
+    connections : list of Connection
+    step : float
+        Communication step h > 0.
+    stop_time : float
+    start_time : float
+    record : list of (str, str)
+        (component, variable) pairs to record at every communication point.
+    stop_condition : callable or None
+        ``stop_condition(t, values) -> bool`` called after each recorded point with the
+        recorded values (a list in the order of ``record``); True ends the run.
+    progress : bool or None
+        Show a progress bar (default: when stderr is a terminal and the run is long).
+    """
+
+    algorithm = ""
+
+    def __init__(self, components, connections, step, stop_time, start_time=0.0, record=(),
+                 stop_condition=None, progress=None):
+        if not (math.isfinite(step) and step > 0):
+            raise SystemDefinitionError(f"step must be a finite number > 0, got {step!r}")
+        if not stop_time > start_time:
+            raise SystemDefinitionError(f"stop time {stop_time!r} must be after the start time {start_time!r}")
+        self.components = list(components)
+        self.connections = list(connections)
+        self.step, self.start_time, self.stop_time = float(step), float(start_time), float(stop_time)
+        self.record = list(record)
+        self.stop_condition = stop_condition
+        self.progress = progress
+        self.instances = {}
+        self.status = None
+        self.message = ""
+        self.last_time = None
+
+    # -- preparation ---------------------------------------------------------------------
+    def _instantiate(self):
+        for comp in self.components:
+            if comp.name in self.instances:
+                raise SystemDefinitionError(f"component name {comp.name!r} is used twice")
+            self.instances[comp.name] = FmuInstance(comp.fmu, comp.name)
+        self.order = stepping_order([c.name for c in self.components], self.connections,
+                                    {n: i.model_description for n, i in self.instances.items()})
+
+    def _exchanges(self, dst_name):
+        groups = defaultdict(list)
+        dst = self.instances[dst_name]
+        for c in self.connections:
+            if c.dst == dst_name:
+                integer = dst.variable(c.dst_var).type == "Integer"
+                groups[(c.src, integer)].append((c.src_var, c.dst_var))
+        return [_Exchange(self.instances[src], dst, pairs, integer) for (src, integer), pairs in groups.items()]
+
+    def _prepare(self):
+        self.into = {name: self._exchanges(name) for name in self.order}
+        self.all_exchanges = [e for name in self.order for e in self.into[name]]
+        # recording: per component one Real and one Integer get
+        self.rec_groups = []
+        per = defaultdict(lambda: ([], []))
+        for i, (comp, var) in enumerate(self.record):
+            inst = self.instances[comp]
+            kind = 1 if inst.variable(var).type == "Integer" else 0
+            per[comp][kind].append((i, inst.vr(var)))
+        for comp, (reals, ints) in per.items():
+            inst = self.instances[comp]
+            for items, ctype, get in ((reals, c_double, inst.fmu.fmi2GetReal),
+                                      (ints, c_int, inst.fmu.fmi2GetInteger)):
+                if items:
+                    n = len(items)
+                    vr = (c_uint * n)(*[v for _, v in items])
+                    self.rec_groups.append((get, inst.fmu.component, vr, n, (ctype * n)(), [i for i, _ in items], comp))
+
+    # -- FMI calls with error reporting ---------------------------------------------------
+    def _fail(self, comp, t, exc):
+        inst = self.instances[comp]
+        inst.failed(exc)
+        label = ("OK", "Warning", "Discard", "Error", "Fatal")[exc.status] if 0 <= exc.status < 5 else exc.status
+        call = getattr(exc, "function", None) or str(exc).split(" ")[0]
+        self.status = RunStatus.FAILED
+        raise MasterError(comp, t, call, f"fmi2{label}", inst.last_message()) from None
+
+    def _transfer(self, e, t):
+        try:
+            e.get(e.src_c, e.src_vr, e.n, e.buf)
+        except FMICallException as exc:
+            self._fail(e.src_name, t, exc)
+        try:
+            e.set(e.dst_c, e.dst_vr, e.n, e.buf)
+        except FMICallException as exc:
+            self._fail(e.dst_name, t, exc)
+
+    def _propagate(self, t):
+        for e in self.all_exchanges:
+            self._transfer(e, t)
+
+    def _initialize(self):
+        t0 = self.start_time
+        for comp in self.components:
+            inst = self.instances[comp.name]
+            try:
+                inst.fmu.setupExperiment(startTime=t0, stopTime=self.stop_time)
+                inst.fmu.enterInitializationMode()
+                inst.set(**comp.start_values)
+            except FMICallException as exc:
+                self._fail(comp.name, t0, exc)
+        self._propagate(t0)
+        for name in self.order:
+            try:
+                self.instances[name].fmu.exitInitializationMode()
+            except FMICallException as exc:
+                self._fail(name, t0, exc)
+        self._propagate(t0)
+
+    def _sample(self, t):
+        row = [0.0] * len(self.record)
+        for get, c, vr, n, buf, idx, comp in self.rec_groups:
+            try:
+                get(c, vr, n, buf)
+            except FMICallException as exc:
+                self._fail(comp, t, exc)
+            for j, i in enumerate(idx):
+                row[i] = buf[j]
+        return row
+
+    def _do_step(self, name, t, h):
+        inst = self.instances[name]
+        try:
+            inst.fmu.fmi2DoStep(inst.fmu.component, t, h, 1)
+        except FMICallException as exc:
+            self._fail(name, t, exc)
+
+    def step_once(self, t, h):
+        """Advance every component from t to t + h (the algorithm's one step)."""
+        raise NotImplementedError
+
+    # -- the run --------------------------------------------------------------------------
+    def times(self):
+        """Communication points t_k = t0 + k h, the last one at the stop time."""
+        n = math.ceil((self.stop_time - self.start_time) / self.step - 1e-9)
+        return [self.start_time + k * self.step for k in range(n)] + [self.stop_time]
+
+    def run(self, writer):
+        """Initialize, step to the stop time (or the stop condition), record into ``writer``.
+
+        Parameters
+        ----------
+        writer : ResultWriter
+            Receives ``writer.row(t, values)`` at every communication point.
+
+        Returns
+        -------
+        str
+            A :class:`RunStatus` value. A failure raises :class:`MasterError` after the
+            rows recorded so far were handed to ``writer``.
+        """
+        times = self.times()
+        bar = None
+        try:
+            self._instantiate()
+            self._prepare()
+            self._initialize()
+            t = times[0]
+            values = self._sample(t)
+            writer.row(t, values)
+            self.last_time = t
+            if self.stop_condition is not None and self.stop_condition(t, values):
+                self.status = RunStatus.GOAL_REACHED
+                return self.status
+            show = self.progress if self.progress is not None else (sys.stderr.isatty() and len(times) > 20000)
+            if show:
+                from tqdm import tqdm
+                bar = tqdm(total=len(times) - 1, unit="step", file=sys.stderr, leave=False, mininterval=0.5)
+            stop = self.stop_condition
+            h = self.step
+            last = len(times) - 2
+            tail = times[-1] - times[-2]
+            if abs(tail - h) <= 1e-9 * h:
+                tail = h  # the stop time is on the grid: every step is exactly h
+            for k in range(len(times) - 1):
+                t, t_next = times[k], times[k + 1]
+                self.step_once(t, h if k < last else tail)
+                values = self._sample(t_next)
+                writer.row(t_next, values)
+                self.last_time = t_next
+                if bar is not None and k % 1000 == 0:
+                    bar.update(1000 if k else 1)
+                if stop is not None and stop(t_next, values):
+                    self.status = RunStatus.GOAL_REACHED
+                    return self.status
+            self.status = RunStatus.COMPLETED
+            return self.status
+        except KeyboardInterrupt:
+            self.status = RunStatus.INTERRUPTED
+            return self.status
+        finally:
+            if bar is not None:
+                bar.close()
+            self.free()
+
+    def free(self):
+        """Terminate and free every instance (none after fmi2Fatal)."""
+        for inst in self.instances.values():
+            inst.free()
+
+
+class GaussSeidelMaster(FixedStepMaster):
+    """Sequential stepping in dependency order; no delay through direct feedthrough."""
+
+    algorithm = "gauss-seidel"
+
+    def step_once(self, t, h):
+        transfer, do_step = self._transfer, self._do_step
+        for name in self.order:
+            for e in self.into[name]:
+                transfer(e, t)
+            do_step(name, t, h)
+
+
+class JacobiMaster(FixedStepMaster):
+    """Every component steps on the previous exchange (one step of delay)."""
+
+    algorithm = "jacobi"
+
+    def step_once(self, t, h):
+        for e in self.all_exchanges:
+            try:
+                e.get(e.src_c, e.src_vr, e.n, e.buf)
+            except FMICallException as exc:
+                self._fail(e.src_name, t, exc)
+        for e in self.all_exchanges:
+            try:
+                e.set(e.dst_c, e.dst_vr, e.n, e.buf)
+            except FMICallException as exc:
+                self._fail(e.dst_name, t, exc)
+        for name in self.order:
+            self._do_step(name, t, h)
+
+
+MASTERS = {m.algorithm: m for m in (GaussSeidelMaster, JacobiMaster)}

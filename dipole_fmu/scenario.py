@@ -1,0 +1,321 @@
+"""Scenario files (TOML): components, connections, master, step, stop time, outputs, stop condition.
+
+The format is documented in the README.  :func:`load_scenario` validates everything before a
+run and raises :class:`ScenarioError` with one line naming the file and the key.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy import read_model_description
+
+from .cosim.master import MASTERS
+from .cosim.system import Component, Connection
+from .fmi.build import FMUS_BY_NAME, build_fmu, is_stale
+
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+DEFAULT_SCENARIO = "fig3_unicycle.toml"
+
+TOP_KEYS = {"name", "description", "simulation", "components", "connections", "output", "stop"}
+SIMULATION_KEYS = {"master", "step", "start_time", "stop_time"}
+COMPONENT_KEYS = {"fmu", "parameters"}
+STOP_KEYS = {"state", "goal", "position_tolerance", "heading_tolerance", "accept_opposite_heading", "tolerance"}
+
+
+class ScenarioError(ValueError):
+    """A scenario problem, as one line: ``file: key: what is wrong``."""
+
+
+@dataclass
+class StopCondition:
+    """Goal test on recorded state variables.
+
+    With ``heading_tolerance`` the first two variables are a position and the third a heading
+    (wrapped; ``accept_opposite_heading`` also accepts goal + pi); otherwise the Euclidean
+    norm of ``state - goal`` is compared with ``tolerance``.
+    """
+
+    state: list
+    goal: list
+    position_tolerance: float = None
+    heading_tolerance: float = None
+    accept_opposite_heading: bool = False
+    tolerance: float = None
+
+    def error(self, values):
+        """(position error, heading error or None, reached heading label or None)."""
+        if self.heading_tolerance is None:
+            return math.sqrt(sum((v - g) ** 2 for v, g in zip(values, self.goal))), None, None
+        pos = math.hypot(values[0] - self.goal[0], values[1] - self.goal[1])
+        dh = (values[2] - self.goal[2] + math.pi) % (2 * math.pi) - math.pi
+        if self.accept_opposite_heading and abs(dh) > math.pi / 2:
+            return pos, math.pi - abs(dh), "opposite"
+        return pos, abs(dh), "goal"
+
+    def reached(self, values):
+        pos, head, _ = self.error(values)
+        if self.heading_tolerance is None:
+            return pos <= self.tolerance
+        return pos <= self.position_tolerance and head <= self.heading_tolerance
+
+
+@dataclass
+class Scenario:
+    """A validated scenario, ready to run."""
+
+    path: Path
+    name: str
+    description: str
+    components: list
+    connections: list
+    master: str
+    step: float
+    start_time: float
+    stop_time: float
+    record: list
+    stop: StopCondition = None
+    descriptions: dict = field(default_factory=dict)
+
+    def component(self, name):
+        return next(c for c in self.components if c.name == name)
+
+    def with_overrides(self, master=None, step=None, stop_time=None, sets=()):
+        """A copy with command-line overrides applied and validated (``--set COMP.NAME=VALUE``)."""
+        import dataclasses
+        comps = {c.name: dict(c.start_values) for c in self.components}
+        for item in sets:
+            key, sep, value = item.partition("=")
+            comp, dot, var = key.partition(".")
+            where = f"--set {item}"
+            if not sep or not dot:
+                raise ScenarioError(f"{where}: expected COMPONENT.NAME=VALUE")
+            if comp not in comps:
+                raise ScenarioError(f"{where}: unknown component {comp!r}{_hint(comp, comps)}")
+            md_vars = {v.name: v for v in self.descriptions[comp].modelVariables}
+            _check_settable(where, var, md_vars)
+            comps[comp][var] = _number(where, value)
+        out = dataclasses.replace(
+            self, components=[Component(c.name, c.fmu, comps[c.name]) for c in self.components])
+        if master is not None:
+            if master not in MASTERS:
+                raise ScenarioError(f"--master: unknown master {master!r}; choose from {', '.join(MASTERS)}")
+            out.master = master
+        if step is not None:
+            out.step = step
+        if stop_time is not None:
+            out.stop_time = stop_time
+        _check_times(str(self.path), out.step, out.start_time, out.stop_time, "--step/--stop-time")
+        return out
+
+
+def _hint(word, choices):
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _number(where, value):
+    if isinstance(value, bool):
+        raise ScenarioError(f"{where}: expected a number, got {value!r}")
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            raise ScenarioError(f"{where}: expected a number, got {value!r}") from None
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
+    return value
+
+
+def _check_keys(where, table, allowed):
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    for key in table:
+        if key not in allowed:
+            raise ScenarioError(f"{where}: unknown key {key!r}{_hint(key, allowed)}")
+
+
+def _check_settable(where, var, md_vars):
+    if var not in md_vars:
+        raise ScenarioError(f"{where}: unknown variable {var!r}{_hint(var, md_vars)}")
+    if md_vars[var].causality not in ("parameter", "input"):
+        raise ScenarioError(f"{where}: {var} is an {md_vars[var].causality}, only parameters and inputs can be set")
+
+
+def _check_times(where, step, start, stop, key):
+    if not step > 0:
+        raise ScenarioError(f"{where}: {key}: step must be > 0, got {step!r}")
+    if not stop > start:
+        raise ScenarioError(f"{where}: {key}: stop_time {stop!r} must be after start_time {start!r}")
+    if step > stop - start:
+        raise ScenarioError(f"{where}: {key}: step {step!r} is longer than the run ({stop - start!r})")
+
+
+def resolve_fmu(spec, scenario_path, fmu_dir):
+    """Path of a component's FMU: a built-in name (built into ``fmu_dir`` if missing or stale)
+    or a path relative to the scenario file."""
+    if spec in FMUS_BY_NAME:
+        path = Path(fmu_dir) / f"{spec}.fmu"
+        if is_stale(spec, path):
+            build_fmu(spec, fmu_dir)
+        return path
+    path = (Path(scenario_path).parent / spec).resolve()
+    if not path.is_file():
+        return None
+    return path
+
+
+def find_scenario(name):
+    """A scenario path: as given, or by name in the shipped ``scenarios/`` folder."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    for candidate in (SCENARIO_DIR / name, SCENARIO_DIR / f"{name}.toml"):
+        if candidate.is_file():
+            return candidate
+    return path
+
+
+def load_scenario(path, fmu_dir):
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : path-like
+        The TOML file.
+    fmu_dir : path-like
+        Where built-in FMUs are (built if missing or stale).
+
+    Returns
+    -------
+    Scenario
+    """
+    path = Path(path)
+    f = str(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{f}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{f}: invalid TOML: {exc}") from None
+    _check_keys(f, raw, TOP_KEYS)
+    sim = raw.get("simulation", {})
+    _check_keys(f"{f}: [simulation]", sim, SIMULATION_KEYS)
+    master = sim.get("master", "gauss-seidel")
+    if master not in MASTERS:
+        raise ScenarioError(f"{f}: simulation.master: unknown master {master!r}; choose from {', '.join(MASTERS)}")
+    for key in ("step", "stop_time"):
+        if key not in sim:
+            raise ScenarioError(f"{f}: simulation.{key}: missing")
+    step = _number(f"{f}: simulation.step", sim["step"])
+    start = _number(f"{f}: simulation.start_time", sim.get("start_time", 0.0))
+    stop = _number(f"{f}: simulation.stop_time", sim["stop_time"])
+    _check_times(f, step, start, stop, "simulation")
+
+    comps_raw = raw.get("components")
+    if not comps_raw:
+        raise ScenarioError(f"{f}: components: no components")
+    _check_keys(f"{f}: components", comps_raw, comps_raw.keys())
+    components, descriptions = [], {}
+    for name, table in comps_raw.items():
+        where = f"{f}: components.{name}"
+        _check_keys(where, table, COMPONENT_KEYS)
+        if "fmu" not in table or not isinstance(table["fmu"], str):
+            raise ScenarioError(f"{where}.fmu: missing (a built-in FMU name or a path to an .fmu file)")
+        fmu = resolve_fmu(table["fmu"], path, fmu_dir)
+        if fmu is None:
+            raise ScenarioError(f"{where}.fmu: unknown FMU {table['fmu']!r}{_hint(table['fmu'], FMUS_BY_NAME)}"
+                                " (neither a built-in FMU nor an existing file)")
+        md = read_model_description(str(fmu))
+        descriptions[name] = md
+        md_vars = {v.name: v for v in md.modelVariables}
+        params = table.get("parameters", {})
+        _check_keys(f"{where}.parameters", params, params.keys())
+        values = {}
+        for var, value in params.items():
+            _check_settable(f"{where}.parameters.{var}", var, md_vars)
+            values[var] = _number(f"{where}.parameters.{var}", value)
+        components.append(Component(name, fmu, values))
+
+    def variable(where, ref):
+        if not isinstance(ref, str) or "." not in ref:
+            raise ScenarioError(f"{where}: expected 'component.variable', got {ref!r}")
+        comp, var = ref.split(".", 1)
+        if comp not in descriptions:
+            raise ScenarioError(f"{where}: unknown component {comp!r}{_hint(comp, descriptions)}")
+        md_vars = {v.name: v for v in descriptions[comp].modelVariables}
+        if var not in md_vars:
+            raise ScenarioError(f"{where}: {comp} has no variable {var!r}{_hint(var, md_vars)}")
+        return comp, var, md_vars[var]
+
+    connections, connected = [], {}
+    for i, conn in enumerate(raw.get("connections", [])):
+        where = f"{f}: connections[{i}]"
+        _check_keys(where, conn, {"from", "to"})
+        if "from" not in conn or "to" not in conn:
+            raise ScenarioError(f"{where}: needs 'from' and 'to'")
+        sc, sv, svar = variable(f"{where}.from", conn["from"])
+        dc, dv, dvar = variable(f"{where}.to", conn["to"])
+        if svar.causality != "output":
+            raise ScenarioError(f"{where}.from: {sc}.{sv} is an {svar.causality}, not an output")
+        if dvar.causality != "input":
+            raise ScenarioError(f"{where}.to: {dc}.{dv} is an {dvar.causality}, not an input")
+        if (svar.unit or "1") != (dvar.unit or "1"):
+            raise ScenarioError(f"{where}: unit mismatch: {sc}.{sv} is in {svar.unit or '1'}, "
+                                f"{dc}.{dv} in {dvar.unit or '1'}")
+        if svar.type != dvar.type:
+            raise ScenarioError(f"{where}: type mismatch: {sc}.{sv} is {svar.type}, {dc}.{dv} is {dvar.type}")
+        if (dc, dv) in connected:
+            raise ScenarioError(f"{where}.to: {dc}.{dv} is already connected (connections[{connected[(dc, dv)]}])")
+        connected[(dc, dv)] = i
+        connections.append(Connection(sc, sv, dc, dv))
+    for name, md in descriptions.items():
+        for v in md.modelVariables:
+            if v.causality == "input" and (name, v.name) not in connected:
+                raise ScenarioError(f"{f}: connections: input {name}.{v.name} is not connected")
+
+    output = raw.get("output", {})
+    _check_keys(f"{f}: [output]", output, {"variables"})
+    refs = output.get("variables")
+    if refs is None:  # default: every output of every component
+        refs = [f"{n}.{v.name}" for n, md in descriptions.items() for v in md.modelVariables if v.causality == "output"]
+    record = []
+    for i, ref in enumerate(refs):
+        comp, var, _ = variable(f"{f}: output.variables[{i}]", ref)
+        record.append((comp, var))
+
+    stop_cond = None
+    if "stop" in raw:
+        st = raw["stop"]
+        where = f"{f}: [stop]"
+        _check_keys(where, st, STOP_KEYS)
+        state = st.get("state")
+        goal = st.get("goal")
+        if not isinstance(state, list) or not isinstance(goal, list) or len(state) != len(goal) or not state:
+            raise ScenarioError(f"{where}: 'state' and 'goal' must be lists of the same length")
+        state_refs = [variable(f"{where}.state[{i}]", r)[:2] for i, r in enumerate(state)]
+        goal = [_number(f"{where}.goal[{i}]", g) for i, g in enumerate(goal)]
+        kw = {}
+        for key in ("position_tolerance", "heading_tolerance", "tolerance"):
+            if key in st:
+                kw[key] = _number(f"{where}.{key}", st[key])
+                if not kw[key] > 0:
+                    raise ScenarioError(f"{where}.{key}: must be > 0")
+        if "heading_tolerance" in kw:
+            if len(state) != 3 or "position_tolerance" not in kw:
+                raise ScenarioError(f"{where}: a pose goal needs state = [x, y, theta] and position_tolerance")
+        elif "tolerance" not in kw:
+            raise ScenarioError(f"{where}: needs 'tolerance' (or position_tolerance and heading_tolerance)")
+        opposite = st.get("accept_opposite_heading", False)
+        if not isinstance(opposite, bool):
+            raise ScenarioError(f"{where}.accept_opposite_heading: expected true or false")
+        for ref in state_refs:
+            if ref not in record:
+                record.append(ref)
+        stop_cond = StopCondition([f"{c}.{v}" for c, v in state_refs], goal, accept_opposite_heading=opposite, **kw)
+
+    return Scenario(path, raw.get("name", path.stem), raw.get("description", ""), components, connections,
+                    master, step, start, stop, record, stop_cond, descriptions)

@@ -1,0 +1,64 @@
+"""Masters: ordering, no delay for Gauss-Seidel, exactly one step of delay for Jacobi."""
+import math
+
+import numpy as np
+import pytest
+
+from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster, RunStatus
+from dipole_fmu.cosim.results import ResultWriter
+from dipole_fmu.cosim.system import Component, Connection
+from dipole_fmu.laws.unicycle import UNSET, UnicycleGains, unicycle_law
+from dipole_fmu.plants import unicycle_step
+
+X0 = (0.1, 0.5, -math.pi / 2)
+REC = [("plant", "x"), ("plant", "y"), ("plant", "theta"), ("controller", "u1"), ("controller", "u2")]
+
+
+def _system(fmu, k=1.0):
+    comps = [Component("controller", fmu("DipoleUnicycleController"), {"k": k}),
+             Component("plant", fmu("UnicyclePlant"), dict(zip(("x0", "y0", "theta0"), X0)))]
+    conns = [Connection("plant", v, "controller", v) for v in ("x", "y", "theta")]
+    conns += [Connection("controller", v, "plant", v) for v in ("u1", "u2")]
+    return comps, conns
+
+
+def _run(master_cls, fmu, h=1e-2, T=1.0):
+    comps, conns = _system(fmu)
+    w = ResultWriter(None, [f"{a}.{b}" for a, b in REC])
+    m = master_cls(comps, conns, h, T, record=REC)
+    assert m.run(w) == RunStatus.COMPLETED
+    return m, np.array(w.times), np.array(w.rows)
+
+
+def _hand(h, n, delay):
+    """Zero-order-hold loop by hand: u_k = law(x_k) (no delay) or law(x_{k-1}) (one step)."""
+    g, q, b, prev_u, xs = UnicycleGains(k=1.0), X0, UNSET, None, [X0]
+    for k in range(n):
+        c = unicycle_law(*q, g, b)
+        b = c.branch
+        u = (c.u1, c.u2)
+        applied = u if (not delay or prev_u is None) else prev_u
+        prev_u = u
+        q = unicycle_step(*q, *applied, h)
+        xs.append(q)
+    return np.array(xs)
+
+
+def test_gauss_seidel_orders_plant_first_and_has_no_delay(fmu):
+    m, t, rows = _run(GaussSeidelMaster, fmu)
+    assert m.order == ["plant", "controller"]
+    assert np.allclose(t, np.arange(101) * 1e-2, atol=1e-15)
+    assert np.array_equal(rows[:, :3], _hand(1e-2, 100, delay=False))
+
+
+def test_jacobi_has_exactly_one_step_of_delay(fmu):
+    _, _, rows = _run(JacobiMaster, fmu)
+    assert np.array_equal(rows[:, :3], _hand(1e-2, 100, delay=True))
+    assert not np.allclose(rows[:, :3], _hand(1e-2, 100, delay=False))
+
+
+def test_time_grid_has_no_drift_and_ends_on_the_stop_time(fmu):
+    comps, conns = _system(fmu)
+    m = GaussSeidelMaster(comps, conns, 0.1, 1.05)
+    times = m.times()
+    assert times[-1] == 1.05 and times[3] == 0.1 * 3 and len(times) == 12

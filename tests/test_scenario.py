@@ -1,0 +1,70 @@
+"""Scenario files: the shipped ones reach their goals; each kind of mistake is one clear line."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from dipole_fmu.scenario import SCENARIO_DIR, ScenarioError, load_scenario
+
+SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+FIG3 = (SCENARIO_DIR / "fig3_unicycle.toml").read_text()
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenarios_reach_their_goals(fmu_dir, tmp_path, name):
+    r = _cli("run", name, "--out", str(tmp_path / name), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary = json.loads((tmp_path / name / "summary.json").read_text())
+    assert summary["status"] == "goal reached" and summary["goal"]["reached"]
+    assert (tmp_path / name / "results.csv").read_text().count("\n") == summary["steps"] + 2
+    if name == "fig3_unicycle":
+        assert summary["goal"]["heading_reached"] == "opposite"  # D(q0) < 0: arrives at theta = pi
+    if name == "unicycle_goal_pose":
+        assert summary["goal"]["heading_reached"] == "goal"
+
+
+def test_unreached_goal_says_so_and_exits_non_zero(fmu_dir, tmp_path):
+    r = _cli("run", "fig3_unicycle", "--stop-time", "1", "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir),
+             cwd=tmp_path)
+    assert r.returncode == 3 and "NOT reached" in r.stdout and "goal not reached" in r.stderr
+
+
+def test_set_overrides_a_parameter(fmu_dir, tmp_path):
+    r = _cli("run", "fig7_brockett", "--set", "controller.k=5", "--set", "plant.x3_0=0.5", "--master", "jacobi",
+             "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["master"] == "jacobi"
+
+
+BAD = [
+    ("x = [", "invalid TOML"),
+    (FIG3.replace('fmu = "UnicyclePlant"', 'fmu = "UnicyclePlnt"'), "components.plant.fmu: unknown FMU 'UnicyclePlnt' (did you mean 'UnicyclePlant'?)"),
+    (FIG3.replace('from = "plant.y"', 'from = "plant.yy"'), "connections[1].from: plant has no variable 'yy'"),
+    (FIG3.replace('from = "plant.theta"\nto = "controller.theta"', 'from = "plant.x"\nto = "controller.theta"'), "unit mismatch"),
+    (FIG3.replace('from = "plant.y"\nto = "controller.y"', 'from = "controller.u1"\nto = "plant.x"'), "is an output, not an input"),
+    (FIG3.replace('[[connections]]\nfrom = "controller.u2"\nto = "plant.u2"', ''), "input plant.u2 is not connected"),
+    (FIG3.replace("step = 1e-3", "step = -1e-3"), "step must be > 0"),
+    (FIG3.replace("step = 1e-3", "step = 100.0"), "longer than the run"),
+    (FIG3.replace("step = 1e-3", 'step = "fast"'), "simulation.step: expected a number"),
+    (FIG3.replace("k = 1.0,", "kk = 1.0,"), "components.controller.parameters.kk: unknown variable 'kk' (did you mean 'k'?)"),
+    (FIG3.replace('master = "gauss-seidel"', 'master = "newton"'), "unknown master 'newton'"),
+    (FIG3.replace("[output]", "[outputs]"), "unknown key 'outputs' (did you mean 'output'?)"),
+]
+
+
+@pytest.mark.parametrize("text,message", BAD)
+def test_malformed_scenarios_give_one_readable_line(fmu_dir, tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, fmu_dir)
+    assert message in str(info.value) and str(path) in str(info.value)
+    r = _cli("run", str(path), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr and message in r.stderr
