@@ -11,7 +11,9 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .fields import point_dipole_heading
 from .laws import brockett, unicycle
+from .laws.common import wrap_angle
 from .plants import brockett_rhs, unicycle_rhs
 
 
@@ -28,7 +30,7 @@ def _unicycle_events(g, branch):
 
     def misalignment(t, q):
         xr, yr, th = local(q)
-        return abs(unicycle.wrap_angle(unicycle.point_dipole_heading(xr, yr) - th)) - g.align_tol
+        return abs(wrap_angle(point_dipole_heading(xr, yr) - th)) - g.align_tol
 
     events = [r]
     if branch == unicycle.REGULAR:

@@ -34,6 +34,37 @@ def summarize(scenario, t, data, status, message, wall):
     return summary
 
 
+def scenario_reference(scenario, t):
+    """The solve_ivp reference at ``t`` for a controller/plant scenario of ours, else None.
+
+    Returns
+    -------
+    (ndarray or None, list of str)
+        Reference states and the plant state columns they correspond to.
+    """
+    from .laws.brockett import BROCKETT_GAIN_NAMES, BrockettGains
+    from .laws.unicycle import UNICYCLE_GAIN_NAMES, UnicycleGains
+    from .fmi.models import MODELS
+    from .reference import closed_loop_reference
+    names = {c.name: scenario.descriptions[c.name].modelName for c in scenario.components}
+    for ctrl, model in names.items():
+        for plant, pmodel in names.items():
+            if (model, pmodel) == ("DipoleUnicycleController", "UnicyclePlant"):
+                system, gains_cls, gain_names = "unicycle", UnicycleGains, UNICYCLE_GAIN_NAMES
+            elif (model, pmodel) == ("DipoleBrockettController", "BrockettPlant"):
+                system, gains_cls, gain_names = "brockett", BrockettGains, BROCKETT_GAIN_NAMES
+            else:
+                continue
+            pm = MODELS[pmodel]
+            cv, pv = scenario.component(ctrl).start_values, scenario.component(plant).start_values
+            defaults = {v.name: v.start for v in MODELS[model].interface if v.start is not None}
+            gains = gains_cls(**{n: cv.get(n, defaults[n]) for n in gain_names})
+            pdef = {v.name: v.start for v in pm.interface if v.start is not None}
+            x0 = [pv.get(n, pdef[n]) for n in pm.initial_parameters]
+            return closed_loop_reference(system, x0, gains, t), [f"{plant}.{s}" for s in pm.state_outputs]
+    return None, []
+
+
 def run_scenario(scenario, out_dir, progress=None):
     """Co-simulate ``scenario`` and write ``results.csv`` and ``summary.json`` into ``out_dir``.
 

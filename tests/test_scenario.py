@@ -68,3 +68,11 @@ def test_malformed_scenarios_give_one_readable_line(fmu_dir, tmp_path, text, mes
     assert message in str(info.value) and str(path) in str(info.value)
     r = _cli("run", str(path), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr and message in r.stderr
+
+
+def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path):
+    r = _cli("run", "fig7_brockett", "--reference", "--stop-time", "2", "--out", str(tmp_path / "o"),
+             "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode in (0, 3), r.stderr
+    for name in ("states.png", "u2_branch.png"):
+        assert (tmp_path / "o" / name).stat().st_size > 10_000
