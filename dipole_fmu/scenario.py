@@ -216,9 +216,8 @@ def load_scenario(path, fmu_dir):
     _check_times(f, step, start, stop, "simulation")
 
     comps_raw = raw.get("components")
-    if not comps_raw:
-        raise ScenarioError(f"{f}: components: no components")
-    _check_keys(f"{f}: components", comps_raw, comps_raw.keys())
+    if not isinstance(comps_raw, dict) or not comps_raw:
+        raise ScenarioError(f"{f}: components: expected one [components.NAME] table per FMU instance")
     components, descriptions = [], {}
     for name, table in comps_raw.items():
         where = f"{f}: components.{name}"
@@ -233,7 +232,8 @@ def load_scenario(path, fmu_dir):
         descriptions[name] = md
         md_vars = {v.name: v for v in md.modelVariables}
         params = table.get("parameters", {})
-        _check_keys(f"{where}.parameters", params, params.keys())
+        if not isinstance(params, dict):
+            raise ScenarioError(f"{where}.parameters: expected a table")
         values = {}
         for var, value in params.items():
             _check_settable(f"{where}.parameters.{var}", var, md_vars)

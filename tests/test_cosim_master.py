@@ -2,7 +2,6 @@
 import math
 
 import numpy as np
-import pytest
 
 from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster, RunStatus
 from dipole_fmu.cosim.results import ResultWriter

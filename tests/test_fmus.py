@@ -1,7 +1,6 @@
 """The four FMUs through fmpy's FMU2Slave: equal to the library, exact plants, isolation, state."""
 import math
 
-import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 

@@ -255,8 +255,8 @@ class FixedStepMaster:
                 values = self._sample(t_next)
                 writer.row(t_next, values)
                 self.last_time = t_next
-                if bar is not None and k % 1000 == 0:
-                    bar.update(1000 if k else 1)
+                if bar is not None and k % 1000 == 999:
+                    bar.update(k + 1 - bar.n)
                 if stop is not None and stop(t_next, values):
                     self.status = RunStatus.GOAL_REACHED
                     return self.status
