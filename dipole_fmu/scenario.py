@@ -17,7 +17,10 @@ from .cosim.master import MASTERS
 from .cosim.system import Component, Connection
 from .fmi.build import FMUS_BY_NAME, build_fmu, is_stale
 
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+from importlib import resources as _resources
+
+#: The shipped scenarios (``scenarios/``, installed as ``dipole_fmu.scenarios``).
+SCENARIO_DIR = Path(str(_resources.files("dipole_fmu.scenarios")))
 DEFAULT_SCENARIO = "fig3_unicycle.toml"
 
 TOP_KEYS = {"name", "description", "simulation", "components", "connections", "output", "stop"}

@@ -2,6 +2,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster, RunStatus
 from dipole_fmu.cosim.results import ResultWriter
@@ -61,3 +62,18 @@ def test_time_grid_has_no_drift_and_ends_on_the_stop_time(fmu):
     m = GaussSeidelMaster(comps, conns, 0.1, 1.05)
     times = m.times()
     assert times[-1] == 1.05 and times[3] == 0.1 * 3 and len(times) == 12
+
+
+def test_progress_bar_on_request(fmu, capsys):
+    comps, conns = _system(fmu)
+    GaussSeidelMaster(comps, conns, 1e-3, 3.0, record=REC, progress=True).run(ResultWriter(None, ["a"] * 5))
+    err = capsys.readouterr().err
+    assert "step" in err and "3000" in err
+
+
+def test_algebraic_loop_is_reported(fmu):
+    from dipole_fmu.cosim.system import SystemDefinitionError
+    comps = [Component("a", fmu("DipoleUnicycleController")), Component("b", fmu("DipoleUnicycleController"))]
+    conns = [Connection("a", "u1", "b", "x"), Connection("b", "u1", "a", "x")]
+    with pytest.raises(SystemDefinitionError, match="algebraic loop.*a, b"):
+        GaussSeidelMaster(comps, conns, 1e-2, 1.0).run(ResultWriter(None, []))

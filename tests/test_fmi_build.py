@@ -30,7 +30,7 @@ def test_model_description_is_complete(fmu, name):
     md = read_model_description(str(fmu(name)))
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     units = {u.name for u in md.unitDefinitions}
-    assert units <= UNITS | {"m2", "1/(m.s)"}
+    assert units <= UNITS | {"m2", "1/(m.s)", "s"}
     by_name = {v.name: v for v in md.modelVariables}
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     for v in md.modelVariables:

@@ -75,3 +75,22 @@ def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path):
     assert r.returncode in (0, 3), r.stderr
     for name in ("states.png", "u2_branch.png"):
         assert (tmp_path / "o" / name).stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("mode,status", [(2, "fmi2Discard"), (4, "fmi2Fatal")])
+@pytest.mark.parametrize("master", ["gauss-seidel", "jacobi"])
+def test_failing_fmu_mid_run_keeps_the_results_up_to_the_failure(fmu_dir, tmp_path, mode, status, master):
+    text = FIG3.replace('fmu = "UnicyclePlant"', 'fmu = "FaultyUnicyclePlant"').replace(
+        "theta0 = -1.5707963267948966 }", f"theta0 = -1.5707963267948966, fail_time = 0.5, fail_mode = {mode} }}")
+    path = tmp_path / "faulty.toml"
+    path.write_text(text)
+    r = _cli("run", str(path), "--master", master, "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir),
+             cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr and r.stderr.count("\n") == 1
+    assert "plant at t=0.5: fmi2DoStep returned " + status in r.stderr
+    assert "injected fault in doStep at t=0.5" in r.stderr
+    rows = (tmp_path / "o" / "results.csv").read_text().splitlines()
+    assert len(rows) == 1 + 501 and rows[-1].startswith("0.5,")  # t = 0 ... 0.5, every row complete
+    assert all(len(row.split(",")) == len(rows[0].split(",")) for row in rows)
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["end_time"] == 0.5 and "fmi2DoStep" in summary["message"]

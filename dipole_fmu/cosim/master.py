@@ -38,7 +38,8 @@ class MasterError(RuntimeError):
     def __init__(self, component, time, call, status, fmu_message):
         self.component, self.time, self.call, self.status = component, time, call, status
         self.fmu_message = fmu_message
-        detail = f": {fmu_message}" if fmu_message else ""
+        one_line = " ".join(fmu_message.split())  # pythonfmu's messages span lines
+        detail = f": {one_line}" if one_line else ""
         super().__init__(f"{component} at t={time:.9g}: {call} returned {status}{detail}")
 
 

@@ -50,6 +50,7 @@ class FmuSource:
     model_name: str
     script: str
     default_experiment: dict
+    default: bool = True  # built by ``dipole-fmu build`` without --fmu
 
 
 FMUS = (
@@ -61,6 +62,8 @@ FMUS = (
               {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
     FmuSource("BrockettPlant", "brockett_plant.py",
               {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
+    FmuSource("FaultyUnicyclePlant", "faulty_unicycle_plant.py",
+              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}, default=False),
 )
 FMUS_BY_NAME = {f.model_name: f for f in FMUS}
 
@@ -179,8 +182,8 @@ def build_fmu(model_name, out_dir):
 
 
 def build_all(out_dir, names=None):
-    """Build all (or the named) FMUs into ``out_dir``; returns their paths."""
-    return [build_fmu(name, out_dir) for name in (names or FMUS_BY_NAME)]
+    """Build the default four (or the named) FMUs into ``out_dir``; returns their paths."""
+    return [build_fmu(name, out_dir) for name in (names or [f.model_name for f in FMUS if f.default])]
 
 
 def built_digest(fmu_path):

@@ -33,7 +33,9 @@ class FmuModel:
     description = ""
     interface = ()
 
-    def __init__(self):
+    def __init__(self, log=None):
+        #: ``log(message, status)`` of the pythonfmu slave (messages reach the host's FMI logger)
+        self.log = log or (lambda message, status=None: None)
         self.variables = {v.name: v for v in self.interface}
         self.values = {v.name: v.start for v in self.interface if v.causality != OUTPUT}
         self.initialized = False
@@ -321,6 +323,32 @@ class BrockettPlantModel(_PlantModel):
     )
 
 
+class FaultyUnicyclePlantModel(UnicyclePlantModel):
+    """Fault injection: the unicycle plant, failing in the doStep that reaches ``fail_time``.
+
+    For testing masters and importers: ``fail_mode = 2`` returns fmi2Discard (with a logged
+    message), ``fail_mode = 4`` raises, which pythonfmu turns into fmi2Fatal.
+    """
+
+    model_name = "FaultyUnicyclePlant"
+    description = "Unicycle kinematics (9) that fails on purpose at fail_time (fault injection for tests)"
+    interface = UnicyclePlantModel.interface + (
+        parameter("fail_time", "Time at which doStep fails", "s", 1.0, FIXED),
+        parameter("fail_mode", "2: doStep returns fmi2Discard; 4: doStep raises (fmi2Fatal)", None, 2,
+                  FIXED, INTEGER, 2, 4),
+    )
+
+    def do_step(self, current_time, step_size):
+        if current_time + step_size > self.values["fail_time"] * (1 + 1e-12):
+            message = f"{self.model_name}: injected fault in doStep at t={current_time!r}"
+            if self.values["fail_mode"] == 4:
+                raise RuntimeError(message)
+            self.log(message, 2)
+            return False
+        return super().do_step(current_time, step_size)
+
+
 #: Model classes by FMU model name.
 MODELS = {m.model_name: m for m in
-          (UnicycleControllerModel, UnicyclePlantModel, BrockettControllerModel, BrockettPlantModel)}
+          (UnicycleControllerModel, UnicyclePlantModel, BrockettControllerModel, BrockettPlantModel,
+           FaultyUnicyclePlantModel)}

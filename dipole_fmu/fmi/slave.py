@@ -10,7 +10,7 @@ Bundled into the FMUs: relative imports, the standard library and pythonfmu only
 from __future__ import annotations
 
 from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Integer, Real
 
 from .interface import INTEGER
@@ -67,7 +67,7 @@ def slave_methods(model_class):
     def __init__(self, **kwargs):
         Fmi2Slave.__init__(self, **kwargs)
         self.description = model_class.description
-        self.model = model_class()
+        self.model = model_class(log=lambda message, status=0: self.log(message, Fmi2Status(status)))
         register_interface(self, self.model)
 
     def exit_initialization_mode(self):

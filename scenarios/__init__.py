@@ -1,0 +1,1 @@
+"""Built-in scenarios (TOML), installed as ``dipole_fmu.scenarios``."""
