@@ -5,6 +5,7 @@ Every failure the user can cause ends in one line on stderr and a non-zero exit 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -80,6 +81,24 @@ def _run(args):
     return 0
 
 
+def _export_ssp(args):
+    from .scenario import find_scenario, load_scenario
+    from .ssp import export_ssp
+
+    scenario = load_scenario(find_scenario(args.scenario), args.fmu_dir)
+    print(f"wrote {export_ssp(scenario, args.output)}")
+    return 0
+
+
+def _native_env(args):
+    from .interop.native_host import native_environment
+
+    env = native_environment(base={})
+    for key in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH"):
+        print(f"export {key}={env[key]}")
+    return 0
+
+
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="dipole-fmu",
@@ -92,7 +111,7 @@ def make_parser():
                         "DipoleBrockettController, BrockettPlant")
     b.set_defaults(func=_build)
     r = sub.add_parser("run", help="co-simulate a scenario (default: the paper's Fig. 3 unicycle run)")
-    r.add_argument("scenario", nargs="?", help="scenario TOML file, or the name of a shipped one")
+    r.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")
     r.add_argument("--master", choices=["gauss-seidel", "jacobi"], help="override the scenario's master")
     r.add_argument("--step", type=float, help="override the communication step (s)")
     r.add_argument("--stop-time", type=float, help="override the stop time (s)")
@@ -104,6 +123,13 @@ def make_parser():
     r.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                    help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
     r.set_defaults(func=_run)
+    e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)")
+    e.add_argument("scenario", help="scenario TOML file, or the name of a shipped one")
+    e.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
+    e.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help="where built-in FMUs are built")
+    e.set_defaults(func=_export_ssp)
+    n = sub.add_parser("native-env", help="print the environment a non-Python FMI host needs for our FMUs")
+    n.set_defaults(func=_native_env)
     return parser
 
 
@@ -133,5 +159,22 @@ def main(argv=None):
         return 1
 
 
+def exit_without_finalization(code):
+    """Flush and leave the process without interpreter finalization.
+
+    Processes that loaded several pythonfmu 0.7.0 binaries now and then abort at exit
+    ("corrupted double-linked list", seen in about 1 of 10 runs under test load), after all
+    work is done. Every result file is closed before this is called.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def console_main():
+    """The ``dipole-fmu`` console script: :func:`main`, then exit without finalization."""
+    exit_without_finalization(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

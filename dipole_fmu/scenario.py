@@ -183,12 +183,12 @@ def find_scenario(name):
 
 
 def load_scenario(path, fmu_dir):
-    """Read and validate a scenario file.
+    """Read and validate a scenario file: TOML, or an SSP archive (``.ssp``).
 
     Parameters
     ----------
     path : path-like
-        The TOML file.
+        The TOML or SSP file.
     fmu_dir : path-like
         Where built-in FMUs are (built if missing or stale).
 
@@ -198,12 +198,26 @@ def load_scenario(path, fmu_dir):
     """
     path = Path(path)
     f = str(path)
+    if path.suffix == ".ssp":
+        from .ssp import SspError, read_ssp
+        try:
+            raw = read_ssp(path)
+        except SspError as exc:
+            raise ScenarioError(str(exc)) from None
+        return scenario_from_dict(raw, path, fmu_dir)
     try:
         raw = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ScenarioError(f"{f}: no such scenario file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{f}: invalid TOML: {exc}") from None
+    return scenario_from_dict(raw, path, fmu_dir)
+
+
+def scenario_from_dict(raw, path, fmu_dir):
+    """Validate a scenario given as a dictionary (the TOML structure); errors name ``path``."""
+    path = Path(path)
+    f = str(path)
     _check_keys(f, raw, TOP_KEYS)
     sim = raw.get("simulation", {})
     _check_keys(f"{f}: [simulation]", sim, SIMULATION_KEYS)

@@ -1,7 +1,26 @@
-"""Shared fixtures: the four FMUs, built once per test session."""
+"""Shared fixtures: the FMUs, built once per test session."""
+import os
+import sys
+
 import pytest
 
 from dipole_fmu.fmi.build import FMUS_BY_NAME, build_all
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config.dipole_exit_status = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    # A process that loaded several pythonfmu 0.7.0 binaries can abort in interpreter
+    # finalization, after the tests ran and were reported (README, "Known pythonfmu 0.7.0
+    # behaviour"): leave with pytest's own exit status instead.
+    status = getattr(config, "dipole_exit_status", None)
+    if status is not None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,104 @@
+"""Running our FMUs in a non-Python FMI host (a C program, a Modelica tool).
+
+A pythonfmu binary embeds CPython but is not linked against libpython: a host that dlopens
+it fails with ``undefined symbol: _Py_NoneStruct``.  The least an integrator must do:
+
+1. make libpython's symbols global before the FMU is loaded: ``LD_PRELOAD=<libpython3.X.so>``
+   (or ``dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)`` in the host);
+2. let the embedded interpreter find its standard library, ``PYTHONHOME=<base prefix>``;
+3. put the packages the FMU imports (numpy; pythonfmu and our library are inside the FMU)
+   on ``PYTHONPATH``.
+
+:func:`native_environment` computes these for the running interpreter; ``dipole-fmu
+native-env`` prints them as shell ``export`` lines.  :func:`system_description` writes the
+plain-text system description read by the C host of ``tests/c_host/fmi2_host.c``.
+"""
+from __future__ import annotations
+
+import os
+import site
+import sys
+import sysconfig
+from pathlib import Path
+
+
+def libpython_path():
+    """Path of the shared libpython of the running interpreter.
+
+    Raises
+    ------
+    FileNotFoundError
+        If this Python was built without ``--enable-shared`` (then no host can load a
+        pythonfmu FMU with this interpreter).
+    """
+    libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
+    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    for name in (f"libpython{version}.so.1.0", sysconfig.get_config_var("LDLIBRARY") or "", f"libpython{version}.so"):
+        if name and (libdir / name).is_file() and name.endswith((".so", ".so.1.0")):
+            return libdir / name
+    raise FileNotFoundError(f"no shared libpython in {libdir}: this Python was built without --enable-shared")
+
+
+def native_environment(base=None):
+    """Environment variables a non-Python host needs to run our FMUs with this interpreter.
+
+    Parameters
+    ----------
+    base : dict or None
+        Environment to extend (default: ``os.environ``).
+
+    Returns
+    -------
+    dict
+    """
+    env = dict(os.environ if base is None else base)
+    paths = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    env["LD_PRELOAD"] = str(libpython_path())
+    env["PYTHONHOME"] = sys.base_prefix
+    env["PYTHONPATH"] = os.pathsep.join(paths + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return env
+
+
+def system_description(scenario, order, unzip_dirs, algorithm, n_steps):
+    """The C host's input text for a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    order : list of str
+        Stepping order (Gauss-Seidel) and numbering of the FMUs.
+    unzip_dirs : dict
+        Component name -> directory the FMU was extracted to.
+    algorithm : str
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    n_steps : int
+        Number of steps of ``scenario.step``.
+
+    Returns
+    -------
+    str
+    """
+    index = {name: i for i, name in enumerate(order)}
+    variables = {n: {v.name: v for v in scenario.descriptions[n].modelVariables} for n in order}
+
+    def ref(comp, var):
+        v = variables[comp][var]
+        return f"{v.valueReference} {'I' if v.type == 'Integer' else 'R'}"
+
+    lines = []
+    for name in order:
+        md = scenario.descriptions[name]
+        so = Path(unzip_dirs[name]) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+        lines.append(f"fmu {name} {so} {(Path(unzip_dirs[name]) / 'resources').as_uri()} {md.guid}")
+    for name in order:
+        for var, value in scenario.component(name).start_values.items():
+            lines.append(f"start {index[name]} {ref(name, var)} {value!r}")
+    for dst in order:  # links into each FMU, in stepping order (as our masters propagate)
+        for c in scenario.connections:
+            if c.dst == dst:
+                src_vr = variables[c.src][c.src_var].valueReference
+                lines.append(f"connect {index[c.src]} {src_vr} {index[c.dst]} {ref(c.dst, c.dst_var)}")
+    for comp, var in scenario.record:
+        lines.append(f"record {index[comp]} {ref(comp, var)}")
+    lines.append(f"run {algorithm} {scenario.step!r} {n_steps}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,159 @@
+/*
+ * A minimal non-Python FMI 2.0 co-simulation host, the way a Modelica tool drives an FMU:
+ * dlopen the binary, fmi2Instantiate, set start values in initialization mode, then a fixed-step
+ * loop of fmi2SetReal / fmi2DoStep / fmi2GetReal.  It reads its system from a plain-text
+ * description (written by dipole_fmu.interop.native_host) on stdin:
+ *
+ *   fmu <name> <binary.so> <resource-uri> <guid>
+ *   start <fmu#> <vr> <R|I> <value>
+ *   connect <src fmu#> <src vr> <dst fmu#> <dst vr> <R|I>
+ *   record <fmu#> <vr> <R|I>
+ *   run <gauss-seidel|jacobi> <step> <n steps>
+ *
+ * FMUs are numbered in file order; for Gauss-Seidel that order is the stepping order.
+ * Output: one CSV line per communication point (time, then the recorded values, %.17g),
+ * so that the caller can compare it bit for bit with its own master.
+ */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#define MAX_FMUS 8
+#define MAX_ITEMS 256
+
+typedef struct {
+    char name[128];
+    void *lib;
+    fmi2Component c;
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *freeInstance;
+    fmi2SetupExperimentTYPE *setupExperiment;
+    fmi2EnterInitializationModeTYPE *enterInit;
+    fmi2ExitInitializationModeTYPE *exitInit;
+    fmi2TerminateTYPE *terminate;
+    fmi2SetRealTYPE *setReal;
+    fmi2GetRealTYPE *getReal;
+    fmi2SetIntegerTYPE *setInteger;
+    fmi2GetIntegerTYPE *getInteger;
+    fmi2DoStepTYPE *doStep;
+} Fmu;
+
+typedef struct { int fmu; fmi2ValueReference vr; char type; double value; } Start;
+typedef struct { int src; fmi2ValueReference svr; int dst; fmi2ValueReference dvr; char type; double buf; } Link;
+typedef struct { int fmu; fmi2ValueReference vr; char type; } Rec;
+
+static Fmu fmus[MAX_FMUS];
+static int nfmu = 0;
+
+static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
+                   fmi2String message, ...) {
+    (void)env; (void)category;
+    fprintf(stderr, "[%s] status %d: %s\n", instance, (int)status, message);
+}
+
+static void die(const char *what, const char *who) {
+    fprintf(stderr, "fmi2_host: %s failed for %s\n", what, who);
+    exit(1);
+}
+
+#define CHECK(call, what, who) do { if ((call) > fmi2Warning) die(what, who); } while (0)
+
+static void *sym(Fmu *f, const char *name) {
+    void *p = dlsym(f->lib, name);
+    if (!p) { fprintf(stderr, "fmi2_host: %s missing in %s: %s\n", name, f->name, dlerror()); exit(1); }
+    return p;
+}
+
+static void get_value(Fmu *f, fmi2ValueReference vr, char type, double *out) {
+    if (type == 'I') { fmi2Integer i; CHECK(f->getInteger(f->c, &vr, 1, &i), "fmi2GetInteger", f->name); *out = i; }
+    else CHECK(f->getReal(f->c, &vr, 1, out), "fmi2GetReal", f->name);
+}
+
+static void set_value(Fmu *f, fmi2ValueReference vr, char type, double v) {
+    if (type == 'I') { fmi2Integer i = (fmi2Integer)v; CHECK(f->setInteger(f->c, &vr, 1, &i), "fmi2SetInteger", f->name); }
+    else CHECK(f->setReal(f->c, &vr, 1, &v), "fmi2SetReal", f->name);
+}
+
+int main(void) {
+    static Start starts[MAX_ITEMS]; static Link links[MAX_ITEMS]; static Rec recs[MAX_ITEMS];
+    int nstart = 0, nlink = 0, nrec = 0;
+    char kind[32], algorithm[32] = "";
+    double h = 0.0; long nsteps = 0;
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+
+    while (scanf("%31s", kind) == 1) {
+        if (!strcmp(kind, "fmu")) {
+            char so[4096], uri[4096], guid[256];
+            Fmu *f = &fmus[nfmu];
+            if (scanf("%127s %4095s %4095s %255s", f->name, so, uri, guid) != 4) die("parse", "fmu line");
+            f->lib = dlopen(so, RTLD_NOW | RTLD_LOCAL);
+            if (!f->lib) { fprintf(stderr, "fmi2_host: dlopen %s: %s\n", so, dlerror()); return 1; }
+            f->instantiate = sym(f, "fmi2Instantiate"); f->freeInstance = sym(f, "fmi2FreeInstance");
+            f->setupExperiment = sym(f, "fmi2SetupExperiment");
+            f->enterInit = sym(f, "fmi2EnterInitializationMode"); f->exitInit = sym(f, "fmi2ExitInitializationMode");
+            f->terminate = sym(f, "fmi2Terminate"); f->setReal = sym(f, "fmi2SetReal"); f->getReal = sym(f, "fmi2GetReal");
+            f->setInteger = sym(f, "fmi2SetInteger"); f->getInteger = sym(f, "fmi2GetInteger"); f->doStep = sym(f, "fmi2DoStep");
+            f->c = f->instantiate(f->name, fmi2CoSimulation, guid, uri, &cb, fmi2False, fmi2False);
+            if (!f->c) die("fmi2Instantiate", f->name);
+            nfmu++;
+        } else if (!strcmp(kind, "start")) {
+            Start *s = &starts[nstart++];
+            if (scanf("%d %u %c %lf", &s->fmu, &s->vr, &s->type, &s->value) != 4) die("parse", "start line");
+        } else if (!strcmp(kind, "connect")) {
+            Link *l = &links[nlink++];
+            if (scanf("%d %u %d %u %c", &l->src, &l->svr, &l->dst, &l->dvr, &l->type) != 5) die("parse", "connect line");
+        } else if (!strcmp(kind, "record")) {
+            Rec *r = &recs[nrec++];
+            if (scanf("%d %u %c", &r->fmu, &r->vr, &r->type) != 3) die("parse", "record line");
+        } else if (!strcmp(kind, "run")) {
+            if (scanf("%31s %lf %ld", algorithm, &h, &nsteps) != 3) die("parse", "run line");
+        } else die("parse", kind);
+    }
+
+    /* FMI 2.0 initialization: start values, then propagate initial outputs in order */
+    for (int i = 0; i < nfmu; i++) {
+        CHECK(fmus[i].setupExperiment(fmus[i].c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment", fmus[i].name);
+        CHECK(fmus[i].enterInit(fmus[i].c), "fmi2EnterInitializationMode", fmus[i].name);
+    }
+    for (int i = 0; i < nstart; i++) set_value(&fmus[starts[i].fmu], starts[i].vr, starts[i].type, starts[i].value);
+    for (int pass = 0; pass < 2; pass++) {
+        for (int i = 0; i < nlink; i++) {
+            get_value(&fmus[links[i].src], links[i].svr, links[i].type, &links[i].buf);
+            set_value(&fmus[links[i].dst], links[i].dvr, links[i].type, links[i].buf);
+        }
+        if (pass == 0) for (int i = 0; i < nfmu; i++) CHECK(fmus[i].exitInit(fmus[i].c), "fmi2ExitInitializationMode", fmus[i].name);
+    }
+
+    int jacobi = !strcmp(algorithm, "jacobi");
+    for (long k = 0; k <= nsteps; k++) {
+        double t = k * h, v;
+        printf("%.17g", t);
+        for (int i = 0; i < nrec; i++) { get_value(&fmus[recs[i].fmu], recs[i].vr, recs[i].type, &v); printf(",%.17g", v); }
+        printf("\n");
+        if (k == nsteps) break;
+        if (jacobi) {
+            for (int i = 0; i < nlink; i++) get_value(&fmus[links[i].src], links[i].svr, links[i].type, &links[i].buf);
+            for (int i = 0; i < nlink; i++) set_value(&fmus[links[i].dst], links[i].dvr, links[i].type, links[i].buf);
+            for (int f = 0; f < nfmu; f++) CHECK(fmus[f].doStep(fmus[f].c, t, h, fmi2True), "fmi2DoStep", fmus[f].name);
+        } else {
+            for (int f = 0; f < nfmu; f++) {
+                for (int i = 0; i < nlink; i++) {
+                    if (links[i].dst != f) continue;
+                    get_value(&fmus[links[i].src], links[i].svr, links[i].type, &links[i].buf);
+                    set_value(&fmus[f], links[i].dvr, links[i].type, links[i].buf);
+                }
+                CHECK(fmus[f].doStep(fmus[f].c, t, h, fmi2True), "fmi2DoStep", fmus[f].name);
+            }
+        }
+    }
+    for (int i = 0; i < nfmu; i++) {
+        fmus[i].terminate(fmus[i].c);
+        fmus[i].freeInstance(fmus[i].c);
+    }
+    fflush(stdout);
+    return 0;
+}

@@ -1,0 +1,168 @@
+"""Cross-checks in third-party FMI importers, against our own masters at the same step.
+
+ecos (C++ engine, Jacobi), fmu-manipulation-toolbox container FMUs run with fmpy, and a
+native C host (tests/c_host/fmi2_host.c). Each is compared point by point with our master.
+"""
+import math
+import shutil
+import subprocess
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import extract, simulate_fmu
+
+from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster
+from dipole_fmu.cosim.results import ResultWriter
+from dipole_fmu.laws.unicycle import UnicycleGains, unicycle_law
+from dipole_fmu.scenario import find_scenario, load_scenario
+from dipole_fmu.ssp import export_ssp
+
+H, T = 1e-2, 2.0
+TOL = 1e-9
+HERE = Path(__file__).parent
+
+
+@pytest.fixture(scope="module")
+def scenario(fmu_dir):
+    return load_scenario(find_scenario("fig3_unicycle"), fmu_dir)
+
+
+def ours(scenario, master, record=None):
+    record = record or scenario.record
+    w = ResultWriter(None, [f"{c}.{v}" for c, v in record])
+    master(scenario.components, scenario.connections, H, T, record=record).run(w)
+    return np.array(w.times), np.array(w.rows)
+
+
+def _ecospy():
+    try:
+        from dipole_fmu.interop.ecos import load_ecospy
+        load_ecospy()
+    except (ImportError, OSError) as exc:
+        pytest.skip(f"ecos (PyPI ecospy + tbb) is not usable here: {exc}")
+    from dipole_fmu.interop.ecos import run_ecos
+    return run_ecos
+
+
+STATE = slice(0, 3)  # plant x, y, theta in the fig3 record
+
+
+def test_ecos_matches_our_jacobi_master(scenario):
+    run_ecos = _ecospy()
+    t, rows = run_ecos(H, T, scenario.record, scenario)
+    t_ours, mine = ours(scenario, JacobiMaster)
+    rows = np.array(rows, dtype=float)
+    assert rows.shape == mine.shape
+    assert np.max(np.abs(np.array(t) - t_ours)) < 1e-12
+    assert np.max(np.abs(rows[:, STATE] - mine[:, STATE])) < TOL
+    # Documented difference: ecos samples after its exchange, so its controller outputs are
+    # the law at the plant state of the same time (ours are one exchange older in Jacobi).
+    g = UnicycleGains(k=1.0, epsilon=1e-3)
+    for k in range(len(rows)):
+        law = unicycle_law(*mine[k, STATE], g)
+        assert abs(rows[k, 3] - law.u1) < TOL and abs(rows[k, 4] - law.u2) < TOL
+
+
+def test_ecos_runs_our_exported_ssp_with_the_same_trajectory(scenario, tmp_path):
+    run_ecos = _ecospy()
+    ssp = export_ssp(scenario, tmp_path / "fig3.ssp")
+    t, from_ssp = run_ecos(H, T, scenario.record, scenario, ssp_path=ssp)
+    _, from_structure = run_ecos(H, T, scenario.record, scenario)
+    _, mine = ours(scenario, JacobiMaster)
+    assert np.array_equal(np.array(from_ssp), np.array(from_structure))
+    assert np.max(np.abs(np.array(from_ssp)[:, STATE] - mine[:, STATE])) < TOL
+
+
+def test_ssp_round_trip_gives_the_same_run(scenario, fmu_dir, tmp_path):
+    ssp = export_ssp(scenario, tmp_path / "fig3.ssp")
+    again = load_scenario(ssp, fmu_dir)
+    assert [c.start_values for c in again.components] == [c.start_values for c in scenario.components]
+    assert again.connections == scenario.connections and again.record == scenario.record
+    assert (again.master, again.step, again.stop_time) == (scenario.master, scenario.step, scenario.stop_time)
+    assert again.stop == scenario.stop
+    _, a = ours(scenario, GaussSeidelMaster)
+    _, b = ours(again, GaussSeidelMaster)
+    assert np.array_equal(a, b)
+
+
+def _container(scenario, tmp_path, sequential):
+    try:
+        import fmu_manipulation_toolbox  # noqa: F401
+    except ImportError as exc:
+        pytest.skip(f"fmu-manipulation-toolbox is not installed: {exc}")
+    from dipole_fmu.interop.container import build_container, output_name
+    fmu = build_container(scenario, tmp_path, H, sequential)
+    res = simulate_fmu(str(fmu), stop_time=T, step_size=H, output_interval=H)
+    return np.column_stack([res[output_name(c, v)] for c, v in scenario.record])
+
+
+def test_parallel_container_matches_our_jacobi_master(scenario, tmp_path):
+    theirs = _container(scenario, tmp_path, sequential=False)
+    _, mine = ours(scenario, JacobiMaster)
+    assert theirs.shape == mine.shape
+    assert np.max(np.abs(theirs - mine)) < TOL  # states and controller outputs
+
+
+def test_sequential_container_matches_our_gauss_seidel_master(scenario, tmp_path):
+    # the container steps its FMUs in the order of its description: ours lists them in our
+    # stepping order (plant first), which makes its sequential mode our Gauss-Seidel
+    theirs = _container(scenario, tmp_path, sequential=True)
+    _, mine = ours(scenario, GaussSeidelMaster)
+    assert np.max(np.abs(theirs - mine)) < TOL
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory):
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        pytest.skip("no C compiler (gcc) on this machine")
+    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([gcc, "-O2", "-Wall", "-I", str(headers), str(HERE / "c_host" / "fmi2_host.c"), "-ldl",
+                    "-o", str(exe)], check=True, capture_output=True)
+    return exe
+
+
+@pytest.mark.parametrize("master", [GaussSeidelMaster, JacobiMaster])
+def test_native_c_host_matches_our_master_bit_for_bit(scenario, c_host, master):
+    from dipole_fmu.cosim.system import stepping_order
+    from dipole_fmu.interop.native_host import native_environment, system_description
+    dirs = {c.name: extract(str(c.fmu)) for c in scenario.components}
+    order = stepping_order([c.name for c in scenario.components], scenario.connections, scenario.descriptions)
+    import dataclasses
+    sc = dataclasses.replace(scenario, step=H)
+    text = system_description(sc, order, dirs, master.algorithm, round(T / H))
+    r = subprocess.run([str(c_host)], input=text, capture_output=True, text=True, env=native_environment(),
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    theirs = np.array([[float(x) for x in line.split(",")] for line in r.stdout.splitlines()])
+    t, mine = ours(scenario, master)
+    assert np.array_equal(theirs[:, 0], t) and np.array_equal(theirs[:, 1:], mine)
+    for d in dirs.values():
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_c_host_without_the_environment_fails_with_the_missing_symbol(scenario, c_host):
+    from dipole_fmu.cosim.system import stepping_order
+    from dipole_fmu.interop.native_host import system_description
+    import dataclasses
+    import os
+    dirs = {c.name: extract(str(c.fmu)) for c in scenario.components}
+    order = stepping_order([c.name for c in scenario.components], scenario.connections, scenario.descriptions)
+    text = system_description(dataclasses.replace(scenario, step=H), order, dirs, "jacobi", 1)
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")}
+    r = subprocess.run([str(c_host)], input=text, capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode != 0 and "undefined symbol" in r.stderr and "_Py" in r.stderr
+    assert math.isfinite(H)
+
+
+def test_omsimulator_cross_check_or_documented_skip(scenario, tmp_path):
+    try:
+        from OMSimulator import OMSimulator  # noqa: F401
+    except ImportError:
+        pytest.skip("OMSimulator is not installable here: PyPI's omsimulator is an sdist that downloads its "
+                    "binaries at build time, and neither it nor OpenModelica is in Debian's packages "
+                    "(see README, 'Using the FMUs in other tools')")
+    pytest.skip("OMSimulator found, but no cross-check is written for it yet")
