@@ -11,7 +11,11 @@ For each FMU the build
 2. runs pythonfmu's ``FmuBuilder`` (which zips the script, the bundle and its binaries);
 3. rewrites modelDescription.xml with :func:`complete_model_description` (units,
    descriptions, start values, ModelStructure with true dependencies, InitialUnknowns);
-4. validates the result with ``fmpy.validate_fmu`` and refuses to leave an invalid FMU.
+4. replaces the linux64 binary by the status shim (``fmu_src/fmi2_status_shim.c``, compiled
+   here with the C compiler) that forwards to pythonfmu's binary and turns the problems the
+   model logs as errors into fmi2Error; without a C compiler the FMU keeps pythonfmu's binary
+   (refused calls are then fmi2Fatal) and the build says so;
+5. validates the result with ``fmpy.validate_fmu`` and refuses to leave an invalid FMU.
 """
 from __future__ import annotations
 
@@ -19,8 +23,11 @@ import hashlib
 import json
 import re
 import shutil
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import warnings
 import zipfile
 from dataclasses import dataclass
 from importlib import resources
@@ -41,6 +48,8 @@ CORE_FILES = (
 )
 
 BUILD_INFO = "resources/dipole_fmu_build.json"
+SHIM_SOURCE = "fmi2_status_shim.c"
+SHIM_INFO = "resources/dipole_shim.txt"
 
 
 @dataclass(frozen=True)
@@ -83,7 +92,25 @@ def source_digest(source: FmuSource):
     for rel in CORE_FILES:
         h.update(rel.encode() + b"\0" + (PACKAGE_ROOT / rel).read_bytes() + b"\0")
     h.update((fmu_source_dir() / source.script).read_bytes())
+    h.update((fmu_source_dir() / SHIM_SOURCE).read_bytes())
     return h.hexdigest()
+
+
+def compile_shim(target):
+    """Compile the status shim into ``target`` (a .so); returns False without a C compiler."""
+    import fmpy
+
+    compiler = shutil.which(sysconfig.get_config_var("CC").split()[0] if sysconfig.get_config_var("CC") else "cc") \
+        or shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        return False
+    headers = Path(fmpy.__file__).parent / "c-code"
+    cmd = [compiler, "-shared", "-fPIC", "-O2", "-I", str(headers), str(fmu_source_dir() / SHIM_SOURCE),
+           "-ldl", "-o", str(target)]
+    result = subprocess.run(cmd, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise BuildError(f"compiling the status shim failed: {result.stderr.strip()}")
+    return True
 
 
 def bundle_name(digest):
@@ -168,11 +195,25 @@ def build_fmu(model_name, out_dir):
             _forget_modules([script.stem, bundle_name(digest)])
         with zipfile.ZipFile(target) as z:
             xml = z.read("modelDescription.xml")
-        info = {"model_name": model_name, "source_digest": digest, "bundle": bundle_name(digest)}
-        _rewrite_zip(target, {
+            linux = f"binaries/linux64/{model_name}.so"
+            pythonfmu_binary = z.read(linux)
+        replacements = {
             "modelDescription.xml": complete_model_description(xml, model_class, source.default_experiment),
-            BUILD_INFO: json.dumps(info, indent=2),
-        })
+        }
+        shim = Path(tmp) / "shim.so"
+        has_shim = compile_shim(shim)
+        if has_shim:
+            names = [v.name for v in model_class.interface]
+            replacements[linux] = shim.read_bytes()
+            replacements[f"binaries/linux64/{model_name}.pythonfmu.so"] = pythonfmu_binary
+            replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n"
+        else:
+            warnings.warn(f"{model_name}: no C compiler, the FMU keeps pythonfmu's binary: refused calls "
+                          "are fmi2Fatal instead of fmi2Error")
+        info = {"model_name": model_name, "source_digest": digest, "bundle": bundle_name(digest),
+                "status_shim": has_shim}
+        replacements[BUILD_INFO] = json.dumps(info, indent=2)
+        _rewrite_zip(target, replacements)
         problems = validate_fmu(str(target))
         if problems:
             raise BuildError(f"{model_name}: the built FMU does not validate: " + "; ".join(problems))

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-INPUT, OUTPUT, PARAMETER = "input", "output", "parameter"
+INPUT, OUTPUT, PARAMETER, LOCAL = "input", "output", "parameter", "local"
 CONTINUOUS, DISCRETE, FIXED, TUNABLE = "continuous", "discrete", "fixed", "tunable"
 REAL, INTEGER = "Real", "Integer"
 
@@ -70,6 +70,13 @@ UNITS = {
     "1/(m.s)": {"m": -1, "s": -1},
     "s": {"s": 1},
 }
+
+
+#: Integer local variable every FMU has: the status shim (fmu_src/fmi2_status_shim.c) sets it to 1
+#: at instantiation, and the model then reports refused calls as fmi2Error instead of raising.
+ERROR_REPORTING = Variable("error_reporting", LOCAL, DISCRETE,
+                           "1 when refused calls are reported as fmi2Error (set by the FMU's status shim)",
+                           None, 0, INTEGER)
 
 
 def real_input(name, description, unit):

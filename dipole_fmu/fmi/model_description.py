@@ -11,7 +11,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from xml.dom.minidom import parseString
 
-from .interface import INPUT, OUTPUT, PARAMETER, UNITS
+from .interface import INPUT, LOCAL, OUTPUT, PARAMETER, UNITS
 
 #: Capability flags set on the CoSimulation element (the models implement their own state hooks).
 COSIMULATION_FLAGS = {
@@ -35,7 +35,7 @@ def _scalar_variable(var, vr):
               "causality": var.causality, "variability": var.variability}
     if var.causality == OUTPUT:
         attrib["initial"] = "calculated"
-    elif var.causality == PARAMETER:
+    elif var.causality in (PARAMETER, LOCAL):
         attrib["initial"] = "exact"
     sv = ET.Element("ScalarVariable", attrib)
     type_attrib = {}

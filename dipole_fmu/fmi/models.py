@@ -19,7 +19,11 @@ import math
 from ..laws import brockett, unicycle
 from ..laws.common import ParameterError
 from ..plants import brockett_step, unicycle_step
-from .interface import FIXED, INTEGER, OUTPUT, PARAMETER, DISCRETE, output, parameter, real_input
+from .interface import (DISCRETE, ERROR_REPORTING, FIXED, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, output,
+                        parameter, real_input)
+
+#: fmi2Error, for :meth:`FmuModel.refuse`
+ERROR = 3
 
 
 class FmuModel:
@@ -32,6 +36,11 @@ class FmuModel:
     model_name = ""
     description = ""
     interface = ()
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "interface" in cls.__dict__ and ERROR_REPORTING not in cls.interface:
+            cls.interface = cls.interface + (ERROR_REPORTING,)
 
     def __init__(self, log=None):
         #: ``log(message, status)`` of the pythonfmu slave (messages reach the host's FMI logger)
@@ -73,34 +82,54 @@ class FmuModel:
             return self.values[name]
         return self.outputs()[name]
 
+    def refuse(self, message):
+        """Refuse a call: log ``message`` with fmi2Error status (the FMU's shim then returns
+        fmi2Error and the instance stays usable), or, without the shim, raise (fmi2Fatal)."""
+        if self.values.get(ERROR_REPORTING.name):
+            self.log(message, ERROR)
+            return False
+        raise ParameterError(message)
+
     def set(self, name, value):
-        """Set an input or a parameter; fixed parameters only before initialization ends."""
+        """Set an input or a parameter; refuses non-finite values, fixed parameters after
+        initialization and tunable values outside the valid range (the old value stays)."""
         var = self.variables[name]
         if var.causality == OUTPUT:
-            raise ParameterError(f"{self.model_name}: output {name} cannot be set")
+            return self.refuse(f"{self.model_name}: output {name} cannot be set")
         if self.initialized and var.causality == PARAMETER and var.variability == FIXED:
-            raise ParameterError(
-                f"{self.model_name}: parameter {name} is fixed and cannot be set after initialization")
+            return self.refuse(f"{self.model_name}: parameter {name} is fixed and cannot be set after initialization")
+        if var.type == REAL and not math.isfinite(value):
+            kind = "input" if var.causality == INPUT else var.causality
+            return self.refuse(f"{self.model_name}: {kind} {name} = {value!r} is not finite; "
+                               f"kept {self.values[name]!r}")
         old = self.values[name]
         self.values[name] = int(value) if var.type == INTEGER else float(value)
         if self.initialized and var.causality == PARAMETER:
             try:
                 self.changed(name)
                 self.check_parameters()
-            except ParameterError:
+            except ParameterError as exc:
                 self.values[name] = old
                 self.changed(name)
-                raise
+                return self.refuse(f"{exc}; kept {name} = {old!r}")
         else:
             self.changed(name)
+        return True
 
     def exit_initialization_mode(self):
         """Check the parameters (the message names the bad ones) and leave initialization."""
-        self.check_parameters()
+        try:
+            self.check_parameters()
+        except ParameterError as exc:
+            return self.refuse(str(exc))
         self.initialized = True
+        return True
 
     def do_step(self, current_time, step_size):
         """fmi2DoStep; returns True (fmi2OK)."""
+        if not self.initialized:
+            self.refuse(f"{self.model_name}: doStep at t={current_time!r} before a successful initialization")
+            return True
         self.advance(current_time, step_size)
         return True
 
@@ -339,7 +368,7 @@ class FaultyUnicyclePlantModel(UnicyclePlantModel):
     )
 
     def do_step(self, current_time, step_size):
-        if current_time + step_size > self.values["fail_time"] * (1 + 1e-12):
+        if self.initialized and current_time + step_size > self.values["fail_time"] * (1 + 1e-12):
             message = f"{self.model_name}: injected fault in doStep at t={current_time!r}"
             if self.values["fail_mode"] == 4:
                 raise RuntimeError(message)

@@ -51,8 +51,13 @@ static int nfmu = 0;
 
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
+    char buf[8192];
+    va_list ap;
     (void)env; (void)category;
-    fprintf(stderr, "[%s] status %d: %s\n", instance, (int)status, message);
+    va_start(ap, message);
+    vsnprintf(buf, sizeof buf, message, ap);  /* FMI messages are printf formats */
+    va_end(ap);
+    fprintf(stderr, "[%s] status %d: %s\n", instance, (int)status, buf);
 }
 
 static void die(const char *what, const char *who) {

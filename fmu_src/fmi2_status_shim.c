@@ -1,0 +1,199 @@
+/*
+ * fmi2_status_shim: the FMU's linux64 binary; forwards every FMI 2.0 co-simulation call to the
+ * pythonfmu binary next to it (<modelIdentifier>.pythonfmu.so) and adds one thing: status.
+ *
+ * pythonfmu turns every Python exception into fmi2Fatal and destroys the Python object, so a
+ * pythonfmu FMU cannot return fmi2Error and stay usable. Our models instead log a message with
+ * status fmi2Error and return normally; the shim watches the messages on their way to the
+ * host's logger and returns fmi2Error for the call that logged one. At instantiation it tells
+ * the model that it is there (an Integer variable whose value reference is in
+ * resources/dipole_shim.txt), so that without the shim (another platform) the model raises
+ * instead of failing silently. The inner binary is instantiated with logging on (pythonfmu
+ * drops every message otherwise); messages with status OK reach the host only when it asked
+ * for logging, warnings and errors always.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+typedef struct {
+    fmi2Component inner;
+    fmi2CallbackFunctions host;      /* the host's callbacks */
+    fmi2CallbackFunctions own;       /* ours, given to the inner binary */
+    char *name;
+    fmi2Status pending;              /* worst status logged during the current call */
+    fmi2Boolean host_logging;        /* the host's loggingOn: OK-status messages only then */
+} Shim;
+
+static void *lib = NULL;
+static char lib_error[1024] = "";
+
+#define INNER(name) static name##TYPE *p_##name = NULL;
+INNER(fmi2GetTypesPlatform) INNER(fmi2GetVersion) INNER(fmi2SetDebugLogging) INNER(fmi2Instantiate)
+INNER(fmi2FreeInstance) INNER(fmi2SetupExperiment) INNER(fmi2EnterInitializationMode)
+INNER(fmi2ExitInitializationMode) INNER(fmi2Terminate) INNER(fmi2Reset) INNER(fmi2GetReal)
+INNER(fmi2GetInteger) INNER(fmi2GetBoolean) INNER(fmi2GetString) INNER(fmi2SetReal) INNER(fmi2SetInteger)
+INNER(fmi2SetBoolean) INNER(fmi2SetString) INNER(fmi2GetFMUstate) INNER(fmi2SetFMUstate) INNER(fmi2FreeFMUstate)
+INNER(fmi2SerializedFMUstateSize) INNER(fmi2SerializeFMUstate) INNER(fmi2DeSerializeFMUstate)
+INNER(fmi2GetDirectionalDerivative) INNER(fmi2SetRealInputDerivatives) INNER(fmi2GetRealOutputDerivatives)
+INNER(fmi2DoStep) INNER(fmi2CancelStep) INNER(fmi2GetStatus) INNER(fmi2GetRealStatus) INNER(fmi2GetIntegerStatus)
+INNER(fmi2GetBooleanStatus) INNER(fmi2GetStringStatus)
+
+#define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name); if (!p_##name) return #name;
+
+static const char *load_inner(void) {
+    Dl_info info;
+    char path[4096];
+    if (lib) return NULL;
+    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) return "dladdr";
+    snprintf(path, sizeof path, "%s", info.dli_fname);
+    char *dot = strrchr(path, '.');
+    if (!dot || strcmp(dot, ".so")) return "own file name";
+    snprintf(dot, sizeof path - (size_t)(dot - path), ".pythonfmu.so");
+    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) { snprintf(lib_error, sizeof lib_error, "%s", dlerror()); return lib_error; }
+    LOAD(fmi2GetTypesPlatform) LOAD(fmi2GetVersion) LOAD(fmi2SetDebugLogging) LOAD(fmi2Instantiate)
+    LOAD(fmi2FreeInstance) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
+    LOAD(fmi2ExitInitializationMode) LOAD(fmi2Terminate) LOAD(fmi2Reset) LOAD(fmi2GetReal)
+    LOAD(fmi2GetInteger) LOAD(fmi2GetBoolean) LOAD(fmi2GetString) LOAD(fmi2SetReal) LOAD(fmi2SetInteger)
+    LOAD(fmi2SetBoolean) LOAD(fmi2SetString) LOAD(fmi2GetFMUstate) LOAD(fmi2SetFMUstate) LOAD(fmi2FreeFMUstate)
+    LOAD(fmi2SerializedFMUstateSize) LOAD(fmi2SerializeFMUstate) LOAD(fmi2DeSerializeFMUstate)
+    LOAD(fmi2GetDirectionalDerivative) LOAD(fmi2SetRealInputDerivatives) LOAD(fmi2GetRealOutputDerivatives)
+    LOAD(fmi2DoStep) LOAD(fmi2CancelStep) LOAD(fmi2GetStatus) LOAD(fmi2GetRealStatus) LOAD(fmi2GetIntegerStatus)
+    LOAD(fmi2GetBooleanStatus) LOAD(fmi2GetStringStatus)
+    return NULL;
+}
+
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                        fmi2String category, fmi2String message, ...) {
+    Shim *s = (Shim *)env;
+    char buf[8192];
+    va_list ap;
+    (void)instance;
+    va_start(ap, message);
+    vsnprintf(buf, sizeof buf, message ? message : "", ap);
+    va_end(ap);
+    if (status > s->pending) s->pending = status;
+    if (status == fmi2OK && !s->host_logging) return;
+    if (s->host.logger) s->host.logger(s->host.componentEnvironment, s->name, status, category, "%s", buf);
+}
+
+/* resources/dipole_shim.txt holds the value reference of the model's Integer "error_reporting" */
+static long reporting_vr(fmi2String resource_uri) {
+    char path[4096], line[64];
+    const char *p = resource_uri;
+    size_t n = 0;
+    if (!strncmp(p, "file://", 7)) p += 7;
+    if (!strncmp(p, "localhost/", 10)) p += 9;
+    for (; *p && n + 1 < sizeof path; p++) {  /* percent-decoding */
+        if (*p == '%' && p[1] && p[2]) { char hex[3] = {p[1], p[2], 0}; path[n++] = (char)strtol(hex, NULL, 16); p += 2; }
+        else path[n++] = *p;
+    }
+    path[n] = 0;
+    strncat(path, "/dipole_shim.txt", sizeof path - strlen(path) - 1);
+    FILE *f = fopen(path, "r");
+    if (!f) return -1;
+    long vr = -1;
+    if (fgets(line, sizeof line, f)) vr = strtol(line, NULL, 10);
+    fclose(f);
+    return vr;
+}
+
+static fmi2Status worst(Shim *s, fmi2Status st) {
+    fmi2Status p = s->pending;
+    s->pending = fmi2OK;
+    return st > p ? st : p;
+}
+
+#define S ((Shim *)c)
+#define CALL(expr) do { S->pending = fmi2OK; fmi2Status st_ = (expr); return worst(S, st_); } while (0)
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    const char *err = load_inner();
+    if (err) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "shim",
+                              "cannot load the pythonfmu binary: %s", err);
+        return NULL;
+    }
+    Shim *s = (Shim *)calloc(1, sizeof(Shim));
+    if (!s) return NULL;
+    s->host = *functions;
+    s->own = *functions;
+    s->own.logger = shim_logger;
+    s->own.componentEnvironment = s;
+    s->name = strdup(instanceName ? instanceName : "");
+    s->host_logging = loggingOn;
+    /* the inner binary always logs: pythonfmu drops every message otherwise, errors included */
+    s->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->own, visible, fmi2True);
+    if (!s->inner) { free(s->name); free(s); return NULL; }
+    long vr = reporting_vr(fmuResourceLocation);
+    if (vr >= 0) {
+        fmi2ValueReference ref = (fmi2ValueReference)vr;
+        fmi2Integer on = 1;
+        p_fmi2SetInteger(s->inner, &ref, 1, &on);
+    }
+    s->pending = fmi2OK;
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (!c) return;
+    p_fmi2FreeInstance(S->inner);
+    free(S->name);
+    free(S);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
+    (void)n; (void)cats;
+    S->host_logging = on;  /* the inner binary keeps logging everything; the shim filters */
+    CALL(p_fmi2SetDebugLogging(S->inner, fmi2True, 0, NULL));
+}
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1) {
+    CALL(p_fmi2SetupExperiment(S->inner, td, tol, t0, sd, t1));
+}
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { CALL(p_fmi2EnterInitializationMode(S->inner)); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { CALL(p_fmi2ExitInitializationMode(S->inner)); }
+fmi2Status fmi2Terminate(fmi2Component c) { CALL(p_fmi2Terminate(S->inner)); }
+fmi2Status fmi2Reset(fmi2Component c) { CALL(p_fmi2Reset(S->inner)); }
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) { CALL(p_fmi2GetReal(S->inner, vr, n, v)); }
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { CALL(p_fmi2GetInteger(S->inner, vr, n, v)); }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { CALL(p_fmi2GetBoolean(S->inner, vr, n, v)); }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { CALL(p_fmi2GetString(S->inner, vr, n, v)); }
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) { CALL(p_fmi2SetReal(S->inner, vr, n, v)); }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { CALL(p_fmi2SetInteger(S->inner, vr, n, v)); }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { CALL(p_fmi2SetBoolean(S->inner, vr, n, v)); }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { CALL(p_fmi2SetString(S->inner, vr, n, v)); }
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st) { CALL(p_fmi2GetFMUstate(S->inner, st)); }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st) { CALL(p_fmi2SetFMUstate(S->inner, st)); }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st) { CALL(p_fmi2FreeFMUstate(S->inner, st)); }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *size) { CALL(p_fmi2SerializedFMUstateSize(S->inner, st, size)); }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t size) { CALL(p_fmi2SerializeFMUstate(S->inner, st, b, size)); }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t size, fmi2FMUstate *st) { CALL(p_fmi2DeSerializeFMUstate(S->inner, b, size, st)); }
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
+                                        size_t nz, const fmi2Real dz[], fmi2Real du[]) {
+    CALL(p_fmi2GetDirectionalDerivative(S->inner, u, nu, z, nz, dz, du));
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]) {
+    CALL(p_fmi2SetRealInputDerivatives(S->inner, vr, n, o, v));
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]) {
+    CALL(p_fmi2GetRealOutputDerivatives(S->inner, vr, n, o, v));
+}
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set) { CALL(p_fmi2DoStep(S->inner, t, h, no_set)); }
+fmi2Status fmi2CancelStep(fmi2Component c) { CALL(p_fmi2CancelStep(S->inner)); }
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { CALL(p_fmi2GetStatus(S->inner, k, v)); }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) { CALL(p_fmi2GetRealStatus(S->inner, k, v)); }
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) { CALL(p_fmi2GetIntegerStatus(S->inner, k, v)); }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) { CALL(p_fmi2GetBooleanStatus(S->inner, k, v)); }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) { CALL(p_fmi2GetStringStatus(S->inner, k, v)); }
