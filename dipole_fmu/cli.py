@@ -74,7 +74,10 @@ def _run(args):
     _print_summary(summary, out)
     goal = summary.get("goal")
     if summary["status"] == "interrupted":
-        return 130
+        import signal
+        name = summary.get("interrupted_by", "SIGINT")
+        print(f"dipole-fmu: {summary['message']}; results up to then are in {out}", file=sys.stderr)
+        return 128 + int(getattr(signal, name, signal.SIGINT))
     if goal is not None and not goal["reached"]:
         print(f"dipole-fmu: goal not reached within {scenario.stop_time:g} s", file=sys.stderr)
         return 3

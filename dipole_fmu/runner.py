@@ -1,7 +1,9 @@
 """The main job: co-simulate a scenario, write results, summary and figures."""
 from __future__ import annotations
 
+import signal
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -47,8 +49,11 @@ def scenario_reference(scenario, t):
     from .fmi.models import MODELS
     from .reference import closed_loop_reference
     names = {c.name: scenario.descriptions[c.name].modelName for c in scenario.components}
+    linked = {(c.src, c.dst) for c in scenario.connections}
     for ctrl, model in names.items():
         for plant, pmodel in names.items():
+            if (plant, ctrl) not in linked:
+                continue
             if (model, pmodel) == ("DipoleUnicycleController", "UnicyclePlant"):
                 system, gains_cls, gain_names = "unicycle", UnicycleGains, UNICYCLE_GAIN_NAMES
             elif (model, pmodel) == ("DipoleBrockettController", "BrockettPlant"):
@@ -63,6 +68,24 @@ def scenario_reference(scenario, t):
             x0 = [pv.get(n, pdef[n]) for n in pm.initial_parameters]
             return closed_loop_reference(system, x0, gains, t), [f"{plant}.{s}" for s in pm.state_outputs]
     return None, []
+
+
+@contextmanager
+def stop_on_signals(master, signals=(signal.SIGINT, signal.SIGTERM)):
+    """While active, SIGINT and SIGTERM ask ``master`` to stop after the current step (the
+    results so far stay valid); the previous handlers are restored afterwards."""
+    def request(signum, frame):
+        master.stop_requested = signal.Signals(signum).name
+
+    try:
+        previous = {s: signal.signal(s, request) for s in signals}
+    except ValueError:  # not the main thread: no handlers, Ctrl-C raises as usual
+        previous = {}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def run_scenario(scenario, out_dir, progress=None):
@@ -89,14 +112,17 @@ def run_scenario(scenario, out_dir, progress=None):
     start = time.perf_counter()
     error = None
     try:
-        status = master.run(writer)
-        message = ""
+        with stop_on_signals(master):
+            status = master.run(writer)
+        message = master.message
     except MasterError as exc:
         status, message, error = RunStatus.FAILED, str(exc), exc
     finally:
         writer.close()
     t, data = writer.arrays()
     summary = summarize(scenario, t, data, status, message, time.perf_counter() - start)
+    if master.stop_requested is not None:
+        summary["interrupted_by"] = master.stop_requested
     write_json(out_dir / "summary.json", summary)
     if error is not None:
         raise error

@@ -100,7 +100,7 @@ class Scenario:
                 raise ScenarioError(f"{where}: unknown component {comp!r}{_hint(comp, comps)}")
             md_vars = {v.name: v for v in self.descriptions[comp].modelVariables}
             _check_settable(where, var, md_vars)
-            comps[comp][var] = _number(where, value)
+            comps[comp][var] = _typed(where, md_vars[var], _number(where, value, from_text=True))
         out = dataclasses.replace(
             self, components=[Component(c.name, c.fmu, comps[c.name]) for c in self.components])
         if master is not None:
@@ -120,8 +120,9 @@ def _hint(word, choices):
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _number(where, value):
-    if isinstance(value, bool):
+def _number(where, value, from_text=False):
+    """A finite number; strings only where the value comes from the command line."""
+    if isinstance(value, bool) or (isinstance(value, str) and not from_text):
         raise ScenarioError(f"{where}: expected a number, got {value!r}")
     if isinstance(value, str):
         try:
@@ -131,6 +132,15 @@ def _number(where, value):
     if not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
     return value
+
+
+def _typed(where, var, value):
+    """Check a start value against the variable's type (Integer variables take whole numbers)."""
+    if var.type == "Integer":
+        if float(value) != int(value):
+            raise ScenarioError(f"{where}: {var.name} is an Integer, got {value!r}")
+        return int(value)
+    return float(value)
 
 
 def _check_keys(where, table, allowed):
@@ -254,7 +264,8 @@ def scenario_from_dict(raw, path, fmu_dir):
         values = {}
         for var, value in params.items():
             _check_settable(f"{where}.parameters.{var}", var, md_vars)
-            values[var] = _number(f"{where}.parameters.{var}", value)
+            values[var] = _typed(f"{where}.parameters.{var}", md_vars[var],
+                                 _number(f"{where}.parameters.{var}", value))
         components.append(Component(name, fmu, values))
 
     def variable(where, ref):

@@ -20,6 +20,9 @@ def test_shipped_scenarios_reach_their_goals(fmu_dir, tmp_path, name):
     r = _cli("run", name, "--out", str(tmp_path / name), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     summary = json.loads((tmp_path / name / "summary.json").read_text())
+    if "[stop]" not in (SCENARIO_DIR / f"{name}.toml").read_text():
+        assert summary["status"] == "completed"  # two_robots: goals checked in test_reliability
+        return
     assert summary["status"] == "goal reached" and summary["goal"]["reached"]
     assert (tmp_path / name / "results.csv").read_text().count("\n") == summary["steps"] + 2
     if name == "fig3_unicycle":
@@ -32,6 +35,15 @@ def test_unreached_goal_says_so_and_exits_non_zero(fmu_dir, tmp_path):
     r = _cli("run", "fig3_unicycle", "--stop-time", "1", "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir),
              cwd=tmp_path)
     assert r.returncode == 3 and "NOT reached" in r.stdout and "goal not reached" in r.stderr
+
+
+def test_bad_set_override_is_one_line(fmu_dir, tmp_path):
+    for arg, message in [("controller.kk=1", "unknown variable 'kk' (did you mean 'k'?)"),
+                         ("controler.k=1", "unknown component 'controler' (did you mean 'controller'?)"),
+                         ("controller.k=fast", "expected a number, got 'fast'"),
+                         ("controller.u1=1", "u1 is an output"), ("k=1", "expected COMPONENT.NAME=VALUE")]:
+        r = _cli("run", "fig3_unicycle", "--set", arg, "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and message in r.stderr, r.stderr
 
 
 def test_set_overrides_a_parameter(fmu_dir, tmp_path):
@@ -55,6 +67,15 @@ BAD = [
     (FIG3.replace("k = 1.0,", "kk = 1.0,"), "components.controller.parameters.kk: unknown variable 'kk' (did you mean 'k'?)"),
     (FIG3.replace('master = "gauss-seidel"', 'master = "newton"'), "unknown master 'newton'"),
     (FIG3.replace("[output]", "[outputs]"), "unknown key 'outputs' (did you mean 'output'?)"),
+    (FIG3.replace("[simulation]", "[simulaton]"), "unknown key 'simulaton' (did you mean 'simulation'?)"),
+    (FIG3.replace("stop_time = 30.0", "stoptime = 30.0"), "unknown key 'stoptime' (did you mean 'stop_time'?)"),
+    (FIG3.replace('fmu = "UnicyclePlant"', 'fmu = "missing/Robot.fmu"'), "unknown FMU 'missing/Robot.fmu'"),
+    (FIG3.replace("k = 1.0,", 'k = "1.0",'), "parameters.k: expected a number, got '1.0'"),
+    (FIG3.replace("heading_mode = 0", "heading_mode = 0.5"), "heading_mode is an Integer, got 0.5"),
+    (FIG3.replace('from = "plant.x"', "from = 3"), "connections[0].from: expected 'component.variable', got 3"),
+    (FIG3.replace("goal = [0.0, 0.0, 0.0]", "goal = [0.0, 0.0]"), "'state' and 'goal' must be lists of the same length"),
+    (FIG3.replace("step = 1e-3", "step = 0.0"), "step must be > 0"),
+    ("name = 'x'\n[simulation]\nstep = 0.1\nstop_time = 1.0\n", "components: expected one [components.NAME] table"),
 ]
 
 

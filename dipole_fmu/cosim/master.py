@@ -103,6 +103,9 @@ class FixedStepMaster:
         self.stop_condition = stop_condition
         self.progress = progress
         self.instances = {}
+        #: set (to a reason) from a signal handler or another thread: the run stops after the
+        #: current step with status INTERRUPTED, everything recorded so far kept
+        self.stop_requested = None
         self.status = None
         self.message = ""
         self.last_time = None
@@ -251,6 +254,10 @@ class FixedStepMaster:
             if abs(tail - h) <= 1e-9 * h:
                 tail = h  # the stop time is on the grid: every step is exactly h
             for k in range(len(times) - 1):
+                if self.stop_requested is not None:
+                    self.status = RunStatus.INTERRUPTED
+                    self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
+                    return self.status
                 t, t_next = times[k], times[k + 1]
                 self.step_once(t, h if k < last else tail)
                 values = self._sample(t_next)
@@ -265,6 +272,7 @@ class FixedStepMaster:
             return self.status
         except KeyboardInterrupt:
             self.status = RunStatus.INTERRUPTED
+            self.message = f"interrupted (KeyboardInterrupt) at t={self.last_time!r}"
             return self.status
         finally:
             if bar is not None:

@@ -1,0 +1,275 @@
+"""Reliability through fmpy: bad inputs give fmi2Error (not a crash), outputs stay finite,
+parameters are refused or taken, FMU state round-trips, runs survive faults and interrupts."""
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from dipole_fmu.fmi.instance import FmuInstance
+from dipole_fmu.laws.brockett import BrockettGains, brockett_law
+from dipole_fmu.laws.unicycle import BAND, REGULAR, UnicycleGains, unicycle_law
+from dipole_fmu.scenario import SCENARIO_DIR
+
+INPUTS = {
+    "DipoleUnicycleController": ("x", "y", "theta"),
+    "DipoleBrockettController": ("x1", "x2", "x3"),
+    "UnicyclePlant": ("u1", "u2"),
+    "BrockettPlant": ("u1", "u2"),
+}
+OUTPUTS = {
+    "DipoleUnicycleController": ("u1", "u2", "h", "d"),
+    "DipoleBrockettController": ("u1", "u2", "h"),
+    "UnicyclePlant": ("x", "y", "theta"),
+    "BrockettPlant": ("x1", "x2", "x3"),
+}
+FIXED = {"UnicyclePlant": "x0", "BrockettPlant": "x3_0", "DipoleUnicycleController": "heading_mode"}
+
+
+@pytest.fixture
+def instance(fmu):
+    made = []
+
+    def make(name, instance_name="inst", **kw):
+        inst = FmuInstance(fmu(name), instance_name, **kw)
+        made.append(inst)
+        return inst
+    yield make
+    for inst in made:
+        inst.free()
+
+
+@pytest.mark.parametrize("name", list(INPUTS))
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("logging_on", [True, False])
+def test_non_finite_inputs_give_fmi2_error_and_the_fmu_stays_usable(instance, name, bad, logging_on):
+    fmu = instance(name, logging_on=logging_on)
+    fmu.initialize()
+    for var in INPUTS[name]:
+        fmu.set(**{var: 0.3})
+    before = fmu.get(*OUTPUTS[name])
+    for var in INPUTS[name]:
+        with pytest.raises(FMICallException) as info:
+            fmu.set(**{var: bad})
+        assert info.value.status == 3  # fmi2Error, not fmi2Fatal
+        status, _, message = fmu.messages[-1]
+        assert status == "Error" and f"input {var} = {bad!r} is not finite" in message
+    assert fmu.failed_status is None or fmu.failed_status == 3
+    assert fmu.get(*OUTPUTS[name]) == before  # the bad values were not taken
+    fmu.doStep(0.0, 0.01)  # and the instance goes on
+    assert all(math.isfinite(v) for v in fmu.get(*OUTPUTS[name]))
+
+
+wide = st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, -0.0, 1e-300, -1e-300, 1e300, -1e300, 5e-324]))
+
+
+@pytest.fixture(scope="module")
+def unicycle_controller(fmu):
+    c = FmuInstance(fmu("DipoleUnicycleController"), "hypo_u")
+    c.initialize(k=2.0, epsilon=1e-3)
+    yield c
+    c.free()
+
+
+@pytest.fixture(scope="module")
+def brockett_controller(fmu):
+    c = FmuInstance(fmu("DipoleBrockettController"), "hypo_b")
+    c.initialize()
+    yield c
+    c.free()
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(wide, wide, st.one_of(st.floats(-1e3, 1e3), st.sampled_from([0.0, math.pi / 2, 1e300])))
+def test_unicycle_controller_outputs_finite_and_bounded(unicycle_controller, x, y, theta):
+    c = unicycle_controller
+    c.set(x=x, y=y, theta=theta)
+    u1, u2, h, d, branch = c.get("u1", "u2", "h", "d", "branch")
+    assert all(math.isfinite(v) for v in (u1, u2, h, d))
+    assert 0.0 <= u1 <= 1.0
+    bound = (4 * 2.0 + 6) / 1e-3 if branch == REGULAR else 2.0 * math.pi
+    assert abs(u2) <= bound * (1 + 1e-9)
+    c.doStep(0.0, 1e-3)  # latch the branch, as in a run
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(wide, wide, wide)
+def test_brockett_controller_outputs_finite(brockett_controller, x1, x2, x3):
+    c = brockett_controller
+    c.set(x1=x1, x2=x2, x3=x3)
+    out = c.get("u1", "u2", "h")
+    assert all(math.isfinite(v) for v in out[:2])
+    assert math.isfinite(out[2]) or abs(x1 * x3) == math.inf  # h = x1 x3 itself may overflow
+    c.doStep(0.0, 1e-3)
+
+
+def test_tunable_parameter_is_taken_at_once(instance):
+    c = instance("DipoleUnicycleController")
+    c.initialize(k=1.0)
+    q = (-0.7, 0.4, 0.2)
+    c.set(x=q[0], y=q[1], theta=q[2])
+    c.doStep(0.0, 1e-3)
+    c.set(k=3.0, x_goal=0.5)
+    assert tuple(c.get("u1", "u2")) == unicycle_law(*q, UnicycleGains(k=3.0, x_goal=0.5))[:2]
+
+
+@pytest.mark.parametrize("name,param,value", [("UnicyclePlant", "x0", 1.0), ("BrockettPlant", "x3_0", 2.0),
+                                              ("DipoleUnicycleController", "heading_mode", 1)])
+def test_fixed_parameter_after_initialization_is_refused_with_fmi2_error(instance, name, param, value):
+    f = instance(name)
+    f.initialize()
+    before = f.get(param)
+    with pytest.raises(FMICallException) as info:
+        f.set(**{param: value})
+    assert info.value.status == 3 and "fixed" in f.messages[-1][2] and param in f.messages[-1][2]
+    assert f.get(param) == before
+
+
+def test_invalid_tunable_value_is_refused_and_the_old_one_kept(instance):
+    c = instance("DipoleBrockettController")
+    c.initialize(k=3.0, k1=1.0)
+    with pytest.raises(FMICallException) as info:
+        c.set(k1=2.0)  # k > 2 k1 violated
+    assert info.value.status == 3 and "k1" in c.messages[-1][2]
+    assert c.get("k1") == [1.0]
+
+
+def _band_latched_controller(instance, name):
+    """A unicycle controller whose latched band branch differs from a fresh evaluation."""
+    g = UnicycleGains(epsilon=0.1, epsilon_exit=1.0)
+    c = instance("DipoleUnicycleController", name)
+    c.initialize(epsilon=g.epsilon, epsilon_exit=g.epsilon_exit)
+    q_in = (1.0, 0.0, math.pi / 2 + 0.02)   # |D| < epsilon: enters the band
+    q_hold = (1.0, 0.0, math.pi / 2 + 0.2)  # epsilon < |D| < epsilon_exit
+    assert unicycle_law(*q_in, g).branch == BAND and unicycle_law(*q_hold, g).branch == REGULAR
+    c.set(x=q_in[0], y=q_in[1], theta=q_in[2])
+    c.doStep(0.0, 1e-3)
+    c.set(x=q_hold[0], y=q_hold[1], theta=q_hold[2])
+    assert c.get("branch") == [BAND]  # latched
+    return c, q_hold
+
+
+@pytest.mark.parametrize("name", list(INPUTS))
+def test_rollback_reproduces_the_outputs_bit_for_bit(instance, name):
+    f = instance(name)
+    f.initialize()
+    for i, var in enumerate(INPUTS[name]):
+        f.set(**{var: 0.2 + 0.3 * i})
+    f.doStep(0.0, 0.1)
+    state = f.fmu.getFMUstate()
+    blob = f.fmu.serializeFMUstate(state)
+    outs = OUTPUTS[name] + (("branch",) if "Controller" in name else ())
+    saved = f.get(*outs, *INPUTS[name])
+    f.set(**{INPUTS[name][0]: -1.5})
+    f.doStep(0.1, 0.1)
+    first = f.get(*outs)
+    f.fmu.setFMUstate(state)
+    assert f.get(*outs, *INPUTS[name]) == saved
+    f.set(**{INPUTS[name][0]: -1.5})
+    f.doStep(0.1, 0.1)
+    assert f.get(*outs) == first
+    fresh = instance(name, "fresh")
+    fresh.initialize()
+    restored = fresh.fmu.deSerializeFMUstate(blob)
+    fresh.fmu.setFMUstate(restored)
+    assert fresh.get(*outs, *INPUTS[name]) == saved
+    f.fmu.freeFMUstate(state)
+    fresh.fmu.freeFMUstate(restored)
+
+
+def test_state_round_trip_includes_the_latched_branch(instance):
+    c, q_hold = _band_latched_controller(instance, "latched")
+    blob = c.fmu.serializeFMUstate(c.fmu.getFMUstate())
+    other = instance("DipoleUnicycleController", "other")
+    other.initialize(epsilon=0.1, epsilon_exit=1.0)
+    other.set(x=q_hold[0], y=q_hold[1], theta=q_hold[2])
+    assert other.get("branch") == [REGULAR]  # not latched there
+    other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(blob))
+    assert other.get("branch", "u2") == c.get("branch", "u2")
+    assert other.get("branch") == [BAND]
+
+
+def test_brockett_push_off_latch_survives_a_state_round_trip(instance):
+    c = instance("DipoleBrockettController", "b")
+    c.initialize(band=0.05)
+    c.set(x1=0.0, x2=1.0, x3=1.0)
+    c.doStep(0.0, 1e-3)
+    c.set(x1=0.06, x2=1.0, x3=1.0)   # left the band: regular now
+    c.doStep(1e-3, 1e-3)
+    c.set(x1=0.01, x2=1.0, x3=1.0)   # back in the band, but the regular branch is latched
+    assert c.get("branch") == [0]
+    blob = c.fmu.serializeFMUstate(c.fmu.getFMUstate())
+    other = instance("DipoleBrockettController", "o")
+    other.initialize(band=0.05)
+    other.set(x1=0.01, x2=1.0, x3=1.0)
+    assert other.get("branch") == [1]
+    other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(blob))
+    assert other.get("branch", "u1", "u2") == c.get("branch", "u1", "u2")
+    assert tuple(c.get("u1", "u2")) == brockett_law(0.01, 1.0, 1.0, BrockettGains(band=0.05), 0)[:2]
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_two_robots_in_one_system_have_no_cross_talk(fmu_dir, tmp_path):
+    import dataclasses
+    from dipole_fmu.cosim.master import GaussSeidelMaster
+    from dipole_fmu.cosim.results import ResultWriter
+    from dipole_fmu.scenario import load_scenario
+    r = _cli("run", "two_robots", "--out", str(tmp_path / "two"), "--fmu-dir", str(fmu_dir), "--stop-time", "10",
+             cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    both = np.genfromtxt(tmp_path / "two" / "results.csv", delimiter=",", names=True, deletechars="")
+    scenario = load_scenario(SCENARIO_DIR / "two_robots.toml", fmu_dir)
+    for robot in ("a", "b"):
+        # the same robot alone, in a system of its own
+        mine = {f"controller_{robot}", f"robot_{robot}"}
+        alone = dataclasses.replace(
+            scenario, components=[c for c in scenario.components if c.name in mine],
+            connections=[c for c in scenario.connections if c.src in mine],
+            record=[(c, v) for c, v in scenario.record if c in mine])
+        w = ResultWriter(None, [f"{c}.{v}" for c, v in alone.record])
+        GaussSeidelMaster(alone.components, alone.connections, alone.step, 10.0, record=alone.record).run(w)
+        single = np.array(w.rows)
+        for i, (c, v) in enumerate(alone.record):
+            assert np.array_equal(single[:, i], both[f"{c}.{v}"]), f"{c}.{v}"
+    final = both[-1]
+    assert math.hypot(final["robot_a.x"] - 1.0, final["robot_a.y"] - 1.0) < 1e-2  # after 10 s
+    assert math.hypot(final["robot_b.x"] + 1.0, final["robot_b.y"] + 1.0) < 1e-2
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_interrupted_run_leaves_a_valid_truncated_csv_and_says_so(fmu_dir, tmp_path, sig):
+    text = (SCENARIO_DIR / "fig3_unicycle.toml").read_text().split("[stop]")[0].replace("stop_time = 30.0",
+                                                                                      "stop_time = 5000.0")
+    path = tmp_path / "long.toml"
+    path.write_text(text)
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "dipole_fmu.cli", "run", str(path), "--out", str(out),
+                             "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        csv = out / "results.csv"
+        if csv.is_file() and csv.stat().st_size > 50_000:
+            break
+        time.sleep(0.1)
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    rows = (out / "results.csv").read_text().splitlines()
+    width = len(rows[0].split(","))
+    assert len(rows) > 100 and all(len(r.split(",")) == width for r in rows)
+    data = np.genfromtxt(out / "results.csv", delimiter=",", names=True)
+    assert np.all(np.isfinite(data["time"])) and data["time"][-1] < 5000.0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["interrupted_by"] == signal.Signals(sig).name
+    assert summary["end_time"] == pytest.approx(data["time"][-1])
