@@ -1,0 +1,186 @@
+"""Benchmark: steps per second and peak memory of the fig3 closed loop in several engines.
+
+Each engine runs in its own subprocess (so that peak RSS is its own), the same number of
+steps of the same FMUs; results are reported as ratios against our Gauss-Seidel master
+measured in the same run (these machines are noisy: compare ratios, not absolute numbers).
+
+    python benchmarks/bench_cosim.py [--steps 20000] [--repeat 3] [--out out/benchmark.json]
+
+Engines: ``ours-gs`` and ``ours-jacobi`` (dipole_fmu masters on fmpy), ``fmpy-loop`` (a
+hand-written loop through fmpy's high-level FMU2Slave calls, the peer), ``ecos`` (in-process,
+and ``ecos-pinned`` under ``taskset -c 1``), ``container`` (fmu-manipulation-toolbox container
+FMU under fmpy), ``c-host`` (tests/c_host/fmi2_host.c). Engines that are not installed are
+reported as skipped with the reason.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+H = 1e-3
+ENGINES = ["ours-gs", "ours-jacobi", "fmpy-loop", "ecos", "ecos-pinned", "container", "c-host"]
+
+
+def _scenario(fmu_dir):
+    from dipole_fmu.scenario import find_scenario, load_scenario
+    sc = load_scenario(find_scenario("fig3_unicycle"), fmu_dir)
+    sc.record = [("plant", "x"), ("plant", "y"), ("plant", "theta"), ("controller", "u1"), ("controller", "u2")]
+    sc.step = H
+    return sc
+
+
+def run_engine(engine, steps, fmu_dir, work):
+    """Run one engine in this process; returns (stepping seconds, final plant x)."""
+    sc = _scenario(fmu_dir)
+    T = steps * H
+    if engine in ("ours-gs", "ours-jacobi"):
+        from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster
+        from dipole_fmu.cosim.results import ResultWriter
+        cls = GaussSeidelMaster if engine == "ours-gs" else JacobiMaster
+        w = ResultWriter(None, ["x"] * len(sc.record))
+        m = cls(sc.components, sc.connections, H, T, record=sc.record, progress=False)
+        t0 = time.perf_counter()
+        m.run(w)  # includes instantiation and initialization (a few ms)
+        return time.perf_counter() - t0, w.rows[-1][0]
+    if engine == "fmpy-loop":
+        from dipole_fmu.fmi.instance import FmuInstance
+        c = FmuInstance(sc.component("controller").fmu, "c")
+        p = FmuInstance(sc.component("plant").fmu, "p")
+        c.initialize(**sc.component("controller").start_values)
+        p.initialize(**sc.component("plant").start_values)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            x, y, th = p.get("x", "y", "theta")
+            c.set(x=x, y=y, theta=th)
+            u1, u2 = c.get("u1", "u2")
+            p.set(u1=u1, u2=u2)
+            p.doStep(k * H, H)
+            c.doStep(k * H, H)
+        elapsed = time.perf_counter() - t0
+        x = p.get("x")[0]
+        c.free(), p.free()
+        return elapsed, x
+    if engine in ("ecos", "ecos-pinned"):
+        from dipole_fmu.interop.ecos import run_ecos
+        t0 = time.perf_counter()
+        _, rows = run_ecos(H, T, sc.record, sc)
+        return time.perf_counter() - t0, rows[-1][0]
+    if engine == "container":
+        from fmpy import simulate_fmu
+        from dipole_fmu.interop.container import build_container, output_name
+        fmu = build_container(sc, Path(work) / "container", H)
+        t0 = time.perf_counter()
+        res = simulate_fmu(str(fmu), stop_time=T, step_size=H, output_interval=H)
+        return time.perf_counter() - t0, float(res[output_name("plant", "x")][-1])
+    raise ValueError(engine)
+
+
+def _c_host(steps, fmu_dir, work):
+    import fmpy
+    from fmpy import extract
+    from dipole_fmu.cosim.system import stepping_order
+    from dipole_fmu.interop.native_host import native_environment, system_description
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        return {"skipped": "no C compiler"}
+    exe = Path(work) / "fmi2_host"
+    subprocess.run([gcc, "-O2", "-I", str(Path(fmpy.__file__).parent / "c-code"),
+                    str(ROOT / "tests" / "c_host" / "fmi2_host.c"), "-ldl", "-o", str(exe)], check=True)
+    sc = _scenario(fmu_dir)
+    dirs = {c.name: extract(str(c.fmu)) for c in sc.components}
+    order = stepping_order([c.name for c in sc.components], sc.connections, sc.descriptions)
+    text = system_description(sc, order, dirs, "gauss-seidel", steps)
+    cmd = ["/usr/bin/time", "-f", "%e %M", str(exe)] if Path("/usr/bin/time").exists() else [str(exe)]
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, input=text, capture_output=True, text=True, env=native_environment())
+    elapsed = time.perf_counter() - t0
+    if r.returncode != 0:
+        return {"skipped": f"c host failed: {r.stderr.strip()[-300:]}"}
+    rss = None
+    if cmd[0] == "/usr/bin/time":
+        rss = int(r.stderr.strip().splitlines()[-1].split()[1])
+    return {"seconds": elapsed, "peak_rss_mb": rss / 1024 if rss else None,
+            "final_x": float(r.stdout.splitlines()[-1].split(",")[1])}
+
+
+def measure(engine, steps, fmu_dir):
+    """Run ``engine`` in a subprocess; returns a dict (seconds, steps/s, peak RSS) or a skip reason."""
+    with tempfile.TemporaryDirectory() as work:
+        if engine == "c-host":
+            out = _c_host(steps, fmu_dir, work)
+        else:
+            cmd = [sys.executable, __file__, "--child", engine, "--steps", str(steps), "--fmu-dir", str(fmu_dir),
+                   "--work", work]
+            if engine == "ecos-pinned":
+                if shutil.which("taskset") is None:
+                    return {"skipped": "no taskset"}
+                cmd = ["taskset", "-c", "1"] + cmd
+            r = subprocess.run(cmd, capture_output=True, text=True)
+            if r.returncode != 0 or not r.stdout.strip():
+                return {"skipped": (r.stderr.strip().splitlines() or ["failed"])[-1][:300]}
+            out = json.loads(r.stdout.strip().splitlines()[-1])
+    if "seconds" in out:
+        out["steps_per_s"] = steps / out["seconds"]
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--repeat", type=int, default=3, help="runs per engine; the fastest is kept")
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "benchmark.json")
+    ap.add_argument("--fmu-dir", type=Path, default=ROOT / "out" / "fmus")
+    ap.add_argument("--engines", nargs="*", default=ENGINES)
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--work", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    sys.path.insert(0, str(ROOT))
+    if args.child:
+        if args.child.startswith("ecos"):
+            try:
+                from dipole_fmu.interop.ecos import load_ecospy
+                load_ecospy()
+            except (ImportError, OSError) as exc:
+                print(f"ecos not usable: {exc}", file=sys.stderr)
+                return 1
+        seconds, x = run_engine(args.child, args.steps, args.fmu_dir, args.work)
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(json.dumps({"seconds": seconds, "peak_rss_mb": rss, "final_x": x}))
+        sys.stdout.flush()
+        os._exit(0)
+    from dipole_fmu.scenario import load_scenario, find_scenario
+    load_scenario(find_scenario("fig3_unicycle"), args.fmu_dir)  # builds the FMUs if needed
+    results = {}
+    for engine in args.engines:
+        runs = [measure(engine, args.steps, args.fmu_dir) for _ in range(args.repeat)]
+        ok = [r for r in runs if "seconds" in r]
+        results[engine] = min(ok, key=lambda r: r["seconds"]) if ok else runs[0]
+    base = results.get("ours-gs", {}).get("steps_per_s")
+    print(f"fig3 unicycle loop, {args.steps} steps of h = {H}, best of {args.repeat}, each engine in its own process")
+    print(f"{'engine':<14}{'steps/s':>12}{'vs ours-gs':>12}{'peak RSS MB':>14}{'final x':>24}")
+    for engine, r in results.items():
+        if "steps_per_s" not in r:
+            print(f"{engine:<14}  skipped: {r.get('skipped')}")
+            continue
+        ratio = r["steps_per_s"] / base if base else float("nan")
+        r["ratio_vs_ours_gs"] = ratio
+        rss = f"{r['peak_rss_mb']:.0f}" if r.get("peak_rss_mb") else "?"
+        print(f"{engine:<14}{r['steps_per_s']:>12.0f}{ratio:>12.2f}{rss:>14}{r['final_x']:>24.17g}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"steps": args.steps, "step": H, "results": results}, indent=2) + "\n")
+    print(f"written {args.out}")
+    sys.stdout.flush()
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    main()
