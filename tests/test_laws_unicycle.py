@@ -216,3 +216,34 @@ def test_bad_parameters_are_named(field, value):
     with pytest.raises(ParameterError, match=field):
         check_unicycle_gains(g)
     assert unicycle_gain_problems(UnicycleGains()) == []
+
+
+def test_paper_fig5_switch_comes_from_the_literal_eq13_not_from_the_corrected_law():
+    """Fig. 5 shows D crossing zero (negative to positive) near t = 0.04 from the Fig. 3 start.
+
+    The literal upper branch of (13), evaluated with h = a^T F, reproduces that crossing; the
+    corrected law never brings D to zero from this start (|h0| < 1), so it does not switch.
+    """
+    g = UnicycleGains(k=1.0, epsilon=1e-3)
+
+    def literal(t, q):
+        x, y, th = q
+        u1 = math.tanh(math.hypot(x, y))
+        d = dipole_denominator(x, y, th)
+        if abs(d) <= g.epsilon:
+            fx, fy = point_dipole_field(x, y)
+            u2 = g.k * ((math.atan2(fy, fx) - th + math.pi) % (2 * math.pi) - math.pi)
+        else:
+            u2 = (  # printed (13), upper branch, with h = a^T F = -dipole_output
+                2 * g.k * (-dipole_output(x, y, th))
+                - 6 * u1 / (x * x + y * y) * (x * math.sin(th) - y * math.cos(th)) * math.cos(2 * math.atan2(y, x) - th)
+            ) / ((x * x + y * y) * d)
+        return unicycle_rhs(t, q, (u1, u2))
+
+    ts = np.linspace(0, 0.1, 1001)
+    sol = solve_ivp(literal, (0, 0.1), FIG3_START, t_eval=ts, max_step=1e-4)
+    d = np.array([dipole_denominator(*q) for q in sol.y.T])
+    first = ts[np.argmax(d > 0)]
+    assert d[0] < 0 and np.any(d > 0) and 0.02 < first < 0.08
+    sol = solve_ivp(_closed_loop_rhs(g), (0, 8), FIG3_START, t_eval=np.linspace(0, 8, 801), rtol=1e-10, atol=1e-12)
+    assert all(dipole_denominator(*q) < -1.0 for q in sol.y.T)
