@@ -98,7 +98,7 @@ def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path):
         assert (tmp_path / "o" / name).stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("mode,status", [(2, "fmi2Discard"), (4, "fmi2Fatal")])
+@pytest.mark.parametrize("mode,status", [(1, "fmi2Warning"), (2, "fmi2Discard"), (4, "fmi2Fatal")])
 @pytest.mark.parametrize("master", ["gauss-seidel", "jacobi"])
 def test_failing_fmu_mid_run_keeps_the_results_up_to_the_failure(fmu_dir, tmp_path, mode, status, master):
     text = FIG3.replace('fmu = "UnicyclePlant"', 'fmu = "FaultyUnicyclePlant"').replace(

@@ -15,9 +15,10 @@ dependency order, exit initialization mode).
   (``x_{k+1} = Phi(x_k, law(x_{k-1}), h)`` for k >= 1).
 
 Everything is prepared before the step loop (value-reference arrays and buffers per pair of
-connected components); the loop makes only FMI calls.  Any FMI status above Warning stops
-the run with a :class:`MasterError` naming the component, the time, the call and the FMU's
-last message; what was recorded up to then stays in the result writer.
+connected components); the loop makes only FMI calls.  Any FMI status other than fmi2OK
+(fmi2Warning included) stops the run with a :class:`MasterError` naming the component, the
+time, the call and the FMU's last message; what was recorded up to then stays in the result
+writer.
 """
 from __future__ import annotations
 
@@ -47,7 +48,7 @@ class _Exchange:
     """Copy a group of values from one component's outputs to another's inputs, one get and one set."""
 
     __slots__ = ("src", "dst", "get", "set", "src_c", "dst_c", "src_vr", "dst_vr", "n", "buf", "src_name",
-                 "dst_name")
+                 "dst_name", "get_name", "set_name")
 
     def __init__(self, src, dst, pairs, integer):
         self.src, self.dst = src, dst
@@ -59,6 +60,8 @@ class _Exchange:
         self.buf = ((c_int if integer else c_double) * n)()
         self.get = src.fmu.fmi2GetInteger if integer else src.fmu.fmi2GetReal
         self.set = dst.fmu.fmi2SetInteger if integer else dst.fmu.fmi2SetReal
+        self.get_name = "fmi2GetInteger" if integer else "fmi2GetReal"
+        self.set_name = "fmi2SetInteger" if integer else "fmi2SetReal"
         self.src_c, self.dst_c = src.fmu.component, dst.fmu.component
 
 
@@ -156,15 +159,18 @@ class FixedStepMaster:
         self.status = RunStatus.FAILED
         raise MasterError(comp, t, call, f"fmi2{label}", inst.last_message()) from None
 
+    def _call(self, comp, t, fname, f, *args):
+        """One FMI call; any status but fmi2OK stops the run (fmpy raises above Warning only)."""
+        try:
+            status = f(*args)
+        except FMICallException as exc:
+            self._fail(comp, t, exc)
+        if status:
+            self._fail(comp, t, FMICallException(fname, status))
+
     def _transfer(self, e, t):
-        try:
-            e.get(e.src_c, e.src_vr, e.n, e.buf)
-        except FMICallException as exc:
-            self._fail(e.src_name, t, exc)
-        try:
-            e.set(e.dst_c, e.dst_vr, e.n, e.buf)
-        except FMICallException as exc:
-            self._fail(e.dst_name, t, exc)
+        self._call(e.src_name, t, e.get_name, e.get, e.src_c, e.src_vr, e.n, e.buf)
+        self._call(e.dst_name, t, e.set_name, e.set, e.dst_c, e.dst_vr, e.n, e.buf)
 
     def _propagate(self, t):
         for e in self.all_exchanges:
@@ -173,38 +179,31 @@ class FixedStepMaster:
     def _initialize(self):
         t0 = self.start_time
         for comp in self.components:
-            inst = self.instances[comp.name]
+            fmu = self.instances[comp.name].fmu
+            self._call(comp.name, t0, "fmi2SetupExperiment", fmu.setupExperiment, None, t0, self.stop_time)
+            self._call(comp.name, t0, "fmi2EnterInitializationMode", fmu.enterInitializationMode)
             try:
-                inst.fmu.setupExperiment(startTime=t0, stopTime=self.stop_time)
-                inst.fmu.enterInitializationMode()
-                inst.set(**comp.start_values)
+                self.instances[comp.name].set(**comp.start_values)
             except FMICallException as exc:
                 self._fail(comp.name, t0, exc)
         self._propagate(t0)
         for name in self.order:
-            try:
-                self.instances[name].fmu.exitInitializationMode()
-            except FMICallException as exc:
-                self._fail(name, t0, exc)
+            fmu = self.instances[name].fmu
+            self._call(name, t0, "fmi2ExitInitializationMode", fmu.exitInitializationMode)
         self._propagate(t0)
 
     def _sample(self, t):
         row = [0.0] * len(self.record)
+        call = self._call
         for get, c, vr, n, buf, idx, comp in self.rec_groups:
-            try:
-                get(c, vr, n, buf)
-            except FMICallException as exc:
-                self._fail(comp, t, exc)
+            call(comp, t, "fmi2Get", get, c, vr, n, buf)
             for j, i in enumerate(idx):
                 row[i] = buf[j]
         return row
 
     def _do_step(self, name, t, h):
-        inst = self.instances[name]
-        try:
-            inst.fmu.fmi2DoStep(inst.fmu.component, t, h, 1)
-        except FMICallException as exc:
-            self._fail(name, t, exc)
+        fmu = self.instances[name].fmu
+        self._call(name, t, "fmi2DoStep", fmu.fmi2DoStep, fmu.component, t, h, 1)
 
     def step_once(self, t, h):
         """Advance every component from t to t + h (the algorithm's one step)."""

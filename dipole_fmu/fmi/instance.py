@@ -14,7 +14,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real,
+                       fmi2ValueReference)
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
@@ -97,16 +98,21 @@ class FmuInstance:
         return self.variable(name).valueReference
 
     def set(self, **values):
-        """Set variables by name (Real and Integer)."""
+        """Set variables by name (Real and Integer); any status but fmi2OK raises
+        FMICallException (fmpy itself raises only above fmi2Warning)."""
         for name, value in values.items():
             var = self.variable(name)
+            vr = (fmi2ValueReference * 1)(var.valueReference)
+            if var.type == "Integer":
+                name, call, buf = "fmi2SetInteger", self.fmu.fmi2SetInteger, (fmi2Integer * 1)(int(value))
+            else:
+                name, call, buf = "fmi2SetReal", self.fmu.fmi2SetReal, (fmi2Real * 1)(float(value))
             try:
-                if var.type == "Integer":
-                    self.fmu.setInteger([var.valueReference], [int(value)])
-                else:
-                    self.fmu.setReal([var.valueReference], [float(value)])
+                status = call(self.fmu.component, vr, 1, buf)
             except FMICallException as exc:
                 raise self.failed(exc)
+            if status:  # fmi2Warning: treated as a failure too
+                raise self.failed(FMICallException(name, status))
 
     def get(self, *names):
         """Values of variables by name, in order (Integer variables as int)."""

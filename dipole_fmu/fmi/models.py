@@ -355,24 +355,28 @@ class BrockettPlantModel(_PlantModel):
 class FaultyUnicyclePlantModel(UnicyclePlantModel):
     """Fault injection: the unicycle plant, failing in the doStep that reaches ``fail_time``.
 
-    For testing masters and importers: ``fail_mode = 2`` returns fmi2Discard (with a logged
-    message), ``fail_mode = 4`` raises, which pythonfmu turns into fmi2Fatal.
+    For testing masters and importers: ``fail_mode = 1`` logs a warning (the status shim returns
+    fmi2Warning) and steps on, ``2`` returns fmi2Discard (with a logged message), ``4`` raises,
+    which pythonfmu turns into fmi2Fatal.
     """
 
     model_name = "FaultyUnicyclePlant"
     description = "Unicycle kinematics (9) that fails on purpose at fail_time (fault injection for tests)"
     interface = UnicyclePlantModel.interface + (
         parameter("fail_time", "Time at which doStep fails", "s", 1.0, FIXED),
-        parameter("fail_mode", "2: doStep returns fmi2Discard; 4: doStep raises (fmi2Fatal)", None, 2,
-                  FIXED, INTEGER, 2, 4),
+        parameter("fail_mode", "1: doStep warns (fmi2Warning); 2: returns fmi2Discard; 4: raises (fmi2Fatal)",
+                  None, 2, FIXED, INTEGER, 1, 4),
     )
 
     def do_step(self, current_time, step_size):
         if self.initialized and current_time + step_size > self.values["fail_time"] * (1 + 1e-12):
             message = f"{self.model_name}: injected fault in doStep at t={current_time!r}"
-            if self.values["fail_mode"] == 4:
+            mode = self.values["fail_mode"]
+            if mode == 4:
                 raise RuntimeError(message)
-            self.log(message, 2)
+            self.log(message, mode)
+            if mode == 1:
+                return super().do_step(current_time, step_size)
             return False
         return super().do_step(current_time, step_size)
 
