@@ -157,6 +157,13 @@ def main(argv=None):
     except MasterError as exc:
         print(f"dipole-fmu: run failed: {exc} (results up to the failure are on disk)", file=sys.stderr)
         return 1
+    except OSError as exc:  # output paths: an existing file where a folder is wanted, no permission...
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"dipole-fmu: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # last resort: one line, never a bare traceback
+        print(f"dipole-fmu: internal error: {type(exc).__name__}: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     except BuildError as exc:
         print(f"dipole-fmu: build error: {exc}", file=sys.stderr)
         return 1
@@ -169,6 +176,9 @@ def exit_without_finalization(code):
     ("corrupted double-linked list", seen in about 1 of 10 runs under test load), after all
     work is done. Every result file is closed before this is called.
     """
+    ssp = sys.modules.get("dipole_fmu.ssp")
+    if ssp is not None:
+        ssp.remove_extractions()  # atexit does not run after os._exit
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,6 +102,7 @@ class Scenario:
             md_vars = {v.name: v for v in self.descriptions[comp].modelVariables}
             _check_settable(where, var, md_vars)
             comps[comp][var] = _typed(where, md_vars[var], _number(where, value, from_text=True))
+            _check_model_parameters(where, self.descriptions[comp], comps[comp])
         out = dataclasses.replace(
             self, components=[Component(c.name, c.fmu, comps[c.name]) for c in self.components])
         if master is not None:
@@ -143,6 +145,22 @@ def _typed(where, var, value):
     return float(value)
 
 
+def _check_model_parameters(where, md, values):
+    """For our own FMUs, check the parameters with the model's own analysis before running
+    (the FMU would refuse them at initialization anyway, with fmi2Error)."""
+    from .fmi.models import MODELS
+    from .laws.common import ParameterError
+    model_class = MODELS.get(md.modelName)
+    if model_class is None:
+        return
+    model = model_class()
+    model.values.update(values)
+    try:
+        model.check_parameters()
+    except ParameterError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
 def _check_keys(where, table, allowed):
     if not isinstance(table, dict):
         raise ScenarioError(f"{where}: expected a table")
@@ -159,12 +177,18 @@ def _check_settable(where, var, md_vars):
 
 
 def _check_times(where, step, start, stop, key):
+    from .cosim.master import MAX_STEPS
+    for name, value in (("step", step), ("start_time", start), ("stop_time", stop)):
+        if not math.isfinite(value):
+            raise ScenarioError(f"{where}: {key}: {name} must be finite, got {value!r}")
     if not step > 0:
         raise ScenarioError(f"{where}: {key}: step must be > 0, got {step!r}")
     if not stop > start:
         raise ScenarioError(f"{where}: {key}: stop_time {stop!r} must be after start_time {start!r}")
     if step > stop - start:
         raise ScenarioError(f"{where}: {key}: step {step!r} is longer than the run ({stop - start!r})")
+    if (stop - start) / step > MAX_STEPS:
+        raise ScenarioError(f"{where}: {key}: step {step!r} gives more than {MAX_STEPS:,} steps")
 
 
 def resolve_fmu(spec, scenario_path, fmu_dir):
@@ -216,9 +240,15 @@ def load_scenario(path, fmu_dir):
             raise ScenarioError(str(exc)) from None
         return scenario_from_dict(raw, path, fmu_dir)
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ScenarioError(f"{f}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{f}: is a directory, not a scenario file") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{f}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{f}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{f}: invalid TOML: {exc}") from None
     return scenario_from_dict(raw, path, fmu_dir)
@@ -255,7 +285,11 @@ def scenario_from_dict(raw, path, fmu_dir):
         if fmu is None:
             raise ScenarioError(f"{where}.fmu: unknown FMU {table['fmu']!r}{_hint(table['fmu'], FMUS_BY_NAME)}"
                                 " (neither a built-in FMU nor an existing file)")
-        md = read_model_description(str(fmu))
+        try:
+            md = read_model_description(str(fmu))
+        except Exception as exc:  # fmpy raises zipfile, XML and validation errors alike
+            raise ScenarioError(f"{where}.fmu: {fmu} is not a valid FMU: {type(exc).__name__}: "
+                                + " ".join(str(exc).split())[:300]) from None
         descriptions[name] = md
         md_vars = {v.name: v for v in md.modelVariables}
         params = table.get("parameters", {})
@@ -266,6 +300,7 @@ def scenario_from_dict(raw, path, fmu_dir):
             _check_settable(f"{where}.parameters.{var}", var, md_vars)
             values[var] = _typed(f"{where}.parameters.{var}", md_vars[var],
                                  _number(f"{where}.parameters.{var}", value))
+        _check_model_parameters(f"{where}.parameters", md, values)
         components.append(Component(name, fmu, values))
 
     def variable(where, ref):
@@ -345,5 +380,11 @@ def scenario_from_dict(raw, path, fmu_dir):
                 record.append(ref)
         stop_cond = StopCondition([f"{c}.{v}" for c, v in state_refs], goal, accept_opposite_heading=opposite, **kw)
 
-    return Scenario(path, raw.get("name", path.stem), raw.get("description", ""), components, connections,
+    name = raw.get("name", path.stem)
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name in (".", ".."):
+        raise ScenarioError(f"{f}: name: expected a simple name (letters, digits, '_', '-', '.'), got {name!r}")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(f"{f}: description: expected a string, got {description!r}")
+    return Scenario(path, name, description, components, connections,
                     master, step, start, stop, record, stop_cond, descriptions)

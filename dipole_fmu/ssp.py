@@ -60,6 +60,8 @@ def export_ssp(scenario, target):
     pathlib.Path
     """
     target = Path(target)
+    if target.is_dir():
+        raise IsADirectoryError(21, "is a directory, not an .ssp file to write", str(target))
     root = ET.Element(_q("ssd:SystemStructureDescription"), {"version": "1.0", "name": scenario.name})
     system = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name, "description": scenario.description})
     elements = ET.SubElement(system, _q("ssd:Elements"))
@@ -123,9 +125,21 @@ def export_ssp(scenario, target):
     return target
 
 
+_EXTRACTIONS = []
+
+
+def remove_extractions():
+    """Remove the folders SSP archives were extracted to (also registered with atexit)."""
+    while _EXTRACTIONS:
+        shutil.rmtree(_EXTRACTIONS.pop(), ignore_errors=True)
+
+
+atexit.register(remove_extractions)
+
+
 def _extract(path):
     tmp = Path(tempfile.mkdtemp(prefix="dipole_fmu_ssp_"))
-    atexit.register(shutil.rmtree, tmp, True)
+    _EXTRACTIONS.append(tmp)
     try:
         with zipfile.ZipFile(path) as z:
             z.extractall(tmp)

@@ -21,3 +21,14 @@ def test_unknown_fmu_is_one_line_and_exit_2(tmp_path):
     r = _cli("build", "--out", str(tmp_path), "--fmu", "Nope")
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "Nope" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_every_subpackage_is_installed():
+    """pyproject.toml lists packages explicitly: a new subpackage must be added there."""
+    import tomllib
+    from pathlib import Path
+    root = Path(__file__).parents[1]
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {"dipole_fmu" + ("." + ".".join(p.parent.relative_to(root / "dipole_fmu").parts) if p.parent != root / "dipole_fmu" else "")
+             for p in (root / "dipole_fmu").rglob("__init__.py")}
+    assert found <= listed, found - listed

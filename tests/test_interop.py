@@ -15,6 +15,7 @@ from fmpy import extract, simulate_fmu
 
 from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster
 from dipole_fmu.cosim.results import ResultWriter
+from dipole_fmu.laws.brockett import BrockettGains, brockett_law
 from dipole_fmu.laws.unicycle import UnicycleGains, unicycle_law
 from dipole_fmu.scenario import find_scenario, load_scenario
 from dipole_fmu.ssp import export_ssp
@@ -24,9 +25,17 @@ TOL = 1e-9
 HERE = Path(__file__).parent
 
 
-@pytest.fixture(scope="module")
-def scenario(fmu_dir):
-    return load_scenario(find_scenario("fig3_unicycle"), fmu_dir)
+@pytest.fixture(scope="module", params=["fig3_unicycle", "fig7_brockett"])
+def scenario(fmu_dir, request):
+    return load_scenario(find_scenario(request.param), fmu_dir)
+
+
+def law_at(scenario, state):
+    """The controller's law at a plant state, with the scenario's gains (fresh branch)."""
+    params = scenario.component("controller").start_values
+    if scenario.descriptions["controller"].modelName == "DipoleBrockettController":
+        return brockett_law(*state, BrockettGains(**params))
+    return unicycle_law(*state, UnicycleGains(**params))
 
 
 def ours(scenario, master, record=None):
@@ -46,7 +55,7 @@ def _ecospy():
     return run_ecos
 
 
-STATE = slice(0, 3)  # plant x, y, theta in the fig3 record
+STATE = slice(0, 3)  # the plant state comes first in both records
 
 
 def test_ecos_matches_our_jacobi_master(scenario):
@@ -59,9 +68,8 @@ def test_ecos_matches_our_jacobi_master(scenario):
     assert np.max(np.abs(rows[:, STATE] - mine[:, STATE])) < TOL
     # Documented difference: ecos samples after its exchange, so its controller outputs are
     # the law at the plant state of the same time (ours are one exchange older in Jacobi).
-    g = UnicycleGains(k=1.0, epsilon=1e-3)
     for k in range(len(rows)):
-        law = unicycle_law(*mine[k, STATE], g)
+        law = law_at(scenario, mine[k, STATE])
         assert abs(rows[k, 3] - law.u1) < TOL and abs(rows[k, 4] - law.u2) < TOL
 
 

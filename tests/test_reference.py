@@ -20,7 +20,7 @@ SYSTEMS = {
 T = 3.0
 
 
-def _cosim(fmu, system, master, h):
+def _cosim(fmu, system, master, h, T=T):
     ctrl, plant, states, inits, x0, gains = SYSTEMS[system]
     params = {n: getattr(gains, n) for n in ("k", "k1") if hasattr(gains, n)}
     comps = [Component("controller", fmu(ctrl), params), Component("plant", fmu(plant), dict(zip(inits, x0)))]
@@ -32,8 +32,8 @@ def _cosim(fmu, system, master, h):
     return np.array(w.times), np.array(w.rows)
 
 
-def _error(fmu, system, master, h):
-    t, rows = _cosim(fmu, system, master, h)
+def _error(fmu, system, master, h, T=T):
+    t, rows = _cosim(fmu, system, master, h, T)
     ref = closed_loop_reference(system, SYSTEMS[system][4], SYSTEMS[system][5], t)
     return np.max(np.abs(rows - ref))
 
@@ -60,4 +60,5 @@ def test_cosimulation_converges_to_the_reference_with_order_one(fmu, system, mas
     ("brockett", GaussSeidelMaster, 2e-3), ("brockett", JacobiMaster, 6e-3),
 ])
 def test_trajectory_at_h_1e_3_stays_within_tolerance(fmu, system, master, tol):
-    assert _error(fmu, system, master, 1e-3) < tol
+    # the whole run: the fig3 robot reaches its goal (1e-3) at t = 6.8 s, fig7 at 12.4 s
+    assert _error(fmu, system, master, 1e-3, T=14.0) < tol

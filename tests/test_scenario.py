@@ -38,7 +38,7 @@ def test_unreached_goal_says_so_and_exits_non_zero(fmu_dir, tmp_path):
 
 
 def test_bad_set_override_is_one_line(fmu_dir, tmp_path):
-    for arg, message in [("controller.kk=1", "unknown variable 'kk' (did you mean 'k'?)"),
+    for arg, message in [("controller.k=-1", "parameter k = -1.0 must be a finite number > 0"),("controller.kk=1", "unknown variable 'kk' (did you mean 'k'?)"),
                          ("controler.k=1", "unknown component 'controler' (did you mean 'controller'?)"),
                          ("controller.k=fast", "expected a number, got 'fast'"),
                          ("controller.u1=1", "u1 is an output"), ("k=1", "expected COMPONENT.NAME=VALUE")]:
@@ -76,6 +76,13 @@ BAD = [
     (FIG3.replace("goal = [0.0, 0.0, 0.0]", "goal = [0.0, 0.0]"), "'state' and 'goal' must be lists of the same length"),
     (FIG3.replace("step = 1e-3", "step = 0.0"), "step must be > 0"),
     ("name = 'x'\n[simulation]\nstep = 0.1\nstop_time = 1.0\n", "components: expected one [components.NAME] table"),
+    (FIG3.replace("k = 1.0,", "k = -1.0,"),
+     "components.controller.parameters: DipoleUnicycleController: parameter k = -1.0 must be a finite number > 0"),
+    (FIG3.replace("epsilon = 1e-3", "epsilon = 3.0"), "need epsilon < epsilon_exit < 2"),
+    (FIG3.replace("stop_time = 30.0", "stop_time = inf"), "simulation.stop_time: expected a finite number, got inf"),
+    (FIG3.replace("step = 1e-3", "step = 1e-12"), "gives more than 100,000,000 steps"),
+    (FIG3.replace('name = "fig3_unicycle"', "name = 5"), "name: expected a simple name"),
+    (FIG3.replace('name = "fig3_unicycle"', 'name = "../../x"'), "name: expected a simple name"),
 ]
 
 
@@ -115,3 +122,43 @@ def test_failing_fmu_mid_run_keeps_the_results_up_to_the_failure(fmu_dir, tmp_pa
     assert all(len(row.split(",")) == len(rows[0].split(",")) for row in rows)
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["status"] == "failed" and summary["end_time"] == 0.5 and "fmi2DoStep" in summary["message"]
+
+
+def test_bad_files_and_paths_are_one_line_errors(fmu_dir, tmp_path):
+    not_zip = tmp_path / "Broken.fmu"
+    not_zip.write_text("not a zip")
+    broken = tmp_path / "broken.toml"
+    broken.write_text(FIG3.replace('fmu = "UnicyclePlant"', 'fmu = "Broken.fmu"'))
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes("name = 'caf\xe9'\n".encode("latin-1"))
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    (tmp_path / "adir").mkdir()
+    cases = [
+        (("run", str(broken)), "components.plant.fmu:", "is not a valid FMU"),
+        (("run", str(latin)), "latin.toml", "not a UTF-8 text file"),
+        (("run", str(tmp_path / "adir")), "adir", "is a directory"),
+        (("run", "fig7_brockett", "--stop-time", "1", "--out", str(a_file / "sub")), "a_file", ""),
+        (("run", "fig7_brockett", "--stop-time", "inf"), "stop_time must be finite", ""),
+        (("run", "fig7_brockett", "--step", "1e-300"), "more than 100,000,000 steps", ""),
+        (("export-ssp", "fig7_brockett", "-o", str(tmp_path / "adir")), "adir", "is a directory"),
+        (("build", "--out", str(a_file), "--fmu", "BrockettPlant"), "a_file", ""),
+    ]
+    for args, first, second in cases:
+        r = _cli(*args, "--fmu-dir", str(fmu_dir), cwd=tmp_path) if args[0] != "build" else _cli(*args, cwd=tmp_path)
+        assert r.returncode == 2, (args, r.stderr)
+        assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, (args, r.stderr)
+        assert first in r.stderr and second in r.stderr, (args, r.stderr)
+
+
+def test_fmu_message_is_reported_when_the_failing_fmu_is_not_the_last_loaded(fmu_dir, tmp_path):
+    # the faulty plant first: its message must not be lost to the controller instantiated after it
+    text = FIG3.replace('fmu = "UnicyclePlant"', 'fmu = "FaultyUnicyclePlant"').replace(
+        "theta0 = -1.5707963267948966 }", "theta0 = -1.5707963267948966, fail_time = 0.5, fail_mode = 2 }")
+    head, rest = text.split("[components.controller]")
+    ctrl, plant = rest.split("[components.plant]")
+    path = tmp_path / "plant_first.toml"
+    path.write_text(head + "[components.plant]" + plant.split("[[connections]]", 1)[0] + "[components.controller]"
+                    + ctrl + "[[connections]]" + plant.split("[[connections]]", 1)[1])
+    r = _cli("run", str(path), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 1 and "injected fault in doStep at t=0.5" in r.stderr, r.stderr

@@ -65,6 +65,29 @@ class _Exchange:
         self.src_c, self.dst_c = src.fmu.component, dst.fmu.component
 
 
+#: Longest run accepted (communication steps); a longer one is almost surely a unit mistake.
+MAX_STEPS = 100_000_000
+
+
+class TimeGrid:
+    """Communication points ``t_k = t0 + k h`` (no accumulated drift), the last one at the stop
+    time; computed on demand, so a long run costs no memory for its grid."""
+
+    def __init__(self, start, step, stop):
+        self.start, self.step, self.stop = start, step, stop
+        self.n = math.ceil((stop - start) / step - 1e-9)  # number of steps
+
+    def __len__(self):
+        return self.n + 1
+
+    def __getitem__(self, k):
+        if k < 0:
+            k += self.n + 1
+        if not 0 <= k <= self.n:
+            raise IndexError(k)
+        return self.stop if k == self.n else self.start + k * self.step
+
+
 class RunStatus:
     """Why a run ended."""
 
@@ -97,8 +120,10 @@ class FixedStepMaster:
                  stop_condition=None, progress=None):
         if not (math.isfinite(step) and step > 0):
             raise SystemDefinitionError(f"step must be a finite number > 0, got {step!r}")
-        if not stop_time > start_time:
-            raise SystemDefinitionError(f"stop time {stop_time!r} must be after the start time {start_time!r}")
+        if not (math.isfinite(start_time) and math.isfinite(stop_time) and stop_time > start_time):
+            raise SystemDefinitionError(f"stop time {stop_time!r} must be finite and after the start time {start_time!r}")
+        if (stop_time - start_time) / step > MAX_STEPS:
+            raise SystemDefinitionError(f"step {step!r} gives more than {MAX_STEPS:,} steps up to {stop_time!r}")
         self.components = list(components)
         self.connections = list(connections)
         self.step, self.start_time, self.stop_time = float(step), float(start_time), float(stop_time)
@@ -211,9 +236,8 @@ class FixedStepMaster:
 
     # -- the run --------------------------------------------------------------------------
     def times(self):
-        """Communication points t_k = t0 + k h, the last one at the stop time."""
-        n = math.ceil((self.stop_time - self.start_time) / self.step - 1e-9)
-        return [self.start_time + k * self.step for k in range(n)] + [self.stop_time]
+        """Communication points t_k = t0 + k h, the last one at the stop time (a TimeGrid)."""
+        return TimeGrid(self.start_time, self.step, self.stop_time)
 
     def run(self, writer):
         """Initialize, step to the stop time (or the stop condition), record into ``writer``.
@@ -303,16 +327,11 @@ class JacobiMaster(FixedStepMaster):
     algorithm = "jacobi"
 
     def step_once(self, t, h):
+        call = self._call
         for e in self.all_exchanges:
-            try:
-                e.get(e.src_c, e.src_vr, e.n, e.buf)
-            except FMICallException as exc:
-                self._fail(e.src_name, t, exc)
+            call(e.src_name, t, e.get_name, e.get, e.src_c, e.src_vr, e.n, e.buf)
         for e in self.all_exchanges:
-            try:
-                e.set(e.dst_c, e.dst_vr, e.n, e.buf)
-            except FMICallException as exc:
-                self._fail(e.dst_name, t, exc)
+            call(e.dst_name, t, e.set_name, e.set, e.dst_c, e.dst_vr, e.n, e.buf)
         for name in self.order:
             self._do_step(name, t, h)
 

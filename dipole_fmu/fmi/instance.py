@@ -19,6 +19,21 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
+# fmpy's logger proxy (which formats the FMU's printf-style messages) keeps ONE Python logger
+# for the whole process: the last one installed.  So there is one process-wide dispatcher, and
+# each instance's callbacks carry its own componentEnvironment, by which messages are routed.
+_INSTANCES = {}
+_next_id = [1]
+
+
+def _dispatch(env, instance_name, status, category, message):
+    inst = _INSTANCES.get(env or 0)
+    if inst is not None:
+        inst._log(status, category, message)
+
+
+_DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)
+
 
 class FmuInstance:
     """An instantiated FMU.
@@ -52,10 +67,14 @@ class FmuInstance:
         self.unzip_dir = extract(str(fmu_path)) if self._own_dir else str(fmu_path)
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.messages = []
+        self._env_id = _next_id[0]
+        _next_id[0] += 1
+        _INSTANCES[self._env_id] = self
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.logger = _DISPATCH
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks.componentEnvironment = self._env_id
         from fmpy.logging import addLoggerProxy
         addLoggerProxy(byref(self._callbacks))
         self.fmu = FMU2Slave(guid=self.model_description.guid, unzipDirectory=self.unzip_dir,
@@ -76,7 +95,7 @@ class FmuInstance:
             self.failed_status = max(self.failed_status or 0, exc.status)
         return exc
 
-    def _log(self, component, instance_name, status, category, message):
+    def _log(self, status, category, message):
         self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
                               category.decode(errors="replace") if category else "",
                               message.decode(errors="replace") if message else ""))
@@ -167,6 +186,7 @@ class FmuInstance:
             # (about 1 run in 7 that loaded and unloaded four FMUs).
             self.fmu.fmi2FreeInstance(self.fmu.component)
         finally:
+            _INSTANCES.pop(self._env_id, None)
             if self._own_dir:
                 shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
