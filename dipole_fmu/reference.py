@@ -17,34 +17,44 @@ from .laws.common import wrap_angle
 from .plants import brockett_rhs, unicycle_rhs
 
 
-def _unicycle_events(g, branch):
-    def local(q):
-        return unicycle.to_goal_frame(*q, g.x_goal, g.y_goal, g.theta_goal)
+def _unicycle_events(g, branch, q0):
+    """(event function, direction, next branch) for the switches out of ``branch``."""
+    U = unicycle
 
-    def d(t, q):
-        return unicycle.dipole_denominator(*local(q))
+    def local(q):
+        return U.to_goal_frame(*q, g.x_goal, g.y_goal, g.theta_goal)
+
+    def abs_d(q):
+        return abs(U.dipole_denominator(*local(q)))
 
     def r(t, q):
         xr, yr, _ = local(q)
         return math.hypot(xr, yr) - g.r_stop
 
-    def misalignment(t, q):
-        xr, yr, th = local(q)
-        return abs(wrap_angle(point_dipole_heading(xr, yr) - th)) - g.align_tol
+    def after_turn(q):  # the turn ends: the law decides between band and regular
+        return U.BAND if abs_d(q) <= g.epsilon else U.REGULAR
 
-    events = [r]
-    if branch == unicycle.REGULAR:
-        events.append(lambda t, q: abs(d(t, q)) - g.epsilon)
-    elif branch == unicycle.BAND:
-        events.append(lambda t, q: abs(d(t, q)) - g.epsilon_exit)
-    elif branch == unicycle.TURN:
-        events.append(misalignment)
+    events = [(r, -1, lambda q: U.AT_GOAL)]
+    if branch == U.REGULAR:
+        events.append((lambda t, q: abs_d(q) - g.epsilon, -1, lambda q: U.BAND))
+    elif branch == U.BAND:
+        events.append((lambda t, q: abs_d(q) - g.epsilon_exit, +1, lambda q: U.REGULAR))
+    elif branch == U.TURN:
+        def misalignment(t, q):
+            xr, yr, th = local(q)
+            return abs(wrap_angle(point_dipole_heading(xr, yr) - th)) - g.align_tol
+        events.append((misalignment, -1, after_turn))
     return events
 
 
-def _brockett_events(g, branch):
+def _brockett_events(g, branch, q0):
+    if branch == brockett.PUSH_OFF and q0[0] == 0.0 and q0[2] == 0.0:
+        return []  # x1 = x3 = 0 is invariant under push-off (u1 = 0, dx3/dt = 0): it never ends
     if branch == brockett.PUSH_OFF:
-        return [lambda t, x: abs(x[0]) - g.band, lambda t, x: abs(x[2]) - g.band * abs(x[0])]
+        # push-off holds while |x1| <= band and |x3| >= band |x1|: one function, >= 0 inside
+        def inside(t, x):
+            return min(g.band - abs(x[0]), abs(x[2]) - g.band * abs(x[0]))
+        return [(inside, -1, lambda x: brockett.REGULAR)]
     return []
 
 
@@ -56,6 +66,9 @@ SYSTEMS = {
 
 def closed_loop_reference(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
     """Integrate the continuous-time closed loop.
+
+    The branch is held between switching events (the law is evaluated with ``hold=True``);
+    at an event the next branch follows from which switching condition was met.
 
     Parameters
     ----------
@@ -74,37 +87,38 @@ def closed_loop_reference(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
     law, rhs_plant, events_for, stopped = SYSTEMS[system]
     t_eval = np.asarray(t_eval, dtype=float)
     out = np.empty((len(t_eval), 3))
-    t, q, branch = float(t_eval[0]), np.array(x0, dtype=float), -1
+    t, q = float(t_eval[0]), np.array(x0, dtype=float)
+    branch = law(*q, gains).branch
     i = 0
-    while i < len(t_eval):
-        branch = law(*q, gains, branch).branch
+    for _ in range(10_000):  # segments; a run with more switches than this is not a reference
         if branch == stopped:  # at the goal the robot does not move
             out[i:] = q
-            break
+            return out
         b = branch
 
         def rhs(s, x):
-            c = law(*x, gains, b)
-            return rhs_plant(s, x, c[:2])
+            return rhs_plant(s, x, law(*x, gains, b, hold=True)[:2])
 
-        events = events_for(gains, b)
-        for e in events:
-            e.terminal = True
+        specs = events_for(gains, b, q)
+        events = []
+        for fn, direction, _ in specs:
+            fn.terminal, fn.direction = True, direction
+            events.append(fn)
         todo = t_eval[i:]
-        sol = solve_ivp(rhs, (t, float(todo[-1])), q, t_eval=todo, events=events or None,
+        todo = todo[todo >= t]
+        sol = solve_ivp(rhs, (t, float(t_eval[-1])), q, t_eval=todo, events=events or None,
                         rtol=rtol, atol=atol, method="DOP853")
-        n = sol.y.shape[1]
-        out[i:i + n] = sol.y.T
-        i += n
-        if sol.status == 1:  # an event: continue from it with the next branch
-            te = [ev for ev in sol.t_events if len(ev)]
-            t = float(min(ev[0] for ev in te))
-            q = sol.y_events[[k for k, ev in enumerate(sol.t_events) if len(ev) and ev[0] == t][0]][0]
-            q = np.array(q)
-            # step just past the switching surface so that the law's own test agrees
-            q = q + 1e-12 * np.array(rhs(t, q))
-        elif sol.status != 0:
+        y = np.asarray(sol.y, dtype=float).reshape(3, -1)
+        out[i:i + y.shape[1]] = y.T
+        i += y.shape[1]
+        if sol.status == 0:
+            return out
+        if sol.status != 1:
             raise RuntimeError(f"solve_ivp failed: {sol.message}")
-        else:
-            break
-    return out
+        k = min((j for j, te in enumerate(sol.t_events) if len(te)), key=lambda j: sol.t_events[j][0])
+        t = float(sol.t_events[k][0])
+        q = np.array(sol.y_events[k][0], dtype=float)
+        branch = specs[k][2](q)
+        if i >= len(t_eval):
+            return out
+    raise RuntimeError("closed_loop_reference: too many branch switches")

@@ -76,24 +76,32 @@ def test_k_must_exceed_2_k1_for_bounded_u2():
 
 
 def _sampled(x, g, T, dt):
-    b, prev, switches, u2max = UNSET, None, 0, 0.0
+    b, prev, switches, u2max, entry = UNSET, None, 0, 0.0, None
     for _ in range(int(round(T / dt))):
         c = brockett_law(*x, g, b)
         switches += prev is not None and c.branch != prev
+        if c.branch == REGULAR and prev != REGULAR:
+            entry = x
         prev = b = c.branch
-        u2max = max(u2max, abs(c.u2))
+        if c.branch == REGULAR:
+            u2max = max(u2max, abs(c.u2))
         x = brockett_step(*x, c.u1, c.u2, dt)
-    return x, switches, u2max
+    return x, switches, u2max, entry
 
 
 @pytest.mark.parametrize("x0", [(0.0, 1.0, 1.0), (0.0, -0.5, 2.0), (1e-4, 1.0, -1.0), (0.0, 1.0, 0.0)])
 def test_start_on_x1_zero_converges_with_at_most_one_switch(x0):
     g = BrockettGains(k=3.0, k1=1.0, band=0.05)
-    x, switches, u2max = _sampled(x0, g, 30.0, 1e-3)
+    x, switches, u2max, entry = _sampled(x0, g, 30.0, 1e-3)
     assert switches <= 1
     assert np.linalg.norm(x) < 1e-6
-    # peak |u2| on entering the regular branch: (k - k1) max(|x3|/band, band) + k1 |x2|
-    assert u2max <= (g.k - g.k1) * max(abs(x0[2]) * 2 / g.band, g.band) + g.k1 * 3 * abs(x0[1]) + 1
+    # the documented peak of the regular branch, from the state at its entry:
+    # |u2| <= (k - k1) max(|x3|/band, band) + k1 |x2|  (|x3/x1| only decays afterwards)
+    if entry is None:  # (0, x2, 0): x1 = x3 = 0 is invariant under push-off, which converges alone
+        assert switches == 0
+        return
+    e1, e2, e3 = entry
+    assert u2max <= ((g.k - g.k1) * max(abs(e3) / g.band, g.band) + g.k1 * abs(e2)) * (1 + 1e-9)
 
 
 def test_unlatched_band_would_chatter():

@@ -17,6 +17,7 @@ from dipole_fmu.plants import unicycle_rhs, unicycle_step
 
 FIG3_START = (0.1, 0.5, -math.pi / 2)
 poses = st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-7, 7))
+wide_poses = st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(-50, 50))
 
 
 @given(poses)
@@ -117,6 +118,28 @@ def _switches(q, g, T, dt):
     return switches
 
 
+def _switches_sampled(q, g, T, dt):
+    """Switch count and final heading of the sampled loop, remembering D as the FMU does."""
+    b, prev, switches, d_prev = UNSET, None, 0, None
+    for _ in range(int(round(T / dt))):
+        c = unicycle_law(*q, g, b, previous_d=d_prev)
+        switches += prev is not None and c.branch != prev
+        prev = b = c.branch
+        d_prev = c.d
+        q = unicycle_step(*q, c.u1, c.u2, dt)
+    return switches, q
+
+
+def test_band_is_not_stepped_over_at_the_default_epsilon():
+    # with epsilon = 1e-3, D jumps across the band between two samples; remembering D's sign
+    # makes the sampled law enter the band anyway, at both step sizes alike
+    q0 = (1.0, 0.3, math.pi / 2)
+    g = UnicycleGains(k=0.2)  # default epsilon = 1e-3, epsilon_exit = 0.5
+    (s3, q3), (s4, q4) = (_switches_sampled(q0, g, 5.0, dt) for dt in (1e-3, 1e-4))
+    assert s3 == s4 and abs(q3[2] - q4[2]) < 0.02
+    assert _switches(q0, g, 5.0, 1e-3) < s3  # without the memory (plain |D| test) it misses the band
+
+
 def test_hysteresis_bounds_the_switching_rate_independently_of_the_step():
     # small k near the +x axis: the band is a sliding surface (MATH-NOTES)
     q0 = (1.0, 0.3, math.pi / 2)
@@ -129,13 +152,13 @@ def test_hysteresis_bounds_the_switching_rate_independently_of_the_step():
 
 
 @settings(max_examples=300)
-@given(poses, st.sampled_from([UNSET, REGULAR, BAND, TURN]), st.sampled_from([0, 1]))
+@given(st.one_of(poses, wide_poses), st.sampled_from([UNSET, REGULAR, BAND, TURN]), st.sampled_from([0, 1]))
 def test_outputs_finite_and_bounded_everywhere(q, branch, mode):
     g = UnicycleGains(k=2.0, epsilon=1e-3, heading_mode=mode)
     if mode == 0 and branch == TURN:
         branch = UNSET
     c = unicycle_law(*q, g, branch)
-    assert 0.0 <= c.u1 < 1.0
+    assert 0.0 <= c.u1 <= 1.0  # tanh r rounds to 1.0 beyond r ~ 19
     bound = (4 * g.k + 6) / g.epsilon if c.branch == REGULAR else g.k * math.pi
     assert c.branch != AT_GOAL or (c.u1, c.u2) == (0.0, 0.0)
     assert math.isfinite(c.u2) and abs(c.u2) <= bound * (1 + 1e-12)
@@ -198,7 +221,12 @@ def test_turn_in_place_phase_does_not_translate():
 @given(poses, st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3)))
 def test_goal_pose_law_is_the_origin_law_in_the_goal_frame(q, goal):
     g = UnicycleGains(x_goal=goal[0], y_goal=goal[1], theta_goal=goal[2])
-    local = to_goal_frame(*q, *goal)
+    # the goal frame computed independently: z = (p - p_goal) exp(-i theta_goal)
+    z = complex(q[0] - goal[0], q[1] - goal[1]) * complex(math.cos(goal[2]), -math.sin(goal[2]))
+    local = (z.real + 0.0, z.imag + 0.0, q[2] - goal[2])
+    assert np.allclose(local, to_goal_frame(*q, *goal), atol=1e-12)
+    if math.hypot(local[0], local[1]) < 1e-9:
+        return  # at the goal itself phi (hence h) depends on rounding
     a, b = unicycle_law(*q, g), unicycle_law(*local, UnicycleGains())
     assert a.branch == b.branch
     assert np.allclose(a[:4], b[:4], rtol=1e-9, atol=1e-9)

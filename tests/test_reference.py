@@ -62,3 +62,56 @@ def test_cosimulation_converges_to_the_reference_with_order_one(fmu, system, mas
 def test_trajectory_at_h_1e_3_stays_within_tolerance(fmu, system, master, tol):
     # the whole run: the fig3 robot reaches its goal (1e-3) at t = 6.8 s, fig7 at 12.4 s
     assert _error(fmu, system, master, 1e-3, T=14.0) < tol
+
+
+def _sampled_loop(system, x0, gains, h, T):
+    """Gauss-Seidel zero-order-hold loop of the library (what the FMUs do), sampled at h."""
+    from dipole_fmu.laws.brockett import brockett_law
+    from dipole_fmu.laws.unicycle import unicycle_law
+    from dipole_fmu.plants import brockett_step, unicycle_step
+    q, b, memory, out = tuple(x0), -1, {}, [tuple(x0)]
+    for _ in range(int(round(T / h))):
+        if system == "unicycle":
+            c = unicycle_law(*q, gains, b, **memory)
+            memory = {"previous_d": c.d}
+            q = unicycle_step(*q, c.u1, c.u2, h)
+        else:
+            c = brockett_law(*q, gains, b)
+            q = brockett_step(*q, c.u1, c.u2, h)
+        b = c.branch
+        out.append(q)
+    return np.arange(len(out)) * h, np.array(out)
+
+
+SWITCHING = {
+    # turn in place, then the regular branch (exact-heading mode to a goal pose)
+    "goal_pose": ("unicycle", (-1.0, 1.0, 0.0),
+                  UnicycleGains(k=1.0, heading_mode=1, x_goal=1.0, y_goal=-0.5, theta_goal=math.pi / 2)),
+    # the band branch entered and left (small k near the +x axis)
+    "band": ("unicycle", (1.0, 0.3, math.pi / 2), UnicycleGains(k=0.2, epsilon=1e-2)),
+    # push-off from x1 = 0, then the regular branch
+    "x1_zero": ("brockett", (0.0, 1.0, 1.0), BrockettGains(k=3.0, k1=1.0, band=0.05)),
+}
+
+
+@pytest.mark.parametrize("case", list(SWITCHING))
+def test_reference_through_branch_switches_agrees_with_the_sampled_loop(case):
+    system, x0, gains = SWITCHING[case]
+    T = 6.0
+    errors = []
+    for h in (1e-3, 1e-4):
+        t, q = _sampled_loop(system, x0, gains, h, T)
+        ref = closed_loop_reference(system, x0, gains, t)
+        assert np.all(np.isfinite(ref))
+        errors.append(np.max(np.abs(q - ref)))
+    print(case, errors)
+    assert errors[1] < errors[0]
+    # measured: goal_pose 1.6e-3 -> 1.4e-4 (first order); band 0.15 -> 0.054 and x1_zero 0.059 -> 0.0027
+    # (the sampled switch lands up to one step past the surface, and the loop is sensitive there)
+    assert errors[1] < {"goal_pose": 5e-4, "band": 0.1, "x1_zero": 1e-2}[case]
+
+
+@pytest.mark.parametrize("x0", [(0.0, 0.0, 1.0), (1e-4, 1.0, -1.0), (0.0, 1.0, 0.0), (0.0, -0.5, 2.0)])
+def test_reference_from_the_x1_band_converges(x0):
+    ref = closed_loop_reference("brockett", x0, BrockettGains(k=3.0, k1=1.0, band=0.05), np.linspace(0, 30, 31))
+    assert np.all(np.isfinite(ref)) and np.linalg.norm(ref[-1]) < 1e-6

@@ -97,12 +97,15 @@ def test_malformed_scenarios_give_one_readable_line(fmu_dir, tmp_path, text, mes
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr and message in r.stderr
 
 
-def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path):
-    r = _cli("run", "fig7_brockett", "--reference", "--stop-time", "2", "--out", str(tmp_path / "o"),
+@pytest.mark.parametrize("name", ["fig7_brockett", "brockett_x1_zero", "unicycle_goal_pose"])
+def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path, name):
+    # x1_zero and goal_pose switch branch: the reference must go through the switches
+    r = _cli("run", name, "--reference", "--stop-time", "5", "--out", str(tmp_path / "o"),
              "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode in (0, 3), r.stderr
-    for name in ("states.png", "u2_branch.png"):
-        assert (tmp_path / "o" / name).stat().st_size > 10_000
+    assert "warning" not in r.stderr, r.stderr
+    for png in ("states.png", "u2_branch.png"):
+        assert (tmp_path / "o" / png).stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("mode,status", [(1, "fmi2Warning"), (2, "fmi2Discard"), (4, "fmi2Fatal")])

@@ -153,8 +153,14 @@ class _ControllerModel(FmuModel):
     state_inputs = ()
     check = None
 
+    @staticmethod
+    def memory(command):
+        """Keyword arguments the law takes from the previous evaluation (besides the branch)."""
+        return {}
+
     def reset_internal(self):
         self.branch = self.law_module.UNSET
+        self.previous = {}
         self._gains = None
         self._command = None
 
@@ -174,7 +180,7 @@ class _ControllerModel(FmuModel):
     def command(self):
         if self._command is None:
             state = [self.values[n] for n in self.state_inputs]
-            self._command = type(self).law(*state, self.gains(), self.branch)
+            self._command = type(self).law(*state, self.gains(), self.branch, **self.previous)
         return self._command
 
     def outputs(self):
@@ -187,13 +193,16 @@ class _ControllerModel(FmuModel):
 
     def advance(self, current_time, step_size):
         # The branch chosen at this communication point holds over the step.
-        self.branch = self.command().branch
+        command = self.command()
+        self.branch = command.branch
+        self.previous = self.memory(command)
 
     def internal_state(self):
-        return {"branch": self.branch}
+        return {"branch": self.branch, "previous": dict(self.previous)}
 
     def restore_internal(self, state):
         self.branch = state["branch"]
+        self.previous = dict(state.get("previous", {}))
         self._gains = None
         self._command = None
 
@@ -206,6 +215,10 @@ class UnicycleControllerModel(_ControllerModel):
                    "Kyriakopoulos, eq. 12/13 corrected, u1 = tanh r), to a goal pose")
     law_module = unicycle
     law = unicycle.unicycle_law
+
+    @staticmethod
+    def memory(command):
+        return {"previous_d": command.d}  # detects D changing sign between two samples
     gains_class = unicycle.UnicycleGains
     gain_names = unicycle.UNICYCLE_GAIN_NAMES
     check = unicycle.check_unicycle_gains

@@ -136,7 +136,7 @@ class BrockettCommand(NamedTuple):
     branch: int
 
 
-def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET):
+def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET, hold=False):
     """Switching law (17) with the latched band for x1 = 0.
 
     Parameters
@@ -146,12 +146,16 @@ def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET):
     g : BrockettGains
     branch : int
         Branch latched by the previous evaluation (``UNSET`` at the start).
+    hold : bool
+        Keep ``branch`` as given (for the continuous-time reference, which locates the
+        switches with events).
 
     Returns
     -------
     BrockettCommand
     """
-    branch = next_branch(branch, x1, x3, g.band)
+    if not hold:
+        branch = next_branch(branch, x1, x3, g.band)
     if branch == REGULAR:
         u1 = -g.k1 * x1
         u2 = -(g.k - g.k1) * (x3 / x1) - g.k1 * x2

@@ -26,16 +26,21 @@ Derivation, and where it departs from the printed equations
   difference is wrapped to [-pi, pi)).  Implemented literally, the band ``|D| <= epsilon``
   becomes a sliding surface that chatters: the regular branch drives D back to 0 (near the
   surface ``dD/dt ~ 1/D``), so the robot slides along D = 0 and, without hysteresis, switches
-  at the rate of the sampling (measured: 186 switches in 5 s at h = 1e-3, 1056 at h = 1e-4).
-  We latch the band branch until ``|D| > epsilon_exit``; the switching rate is then set by
-  the exit threshold, not the step (8 switches at both step sizes with the defaults).  A
-  small relative hysteresis (``epsilon_exit = 2 epsilon``) is not enough, for the same
-  ``1/D`` reason.  Because ``h^2 + D^2/4 >= 1`` and ``|h|`` decays while the
+  at the rate of the sampling (measured with k = 0.2, epsilon = 1e-2 from (1, 0.3, pi/2):
+  186 switches in 5 s at h = 1e-3, 1056 at h = 1e-4).  We latch the band branch until
+  ``|D| > epsilon_exit``; the switching rate is then set by the exit threshold, not the step
+  (same case, epsilon_exit = 0.5: 8 switches at both steps).  A small relative hysteresis
+  (``epsilon_exit = 2 epsilon``) is not enough, for the same ``1/D`` reason.  With a small
+  epsilon (the default 1e-3) a sampled loop can also step over the band: D changes sign
+  between two samples while |D| > epsilon at both; given the previous D (``previous_d``) the
+  law treats such a sign change in the regular branch as entering the band (same case at
+  epsilon = 1e-3: 8 switches at both steps, instead of 2 and 8 without).  Because ``h^2 + D^2/4 >= 1`` and ``|h|`` decays while the
   regular branch is active, the band is never entered when ``|h(0)| < sqrt(1 - epsilon^2/4)``.
-* Forward speed ``u1 = tanh r`` (the paper's choice), in [0, 1).
+* Forward speed ``u1 = tanh r`` (the paper's choice), in [0, 1] (tanh rounds to 1.0 beyond r ~ 19).
 * Final heading.  The law aligns the heading with ``+F`` (``D > 0``) or ``-F`` (``D < 0``); the
   robot then arrives with ``theta -> 0`` (from x < 0) or ``theta -> pi``: the paper's law reaches
-  the goal heading *or its opposite*.  ``heading_mode = EXACT_HEADING`` adds a first phase that
+  the goal heading *or its opposite*, decided by the sign of D(q0) unless the band is visited
+  (the band branch turns the robot towards +F).  ``heading_mode = EXACT_HEADING`` adds a first phase that
   turns in place (``u1 = 0``, ``u2 = k (theta_d - theta)``) until the heading is within
   ``align_tol`` of ``+F``; from there ``D > 0`` is kept and ``theta -> theta_goal``.
 * At the goal.  phi, hence h, is undefined at r = 0, and within rounding of the goal it is
@@ -49,7 +54,7 @@ Gains: for which values the loop converges and the inputs stay bounded
 * ``k > 0`` gives ``h(t) = h(0) exp(-k t)`` wherever the regular branch is active.
 * ``0 < epsilon < epsilon_exit < 2``: on the flow lines (h = 0) ``|D| = 2 |F| >= 2``, so a robot
   aligned with the field must be in the regular branch.
-* Bounds: ``0 <= u1 < 1``; in the regular branch ``|u2| <= (4 k + 6) / epsilon`` (``|h| <= 2``,
+* Bounds: ``0 <= u1 <= 1``; in the regular branch ``|u2| <= (4 k + 6) / epsilon`` (``|h| <= 2``,
   ``|tanh(r)/r| <= 1``), in the band and the turning phase ``|u2| <= k pi``.
 * Convergence is local, not global: the +x axis with ``theta = 0`` is invariant under the
   closed loop and leads away from the goal, and starts close to it make long loops along flow
@@ -273,7 +278,7 @@ class UnicycleCommand(NamedTuple):
     """Active branch (REGULAR, BAND, TURN or AT_GOAL); latch it for the next evaluation."""
 
 
-def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET):
+def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET, previous_d=None, hold=False):
     """The switching dipole law (12)/(13) (corrected, see the module notes) for a goal pose.
 
     Parameters
@@ -284,6 +289,14 @@ def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET):
         Gains, goal pose and heading mode.
     branch : int
         Branch latched by the previous evaluation (``UNSET`` at the start).
+    previous_d : float or None
+        D at the previous evaluation (sampled use). If D has changed sign since then while in
+        the regular branch, the band was stepped over between two samples (with a small
+        epsilon, |D| jumps from above epsilon on one side to the other): the band branch is
+        entered, as if the sample had landed in it.
+    hold : bool
+        Keep ``branch`` as given, without the switching logic (for the continuous-time
+        reference, which locates switches with events).
 
     Returns
     -------
@@ -297,7 +310,9 @@ def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET):
     d = 3.0 * math.cos(2.0 * phi - th) + math.cos(th)
     fx, fy = point_dipole_field(xr, yr)
     misalignment = wrap_angle(math.atan2(fy, fx) - th)
-    branch = next_branch(branch, r, d, misalignment, g)
+    if not hold:
+        crossed = branch == REGULAR and previous_d is not None and previous_d * d < 0.0
+        branch = BAND if crossed and r > g.r_stop else next_branch(branch, r, d, misalignment, g)
     if branch == REGULAR:
         u1 = forward_speed(r)
         u2 = regular_u2(xr, yr, th, g.k, tanh_over_r(r))
