@@ -175,3 +175,62 @@ def test_bad_parameters_are_refused_at_initialization(instance, name, params, wo
     with pytest.raises(FMICallException):
         c.initialize(**params)
     assert any(word in m[2] and "parameter" in m[2] for m in c.messages), c.messages
+
+
+# A pose on D = 0 (band), and one next to it where |D| is outside epsilon but inside epsilon_exit:
+# a fresh decision there is the regular branch, a latched band stays.
+BAND_POSE = (0.0, 1.0, math.pi / 2)
+NEAR_BAND_POSE = (0.0, 1.0, math.pi / 2 + 0.01)
+
+
+def test_do_step_commits_the_branch_of_the_outputs_read_before_it(instance):
+    # Gauss-Seidel order: the plant reads u at x(k), steps, the controller gets x(k+1) and steps.
+    # The branch committed is the one of x(k), whose outputs the plant used.
+    g = UnicycleGains()
+    assert unicycle_law(*BAND_POSE, g).branch == 1 and unicycle_law(*NEAR_BAND_POSE, g).branch == 0
+    c = instance("DipoleUnicycleController")
+    c.initialize()
+    c.set(x=BAND_POSE[0], y=BAND_POSE[1], theta=BAND_POSE[2])
+    assert c.get("branch") == [1]
+    c.set(x=NEAR_BAND_POSE[0], y=NEAR_BAND_POSE[1], theta=NEAR_BAND_POSE[2])
+    c.doStep(0.0, 1e-3)
+    latched = unicycle_law(*NEAR_BAND_POSE, g, branch=1, previous_d=unicycle_law(*BAND_POSE, g).d)
+    assert tuple(c.get("u1", "u2", "h", "d", "branch")) == tuple(latched) and latched.branch == 1
+
+
+def test_do_step_without_a_read_commits_the_branch_of_the_current_inputs(instance):
+    g = UnicycleGains()
+    c = instance("DipoleUnicycleController")
+    c.initialize()
+    c.set(x=NEAR_BAND_POSE[0], y=NEAR_BAND_POSE[1], theta=NEAR_BAND_POSE[2])
+    c.doStep(0.0, 1e-3)  # nothing read since initialization: the current inputs decide
+    c.set(x=BAND_POSE[0], y=BAND_POSE[1], theta=BAND_POSE[2])
+    first = unicycle_law(*NEAR_BAND_POSE, g)
+    assert c.get("branch") == [unicycle_law(*BAND_POSE, g, first.branch, previous_d=first.d).branch]
+
+
+def test_outputs_read_twice_in_one_step_commit_the_last_read(instance):
+    g = UnicycleGains()
+    c = instance("DipoleUnicycleController")
+    c.initialize()
+    c.set(x=NEAR_BAND_POSE[0], y=NEAR_BAND_POSE[1], theta=NEAR_BAND_POSE[2])
+    assert c.get("branch") == [0]
+    c.set(x=BAND_POSE[0], y=BAND_POSE[1], theta=BAND_POSE[2])
+    assert c.get("branch") == [1]  # the last read, at the band pose, is what the others use
+    c.doStep(0.0, 1e-3)
+    c.set(x=NEAR_BAND_POSE[0], y=NEAR_BAND_POSE[1], theta=NEAR_BAND_POSE[2])
+    assert c.get("branch") == [unicycle_law(*NEAR_BAND_POSE, g, 1, previous_d=0.0).branch] == [1]
+
+
+def test_state_round_trip_keeps_the_read_not_yet_committed(instance):
+    c = instance("DipoleUnicycleController")
+    c.initialize()
+    c.set(x=BAND_POSE[0], y=BAND_POSE[1], theta=BAND_POSE[2])
+    c.get("branch")
+    c.set(x=NEAR_BAND_POSE[0], y=NEAR_BAND_POSE[1], theta=NEAR_BAND_POSE[2])
+    state = c.fmu.serializeFMUstate(c.fmu.getFMUstate())
+    c.fmu.reset()
+    c.initialize()
+    c.fmu.setFMUstate(c.fmu.deSerializeFMUstate(state))
+    c.doStep(0.0, 1e-3)
+    assert c.get("branch") == [1]

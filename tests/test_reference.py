@@ -115,3 +115,24 @@ def test_reference_through_branch_switches_agrees_with_the_sampled_loop(case):
 def test_reference_from_the_x1_band_converges(x0):
     ref = closed_loop_reference("brockett", x0, BrockettGains(k=3.0, k1=1.0, band=0.05), np.linspace(0, 30, 31))
     assert np.all(np.isfinite(ref)) and np.linalg.norm(ref[-1]) < 1e-6
+
+
+@pytest.mark.parametrize("master,tol", [(GaussSeidelMaster, 1e-3), (JacobiMaster, 5e-3)])
+def test_band_at_the_start_is_latched_by_both_masters(fmu, master, tol):
+    # D(q0) = 0: the band branch is chosen at t0 and must hold over the first steps under both
+    # masters (the memory rule). Measured at h = 1e-3: 5.9e-4 (Gauss-Seidel), 3.4e-3 (Jacobi)
+    # against the reference, max |u2| 4.57; Gauss-Seidel without the rule: 0.96 and 637.
+    x0, gains, T = (0.0, 1.0, math.pi / 2), UnicycleGains(k=1.0), 10.0
+    comps = [Component("controller", fmu("DipoleUnicycleController"), {"k": gains.k}),
+             Component("plant", fmu("UnicyclePlant"), dict(zip(("x0", "y0", "theta0"), x0)))]
+    conns = [Connection("plant", v, "controller", v) for v in ("x", "y", "theta")]
+    conns += [Connection("controller", v, "plant", v) for v in ("u1", "u2")]
+    rec = [("plant", "x"), ("plant", "y"), ("plant", "theta"), ("controller", "u2"), ("controller", "branch")]
+    w = ResultWriter(None, [f"{a}.{b}" for a, b in rec])
+    master(comps, conns, 1e-3, T, record=rec).run(w)
+    t, rows = np.array(w.times), np.array(w.rows)
+    ref = closed_loop_reference("unicycle", x0, gains, t)
+    assert np.max(np.abs(rows[:, :3] - ref)) < tol
+    assert np.max(np.abs(rows[:, 3])) < 5.0
+    switches = t[np.flatnonzero(np.diff(rows[:, 4])) + 1]
+    assert rows[0, 4] == 1 and len(switches) == 1 and 0.2 < switches[0] < 0.27  # band, then regular

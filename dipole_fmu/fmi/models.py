@@ -163,6 +163,8 @@ class _ControllerModel(FmuModel):
         self.previous = {}
         self._gains = None
         self._command = None
+        #: the last command whose outputs were read since the previous doStep (None: none was)
+        self._evaluated = None
 
     def gains(self):
         if self._gains is None:
@@ -183,28 +185,42 @@ class _ControllerModel(FmuModel):
             self._command = type(self).law(*state, self.gains(), self.branch, **self.previous)
         return self._command
 
+    def evaluated(self):
+        """The command at the current inputs, remembered as the last one whose outputs were read."""
+        self._evaluated = self.command()
+        return self._evaluated
+
     def outputs(self):
-        return self.command()._asdict()
+        return self.evaluated()._asdict()
 
     def get(self, name):
         if name in self.values:
             return self.values[name]
-        return getattr(self.command(), name)
+        return getattr(self.evaluated(), name)
 
     def advance(self, current_time, step_size):
-        # The branch chosen at this communication point holds over the step.
-        command = self.command()
+        # The memory rule (README, "When the controller commits its branch"): doStep commits the
+        # branch (and D) of the last output evaluation since the previous doStep, since those are
+        # the outputs the other components used over this step; if no output was read, that of
+        # the current inputs.  Under Gauss-Seidel the plant has already stepped when the
+        # controller steps, so its inputs hold x(k+1) while its outputs were used at x(k).
+        command = self._evaluated if self._evaluated is not None else self.command()
         self.branch = command.branch
         self.previous = self.memory(command)
+        self._evaluated = None
+        self._command = None
 
     def internal_state(self):
-        return {"branch": self.branch, "previous": dict(self.previous)}
+        evaluated = None if self._evaluated is None else list(self._evaluated)
+        return {"branch": self.branch, "previous": dict(self.previous), "evaluated": evaluated}
 
     def restore_internal(self, state):
         self.branch = state["branch"]
         self.previous = dict(state.get("previous", {}))
         self._gains = None
         self._command = None
+        evaluated = state.get("evaluated")
+        self._evaluated = None if evaluated is None else self.command_type(*evaluated)
 
 
 class UnicycleControllerModel(_ControllerModel):
@@ -215,6 +231,7 @@ class UnicycleControllerModel(_ControllerModel):
                    "Kyriakopoulos, eq. 12/13 corrected, u1 = tanh r), to a goal pose")
     law_module = unicycle
     law = unicycle.unicycle_law
+    command_type = unicycle.UnicycleCommand
 
     @staticmethod
     def memory(command):
@@ -262,6 +279,7 @@ class BrockettControllerModel(_ControllerModel):
                    "nonholonomic integrator (Panagou, Tanner, Kyriakopoulos)")
     law_module = brockett
     law = brockett.brockett_law
+    command_type = brockett.BrockettCommand
     gains_class = brockett.BrockettGains
     gain_names = brockett.BROCKETT_GAIN_NAMES
     check = brockett.check_brockett_gains
