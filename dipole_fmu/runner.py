@@ -17,7 +17,8 @@ def summarize(scenario, t, data, status, message, wall):
     final = {c: float(v[-1]) for c, v in data.items()} if len(t) else {}
     summary = {"scenario": scenario.name, "master": scenario.master, "step": scenario.step,
                "status": status, "message": message, "end_time": float(t[-1]) if len(t) else None,
-               "steps": max(len(t) - 1, 0), "wall_time_s": wall, "final": final}
+               "steps": max(len(t) - 1, 0), "wall_time_s": wall, "final": final,
+               "parameters": {c.name: dict(c.start_values) for c in scenario.components}}
     extremes = {}
     for c, v in data.items():
         if c.endswith((".u1", ".u2")) and len(v):

@@ -91,6 +91,7 @@ class Scenario:
         """A copy with command-line overrides applied and validated (``--set COMP.NAME=VALUE``)."""
         import dataclasses
         comps = {c.name: dict(c.start_values) for c in self.components}
+        changed = {}
         for item in sets:
             key, sep, value = item.partition("=")
             comp, dot, var = key.partition(".")
@@ -101,8 +102,12 @@ class Scenario:
                 raise ScenarioError(f"{where}: unknown component {comp!r}{_hint(comp, comps)}")
             md_vars = {v.name: v for v in self.descriptions[comp].modelVariables}
             _check_settable(where, var, md_vars)
+            _check_not_driven(where, comp, var, self.connections)
             comps[comp][var] = _typed(where, md_vars[var], _number(where, value, from_text=True))
-            _check_model_parameters(where, self.descriptions[comp], comps[comp])
+            changed.setdefault(comp, []).append(item)
+        # the combination is checked once every value is applied (k and k1 may come in any order)
+        for comp, items in changed.items():
+            _check_model_parameters("--set " + " --set ".join(items), self.descriptions[comp], comps[comp])
         out = dataclasses.replace(
             self, components=[Component(c.name, c.fmu, comps[c.name]) for c in self.components])
         if master is not None:
@@ -174,6 +179,14 @@ def _check_settable(where, var, md_vars):
         raise ScenarioError(f"{where}: unknown variable {var!r}{_hint(var, md_vars)}")
     if md_vars[var].causality not in ("parameter", "input"):
         raise ScenarioError(f"{where}: {var} is an {md_vars[var].causality}, only parameters and inputs can be set")
+
+
+def _check_not_driven(where, component, var, connections):
+    """Refuse a value for an input that a connection drives (the master would overwrite it)."""
+    for c in connections:
+        if (c.dst, c.dst_var) == (component, var):
+            raise ScenarioError(f"{where}: {component}.{var} is an input driven by the connection {c}; "
+                                "its value comes from there (set the source's parameters instead)")
 
 
 def _check_times(where, step, start, stop, key):
@@ -339,6 +352,9 @@ def scenario_from_dict(raw, path, fmu_dir):
         for v in md.modelVariables:
             if v.causality == "input" and (name, v.name) not in connected:
                 raise ScenarioError(f"{f}: connections: input {name}.{v.name} is not connected")
+    for comp in components:
+        for var in comp.start_values:
+            _check_not_driven(f"{f}: components.{comp.name}.parameters.{var}", comp.name, var, connections)
 
     output = raw.get("output", {})
     _check_keys(f"{f}: [output]", output, {"variables"})

@@ -12,6 +12,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
 from dipole_fmu.fmi.instance import FmuInstance
 from dipole_fmu.laws.brockett import BrockettGains, brockett_law
 from dipole_fmu.laws.unicycle import BAND, REGULAR, UnicycleGains, unicycle_law
@@ -135,8 +137,8 @@ def test_invalid_tunable_value_is_refused_and_the_old_one_kept(instance):
     c = instance("DipoleBrockettController")
     c.initialize(k=3.0, k1=1.0)
     with pytest.raises(FMICallException) as info:
-        c.set(k1=2.0)  # k > 2 k1 violated
-    assert info.value.status == 3 and "k1" in c.messages[-1][2]
+        c.set(k1=-2.0)  # wrong by itself (a combination is checked at the next step, below)
+    assert info.value.status == 3 and "k1 = -2.0 must be a finite number > 0" in c.messages[-1][2]
     assert c.get("k1") == [1.0]
 
 
@@ -273,3 +275,41 @@ def test_interrupted_run_leaves_a_valid_truncated_csv_and_says_so(fmu_dir, tmp_p
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["interrupted_by"] == signal.Signals(sig).name
     assert summary["end_time"] == pytest.approx(data["time"][-1])
+
+
+@pytest.mark.parametrize("order", [("k", "k1"), ("k1", "k")])
+def test_gains_set_in_one_call_are_checked_together_in_any_order(instance, order):
+    # k = 2 alone (with k1 = 1) violates k > 2 k1; with k1 = 0.5 in the same call it is valid
+    c = instance("DipoleBrockettController")
+    c.initialize(k=3.0, k1=1.0)
+    values = {"k": 2.0, "k1": 0.5}
+    vrs = [c.vr(n) for n in order]
+    assert c.fmu.fmi2SetReal(c.fmu.component, (fmi2ValueReference * 2)(*vrs), 2,
+                             (fmi2Real * 2)(*[values[n] for n in order])) == 0
+    c.set(x1=1.0, x2=0.5, x3=0.2)
+    c.doStep(0.0, 1e-3)
+    assert tuple(c.get("u1", "u2")) == brockett_law(1.0, 0.5, 0.2, BrockettGains(k=2.0, k1=0.5))[:2]
+
+
+def test_invalid_combination_is_refused_at_the_next_step_and_can_be_corrected(instance):
+    c = instance("DipoleBrockettController")
+    c.initialize(k=3.0, k1=1.0)
+    c.set(x1=1.0, x2=0.5, x3=0.2)
+    c.set(k=1.5)  # accepted for now: k1 might follow in the same or the next call
+    with pytest.raises(FMICallException) as info:
+        c.doStep(0.0, 1e-3)
+    assert info.value.status == 3 and "k must be > 2*k1" in c.messages[-1][2] and "doStep" in c.messages[-1][2]
+    c.set(k1=0.5)
+    c.doStep(0.0, 1e-3)  # the instance stays usable: no exception now
+    assert tuple(c.get("u1", "u2")) == brockett_law(1.0, 0.5, 0.2, BrockettGains(k=1.5, k1=0.5), branch=0)[:2]
+
+
+def test_invalid_combination_is_refused_when_leaving_initialization(instance):
+    c = instance("DipoleUnicycleController")
+    c.fmu.setupExperiment(startTime=0.0)
+    c.fmu.enterInitializationMode()
+    c.set(epsilon_exit=0.2)
+    c.set(epsilon=0.3)  # epsilon < epsilon_exit violated only as a pair
+    with pytest.raises(FMICallException) as info:
+        c.fmu.exitInitializationMode()
+    assert info.value.status == 3 and "epsilon_exit" in c.messages[-1][2]

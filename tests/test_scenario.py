@@ -52,6 +52,44 @@ def test_set_overrides_a_parameter(fmu_dir, tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["master"] == "jacobi"
+    assert s["parameters"]["controller"]["k"] == 5.0 and s["parameters"]["plant"]["x3_0"] == 0.5
+    # the values reached the FMUs: x3 starts at 0.5 and decays like exp(-(k - k1) t) = exp(-4 t)
+    import numpy as np
+    table = np.genfromtxt(tmp_path / "o" / "results.csv", delimiter=",", names=True, deletechars="")
+    assert table["plant.x3"][0] == 0.5
+    at1 = np.argmin(np.abs(table["time"] - 1.0))
+    assert abs(table["plant.x3"][at1] / (0.5 * np.exp(-4.0)) - 1) < 0.05  # k = 3: off by 7x
+
+
+@pytest.mark.parametrize("sets", [("controller.k=2", "controller.k1=0.5"), ("controller.k1=0.5", "controller.k=2")])
+def test_set_checks_the_combination_once_all_values_are_applied(fmu_dir, tmp_path, sets):
+    # k = 2 with the scenario's k1 = 1 is invalid (k > 2 k1), with k1 = 0.5 valid: order must not matter
+    args = [a for item in sets for a in ("--set", item)]
+    r = _cli("run", "fig7_brockett", *args, "--stop-time", "1", "--out", str(tmp_path / "o"),
+             "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode in (0, 3), r.stderr
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["parameters"]["controller"]["k"] == 2.0 and s["parameters"]["controller"]["k1"] == 0.5
+
+
+def test_set_of_an_invalid_combination_names_every_value(fmu_dir, tmp_path):
+    r = _cli("run", "fig7_brockett", "--set", "controller.k1=1.5", "--set", "controller.k=2.5",
+             "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "--set controller.k1=1.5 --set controller.k=2.5" in r.stderr and "k must be > 2*k1" in r.stderr
+
+
+def test_set_of_a_connected_input_is_refused(fmu_dir, tmp_path):
+    r = _cli("run", "fig3_unicycle", "--set", "controller.x=5", "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "controller.x is an input driven by the connection plant.x -> controller.x" in r.stderr
+
+
+def test_scenario_value_for_a_connected_input_is_refused(fmu_dir, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(FIG3.replace("parameters = { k = 1.0,", "parameters = { x = 5.0, k = 1.0,"))
+    with pytest.raises(ScenarioError, match="parameters.x: controller.x is an input driven by the connection"):
+        load_scenario(path, fmu_dir)
 
 
 BAD = [

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 from ..laws import brockett, unicycle
-from ..laws.common import ParameterError
+from ..laws.common import ParameterError, finite, raise_problems
 from ..plants import brockett_step, unicycle_step
 from .interface import (DISCRETE, ERROR_REPORTING, FIXED, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, output,
                         parameter, real_input)
@@ -48,14 +48,22 @@ class FmuModel:
         self.variables = {v.name: v for v in self.interface}
         self.values = {v.name: v.start for v in self.interface if v.causality != OUTPUT}
         self.initialized = False
+        #: tunable parameters were set after initialization and their combination is not checked yet
+        self.parameters_unchecked = False
         self.reset_internal()
 
     # -- hooks -------------------------------------------------------------------------
     def reset_internal(self):
         """Reset internal state (everything not in :attr:`values`)."""
 
+    def parameter_problems(self):
+        """Problems with the current parameter values (a list of
+        :class:`~dipole_fmu.laws.common.Problem`, empty if they are valid)."""
+        return []
+
     def check_parameters(self):
-        """Raise ParameterError if the parameters are invalid."""
+        """Raise ParameterError naming every problem of the current parameter values."""
+        raise_problems(self.model_name, self.parameter_problems())
 
     def changed(self, name):
         """Called after a variable was set."""
@@ -104,44 +112,53 @@ class FmuModel:
                                f"kept {self.values[name]!r}")
         old = self.values[name]
         self.values[name] = int(value) if var.type == INTEGER else float(value)
+        self.changed(name)
         if self.initialized and var.causality == PARAMETER:
-            try:
-                self.changed(name)
-                self.check_parameters()
-            except ParameterError as exc:
+            # A value that is wrong by itself is refused at once; a combination (k <= 2 k1) may be
+            # completed by the next value of the same call, so it is checked at the next doStep.
+            own = [p for p in self.parameter_problems() if p.names == (name,)]
+            if own:
                 self.values[name] = old
                 self.changed(name)
-                return self.refuse(f"{exc}; kept {name} = {old!r}")
-        else:
-            self.changed(name)
+                return self.refuse(f"{self.model_name}: " + "; ".join(own) + f"; kept {name} = {old!r}")
+            self.parameters_unchecked = True
         return True
 
     def exit_initialization_mode(self):
         """Check the parameters (the message names the bad ones) and leave initialization."""
-        try:
-            self.check_parameters()
-        except ParameterError as exc:
-            return self.refuse(str(exc))
+        problems = self.parameter_problems()
+        if problems:
+            return self.refuse(f"{self.model_name}: " + "; ".join(problems))
         self.initialized = True
+        self.parameters_unchecked = False
         return True
 
     def do_step(self, current_time, step_size):
-        """fmi2DoStep; returns True (fmi2OK)."""
+        """fmi2DoStep; returns True (fmi2OK).  Refused (nothing advances) before a successful
+        initialization, or while tunable parameters set since the last step form an invalid
+        combination (the values stay, so that the host can correct them)."""
         if not self.initialized:
             self.refuse(f"{self.model_name}: doStep at t={current_time!r} before a successful initialization")
             return True
+        if self.parameters_unchecked:
+            problems = self.parameter_problems()
+            if problems:
+                self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: " + "; ".join(problems))
+                return True
+            self.parameters_unchecked = False
         self.advance(current_time, step_size)
         return True
 
     def get_state(self):
         """Snapshot for fmi2GetFMUstate (JSON-serializable, floats round-trip exactly)."""
         return {"values": dict(self.values), "initialized": self.initialized,
-                "internal": self.internal_state()}
+                "parameters_unchecked": self.parameters_unchecked, "internal": self.internal_state()}
 
     def set_state(self, state):
         """Restore a snapshot taken by :meth:`get_state`."""
         self.values = dict(state["values"])
         self.initialized = state["initialized"]
+        self.parameters_unchecked = state.get("parameters_unchecked", False)
         self.restore_internal(state["internal"])
 
 
@@ -151,7 +168,7 @@ class _ControllerModel(FmuModel):
     law = None
     gains_class = None
     state_inputs = ()
-    check = None
+    problems = None
 
     @staticmethod
     def memory(command):
@@ -171,8 +188,8 @@ class _ControllerModel(FmuModel):
             self._gains = self.gains_class(**{n: self.values[n] for n in self.gain_names})
         return self._gains
 
-    def check_parameters(self):
-        type(self).check(self.gains())
+    def parameter_problems(self):
+        return type(self).problems(self.gains())
 
     def changed(self, name):
         self._command = None
@@ -238,7 +255,7 @@ class UnicycleControllerModel(_ControllerModel):
         return {"previous_d": command.d}  # detects D changing sign between two samples
     gains_class = unicycle.UnicycleGains
     gain_names = unicycle.UNICYCLE_GAIN_NAMES
-    check = unicycle.check_unicycle_gains
+    problems = unicycle.unicycle_gain_problems
     state_inputs = ("x", "y", "theta")
     _q = state_inputs
     _d = unicycle.UnicycleGains()
@@ -282,7 +299,7 @@ class BrockettControllerModel(_ControllerModel):
     command_type = brockett.BrockettCommand
     gains_class = brockett.BrockettGains
     gain_names = brockett.BROCKETT_GAIN_NAMES
-    check = brockett.check_brockett_gains
+    problems = brockett.brockett_gain_problems
     state_inputs = ("x1", "x2", "x3")
     _q = state_inputs
     _d = brockett.BrockettGains()
@@ -319,10 +336,8 @@ class _PlantModel(FmuModel):
         if not self.initialized and name in self.initial_parameters:
             self.state[self.initial_parameters.index(name)] = self.values[name]
 
-    def check_parameters(self):
-        for name in self.initial_parameters:
-            if not math.isfinite(self.values[name]):
-                raise ParameterError(f"{self.model_name}: parameter {name} = {self.values[name]!r} must be finite")
+    def parameter_problems(self):
+        return [p for name in self.initial_parameters for p in finite(name, self.values[name])]
 
     def outputs(self):
         return dict(zip(self.state_outputs, self.state))

@@ -42,7 +42,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
-from .common import positive, raise_problems
+from .common import Problem, positive, raise_problems
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
 REGULAR, PUSH_OFF = 0, 1
@@ -81,15 +81,16 @@ def brockett_gain_problems(g: BrockettGains):
 
     Returns
     -------
-    list of str
+    list of Problem
+        Readable strings; each names the parameters it involves (``Problem.names``).
     """
     problems = []
     for name in BROCKETT_GAIN_NAMES:
         problems += positive(name, getattr(g, name))
     if not problems and not g.k > 2.0 * g.k1:
-        problems.append(
-            f"parameters k = {g.k!r}, k1 = {g.k1!r}: k must be > 2*k1, otherwise x3/x1, u2 and x2 "
-            "grow like exp((2*k1 - k) t)")
+        problems.append(Problem(
+            ("k", "k1"), f"parameters k = {g.k!r}, k1 = {g.k1!r}: k must be > 2*k1, otherwise x3/x1, u2 "
+            "and x2 grow like exp((2*k1 - k) t)"))
     return problems
 
 

@@ -17,6 +17,20 @@ def wrap_angle(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+class Problem(str):
+    """A readable problem with a parameter set; :attr:`names` are the parameters it involves.
+
+    A problem of one parameter (``k = -1``) is refused when that parameter is set; a problem
+    of a combination (``k <= 2 k1``) only once all values of a call are applied, since the
+    values may arrive in any order.
+    """
+
+    def __new__(cls, names, text):
+        self = super().__new__(cls, text)
+        self.names = tuple(names)
+        return self
+
+
 def raise_problems(owner, problems):
     """Raise :class:`ParameterError` listing ``problems`` (a list of readable strings), if any."""
     if problems:
@@ -26,12 +40,12 @@ def raise_problems(owner, problems):
 def positive(name, value):
     """A list with one problem if ``value`` is not a finite number > 0, else an empty list."""
     if not (math.isfinite(value) and value > 0.0):
-        return [f"parameter {name} = {value!r} must be a finite number > 0"]
+        return [Problem((name,), f"parameter {name} = {value!r} must be a finite number > 0")]
     return []
 
 
 def finite(name, value):
     """A list with one problem if ``value`` is not finite, else an empty list."""
     if not math.isfinite(value):
-        return [f"parameter {name} = {value!r} must be finite"]
+        return [Problem((name,), f"parameter {name} = {value!r} must be finite")]
     return []

@@ -68,7 +68,7 @@ from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 from ..fields import point_dipole_field
-from .common import finite, positive, raise_problems, wrap_angle
+from .common import Problem, finite, positive, raise_problems, wrap_angle
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
 REGULAR, BAND, TURN, AT_GOAL = 0, 1, 2, 3
@@ -125,22 +125,25 @@ def unicycle_gain_problems(g: UnicycleGains):
 
     Returns
     -------
-    list of str
+    list of Problem
+        Readable strings; each names the parameters it involves (``Problem.names``).
     """
     problems = positive("k", g.k) + positive("epsilon", g.epsilon)
     problems += positive("epsilon_exit", g.epsilon_exit)
     if not problems and not g.epsilon < g.epsilon_exit < 2.0:
-        problems.append(
+        problems.append(Problem(
+            ("epsilon", "epsilon_exit"),
             f"parameters epsilon = {g.epsilon!r}, epsilon_exit = {g.epsilon_exit!r}: need "
-            "epsilon < epsilon_exit < 2 (|D| = 2|F| >= 2 on the flow lines must lie outside the band)")
+            "epsilon < epsilon_exit < 2 (|D| = 2|F| >= 2 on the flow lines must lie outside the band)"))
     for name in ("x_goal", "y_goal", "theta_goal"):
         problems += finite(name, getattr(g, name))
     if g.heading_mode not in (PAPER_HEADING, EXACT_HEADING):
-        problems.append(f"parameter heading_mode = {g.heading_mode!r} must be 0 (paper) or 1 (exact heading)")
+        problems.append(Problem(("heading_mode",), f"parameter heading_mode = {g.heading_mode!r} must be 0 "
+                                "(paper) or 1 (exact heading)"))
     if not (0.0 < g.align_tol < math.pi / 2):
-        problems.append(f"parameter align_tol = {g.align_tol!r} must be in (0, pi/2)")
+        problems.append(Problem(("align_tol",), f"parameter align_tol = {g.align_tol!r} must be in (0, pi/2)"))
     if not (math.isfinite(g.r_stop) and g.r_stop >= 0.0):
-        problems.append(f"parameter r_stop = {g.r_stop!r} must be a finite number >= 0")
+        problems.append(Problem(("r_stop",), f"parameter r_stop = {g.r_stop!r} must be a finite number >= 0"))
     return problems
 
 
