@@ -97,7 +97,7 @@ def _native_env(args):
     from .interop.native_host import native_environment
 
     env = native_environment(base={})
-    for key in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH"):
+    for key in ("LD_PRELOAD", "PYTHONHOME"):
         print(f"export {key}={env[key]}")
     return 0
 

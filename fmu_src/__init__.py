@@ -1,1 +1,1 @@
-"""FMU sources: one pythonfmu ``Fmi2Slave`` script per FMU (installed as ``dipole_fmu.fmu_src``)."""
+"""FMU sources: one pythonfmu script per FMU, naming its model (a ``ModelSlave``) (installed as ``dipole_fmu.fmu_src``)."""

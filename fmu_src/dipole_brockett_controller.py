@@ -1,16 +1,9 @@
-"""DipoleBrockettController FMU: dipole-field Brockett controller, law (17).
-
-A thin pythonfmu slave; the behaviour is :class:`dipole_fmu.fmi.models.BrockettControllerModel`.
-Build with ``dipole-fmu build`` (which bundles the library and completes the modelDescription).
-"""
-from pythonfmu import Fmi2Slave
-
+"""DipoleBrockettController FMU: dipole-field controller for Brockett's integrator, law (17). Built by ``dipole-fmu build``."""
 from dipole_fmu.fmi.models import BrockettControllerModel
-from dipole_fmu.fmi.slave import keep_script_namespace, slave_methods
+from dipole_fmu.fmi.slave import ModelSlave, keep_script_namespace
 
 keep_script_namespace(globals())  # works around a reference-count bug of pythonfmu 0.7.0
 
 
-class DipoleBrockettController(Fmi2Slave):
-    (__init__, exit_initialization_mode, do_step,
-     _get_fmu_state, _set_fmu_state) = slave_methods(BrockettControllerModel)
+class DipoleBrockettController(ModelSlave):
+    model_class = BrockettControllerModel

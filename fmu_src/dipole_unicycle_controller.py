@@ -1,16 +1,9 @@
-"""DipoleUnicycleController FMU: dipole-field unicycle controller, law (12)/(13).
-
-A thin pythonfmu slave; the behaviour is :class:`dipole_fmu.fmi.models.UnicycleControllerModel`.
-Build with ``dipole-fmu build`` (which bundles the library and completes the modelDescription).
-"""
-from pythonfmu import Fmi2Slave
-
+"""DipoleUnicycleController FMU: dipole-field unicycle controller, law (12)/(13). Built by ``dipole-fmu build``."""
 from dipole_fmu.fmi.models import UnicycleControllerModel
-from dipole_fmu.fmi.slave import keep_script_namespace, slave_methods
+from dipole_fmu.fmi.slave import ModelSlave, keep_script_namespace
 
 keep_script_namespace(globals())  # works around a reference-count bug of pythonfmu 0.7.0
 
 
-class DipoleUnicycleController(Fmi2Slave):
-    (__init__, exit_initialization_mode, do_step,
-     _get_fmu_state, _set_fmu_state) = slave_methods(UnicycleControllerModel)
+class DipoleUnicycleController(ModelSlave):
+    model_class = UnicycleControllerModel

@@ -134,7 +134,7 @@ def c_host(tmp_path_factory):
 
 
 @pytest.mark.parametrize("master", [GaussSeidelMaster, JacobiMaster])
-def test_native_c_host_matches_our_master_bit_for_bit(scenario, c_host, master):
+def test_native_c_host_matches_our_master_bit_for_bit(scenario, c_host, master, tmp_path):
     from dipole_fmu.cosim.system import stepping_order
     from dipole_fmu.interop.native_host import native_environment, system_description
     dirs = {c.name: extract(str(c.fmu)) for c in scenario.components}
@@ -142,8 +142,13 @@ def test_native_c_host_matches_our_master_bit_for_bit(scenario, c_host, master):
     import dataclasses
     sc = dataclasses.replace(scenario, step=H)
     text = system_description(sc, order, dirs, master.algorithm, round(T / H))
-    r = subprocess.run([str(c_host)], input=text, capture_output=True, text=True, env=native_environment(),
-                       timeout=120)
+    # nothing an FMU bundles may need numpy: make it unimportable for the embedded interpreter
+    blocker = Path(tmp_path) / "no_numpy"
+    (blocker / "numpy").mkdir(parents=True)
+    (blocker / "numpy" / "__init__.py").write_text("raise ImportError('numpy is blocked for this test')\n")
+    env = native_environment()
+    env["PYTHONPATH"] = str(blocker)
+    r = subprocess.run([str(c_host)], input=text, capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 0, r.stderr
     theirs = np.array([[float(x) for x in line.split(",")] for line in r.stdout.splitlines()])
     t, mine = ours(scenario, master)

@@ -1,9 +1,5 @@
-"""The pythonfmu facade shared by the four FMU scripts in ``fmu_src/``.
-
-pythonfmu's binary finds the slave class by the literal text ``class Name(Fmi2Slave):`` in the
-script, so a script cannot derive from a common base class; instead each script assigns the
-methods returned by :func:`slave_methods`, which forward every FMI call to a
-:class:`~dipole_fmu.fmi.models.FmuModel`.
+"""The pythonfmu facade shared by the FMU scripts in ``fmu_src/``: one base slave,
+:class:`ModelSlave`, that forwards every FMI call to a :class:`~dipole_fmu.fmi.models.FmuModel`.
 
 Bundled into the FMUs: relative imports, the standard library and pythonfmu only.
 """
@@ -54,20 +50,21 @@ def register_interface(slave, model):
         ))
 
 
-def slave_methods(model_class):
-    """The Fmi2Slave methods that wrap one model class.
+class ModelSlave(Fmi2Slave):
+    """The pythonfmu slave of every FMU here: forwards each FMI call to :attr:`model_class`.
 
-    Returns
-    -------
-    tuple
-        ``(__init__, exit_initialization_mode, do_step, _get_fmu_state, _set_fmu_state)``, to be
-        assigned in the slave's class body in that order.
+    An FMU script only names the model: ``class DipoleUnicycleController(ModelSlave):
+    model_class = UnicycleControllerModel`` (pythonfmu 0.7.0 finds the slave class by
+    inheritance, taking the most derived one).
     """
 
+    #: the :class:`~dipole_fmu.fmi.models.FmuModel` subclass behind the FMU
+    model_class = None
+
     def __init__(self, **kwargs):
-        Fmi2Slave.__init__(self, **kwargs)
-        self.description = model_class.description
-        self.model = model_class(log=lambda message, status=0: self.log(message, Fmi2Status(status)))
+        super().__init__(**kwargs)
+        self.description = self.model_class.description
+        self.model = self.model_class(log=lambda message, status=0: self.log(message, Fmi2Status(status)))
         register_interface(self, self.model)
 
     def exit_initialization_mode(self):
@@ -81,5 +78,3 @@ def slave_methods(model_class):
 
     def _set_fmu_state(self, state):
         self.model.set_state(state)
-
-    return __init__, exit_initialization_mode, do_step, _get_fmu_state, _set_fmu_state

@@ -5,9 +5,10 @@ it fails with ``undefined symbol: _Py_NoneStruct``.  The least an integrator mus
 
 1. make libpython's symbols global before the FMU is loaded: ``LD_PRELOAD=<libpython3.X.so>``
    (or ``dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)`` in the host);
-2. let the embedded interpreter find its standard library, ``PYTHONHOME=<base prefix>``;
-3. put the packages the FMU imports (numpy; pythonfmu and our library are inside the FMU)
-   on ``PYTHONPATH``.
+2. let the embedded interpreter find its standard library, ``PYTHONHOME=<base prefix>``.
+
+Nothing else: pythonfmu and our library are inside the FMU, and what the FMU bundles uses the
+standard library only (no numpy, no site-packages; tested with numpy made unimportable).
 
 :func:`native_environment` computes these for the running interpreter; ``dipole-fmu
 native-env`` prints them as shell ``export`` lines.  :func:`system_description` writes the
@@ -16,7 +17,6 @@ plain-text system description read by the C host of ``tests/c_host/fmi2_host.c``
 from __future__ import annotations
 
 import os
-import site
 import sys
 import sysconfig
 from pathlib import Path
@@ -52,10 +52,8 @@ def native_environment(base=None):
     dict
     """
     env = dict(os.environ if base is None else base)
-    paths = [p for p in site.getsitepackages() if Path(p).is_dir()]
     env["LD_PRELOAD"] = str(libpython_path())
     env["PYTHONHOME"] = sys.base_prefix
-    env["PYTHONPATH"] = os.pathsep.join(paths + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     return env
 
 

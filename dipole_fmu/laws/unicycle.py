@@ -67,7 +67,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
-from ..fields import point_dipole_field
+from ..fields import point_dipole_heading
 from .common import Problem, finite, positive, raise_problems, wrap_angle
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
@@ -311,8 +311,7 @@ def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET, previous_d=None, h
     phi = math.atan2(yr, xr)
     h = 0.5 * (3.0 * math.sin(2.0 * phi - th) - math.sin(th))
     d = 3.0 * math.cos(2.0 * phi - th) + math.cos(th)
-    fx, fy = point_dipole_field(xr, yr)
-    misalignment = wrap_angle(math.atan2(fy, fx) - th)
+    misalignment = wrap_angle(point_dipole_heading(xr, yr) - th)
     if not hold:
         crossed = branch == REGULAR and previous_d is not None and previous_d * d < 0.0
         branch = BAND if crossed and r > g.r_stop else next_branch(branch, r, d, misalignment, g)
