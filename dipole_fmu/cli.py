@@ -1,4 +1,4 @@
-"""Command line: ``dipole-fmu build`` and ``dipole-fmu run``.
+"""Command line: ``dipole-fmu build``, ``run``, ``export-ssp`` and ``native-env``.
 
 Every failure the user can cause ends in one line on stderr and a non-zero exit status.
 """
@@ -39,7 +39,7 @@ def _print_summary(summary, out):
     for name, ext in summary["input_extremes"].items():
         print(f"  {name}: min {ext['min']:.4g}, max {ext['max']:.4g}")
     for name, n in summary["branch_switches"].items():
-        print(f"  {name}: {n} switches")
+        print(f"  {name}: {n} switch{'' if n == 1 else 'es'}")
     print(f"  results in {out}")
 
 
@@ -103,11 +103,14 @@ def _native_env(args):
 
 
 def make_parser():
+    from . import __version__
+
     parser = argparse.ArgumentParser(
         prog="dipole-fmu",
         description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 FMUs.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    b = sub.add_parser("build", help="build the four FMUs (validated with fmpy)")
+    b = sub.add_parser("build", help="build the FMUs (validated with fmpy; needs a C compiler for the status shim)")
     b.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, help=f"output directory (default {DEFAULT_FMU_DIR})")
     b.add_argument("--fmu", action="append", metavar="NAME",
                    help="build only this FMU (repeatable): DipoleUnicycleController, UnicyclePlant, "
@@ -157,15 +160,15 @@ def main(argv=None):
     except MasterError as exc:
         print(f"dipole-fmu: run failed: {exc} (results up to the failure are on disk)", file=sys.stderr)
         return 1
+    except BuildError as exc:
+        print(f"dipole-fmu: build error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     except OSError as exc:  # output paths: an existing file where a folder is wanted, no permission...
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"dipole-fmu: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except Exception as exc:  # last resort: one line, never a bare traceback
         print(f"dipole-fmu: internal error: {type(exc).__name__}: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
-    except BuildError as exc:
-        print(f"dipole-fmu: build error: {exc}", file=sys.stderr)
         return 1
 
 

@@ -255,7 +255,9 @@ def load_scenario(path, fmu_dir):
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ScenarioError(f"{f}: no such scenario file") from None
+        shipped = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+        raise ScenarioError(f"{f}: no such scenario file{_hint(path.stem, shipped)}; shipped scenarios: "
+                            + ", ".join(shipped)) from None
     except IsADirectoryError:
         raise ScenarioError(f"{f}: is a directory, not a scenario file") from None
     except UnicodeDecodeError as exc:

@@ -25,7 +25,7 @@ def pytest_unconfigure(config):
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
-    """Directory with the four freshly built FMUs."""
+    """Directory with every FMU, freshly built (the test-support one included)."""
     out = tmp_path_factory.mktemp("fmus")
     build_all(out, list(FMUS_BY_NAME))
     return out

@@ -32,3 +32,25 @@ def test_every_subpackage_is_installed():
     found = {"dipole_fmu" + ("." + ".".join(p.parent.relative_to(root / "dipole_fmu").parts) if p.parent != root / "dipole_fmu" else "")
              for p in (root / "dipole_fmu").rglob("__init__.py")}
     assert found <= listed, found - listed
+
+
+def test_version():
+    from dipole_fmu import __version__
+    r = _cli("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"dipole-fmu {__version__}"
+
+
+def test_build_without_a_c_compiler_is_one_line(tmp_path):
+    import os
+    env = dict(os.environ, PATH=str(tmp_path / "empty"))  # no gcc, no cc
+    r = subprocess.run([sys.executable, "-m", "dipole_fmu.cli", "build", "--out", str(tmp_path / "f"),
+                        "--fmu", "UnicyclePlant"], capture_output=True, text=True, env=env)
+    assert r.returncode == 1 and r.stderr.count("\n") == 1, r.stderr
+    assert "no C compiler found" in r.stderr and "apt-get install gcc" in r.stderr
+    assert not (tmp_path / "f" / "UnicyclePlant.fmu").exists()
+
+
+def test_unknown_scenario_lists_the_shipped_ones(tmp_path):
+    r = _cli("run", "fig3", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "no such scenario file" in r.stderr and "shipped scenarios: brockett_x1_zero, fig3_unicycle" in r.stderr

@@ -1,4 +1,4 @@
-"""The four FMUs through fmpy's FMU2Slave: equal to the library, exact plants, isolation, state."""
+"""The FMUs through fmpy's FMU2Slave: equal to the library, exact plants, isolation, state."""
 import math
 
 import pytest

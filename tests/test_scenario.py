@@ -29,6 +29,8 @@ def test_shipped_scenarios_reach_their_goals(fmu_dir, tmp_path, name):
         assert summary["goal"]["heading_reached"] == "opposite"  # D(q0) < 0: arrives at theta = pi
     if name == "unicycle_goal_pose":
         assert summary["goal"]["heading_reached"] == "goal"
+    if name == "brockett_x1_zero":
+        assert "controller.branch: 1 switch\n" in r.stdout
 
 
 def test_unreached_goal_says_so_and_exits_non_zero(fmu_dir, tmp_path):

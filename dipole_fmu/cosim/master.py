@@ -29,12 +29,12 @@ from ctypes import c_double, c_int, c_uint
 
 from fmpy.fmi1 import FMICallException
 
-from ..fmi.instance import FmuInstance
+from ..fmi.instance import STATUS, FmuInstance
 from .system import SystemDefinitionError, stepping_order
 
 
 class MasterError(RuntimeError):
-    """An FMU returned a status above Warning; the message says who, when, what and why."""
+    """An FMU returned a status other than fmi2OK; the message says who, when, what and why."""
 
     def __init__(self, component, time, call, status, fmu_message):
         self.component, self.time, self.call, self.status = component, time, call, status
@@ -71,7 +71,8 @@ MAX_STEPS = 100_000_000
 
 class TimeGrid:
     """Communication points ``t_k = t0 + k h`` (no accumulated drift), the last one at the stop
-    time; computed on demand, so a long run costs no memory for its grid."""
+    time; each point is computed on demand, so the grid itself is not stored (the recorded rows
+    are, by the result writer)."""
 
     def __init__(self, start, step, stop):
         self.start, self.step, self.stop = start, step, stop
@@ -179,7 +180,7 @@ class FixedStepMaster:
     def _fail(self, comp, t, exc):
         inst = self.instances[comp]
         inst.failed(exc)
-        label = ("OK", "Warning", "Discard", "Error", "Fatal")[exc.status] if 0 <= exc.status < 5 else exc.status
+        label = STATUS[exc.status] if 0 <= exc.status < len(STATUS) else exc.status
         call = getattr(exc, "function", None) or str(exc).split(" ")[0]
         self.status = RunStatus.FAILED
         raise MasterError(comp, t, call, f"fmi2{label}", inst.last_message()) from None

@@ -53,13 +53,6 @@ class ResultWriter:
         return t, {c: data[:, i] for i, c in enumerate(self.columns)}
 
 
-def read_csv(path):
-    """Read a result CSV back: ``(t, data)`` like :meth:`ResultWriter.arrays`."""
-    table = np.genfromtxt(path, delimiter=",", names=True, deletechars="", ndmin=1)
-    names = table.dtype.names
-    return table[names[0]], {n: table[n] for n in names[1:]}
-
-
 def write_json(path, summary):
     """Write a summary dict as JSON (non-finite numbers as strings, so the file stays valid JSON)."""
     def clean(v):

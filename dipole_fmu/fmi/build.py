@@ -1,4 +1,4 @@
-"""Build the four FMUs with pythonfmu, self-contained, with a complete modelDescription.
+"""Build the FMUs with pythonfmu, self-contained, with a complete modelDescription.
 
 For each FMU the build
 
@@ -13,8 +13,8 @@ For each FMU the build
    descriptions, start values, ModelStructure with true dependencies, InitialUnknowns);
 4. replaces the linux64 binary by the status shim (``fmu_src/fmi2_status_shim.c``, compiled
    here with the C compiler) that forwards to pythonfmu's binary and turns the problems the
-   model logs as errors into fmi2Error; without a C compiler the FMU keeps pythonfmu's binary
-   (refused calls are then fmi2Fatal) and the build says so;
+   model logs as errors into fmi2Error (a C compiler is a prerequisite: without one the build
+   stops with a one-line :class:`BuildError`, rather than ship an FMU with another error contract);
 5. validates the result with ``fmpy.validate_fmu`` and refuses to leave an invalid FMU.
 """
 from __future__ import annotations
@@ -27,7 +27,6 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
-import warnings
 import zipfile
 from dataclasses import dataclass
 from importlib import resources
@@ -96,14 +95,27 @@ def source_digest(source: FmuSource):
     return h.hexdigest()
 
 
+def c_compiler():
+    """Path of the C compiler (Python's own ``CC``, else gcc or cc on PATH).
+
+    Raises
+    ------
+    BuildError
+        If there is none: the build needs one for the status shim.
+    """
+    cc = sysconfig.get_config_var("CC")
+    compiler = (shutil.which(cc.split()[0]) if cc else None) or shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        raise BuildError("no C compiler found (tried $CC of this Python, gcc and cc on PATH): the FMUs' "
+                         "status shim is compiled at build time; install one (Debian: apt-get install gcc)")
+    return compiler
+
+
 def compile_shim(target):
-    """Compile the status shim into ``target`` (a .so); returns False without a C compiler."""
+    """Compile the status shim into ``target`` (a shared library)."""
     import fmpy
 
-    compiler = shutil.which(sysconfig.get_config_var("CC").split()[0] if sysconfig.get_config_var("CC") else "cc") \
-        or shutil.which("gcc") or shutil.which("cc")
-    if compiler is None:
-        return False
+    compiler = c_compiler()
     headers = Path(fmpy.__file__).parent / "c-code"
     cmd = [compiler, "-shared", "-fPIC", "-O2", "-I", str(headers), str(fmu_source_dir() / SHIM_SOURCE),
            "-ldl", "-o", str(target)]
@@ -201,17 +213,13 @@ def build_fmu(model_name, out_dir):
             "modelDescription.xml": complete_model_description(xml, model_class, source.default_experiment),
         }
         shim = Path(tmp) / "shim.so"
-        has_shim = compile_shim(shim)
-        if has_shim:
-            names = [v.name for v in model_class.interface]
-            replacements[linux] = shim.read_bytes()
-            replacements[f"binaries/linux64/{model_name}.pythonfmu.so"] = pythonfmu_binary
-            replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n"
-        else:
-            warnings.warn(f"{model_name}: no C compiler, the FMU keeps pythonfmu's binary: refused calls "
-                          "are fmi2Fatal instead of fmi2Error")
+        compile_shim(shim)
+        names = [v.name for v in model_class.interface]
+        replacements[linux] = shim.read_bytes()
+        replacements[f"binaries/linux64/{model_name}.pythonfmu.so"] = pythonfmu_binary
+        replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n"
         info = {"model_name": model_name, "source_digest": digest, "bundle": bundle_name(digest),
-                "status_shim": has_shim}
+                "status_shim": True}
         replacements[BUILD_INFO] = json.dumps(info, indent=2)
         _rewrite_zip(target, replacements)
         problems = validate_fmu(str(target))
@@ -223,7 +231,7 @@ def build_fmu(model_name, out_dir):
 
 
 def build_all(out_dir, names=None):
-    """Build the default four (or the named) FMUs into ``out_dir``; returns their paths."""
+    """Build the default FMUs (or the named ones) into ``out_dir``; returns their paths."""
     return [build_fmu(name, out_dir) for name in (names or [f.model_name for f in FMUS if f.default])]
 
 

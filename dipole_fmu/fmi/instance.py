@@ -183,7 +183,7 @@ class FmuInstance:
                 pass  # terminate is refused after an error; freeing is still allowed
             # fmi2FreeInstance without fmpy's freeLibrary: unloading a pythonfmu binary (whose
             # interpreter state runs a thread of its own) corrupted the heap now and then
-            # (about 1 run in 7 that loaded and unloaded four FMUs).
+            # (about 1 run in 7 that loaded and unloaded several FMUs).
             self.fmu.fmi2FreeInstance(self.fmu.component)
         finally:
             _INSTANCES.pop(self._env_id, None)

@@ -99,11 +99,6 @@ def check_brockett_gains(g: BrockettGains):
     raise_problems("DipoleBrockettController", brockett_gain_problems(g))
 
 
-def brockett_output(x1, x2, x3):
-    """Output ``h = x1 x3`` of the simplified field (Section IV.B)."""
-    return x1 * x3
-
-
 def printed_u2_eq17b(x1, x2, x3, k, u1):
     """The printed upper branch of (17b), for any u1 (reference for the tests)."""
     return -k * x3 / x1 - (x3 - x2 * x1) / (x1 * x1) * u1
