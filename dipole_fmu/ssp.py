@@ -3,29 +3,39 @@
 An exported ``.ssp`` is a zip with ``SystemStructure.ssd`` and the FMUs under ``resources/``.
 The SSD holds the components, their connectors (inputs, outputs, parameters with types and
 units), the connections, the parameter values as inline ``ssv:ParameterSet`` bindings, and a
-``DefaultExperiment``.  What SSP has no element for (master algorithm, step, recorded
-variables, stop condition) goes into an annotation of type :data:`ANNOTATION_TYPE`, so that
-scenario -> SSP -> run reproduces the scenario's run; other tools ignore it.
+``DefaultExperiment``.  The system carries two annotations, as XML elements (SSP 1.0 allows no
+text content in an annotation):
+
+1. OMSimulator's own (type ``org.openmodelica``, first, since OMSimulator reads only the first
+   annotation of a system): ``oms:SimulationInformation/oms:FixedStepMaster`` with the step,
+   which tells it the system is a fixed-step (weakly coupled) co-simulation;
+2. ours (type :data:`ANNOTATION_TYPE`): one ``dfmu:Run`` element with what SSP has no element
+   for (master algorithm, step, recorded variables, stop condition), so that scenario -> SSP ->
+   run reproduces the scenario's run.
+
+Other tools ignore both.
 """
 from __future__ import annotations
 
 import atexit
-import json
 import shutil
 import tempfile
 import zipfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from xml.dom.minidom import parseString
-
-from .fmi.interface import UNITS
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    # OMSimulator matches element names with their prefix (pugixml): the prefix must be "oms"
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
+    "dfmu": "urn:dipole-fmu:ssp-run:1",
 }
 ANNOTATION_TYPE = "org.dipole-fmu.run"
+OMS_ANNOTATION_TYPE = "org.openmodelica"
+#: the value of a stop condition's tolerances, in the order of :class:`~dipole_fmu.scenario.StopCondition`
+STOP_TOLERANCES = ("position_tolerance", "heading_tolerance", "tolerance")
 SSD = "SystemStructure.ssd"
 
 for _prefix, _uri in NS.items():
@@ -43,6 +53,64 @@ class SspError(ValueError):
 
 def _number(value):
     return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+def _base_unit(unit):
+    """The SSP ``ssc:BaseUnit`` attributes of an FMU's unit definition (fmpy's ``Unit``)."""
+    base = unit.baseUnit
+    if base is None:
+        return {}
+    attrib = {k: str(getattr(base, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad") if getattr(base, k)}
+    if base.factor != 1.0:
+        attrib["factor"] = _number(float(base.factor))
+    if base.offset != 0.0:
+        attrib["offset"] = _number(float(base.offset))
+    return attrib
+
+
+def _run_annotations(annotations, scenario):
+    """Append OMSimulator's annotation (first) and ours to a system's ``ssd:Annotations``."""
+    oms = ET.SubElement(ET.SubElement(annotations, _q("ssc:Annotation"), {"type": OMS_ANNOTATION_TYPE}),
+                        _q("oms:Annotations"))
+    ET.SubElement(ET.SubElement(oms, _q("oms:SimulationInformation")), _q("oms:FixedStepMaster"),
+                  {"description": "oms-ma", "stepSize": _number(float(scenario.step)), "relativeTolerance": "0.0001"})
+    run = ET.SubElement(ET.SubElement(annotations, _q("ssc:Annotation"), {"type": ANNOTATION_TYPE}), _q("dfmu:Run"),
+                        {"master": scenario.master, "step": _number(float(scenario.step)),
+                         "description": scenario.description})
+    for comp, var in scenario.record:
+        ET.SubElement(run, _q("dfmu:Output"), {"variable": f"{comp}.{var}"})
+    stop = scenario.stop
+    if stop is not None:
+        attrib = {k: _number(float(getattr(stop, k))) for k in STOP_TOLERANCES if getattr(stop, k) is not None}
+        attrib["accept_opposite_heading"] = "true" if stop.accept_opposite_heading else "false"
+        el = ET.SubElement(run, _q("dfmu:Stop"), attrib)
+        for variable, goal in zip(stop.state, stop.goal):
+            ET.SubElement(el, _q("dfmu:State"), {"variable": variable, "goal": _number(float(goal))})
+
+
+def _read_run_annotation(run, where):
+    """The scenario keys held by our ``dfmu:Run`` element."""
+    def number(el, key):
+        try:
+            return float(el.get(key))
+        except (TypeError, ValueError):
+            raise SspError(f"{where}: {SSD}: dfmu:{el.tag.split('}')[1]}: attribute {key!r} must be a number, "
+                           f"got {el.get(key)!r}") from None
+    sim, raw = {"master": run.get("master", "gauss-seidel")}, {}
+    if run.get("step") is not None:
+        sim["step"] = number(run, "step")
+    if run.get("description") is not None:
+        raw["description"] = run.get("description")
+    outputs = [el.get("variable") for el in run.iterfind(_q("dfmu:Output"))]
+    if outputs:
+        raw["output"] = {"variables": outputs}
+    stop = run.find(_q("dfmu:Stop"))
+    if stop is not None:
+        states = list(stop.iterfind(_q("dfmu:State")))
+        raw["stop"] = {"state": [el.get("variable") for el in states], "goal": [number(el, "goal") for el in states],
+                       "accept_opposite_heading": stop.get("accept_opposite_heading") == "true"}
+        raw["stop"].update({k: number(stop, k) for k in STOP_TOLERANCES if stop.get(k) is not None})
+    return sim, raw
 
 
 def export_ssp(scenario, target):
@@ -65,9 +133,10 @@ def export_ssp(scenario, target):
     root = ET.Element(_q("ssd:SystemStructureDescription"), {"version": "1.0", "name": scenario.name})
     system = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name, "description": scenario.description})
     elements = ET.SubElement(system, _q("ssd:Elements"))
-    units, sources = set(), {}
+    units, sources = {}, {}
     for comp in scenario.components:
         md = scenario.descriptions[comp.name]
+        base_units = {u.name: _base_unit(u) for u in md.unitDefinitions}
         source = f"resources/{Path(comp.fmu).name}"
         sources[source] = comp.fmu
         el = ET.SubElement(elements, _q("ssd:Component"),
@@ -82,7 +151,7 @@ def export_ssp(scenario, target):
             attrib = {}
             if v.type == "Real" and v.unit:
                 attrib["unit"] = v.unit
-                units.add(v.unit)
+                units[v.unit] = base_units.get(v.unit, {})
             ET.SubElement(c, _q(f"ssc:{v.type}"), attrib)
         if comp.start_values:
             bindings = ET.SubElement(el, _q("ssd:ParameterBindings"))
@@ -98,25 +167,21 @@ def export_ssp(scenario, target):
     for c in scenario.connections:
         ET.SubElement(connections, _q("ssd:Connection"), {"startElement": c.src, "startConnector": c.src_var,
                                                          "endElement": c.dst, "endConnector": c.dst_var})
+    _run_annotations(ET.SubElement(system, _q("ssd:Annotations")), scenario)
     if units:
         unit_defs = ET.SubElement(root, _q("ssd:Units"))
         for name in sorted(units):
             u = ET.SubElement(unit_defs, _q("ssc:Unit"), {"name": name})
-            ET.SubElement(u, _q("ssc:BaseUnit"), {k: str(e) for k, e in UNITS.get(name, {}).items()})
-    ET.SubElement(root, _q("ssd:DefaultExperiment"), {"startTime": _number(float(scenario.start_time)),
-                                                      "stopTime": _number(float(scenario.stop_time))})
-    annotations = ET.SubElement(root, _q("ssd:Annotations"))
-    annotation = ET.SubElement(annotations, _q("ssc:Annotation"), {"type": ANNOTATION_TYPE})
-    run = {"master": scenario.master, "step": scenario.step,
-           "output": [f"{c}.{v}" for c, v in scenario.record], "description": scenario.description}
-    if scenario.stop is not None:
-        s = scenario.stop
-        run["stop"] = {k: v for k, v in {
-            "state": s.state, "goal": s.goal, "position_tolerance": s.position_tolerance,
-            "heading_tolerance": s.heading_tolerance, "tolerance": s.tolerance,
-            "accept_opposite_heading": s.accept_opposite_heading}.items() if v is not None}
-    annotation.text = json.dumps(run)
-    xml = parseString(ET.tostring(root, "UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
+            ET.SubElement(u, _q("ssc:BaseUnit"), units[name])
+    experiment = ET.SubElement(root, _q("ssd:DefaultExperiment"), {"startTime": _number(float(scenario.start_time)),
+                                                                   "stopTime": _number(float(scenario.stop_time))})
+    # OMSimulator warns ("wrong/deprecated content") about a DefaultExperiment without its annotation
+    oms = ET.SubElement(ET.SubElement(ET.SubElement(experiment, _q("ssd:Annotations")), _q("ssc:Annotation"),
+                                      {"type": OMS_ANNOTATION_TYPE}), _q("oms:Annotations"))
+    ET.SubElement(oms, _q("oms:SimulationInformation"),
+                  {"resultFile": f"{scenario.name}_res.mat", "loggingInterval": "0", "bufferSize": "1"})
+    ET.indent(root)
+    xml = ET.tostring(root, "UTF-8", xml_declaration=True)
     target.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr(SSD, xml)
@@ -195,20 +260,11 @@ def read_ssp(path):
             sim["start_time"] = float(experiment.get("startTime"))
         if experiment.get("stopTime") is not None:
             sim["stop_time"] = float(experiment.get("stopTime"))
-    for annotation in root.iterfind(f"{_q('ssd:Annotations')}/{_q('ssc:Annotation')}"):
-        if annotation.get("type") == ANNOTATION_TYPE:
-            try:
-                run = json.loads(annotation.text or "{}")
-            except ValueError:
-                raise SspError(f"{where}: {SSD}: annotation {ANNOTATION_TYPE} is not valid JSON") from None
-            sim["master"] = run.get("master", "gauss-seidel")
-            if "step" in run:
-                sim["step"] = run["step"]
-            if "output" in run:
-                raw["output"] = {"variables": run["output"]}
-            if "stop" in run:
-                raw["stop"] = run["stop"]
-            if "description" in run:
-                raw["description"] = run["description"]
+    for annotation in system.iterfind(f"{_q('ssd:Annotations')}/{_q('ssc:Annotation')}"):
+        run = annotation.find(_q("dfmu:Run"))
+        if annotation.get("type") == ANNOTATION_TYPE and run is not None:
+            run_sim, run_raw = _read_run_annotation(run, where)
+            sim.update(run_sim)
+            raw.update(run_raw)
     raw["simulation"] = sim
     return raw

@@ -1,6 +1,9 @@
 """Shared fixtures: the FMUs, built once per test session."""
 import os
+import shutil
+import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -35,3 +38,39 @@ def fmu_dir(tmp_path_factory):
 def fmu(fmu_dir):
     """Path of a built FMU by model name."""
     return lambda name: fmu_dir / f"{name}.fmu"
+
+
+#: The offline build kit of the third-party FMI tools (read-only, beside the repository).
+FMI_CHECKERS_KIT = Path(os.environ.get("DIPOLE_FMI_CHECKERS_KIT",
+                                       Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmi-checkers"))
+FMI_TOOLS = {  # tool -> (build script of the kit, folder under the cache prefix)
+    "fmuCheck.linux64": ("build.sh", "bin"),
+    "fmusim": ("build.sh", "bin"),
+    "OMSimulator": ("build-omsimulator.sh", "omsimulator/bin"),
+}
+
+
+def _fmi_tool(name):
+    """Path of a third-party FMI tool: on PATH, in the kit's cache, or built there now (cached)."""
+    found = shutil.which(name)
+    if found:
+        return Path(found)
+    prefix = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fmi-checkers"
+    script, folder = FMI_TOOLS[name]
+    path = prefix / folder / name
+    if not path.is_file() and (FMI_CHECKERS_KIT / script).is_file():
+        subprocess.run(["bash", str(FMI_CHECKERS_KIT / script)], check=True, capture_output=True)
+    if path.is_file():
+        return path
+    reason = (f"{name} is not built: run bash {FMI_CHECKERS_KIT / script} (the kit of "
+              "../shared/tools/fmi-checkers)")
+    if os.environ.get("DIPOLE_REQUIRE_FMI_TOOLS"):
+        pytest.fail(reason)
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="session")
+def fmi_tool():
+    """``fmi_tool(name)``: path of fmuCheck.linux64, fmusim or OMSimulator (skips if unavailable,
+    fails instead when DIPOLE_REQUIRE_FMI_TOOLS is set, as in CI)."""
+    return _fmi_tool

@@ -171,11 +171,42 @@ def test_c_host_without_the_environment_fails_with_the_missing_symbol(scenario, 
     assert math.isfinite(H)
 
 
-def test_omsimulator_cross_check_or_documented_skip(scenario, tmp_path):
+def test_omsimulator_runs_our_ssp_like_our_gauss_seidel_master(scenario, fmi_tool, tmp_path):
+    import dataclasses
+    from dipole_fmu.interop.native_host import native_environment
+    from dipole_fmu.interop.omsimulator import run_omsimulator
+    sc = dataclasses.replace(scenario, step=H)
+    ssp = export_ssp(sc, tmp_path / "system.ssp")
+    # no warning and exit status 0 (run_omsimulator raises otherwise)
+    t, columns, _ = run_omsimulator(fmi_tool("OMSimulator"), ssp, sc.name, T, tmp_path / "oms", native_environment())
+    t_ours, mine = ours(sc, GaussSeidelMaster)
+    assert np.max(np.abs(t - t_ours)) < 1e-12
+    theirs = np.column_stack([columns[f"{c}.{v}"] for c, v in sc.record])
+    assert np.max(np.abs(theirs - mine)) < 1e-12  # states and controller outputs, every point
+
+
+def test_libcosim_runs_our_ssp_like_our_jacobi_master(scenario, tmp_path):
+    import dataclasses
     try:
-        from OMSimulator import OMSimulator  # noqa: F401
-    except ImportError:
-        pytest.skip("OMSimulator is not installable here: PyPI's omsimulator is an sdist that downloads its "
-                    "binaries at build time, and neither it nor OpenModelica is in Debian's packages "
-                    "(see README, 'Using the FMUs in other tools')")
-    pytest.skip("OMSimulator found, but no cross-check is written for it yet")
+        from dipole_fmu.interop.libcosim import run_libcosim_ssp
+        import libcosimpy  # noqa: F401
+    except ImportError as exc:
+        pytest.skip(f"libcosim (PyPI libcosimpy) is not installed: {exc}")
+    sc = dataclasses.replace(scenario, step=H)
+    ssp = export_ssp(sc, tmp_path / "system.ssp")
+    states = [r for r in sc.record if r[0] == "plant"]
+    theirs = run_libcosim_ssp(ssp, H, round(T / H), states)
+    _, mine = ours(sc, JacobiMaster, record=states)
+    assert np.max(np.abs(theirs - mine[1:])) < TOL  # measured 4.4e-16
+
+
+def test_fmpy_reads_our_ssp_with_schema_validation_and_runs_it(scenario, tmp_path):
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssd
+    ssp = export_ssp(scenario, tmp_path / "system.ssp")
+    ssd = read_ssd(str(ssp), validate=True)  # raises on a schema violation
+    assert [c.name for c in ssd.system.elements] == [c.name for c in scenario.components]
+    # fmpy's SSP loop ignores ParameterBindings and starts the connectors at 0, so its trajectory
+    # is not ours: that it runs is what is asserted
+    result = simulate_ssp(str(ssp), stop_time=0.1, step_size=H)
+    assert len(result) >= 10 and np.all(np.isfinite(result[f"plant.{scenario.record[0][1]}"]))

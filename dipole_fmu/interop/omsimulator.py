@@ -1,0 +1,95 @@
+"""OMSimulator (OpenModelica's FMI/SSP engine) on our exported SSP archives.
+
+OMSimulator is a C++ host: our pythonfmu FMUs need the environment of
+:func:`~dipole_fmu.interop.native_host.native_environment`.  It takes the system type and the
+step from the ``org.openmodelica`` annotation that :func:`~dipole_fmu.ssp.export_ssp` writes
+(``oms:FixedStepMaster``; the ``--stepSize`` option does not apply to such a system).  Its result
+file holds each time point twice, before and after the exchange; :func:`read_result` keeps the
+last row of each time.
+"""
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+
+class OMSimulatorError(RuntimeError):
+    """OMSimulator failed or warned; the message holds what it printed."""
+
+
+def read_result(mat_path, prefix):
+    """An OMSimulator ``.mat`` result (MATLAB v4, full precision) as arrays.
+
+    Parameters
+    ----------
+    mat_path : path-like
+    prefix : str
+        Dropped from the variable names: OMSimulator names them
+        ``<model>.<system>.<component>.<variable>``.
+
+    Returns
+    -------
+    (numpy.ndarray, dict)
+        Times (each once, ascending) and the columns by ``component.variable``, at the last row
+        of each time (after the exchange).
+    """
+    from scipy.io import loadmat
+
+    mat = loadmat(str(mat_path), chars_as_strings=False)
+    chars = mat["name"]
+    names = ["".join(chars[:, i]).rstrip("\x00 ") for i in range(chars.shape[1])]
+    info, trajectories, constants = mat["dataInfo"], mat["data_2"], mat["data_1"]
+    t = trajectories[0]
+    last = np.flatnonzero(np.append(np.diff(t) != 0.0, True))  # the last row of every time
+    columns = {}
+    for i, name in enumerate(names[1:], start=1):
+        table, column = int(info[0, i]), int(info[1, i])
+        source = trajectories if table == 2 else constants
+        values = source[abs(column) - 1] * (1 if column > 0 else -1)
+        key = name[len(prefix):] if name.startswith(prefix) else name
+        columns[key] = values[last] if table == 2 else np.full(len(last), values[0])
+    return t[last], columns
+
+
+def run_omsimulator(binary, ssp_path, name, stop_time, out_dir, env):
+    """Run an SSP archive to ``stop_time`` and read its result.
+
+    Parameters
+    ----------
+    binary : path-like
+        The ``OMSimulator`` executable.
+    ssp_path : path-like
+        An archive written by :func:`~dipole_fmu.ssp.export_ssp`.
+    name : str
+        Its scenario name (the SSD's model and system name).
+    stop_time : float
+    out_dir : path-like
+        Working folder; the result is ``out_dir/<ssp stem>_res.mat``.
+    env : dict
+        The process environment (for pythonfmu FMUs, with libpython preloaded).
+
+    Returns
+    -------
+    (numpy.ndarray, dict, str)
+        Times, columns (see :func:`read_result`) and what OMSimulator printed.
+
+    Raises
+    ------
+    OMSimulatorError
+        On a non-zero exit status, or when it reports warnings or errors.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result = out_dir / f"{Path(ssp_path).stem}_res.mat"
+    proc = subprocess.run([str(binary), f"--stopTime={stop_time!r}", f"--resultFile={result}",
+                           str(Path(ssp_path).resolve())], capture_output=True, text=True, env=env,
+                          cwd=out_dir, timeout=600)
+    printed = proc.stdout + proc.stderr
+    problems = [line for line in printed.splitlines() if line.startswith(("warning:", "error:"))]
+    if proc.returncode != 0 or problems:
+        detail = "; ".join(problems) or printed.strip()[-300:]
+        raise OMSimulatorError(f"OMSimulator on {ssp_path} exited {proc.returncode}: {detail}")
+    t, columns = read_result(result, f"{name}.{name}.")
+    return t, columns, printed
