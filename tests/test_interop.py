@@ -6,6 +6,7 @@ native C host (tests/c_host/fmi2_host.c). Each is compared point by point with o
 import math
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import fmpy
@@ -210,3 +211,64 @@ def test_fmpy_reads_our_ssp_with_schema_validation_and_runs_it(scenario, tmp_pat
     # is not ours: that it runs is what is asserted
     result = simulate_ssp(str(ssp), stop_time=0.1, step_size=H)
     assert len(result) >= 10 and np.all(np.isfinite(result[f"plant.{scenario.record[0][1]}"]))
+
+
+# -- standalone hosts: the controller alone, fed the plant trajectory of our Gauss-Seidel run ----
+BAND_START = (0.0, 1.0, math.pi / 2)  # D(q0) = 0: the band branch is chosen at t0
+
+
+@pytest.fixture(scope="module")
+def band_start_run(fmu, tmp_path_factory):
+    """Our Gauss-Seidel run from a band start (h = 0.01, 1 s) and its plant states as an input file."""
+    from dipole_fmu.cosim.system import Component, Connection
+    comps = [Component("controller", fmu("DipoleUnicycleController"), {"k": 1.0}),
+             Component("plant", fmu("UnicyclePlant"), dict(zip(("x0", "y0", "theta0"), BAND_START)))]
+    conns = [Connection("plant", v, "controller", v) for v in ("x", "y", "theta")]
+    conns += [Connection("controller", v, "plant", v) for v in ("u1", "u2")]
+    record = [("plant", "x"), ("plant", "y"), ("plant", "theta"),
+              ("controller", "u1"), ("controller", "u2"), ("controller", "branch")]
+    w = ResultWriter(None, [f"{c}.{v}" for c, v in record])
+    GaussSeidelMaster(comps, conns, H, 1.0, record=record).run(w)
+    rows = np.column_stack([w.times, w.rows])
+    path = tmp_path_factory.mktemp("band_start") / "in.csv"
+    path.write_text("time,x,y,theta\n" + "".join(",".join(repr(float(v)) for v in row[:4]) + "\n" for row in rows))
+    return rows, path
+
+
+def _standalone(host, fmu_path, inputs, out, fmi_tool):
+    from dipole_fmu.interop.native_host import native_environment
+    if host == "fmpy simulate":
+        cmd = [sys.executable, "-m", "fmpy.cli", "simulate", str(fmu_path), "--input-file", str(inputs),
+               "--output-file", str(out), "--step-size", repr(H), "--stop-time", "1", "--output-interval", repr(H)]
+        env = None
+    elif host == "fmusim":
+        cmd = [str(fmi_tool("fmusim")), "--interface-type", "cs", "--stop-time", "1", "--output-interval", repr(H),
+               "--input-file", str(inputs), "--output-file", str(out), str(fmu_path)]
+        env = native_environment()
+    else:  # the FMU Compliance Checker
+        unpack = out.parent / "unpack"
+        unpack.mkdir()
+        cmd = [str(fmi_tool("fmuCheck.linux64")), "-n", "0", "-h", repr(H), "-s", "1", "-i", str(inputs),
+               "-t", str(unpack), "-o", str(out), "-e", str(out.parent / "check.log"), str(fmu_path)]
+        env = native_environment()
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    if host == "FMU Compliance Checker":
+        log = (out.parent / "check.log").read_text()
+        assert "\t0 Warning(s)" in log and "\t0 Error(s)" in log, log[-500:]
+    return np.genfromtxt(out, delimiter=",", names=True)
+
+
+@pytest.mark.parametrize("host", ["fmpy simulate", "fmusim", "FMU Compliance Checker"])
+def test_standalone_hosts_commit_the_branch_by_the_memory_rule(host, band_start_run, fmu, fmi_tool, tmp_path):
+    # A standalone host sets the inputs at t(k), calls doStep and records the outputs at t(k+1):
+    # evaluated at x(k) with the memory committed by that doStep, which by the rule is the one
+    # of the previous record (at x(k-1)). That is exactly the u(k) our Gauss-Seidel plant used.
+    ours_rows, inputs = band_start_run
+    theirs = _standalone(host, fmu("DipoleUnicycleController"), inputs, tmp_path / "out.csv", fmi_tool)
+    assert len(theirs) == len(ours_rows)
+    assert theirs["branch"][0] == 1 and np.array_equal(theirs["branch"][1:], ours_rows[:-1, 6])
+    assert np.count_nonzero(np.diff(theirs["branch"])) == 1  # band latched from t0, then regular
+    # fmusim prints %.16g, the checker interpolates at a drifting time: measured <= 5.3e-15
+    for col, i in (("u1", 4), ("u2", 5)):
+        assert np.max(np.abs(theirs[col][1:] - ours_rows[:-1, i])) < 1e-12
