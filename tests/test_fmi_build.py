@@ -150,3 +150,15 @@ def test_readme_documents_every_variable_with_its_unit():
             assert row is not None, f"README misses {name}.{v.name}"
             cells = [c.strip() for c in row.split("|")]
             assert cells[2:6] == [v.causality, v.variability, v.type, v.unit or "1"], row
+
+
+def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu, tmp_path):
+    from pathlib import Path
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    shown = readme.split("    cat plant.csv\n", 1)[1].split('    "time"', 1)[1].split("\n\n", 1)[0]
+    expected = ['"time"' + shown.splitlines()[0]] + [line.strip() for line in shown.splitlines()[1:]]
+    (tmp_path / "u.csv").write_text("time,u1,u2\n0,0.5,0.2\n5,0.5,0.2\n")
+    subprocess.run([sys.executable, "-m", "fmpy.cli", "simulate", str(fmu("UnicyclePlant")), "--input-file", "u.csv",
+                    "--stop-time", "5", "--output-interval", "1", "--output-file", "plant.csv"],
+                   check=True, capture_output=True, cwd=tmp_path)
+    assert (tmp_path / "plant.csv").read_text().splitlines() == expected
