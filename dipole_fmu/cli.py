@@ -40,22 +40,10 @@ def _print_summary(summary, out):
         print(f"  {name}: min {ext['min']:.4g}, max {ext['max']:.4g}")
     for name, n in summary["branch_switches"].items():
         print(f"  {name}: {n} switch{'' if n == 1 else 'es'}")
+    for ctrl, entry in summary.get("reference", {}).items():
+        worst = ", ".join(f"{c} {d:.3g}" for c, d in entry["max_deviation"].items())
+        print(f"  max deviation from the continuous reference ({ctrl}): {worst}")
     print(f"  results in {out}")
-
-
-def _figures(scenario, out, t, data, with_reference):
-    from .plots import plot_run
-    from .runner import scenario_reference
-
-    ref, states = scenario_reference(scenario, t) if len(t) > 1 else (None, [])
-    if not states or any(s not in data for s in states):
-        return []
-    goal = (0.0, 0.0, 0.0)
-    ctrl = next((c for c in scenario.components
-                 if scenario.descriptions[c.name].modelName == "DipoleUnicycleController"), None)
-    if ctrl is not None:
-        goal = tuple(ctrl.start_values.get(n, 0.0) for n in ("x_goal", "y_goal", "theta_goal"))
-    return plot_run(out, t, data, states, ref if with_reference else None, goal, scenario.description)
 
 
 def _run(args):
@@ -66,9 +54,11 @@ def _run(args):
     scenario = load_scenario(path, args.fmu_dir)
     scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or ())
     out = args.out or Path("out") / scenario.name
-    summary, t, data = run_scenario(scenario, out)
+    result = run_scenario(scenario, out, reference=args.reference)
+    summary = result.summary
     try:
-        _figures(scenario, out, t, data, args.reference)
+        from .plots import plot_run
+        plot_run(out, scenario, result.loops, result.t, result.data, result.references)
     except Exception as exc:  # results and summary are already on disk; say why figures are missing
         print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
     _print_summary(summary, out)
@@ -125,7 +115,8 @@ def make_parser():
                    help="override a parameter or start value (repeatable)")
     r.add_argument("--out", type=Path, help="output directory (default out/<scenario name>)")
     r.add_argument("--reference", action="store_true",
-                   help="overlay the monolithic solve_ivp reference on the figures")
+                   help="integrate the continuous-time closed loop (solve_ivp), overlay it on the figures "
+                        "and add the largest deviation from it to the summary")
     r.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                    help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
     r.set_defaults(func=_run)

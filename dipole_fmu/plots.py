@@ -1,9 +1,25 @@
-"""Figures of a run (matplotlib, PNG): flow lines and path (Fig. 1/3), states (Fig. 4/7), u2 and branch (Fig. 5)."""
+"""Figures of a run (matplotlib, PNG), one panel per loop or state, every loop of the scenario in each.
+
+* ``path.png``: the path of every plant; for the unicycle in the plane with the dipole flow
+  lines of its goal (Fig. 1/3), for Brockett's integrator in its 3-D state space (Fig. 6);
+* ``states.png``: the plant states over time (Fig. 4/7);
+* ``u2_branch.png``: the input u2 and the active branch of every controller (Fig. 5).
+
+With a reference (:class:`~dipole_fmu.loops.LoopReference`) the continuous-time closed loop is
+drawn dashed in every panel, u2 included.  Axes are labelled with the FMUs' variable names,
+descriptions and units.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+
+from .laws import brockett, unicycle
+
+BRANCH_NAMES = {"unicycle": unicycle.BRANCH_NAMES, "brockett": brockett.BRANCH_NAMES}
+_UNIT_TEXT = {"m2": "m²", "1/(m.s)": "1/(m·s)"}
+_SYMBOL = {"theta": "θ"}
 
 
 def _plt():
@@ -13,79 +29,162 @@ def _plt():
     return plt
 
 
-def plot_run(out_dir, t, data, states, reference=None, goal=(0.0, 0.0, 0.0), title=""):
-    """Write the figures of one run; returns the list of PNG paths.
+def axis_label(scenario, column):
+    """``name (unit)`` of a recorded column, from its FMU's modelDescription (``x (m)``)."""
+    component, name = column.split(".", 1)
+    var = next(v for v in scenario.descriptions[component].modelVariables if v.name == name)
+    symbol = _SYMBOL.get(name, name)
+    return f"{symbol} ({_UNIT_TEXT.get(var.unit, var.unit)})" if var.unit else symbol
 
-    Parameters
-    ----------
-    out_dir : path-like
-    t : ndarray
-    data : dict
-        Recorded columns by ``component.variable``.
-    states : list of str
-        Columns of the plant state (x, y, theta or x1, x2, x3).
-    reference : ndarray or None
-        Monolithic reference at ``t``, shape (len(t), 3), drawn dashed.
-    goal : tuple
-        Goal pose, for the flow lines of a unicycle run.
-    """
+
+def variable_description(scenario, column):
+    """The FMU's description of a recorded column's variable."""
+    component, name = column.split(".", 1)
+    return next(v.description for v in scenario.descriptions[component].modelVariables if v.name == name)
+
+
+def _cosim_label(scenario, loop, several):
+    run = f"co-simulation ({scenario.master}, h = {scenario.step:g} s)"
+    return f"{loop.plant}: {run}" if several else run
+
+
+def _flow_lines(ax, goal, span):
+    from .fields import point_dipole_field
+    from .laws.unicycle import to_goal_frame
+    gx, gy = np.meshgrid(np.linspace(goal[0] - span, goal[0] + span, 60),
+                         np.linspace(goal[1] - span, goal[1] + span, 60))
+    c, s = np.cos(goal[2]), np.sin(goal[2])
+    u, v = np.empty_like(gx), np.empty_like(gy)
+    for idx in np.ndindex(gx.shape):
+        fx, fy = point_dipole_field(*to_goal_frame(gx[idx], gy[idx], 0.0, *goal)[:2])
+        u[idx], v[idx] = c * fx - s * fy, s * fx + c * fy
+    ax.streamplot(gx, gy, u, v, color="0.8", density=1.2, linewidth=0.7)
+
+
+def path_figure(scenario, loops, t, data, references):
+    """One panel per loop: the path (in the plane with flow lines, or in 3-D state space)."""
     plt = _plt()
-    out_dir = Path(out_dir)
+    n = len(loops)
+    fig = plt.figure(figsize=(6 * min(n, 2), 5 * ((n + 1) // 2)))
+    for i, loop in enumerate(loops):
+        ref = references.get(loop.controller)
+        states = [data[s] for s in loop.states]
+        label = _cosim_label(scenario, loop, False)
+        if loop.system == "unicycle":
+            ax = fig.add_subplot((n + 1) // 2, min(n, 2), i + 1)
+            x, y = states[0], states[1]
+            goal = loop.goal
+            span = max(np.max(np.abs(x - goal[0])), np.max(np.abs(y - goal[1])), 0.5) * 1.2
+            _flow_lines(ax, goal, span)
+            ax.plot(x, y, "C0", lw=2, label=label)
+            if ref is not None:
+                ax.plot(ref.states[:, 0], ref.states[:, 1], "C3--", lw=1, label="continuous reference")
+            ax.plot([x[0]], [y[0]], "ko", label="start")
+            ax.plot([goal[0]], [goal[1]], "r*", ms=12, label="goal")
+            ax.set(xlabel=axis_label(scenario, loop.states[0]), ylabel=axis_label(scenario, loop.states[1]),
+                   aspect="equal")
+            ax.set_title(f"{loop.plant}: path in the dipole field of its goal")
+        else:
+            ax = fig.add_subplot((n + 1) // 2, min(n, 2), i + 1, projection="3d")
+            ax.plot(*states, "C0", lw=2, label=label)
+            if ref is not None:
+                ax.plot(*ref.states.T, "C3--", lw=1, label="continuous reference")
+            ax.plot(*[[s[0]] for s in states], "ko", label="start")
+            ax.plot(*[[g] for g in loop.goal], "r*", ms=12, label="goal")
+            ax.set(xlabel=axis_label(scenario, loop.states[0]), ylabel=axis_label(scenario, loop.states[1]),
+                   zlabel=axis_label(scenario, loop.states[2]))
+            ax.set_title(f"{loop.plant}: path in state space")
+        ax.legend(loc="best", fontsize="small")
+    fig.suptitle(scenario.description or scenario.name)
+    return fig
+
+
+def _by_system(loops):
+    systems = {}
+    for loop in loops:
+        systems.setdefault(loop.system, []).append(loop)
+    return list(systems.values())
+
+
+def states_figure(scenario, loops, t, data, references):
+    """Rows: the three plant states; columns: one per kind of system; every loop in each panel."""
+    plt = _plt()
+    groups = _by_system(loops)
+    fig, axes = plt.subplots(3, len(groups), figsize=(7 * len(groups), 9), squeeze=False)
+    for col, group in enumerate(groups):
+        several = len(group) > 1
+        for row in range(3):
+            ax = axes[row, col]
+            for j, loop in enumerate(group):
+                ax.plot(t, data[loop.states[row]], f"C{2 * j}", label=_cosim_label(scenario, loop, several))
+                ref = references.get(loop.controller)
+                if ref is not None:
+                    ax.plot(t, ref.states[:, row], f"C{2 * j + 1}--", lw=1,
+                            label=f"{loop.plant}: continuous reference" if several else "continuous reference")
+            ax.set(xlabel="t (s)", ylabel=axis_label(scenario, group[0].states[row]),
+                   title=variable_description(scenario, group[0].states[row]))
+            ax.grid(alpha=0.3)
+            ax.legend(loc="best", fontsize="small")
+    fig.suptitle(scenario.description or scenario.name)
+    fig.tight_layout()
+    return fig
+
+
+def inputs_figure(scenario, loops, t, data, references):
+    """Per kind of system: u2 of every controller (and its reference), then the active branch."""
+    plt = _plt()
+    groups = _by_system(loops)
+    fig, axes = plt.subplots(2, len(groups), figsize=(7 * len(groups), 6.5), squeeze=False)
+    for col, group in enumerate(groups):
+        several = len(group) > 1
+        ax_u, ax_b = axes[0, col], axes[1, col]
+        for j, loop in enumerate(group):
+            who = f"{loop.controller}: " if several else ""
+            if loop.column("u2") in data:
+                ax_u.plot(t, data[loop.column("u2")], f"C{2 * j}", label=f"{who}co-simulation")
+                ref = references.get(loop.controller)
+                if ref is not None:
+                    ax_u.plot(t, ref.inputs[:, 1], f"C{2 * j + 1}--", lw=1, label=f"{who}continuous reference")
+            if loop.column("branch") in data:
+                ax_b.step(t, data[loop.column("branch")], f"C{2 * j}", where="post", label=f"{who}branch")
+        names = BRANCH_NAMES[group[0].system]
+        ax_b.set_yticks(sorted(names), [f"{k}: {v}" for k, v in sorted(names.items())])
+        ax_b.set_ylim(min(names) - 0.3, max(names) + 0.3)
+        ax_u.set(xlabel="t (s)", ylabel=axis_label(scenario, group[0].column("u2")),
+                 title=variable_description(scenario, group[0].column("u2")))
+        ax_b.set(xlabel="t (s)", ylabel="branch", title="Active branch of the switching law")
+        for ax in (ax_u, ax_b):
+            ax.grid(alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(loc="best", fontsize="small")
+    fig.suptitle(scenario.description or scenario.name)
+    fig.tight_layout()
+    return fig
+
+
+FIGURES = {"path.png": path_figure, "states.png": states_figure, "u2_branch.png": inputs_figure}
+
+
+def make_figures(scenario, loops, t, data, references=None):
+    """The figures of a run, by file name, for the loops whose states were recorded.
+
+    Returns
+    -------
+    dict
+        File name -> matplotlib Figure (empty when no loop's states were recorded).
+    """
+    loops = [loop for loop in loops if all(s in data for s in loop.states)]
+    if not loops or len(t) < 2:
+        return {}
+    return {name: make(scenario, loops, t, data, references or {}) for name, make in FIGURES.items()}
+
+
+def plot_run(out_dir, scenario, loops, t, data, references=None):
+    """Write the figures of :func:`make_figures` as PNG files; returns their paths."""
+    plt = _plt()
     paths = []
-    unicycle = states[0].endswith(".x")
-    if unicycle:
-        from .fields import point_dipole_field
-        from .laws.unicycle import to_goal_frame
-        fig, ax = plt.subplots(figsize=(6, 5))
-        x, y = data[states[0]], data[states[1]]
-        span = max(np.max(np.abs(x - goal[0])), np.max(np.abs(y - goal[1])), 0.5) * 1.2
-        gx, gy = np.meshgrid(np.linspace(goal[0] - span, goal[0] + span, 60), np.linspace(goal[1] - span, goal[1] + span, 60))
-        c, s = np.cos(goal[2]), np.sin(goal[2])
-        u = np.empty_like(gx)
-        v = np.empty_like(gy)
-        for idx in np.ndindex(gx.shape):
-            xr, yr, _ = to_goal_frame(gx[idx], gy[idx], 0.0, *goal)
-            fx, fy = point_dipole_field(xr, yr)
-            u[idx], v[idx] = c * fx - s * fy, s * fx + c * fy
-        ax.streamplot(gx, gy, u, v, color="0.75", density=1.2, linewidth=0.7)
-        ax.plot(x, y, "C0", lw=2, label="co-simulation")
-        if reference is not None:
-            ax.plot(reference[:, 0], reference[:, 1], "C3--", lw=1, label="solve_ivp reference")
-        ax.plot([x[0]], [y[0]], "ko")
-        ax.plot([goal[0]], [goal[1]], "r*", ms=12)
-        ax.set(xlabel="x (m)", ylabel="y (m)", title=title or "dipole flow lines and path", aspect="equal")
-        ax.legend(loc="best")
-        paths.append(out_dir / "path.png")
-        fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
-        plt.close(fig)
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-    for i, (ax, col) in enumerate(zip(axes, states)):
-        ax.plot(t, data[col], "C0", label="co-simulation")
-        if reference is not None:
-            ax.plot(t, reference[:, i], "C3--", lw=1, label="reference")
-        ax.set_ylabel(col)
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="best")
-    axes[-1].set_xlabel("t (s)")
-    paths.append(out_dir / "states.png")
-    fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    u2 = next((c for c in data if c.endswith(".u2")), None)
-    branch = next((c for c in data if c.endswith(".branch")), None)
-    if u2 is not None:
-        fig, ax = plt.subplots(figsize=(7, 3.5))
-        ax.plot(t, data[u2], "C0", label=u2)
-        if branch is not None:
-            b = data[branch]
-            changed = np.flatnonzero(np.diff(b)) + 1
-            for i in changed:
-                ax.axvline(t[i], color="C1", lw=0.8, alpha=0.7)
-            ax2 = ax.twinx()
-            ax2.step(t, b, "C1", where="post", lw=1, label="branch")
-            ax2.set_ylabel("branch")
-        ax.set(xlabel="t (s)", ylabel=u2)
-        ax.grid(alpha=0.3)
-        paths.append(out_dir / "u2_branch.png")
+    for name, fig in make_figures(scenario, loops, t, data, references).items():
+        paths.append(Path(out_dir) / name)
         fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
         plt.close(fig)
     return paths

@@ -19,27 +19,26 @@ from .plants import brockett_rhs, unicycle_rhs
 
 def _unicycle_events(g, branch, q0):
     """(event function, direction, next branch) for the switches out of ``branch``."""
-    U = unicycle
 
     def local(q):
-        return U.to_goal_frame(*q, g.x_goal, g.y_goal, g.theta_goal)
+        return unicycle.to_goal_frame(*q, g.x_goal, g.y_goal, g.theta_goal)
 
     def abs_d(q):
-        return abs(U.dipole_denominator(*local(q)))
+        return abs(unicycle.dipole_denominator(*local(q)))
 
     def r(t, q):
         xr, yr, _ = local(q)
         return math.hypot(xr, yr) - g.r_stop
 
     def after_turn(q):  # the turn ends: the law decides between band and regular
-        return U.BAND if abs_d(q) <= g.epsilon else U.REGULAR
+        return unicycle.BAND if abs_d(q) <= g.epsilon else unicycle.REGULAR
 
-    events = [(r, -1, lambda q: U.AT_GOAL)]
-    if branch == U.REGULAR:
-        events.append((lambda t, q: abs_d(q) - g.epsilon, -1, lambda q: U.BAND))
-    elif branch == U.BAND:
-        events.append((lambda t, q: abs_d(q) - g.epsilon_exit, +1, lambda q: U.REGULAR))
-    elif branch == U.TURN:
+    events = [(r, -1, lambda q: unicycle.AT_GOAL)]
+    if branch == unicycle.REGULAR:
+        events.append((lambda t, q: abs_d(q) - g.epsilon, -1, lambda q: unicycle.BAND))
+    elif branch == unicycle.BAND:
+        events.append((lambda t, q: abs_d(q) - g.epsilon_exit, +1, lambda q: unicycle.REGULAR))
+    elif branch == unicycle.TURN:
         def misalignment(t, q):
             xr, yr, th = local(q)
             return abs(wrap_angle(point_dipole_heading(xr, yr) - th)) - g.align_tol
@@ -65,6 +64,27 @@ SYSTEMS = {
 
 
 def closed_loop_reference(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
+    """The states of :func:`closed_loop_solution` (the continuous-time closed loop).
+
+    Returns
+    -------
+    numpy.ndarray, shape (len(t_eval), 3)
+    """
+    return closed_loop_solution(system, x0, gains, t_eval, rtol, atol)[0]
+
+
+def reference_inputs(system, states, branches, gains):
+    """The inputs (u1, u2) along a reference: the law at each state with its branch held.
+
+    Returns
+    -------
+    numpy.ndarray, shape (len(states), 2)
+    """
+    law = SYSTEMS[system][0]
+    return np.array([law(*q, gains, int(b), hold=True)[:2] for q, b in zip(states, branches)], dtype=float)
+
+
+def closed_loop_solution(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
     """Integrate the continuous-time closed loop.
 
     The branch is held between switching events (the law is evaluated with ``hold=True``);
@@ -82,18 +102,21 @@ def closed_loop_reference(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
 
     Returns
     -------
-    numpy.ndarray, shape (len(t_eval), 3)
+    (numpy.ndarray, numpy.ndarray)
+        The states, shape (len(t_eval), 3), and the branch active at each time.
     """
     law, rhs_plant, events_for, stopped = SYSTEMS[system]
     t_eval = np.asarray(t_eval, dtype=float)
     out = np.empty((len(t_eval), 3))
+    branches = np.empty(len(t_eval), dtype=int)
     t, q = float(t_eval[0]), np.array(x0, dtype=float)
     branch = law(*q, gains).branch
     i = 0
     for _ in range(10_000):  # segments; a run with more switches than this is not a reference
         if branch == stopped:  # at the goal the robot does not move
             out[i:] = q
-            return out
+            branches[i:] = branch
+            return out, branches
         b = branch
 
         def rhs(s, x):
@@ -110,9 +133,10 @@ def closed_loop_reference(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
                         rtol=rtol, atol=atol, method="DOP853")
         y = np.asarray(sol.y, dtype=float).reshape(3, -1)
         out[i:i + y.shape[1]] = y.T
+        branches[i:i + y.shape[1]] = b
         i += y.shape[1]
         if sol.status == 0:
-            return out
+            return out, branches
         if sol.status != 1:
             raise RuntimeError(f"solve_ivp failed: {sol.message}")
         k = min((j for j, te in enumerate(sol.t_events) if len(te)), key=lambda j: sol.t_events[j][0])
@@ -120,5 +144,5 @@ def closed_loop_reference(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
         q = np.array(sol.y_events[k][0], dtype=float)
         branch = specs[k][2](q)
         if i >= len(t_eval):
-            return out
+            return out, branches
     raise RuntimeError("closed_loop_reference: too many branch switches")

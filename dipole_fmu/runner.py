@@ -5,11 +5,13 @@ import signal
 import time
 from contextlib import contextmanager
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from .cosim.master import MASTERS, MasterError, RunStatus
 from .cosim.results import ResultWriter, write_json
+from .loops import deviation, find_loops, loop_reference
 
 
 def summarize(scenario, t, data, status, message, wall):
@@ -37,40 +39,6 @@ def summarize(scenario, t, data, status, message, wall):
     return summary
 
 
-def scenario_reference(scenario, t):
-    """The solve_ivp reference at ``t`` for a controller/plant scenario of ours, else None.
-
-    Returns
-    -------
-    (ndarray or None, list of str)
-        Reference states and the plant state columns they correspond to.
-    """
-    from .laws.brockett import BROCKETT_GAIN_NAMES, BrockettGains
-    from .laws.unicycle import UNICYCLE_GAIN_NAMES, UnicycleGains
-    from .fmi.models import MODELS
-    from .reference import closed_loop_reference
-    names = {c.name: scenario.descriptions[c.name].modelName for c in scenario.components}
-    linked = {(c.src, c.dst) for c in scenario.connections}
-    for ctrl, model in names.items():
-        for plant, pmodel in names.items():
-            if (plant, ctrl) not in linked:
-                continue
-            if (model, pmodel) == ("DipoleUnicycleController", "UnicyclePlant"):
-                system, gains_cls, gain_names = "unicycle", UnicycleGains, UNICYCLE_GAIN_NAMES
-            elif (model, pmodel) == ("DipoleBrockettController", "BrockettPlant"):
-                system, gains_cls, gain_names = "brockett", BrockettGains, BROCKETT_GAIN_NAMES
-            else:
-                continue
-            pm = MODELS[pmodel]
-            cv, pv = scenario.component(ctrl).start_values, scenario.component(plant).start_values
-            defaults = {v.name: v.start for v in MODELS[model].interface if v.start is not None}
-            gains = gains_cls(**{n: cv.get(n, defaults[n]) for n in gain_names})
-            pdef = {v.name: v.start for v in pm.interface if v.start is not None}
-            x0 = [pv.get(n, pdef[n]) for n in pm.initial_parameters]
-            return closed_loop_reference(system, x0, gains, t), [f"{plant}.{s}" for s in pm.state_outputs]
-    return None, []
-
-
 @contextmanager
 def stop_on_signals(master, signals=(signal.SIGINT, signal.SIGTERM)):
     """While active, SIGINT and SIGTERM ask ``master`` to stop after the current step (the
@@ -89,14 +57,48 @@ def stop_on_signals(master, signals=(signal.SIGINT, signal.SIGTERM)):
             signal.signal(s, handler)
 
 
-def run_scenario(scenario, out_dir, progress=None):
+class RunResult(NamedTuple):
+    """What :func:`run_scenario` returns."""
+
+    summary: dict
+    t: np.ndarray
+    data: dict
+    """Recorded columns by ``component.variable``."""
+    loops: list
+    """The scenario's controller-plant loops (:func:`~dipole_fmu.loops.find_loops`)."""
+    references: dict
+    """Controller name -> :class:`~dipole_fmu.loops.LoopReference` (with ``reference=True``)."""
+
+
+def compare_with_references(loops, t, data):
+    """The continuous-time reference of every loop whose states were recorded, and the summary's
+    ``reference`` entry (largest deviation of each recorded state and input)."""
+    references, entry = {}, {}
+    for loop in loops:
+        if len(t) > 1 and all(s in data for s in loop.states):
+            references[loop.controller] = ref = loop_reference(loop, t)
+            entry[loop.controller] = {"max_deviation": deviation(loop, ref, data)}
+    return references, entry
+
+
+def run_scenario(scenario, out_dir, progress=None, reference=False):
     """Co-simulate ``scenario`` and write ``results.csv`` and ``summary.json`` into ``out_dir``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out_dir : path-like
+    progress : bool or None
+        Progress bar (default: on a terminal, for long runs).
+    reference : bool
+        Also integrate the continuous-time reference of each loop (solve_ivp) and add the largest
+        deviation from it to the summary (``"reference"``).
 
     Returns
     -------
-    (dict, numpy.ndarray, dict)
-        The summary, the time array and the recorded columns. A failed run still writes
-        both files (with what was computed) before :class:`MasterError` propagates.
+    RunResult
+        A failed run still writes both files (with what was computed) before
+        :class:`MasterError` propagates.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -124,7 +126,10 @@ def run_scenario(scenario, out_dir, progress=None):
     summary = summarize(scenario, t, data, status, message, time.perf_counter() - start)
     if master.stop_requested is not None:
         summary["interrupted_by"] = master.stop_requested
+    loops, references = find_loops(scenario), {}
+    if reference and error is None:
+        references, summary["reference"] = compare_with_references(loops, t, data)
     write_json(out_dir / "summary.json", summary)
     if error is not None:
         raise error
-    return summary, t, data
+    return RunResult(summary, t, data, loops, references)

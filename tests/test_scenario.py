@@ -143,9 +143,12 @@ def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path, name):
     r = _cli("run", name, "--reference", "--stop-time", "5", "--out", str(tmp_path / "o"),
              "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode in (0, 3), r.stderr
-    assert "warning" not in r.stderr, r.stderr
-    for png in ("states.png", "u2_branch.png"):
-        assert (tmp_path / "o" / png).stat().st_size > 10_000
+    assert "warning" not in r.stderr, r.stderr  # figures not written would say so
+    assert sorted(p.name for p in (tmp_path / "o").glob("*.png")) == ["path.png", "states.png", "u2_branch.png"]
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert "controller.u2" in summary["reference"]["controller"]["max_deviation"]
+    assert "max deviation from the continuous reference (controller)" in r.stdout
+    # what the figures show is tested in test_plots.py
 
 
 @pytest.mark.parametrize("mode,status", [(1, "fmi2Warning"), (2, "fmi2Discard"), (4, "fmi2Fatal")])

@@ -36,6 +36,9 @@ class FmuModel:
     model_name = ""
     description = ""
     interface = ()
+    #: the closed-loop system a controller or plant belongs to (a key of
+    #: :data:`dipole_fmu.reference.SYSTEMS`): a controller and a plant of the same system form a loop
+    system = ""
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -246,6 +249,7 @@ class UnicycleControllerModel(_ControllerModel):
     model_name = "DipoleUnicycleController"
     description = ("Dipole-like vector field controller for the unicycle (Panagou, Tanner, "
                    "Kyriakopoulos, eq. 12/13 corrected, u1 = tanh r), to a goal pose")
+    system = "unicycle"
     law_module = unicycle
     law = unicycle.unicycle_law
     command_type = unicycle.UnicycleCommand
@@ -257,34 +261,33 @@ class UnicycleControllerModel(_ControllerModel):
     gain_names = unicycle.UNICYCLE_GAIN_NAMES
     problems = unicycle.unicycle_gain_problems
     state_inputs = ("x", "y", "theta")
-    _q = state_inputs
-    _d = unicycle.UnicycleGains()
+    defaults = unicycle.UnicycleGains()
     interface = (
         real_input("x", "Robot position x (world frame)", "m"),
         real_input("y", "Robot position y (world frame)", "m"),
         real_input("theta", "Robot heading (world frame)", "rad"),
-        parameter("k", "Decay rate of the output h (dh/dt = -k h)", "1/s", _d.k),
+        parameter("k", "Decay rate of the output h (dh/dt = -k h)", "1/s", defaults.k),
         parameter("epsilon", "Band |D| <= epsilon where the switching branch of (13) is used", None,
-                  _d.epsilon),
+                  defaults.epsilon),
         parameter("epsilon_exit", "The band branch, once entered, is left when |D| > epsilon_exit",
-                  None, _d.epsilon_exit),
-        parameter("x_goal", "Goal position x", "m", _d.x_goal),
-        parameter("y_goal", "Goal position y", "m", _d.y_goal),
-        parameter("theta_goal", "Goal heading", "rad", _d.theta_goal),
+                  None, defaults.epsilon_exit),
+        parameter("x_goal", "Goal position x", "m", defaults.x_goal),
+        parameter("y_goal", "Goal position y", "m", defaults.y_goal),
+        parameter("theta_goal", "Goal heading", "rad", defaults.theta_goal),
         parameter("heading_mode", "0: paper's law (arrives at theta_goal or theta_goal+pi); "
-                  "1: turn in place first, arrive at theta_goal", None, _d.heading_mode, FIXED,
+                  "1: turn in place first, arrive at theta_goal", None, defaults.heading_mode, FIXED,
                   INTEGER, 0, 1),
         parameter("align_tol", "Heading tolerance that ends the turn-in-place phase", "rad",
-                  _d.align_tol),
+                  defaults.align_tol),
         parameter("r_stop", "Distance to the goal within which the robot is stopped", "m",
-                  _d.r_stop),
-        output("u1", "Forward speed u1 = tanh r", "m/s", _q, gain_names),
-        output("u2", "Turn rate from (12) or the switching branch of (13)", "rad/s", _q, gain_names),
-        output("h", "Output h = 0.5[3 sin(2phi - theta) - sin theta] in the goal frame", None, _q,
+                  defaults.r_stop),
+        output("u1", "Forward speed u1 = tanh r", "m/s", state_inputs, gain_names),
+        output("u2", "Turn rate from (12) or the switching branch of (13)", "rad/s", state_inputs, gain_names),
+        output("h", "Output h = 0.5[3 sin(2phi - theta) - sin theta] in the goal frame", None, state_inputs,
                gain_names),
-        output("d", "Denominator D = 3cos(2phi - theta) + cos theta of (12)", None, _q, gain_names),
+        output("d", "Denominator D = 3cos(2phi - theta) + cos theta of (12)", None, state_inputs, gain_names),
         output("branch", "Active branch: 0 regular (12), 1 band (13), 2 turn in place, 3 at goal",
-               None, _q, gain_names, DISCRETE, INTEGER, 0, 3),
+               None, state_inputs, gain_names, DISCRETE, INTEGER, 0, 3),
     )
 
 
@@ -294,6 +297,7 @@ class BrockettControllerModel(_ControllerModel):
     model_name = "DipoleBrockettController"
     description = ("Dipole-like vector field switching controller (17) for Brockett's "
                    "nonholonomic integrator (Panagou, Tanner, Kyriakopoulos)")
+    system = "brockett"
     law_module = brockett
     law = brockett.brockett_law
     command_type = brockett.BrockettCommand
@@ -301,22 +305,21 @@ class BrockettControllerModel(_ControllerModel):
     gain_names = brockett.BROCKETT_GAIN_NAMES
     problems = brockett.brockett_gain_problems
     state_inputs = ("x1", "x2", "x3")
-    _q = state_inputs
-    _d = brockett.BrockettGains()
+    defaults = brockett.BrockettGains()
     interface = (
         real_input("x1", "State x1", "m"),
         real_input("x2", "State x2", "m"),
         real_input("x3", "State x3", "m2"),
-        parameter("k", "Decay rate of h = x1 x3; must exceed 2*k1", "1/s", _d.k),
-        parameter("k1", "Decay rate of x1, u1 = -k1 x1", "1/s", _d.k1),
-        parameter("k2", "Gain of the x1 = 0 branch, u2 = -k2 x2", "1/s", _d.k2),
-        parameter("k3", "Gain of the x1 = 0 branch, u1 = -k3 x3", "1/(m.s)", _d.k3),
+        parameter("k", "Decay rate of h = x1 x3; must exceed 2*k1", "1/s", defaults.k),
+        parameter("k1", "Decay rate of x1, u1 = -k1 x1", "1/s", defaults.k1),
+        parameter("k2", "Gain of the x1 = 0 branch, u2 = -k2 x2", "1/s", defaults.k2),
+        parameter("k3", "Gain of the x1 = 0 branch, u1 = -k3 x3", "1/(m.s)", defaults.k3),
         parameter("band", "Half-width of the band around x1 = 0 (latched push-off branch)", "m",
-                  _d.band),
-        output("u1", "Input u1 of (17a)", "m/s", _q, gain_names),
-        output("u2", "Input u2 of (17b)", "m/s", _q, gain_names),
+                  defaults.band),
+        output("u1", "Input u1 of (17a)", "m/s", state_inputs, gain_names),
+        output("u2", "Input u2 of (17b)", "m/s", state_inputs, gain_names),
         output("h", "Output h = x1 x3", "m2", ("x1", "x3")),
-        output("branch", "Active branch: 0 regular (x1 != 0), 1 push-off (x1 = 0 band)", None, _q,
+        output("branch", "Active branch: 0 regular (x1 != 0), 1 push-off (x1 = 0 band)", None, state_inputs,
                gain_names, DISCRETE, INTEGER, 0, 1),
     )
 
@@ -362,6 +365,7 @@ class UnicyclePlantModel(_PlantModel):
     """Unicycle kinematics (9), integrated exactly under held inputs."""
 
     model_name = "UnicyclePlant"
+    system = "unicycle"
     description = "Unicycle kinematics (9), solved exactly over each step with the inputs held"
     state_outputs = ("x", "y", "theta")
     initial_parameters = ("x0", "y0", "theta0")
@@ -382,6 +386,7 @@ class BrockettPlantModel(_PlantModel):
     """Brockett's nonholonomic integrator (14), integrated exactly under held inputs."""
 
     model_name = "BrockettPlant"
+    system = "brockett"
     description = "Brockett's nonholonomic integrator (14), solved exactly over each step with the inputs held"
     state_outputs = ("x1", "x2", "x3")
     initial_parameters = ("x1_0", "x2_0", "x3_0")
