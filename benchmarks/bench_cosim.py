@@ -6,8 +6,8 @@ measured in the same run (these machines are noisy: compare ratios, not absolute
 
     python benchmarks/bench_cosim.py [--steps 20000] [--repeat 3] [--out out/benchmark.json]
 
-Engines: ``ours-gs`` and ``ours-jacobi`` (dipole_fmu masters on fmpy), ``fmpy-loop`` (a
-hand-written loop through fmpy's high-level FMU2Slave calls, the peer), ``ecos`` (in-process,
+Engines: ``ours-gs`` and ``ours-jacobi`` (dipole_fmu masters on fmpy), ``fmpy-loop`` (the peer:
+the Gauss-Seidel loop a user writes with plain fmpy, ``FMU2Slave.getReal/setReal/doStep``), ``ecos`` (in-process,
 and ``ecos-pinned`` under ``taskset -c 1``), ``container`` (fmu-manipulation-toolbox container
 FMU under fmpy), ``c-host`` (tests/c_host/fmi2_host.c). Engines that are not installed are
 reported as skipped with the reason.
@@ -52,23 +52,7 @@ def run_engine(engine, steps, fmu_dir, work):
         m.run(w)  # includes instantiation and initialization (a few ms)
         return time.perf_counter() - t0, w.rows[-1][0]
     if engine == "fmpy-loop":
-        from dipole_fmu.fmi.instance import FmuInstance
-        c = FmuInstance(sc.component("controller").fmu, "c")
-        p = FmuInstance(sc.component("plant").fmu, "p")
-        c.initialize(**sc.component("controller").start_values)
-        p.initialize(**sc.component("plant").start_values)
-        t0 = time.perf_counter()
-        for k in range(steps):
-            x, y, th = p.get("x", "y", "theta")
-            c.set(x=x, y=y, theta=th)
-            u1, u2 = c.get("u1", "u2")
-            p.set(u1=u1, u2=u2)
-            p.doStep(k * H, H)
-            c.doStep(k * H, H)
-        elapsed = time.perf_counter() - t0
-        x = p.get("x")[0]
-        c.free(), p.free()
-        return elapsed, x
+        return _fmpy_loop(sc, steps)
     if engine in ("ecos", "ecos-pinned"):
         from dipole_fmu.interop.ecos import run_ecos
         t0 = time.perf_counter()
@@ -82,6 +66,47 @@ def run_engine(engine, steps, fmu_dir, work):
         res = simulate_fmu(str(fmu), stop_time=T, step_size=H, output_interval=H)
         return time.perf_counter() - t0, float(res[output_name("plant", "x")][-1])
     raise ValueError(engine)
+
+
+def _fmpy_slave(path, name, start_values):
+    """An FMU instantiated and initialized with plain fmpy, as its documentation shows."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(str(path))
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    types = {v.name: v.type for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    for var, value in start_values.items():
+        if types[var] == "Integer":
+            slave.setInteger([refs[var]], [int(value)])
+        else:
+            slave.setReal([refs[var]], [float(value)])
+    slave.exitInitializationMode()
+    return slave, refs
+
+
+def _fmpy_loop(sc, steps):
+    """The peer: the Gauss-Seidel loop a user writes with fmpy's FMU2Slave (getReal/setReal/doStep)."""
+    c, cv = _fmpy_slave(sc.component("controller").fmu, "controller", sc.component("controller").start_values)
+    p, pv = _fmpy_slave(sc.component("plant").fmu, "plant", sc.component("plant").start_values)
+    state, inputs = [pv[n] for n in ("x", "y", "theta")], [cv[n] for n in ("x", "y", "theta")]
+    u_out, u_in = [cv["u1"], cv["u2"]], [pv["u1"], pv["u2"]]
+    t0 = time.perf_counter()
+    for k in range(steps):
+        c.setReal(inputs, p.getReal(state))
+        p.setReal(u_in, c.getReal(u_out))
+        p.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        c.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+    elapsed = time.perf_counter() - t0
+    x = p.getReal([pv["x"]])[0]
+    # a user would end with terminate() and freeInstance(); fmpy's freeInstance also unloads the
+    # library, which corrupts the heap of pythonfmu binaries now and then (README): terminate only
+    c.terminate(), p.terminate()
+    return elapsed, x
 
 
 def _c_host(steps, fmu_dir, work):
