@@ -335,21 +335,21 @@ def scenario_from_dict(raw, path, fmu_dir):
         _check_keys(where, conn, {"from", "to"})
         if "from" not in conn or "to" not in conn:
             raise ScenarioError(f"{where}: needs 'from' and 'to'")
-        sc, sv, svar = variable(f"{where}.from", conn["from"])
-        dc, dv, dvar = variable(f"{where}.to", conn["to"])
-        if svar.causality != "output":
-            raise ScenarioError(f"{where}.from: {sc}.{sv} is an {svar.causality}, not an output")
-        if dvar.causality != "input":
-            raise ScenarioError(f"{where}.to: {dc}.{dv} is an {dvar.causality}, not an input")
-        if (svar.unit or "1") != (dvar.unit or "1"):
-            raise ScenarioError(f"{where}: unit mismatch: {sc}.{sv} is in {svar.unit or '1'}, "
-                                f"{dc}.{dv} in {dvar.unit or '1'}")
-        if svar.type != dvar.type:
-            raise ScenarioError(f"{where}: type mismatch: {sc}.{sv} is {svar.type}, {dc}.{dv} is {dvar.type}")
-        if (dc, dv) in connected:
-            raise ScenarioError(f"{where}.to: {dc}.{dv} is already connected (connections[{connected[(dc, dv)]}])")
-        connected[(dc, dv)] = i
-        connections.append(Connection(sc, sv, dc, dv))
+        src, src_var, src_decl = variable(f"{where}.from", conn["from"])
+        dst, dst_var, dst_decl = variable(f"{where}.to", conn["to"])
+        if src_decl.causality != "output":
+            raise ScenarioError(f"{where}.from: {src}.{src_var} is an {src_decl.causality}, not an output")
+        if dst_decl.causality != "input":
+            raise ScenarioError(f"{where}.to: {dst}.{dst_var} is an {dst_decl.causality}, not an input")
+        if (src_decl.unit or "1") != (dst_decl.unit or "1"):
+            raise ScenarioError(f"{where}: unit mismatch: {src}.{src_var} is in {src_decl.unit or '1'}, "
+                                f"{dst}.{dst_var} in {dst_decl.unit or '1'}")
+        if src_decl.type != dst_decl.type:
+            raise ScenarioError(f"{where}: type mismatch: {src}.{src_var} is {src_decl.type}, {dst}.{dst_var} is {dst_decl.type}")
+        if (dst, dst_var) in connected:
+            raise ScenarioError(f"{where}.to: {dst}.{dst_var} is already connected (connections[{connected[(dst, dst_var)]}])")
+        connected[(dst, dst_var)] = i
+        connections.append(Connection(src, src_var, dst, dst_var))
     for name, md in descriptions.items():
         for v in md.modelVariables:
             if v.causality == "input" and (name, v.name) not in connected:

@@ -64,11 +64,28 @@ def test_time_grid_has_no_drift_and_ends_on_the_stop_time(fmu):
     assert times[-1] == 1.05 and times[3] == 0.1 * 3 and len(times) == 12
 
 
-def test_progress_bar_on_request(fmu, capsys):
+@pytest.mark.parametrize("stop_time,progress,bars", [(3.5, True, 1), (3.5, False, 0), (3.5, None, 0)])
+def test_progress_bar_counts_every_step(fmu, monkeypatch, stop_time, progress, bars):
+    import tqdm
+    made = []
+
+    class Recorder:  # stands in for tqdm.tqdm, keeping what the master told it
+        def __init__(self, total, **kw):
+            self.total, self.n, self.closed = total, 0, False
+            made.append(self)
+
+        def update(self, n):
+            self.n += n
+
+        def close(self):
+            self.closed = True
+    monkeypatch.setattr(tqdm, "tqdm", Recorder)
     comps, conns = _system(fmu)
-    GaussSeidelMaster(comps, conns, 1e-3, 3.0, record=REC, progress=True).run(ResultWriter(None, ["a"] * 5))
-    err = capsys.readouterr().err
-    assert "step" in err and "3000" in err
+    m = GaussSeidelMaster(comps, conns, 1e-3, stop_time, record=REC, progress=progress)
+    m.run(ResultWriter(None, ["a"] * 5))
+    assert len(made) == bars  # progress=None: only on a terminal (pytest captures stderr)
+    if bars:  # 3500 steps: updated every 1000 and once more for the last 500
+        assert made[0].total == 3500 and made[0].n == 3500 == m.steps_done and made[0].closed
 
 
 def test_algebraic_loop_is_reported(fmu):

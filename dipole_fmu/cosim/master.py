@@ -65,6 +65,21 @@ class _Exchange:
         self.src_c, self.dst_c = src.fmu.component, dst.fmu.component
 
 
+class _Sampler:
+    """One get of a group of recorded variables of one component and type."""
+
+    __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns")
+
+    def __init__(self, inst, items, integer):
+        self.name, self.component = inst.instance_name, inst.fmu.component
+        self.get = inst.fmu.fmi2GetInteger if integer else inst.fmu.fmi2GetReal
+        self.get_name = "fmi2GetInteger" if integer else "fmi2GetReal"
+        self.n = len(items)
+        self.vr = (c_uint * self.n)(*[vr for _, vr in items])
+        self.buf = ((c_int if integer else c_double) * self.n)()
+        self.columns = [column for column, _ in items]  # positions in the recorded row
+
+
 #: Longest run accepted (communication steps); a longer one is almost surely a unit mistake.
 MAX_STEPS = 100_000_000
 
@@ -138,6 +153,8 @@ class FixedStepMaster:
         self.status = None
         self.message = ""
         self.last_time = None
+        #: communication steps completed so far
+        self.steps_done = 0
 
     # -- preparation ---------------------------------------------------------------------
     def _instantiate(self):
@@ -158,23 +175,20 @@ class FixedStepMaster:
         return [_Exchange(self.instances[src], dst, pairs, integer) for (src, integer), pairs in groups.items()]
 
     def _prepare(self):
-        self.into = {name: self._exchanges(name) for name in self.order}
-        self.all_exchanges = [e for name in self.order for e in self.into[name]]
-        # recording: per component one Real and one Integer get
-        self.rec_groups = []
-        per = defaultdict(lambda: ([], []))
+        self.exchanges_into = {name: self._exchanges(name) for name in self.order}
+        self.all_exchanges = [e for name in self.order for e in self.exchanges_into[name]]
+        # recording: for each component one Real and one Integer get
+        self.samplers = []
+        by_component = defaultdict(lambda: ([], []))
         for i, (comp, var) in enumerate(self.record):
             inst = self.instances[comp]
             kind = 1 if inst.variable(var).type == "Integer" else 0
-            per[comp][kind].append((i, inst.vr(var)))
-        for comp, (reals, ints) in per.items():
+            by_component[comp][kind].append((i, inst.vr(var)))
+        for comp, (reals, ints) in by_component.items():
             inst = self.instances[comp]
-            for items, ctype, get in ((reals, c_double, inst.fmu.fmi2GetReal),
-                                      (ints, c_int, inst.fmu.fmi2GetInteger)):
+            for items, integer in ((reals, False), (ints, True)):
                 if items:
-                    n = len(items)
-                    vr = (c_uint * n)(*[v for _, v in items])
-                    self.rec_groups.append((get, inst.fmu.component, vr, n, (ctype * n)(), [i for i, _ in items], comp))
+                    self.samplers.append(_Sampler(inst, items, integer))
 
     # -- FMI calls with error reporting ---------------------------------------------------
     def _fail(self, comp, t, exc):
@@ -194,9 +208,17 @@ class FixedStepMaster:
         if status:
             self._fail(comp, t, FMICallException(fname, status))
 
-    def _transfer(self, e, t):
+    def _read(self, e, t):
+        """The exchange's get: the source's outputs into its buffer."""
         self._call(e.src_name, t, e.get_name, e.get, e.src_c, e.src_vr, e.n, e.buf)
+
+    def _write(self, e, t):
+        """The exchange's set: its buffer into the destination's inputs."""
         self._call(e.dst_name, t, e.set_name, e.set, e.dst_c, e.dst_vr, e.n, e.buf)
+
+    def _transfer(self, e, t):
+        self._read(e, t)
+        self._write(e, t)
 
     def _propagate(self, t):
         for e in self.all_exchanges:
@@ -221,10 +243,10 @@ class FixedStepMaster:
     def _sample(self, t):
         row = [0.0] * len(self.record)
         call = self._call
-        for get, c, vr, n, buf, idx, comp in self.rec_groups:
-            call(comp, t, "fmi2Get", get, c, vr, n, buf)
-            for j, i in enumerate(idx):
-                row[i] = buf[j]
+        for s in self.samplers:
+            call(s.name, t, s.get_name, s.get, s.component, s.vr, s.n, s.buf)
+            for j, i in enumerate(s.columns):
+                row[i] = s.buf[j]
         return row
 
     def _do_step(self, name, t, h):
@@ -284,11 +306,12 @@ class FixedStepMaster:
                     return self.status
                 t, t_next = times[k], times[k + 1]
                 self.step_once(t, h if k < last else tail)
+                self.steps_done = k + 1
                 values = self._sample(t_next)
                 writer.row(t_next, values)
                 self.last_time = t_next
                 if bar is not None and k % 1000 == 999:
-                    bar.update(k + 1 - bar.n)
+                    bar.update(self.steps_done - bar.n)
                 if stop is not None and stop(t_next, values):
                     self.status = RunStatus.GOAL_REACHED
                     return self.status
@@ -300,6 +323,7 @@ class FixedStepMaster:
             return self.status
         finally:
             if bar is not None:
+                bar.update(self.steps_done - bar.n)  # the steps since the last update
                 bar.close()
             self.free()
 
@@ -317,7 +341,7 @@ class GaussSeidelMaster(FixedStepMaster):
     def step_once(self, t, h):
         transfer, do_step = self._transfer, self._do_step
         for name in self.order:
-            for e in self.into[name]:
+            for e in self.exchanges_into[name]:
                 transfer(e, t)
             do_step(name, t, h)
 
@@ -328,11 +352,10 @@ class JacobiMaster(FixedStepMaster):
     algorithm = "jacobi"
 
     def step_once(self, t, h):
-        call = self._call
         for e in self.all_exchanges:
-            call(e.src_name, t, e.get_name, e.get, e.src_c, e.src_vr, e.n, e.buf)
+            self._read(e, t)
         for e in self.all_exchanges:
-            call(e.dst_name, t, e.set_name, e.set, e.dst_c, e.dst_vr, e.n, e.buf)
+            self._write(e, t)
         for name in self.order:
             self._do_step(name, t, h)
 
