@@ -43,9 +43,15 @@ def variable_description(scenario, column):
     return next(v.description for v in scenario.descriptions[component].modelVariables if v.name == name)
 
 
-def _cosim_label(scenario, loop, several):
-    run = f"co-simulation ({scenario.master}, h = {scenario.step:g} s)"
-    return f"{loop.plant}: {run}" if several else run
+def _cosim_label(scenario, who=""):
+    return f"{who}co-simulation ({scenario.master}, h = {scenario.step:g} s)"
+
+
+def _against_reference(ax, scenario, t, values, reference, j, who):
+    """A co-simulated signal (colour pair j) and, if given, its reference dashed."""
+    ax.plot(t, values, f"C{2 * j}", label=_cosim_label(scenario, who))
+    if reference is not None:
+        ax.plot(t, reference, f"C{2 * j + 1}--", lw=1, label=f"{who}continuous reference")
 
 
 def _flow_lines(ax, goal, span):
@@ -69,7 +75,7 @@ def path_figure(scenario, loops, t, data, references):
     for i, loop in enumerate(loops):
         ref = references.get(loop.controller)
         states = [data[s] for s in loop.states]
-        label = _cosim_label(scenario, loop, False)
+        label = _cosim_label(scenario)
         if loop.system == "unicycle":
             ax = fig.add_subplot((n + 1) // 2, min(n, 2), i + 1)
             x, y = states[0], states[1]
@@ -99,28 +105,27 @@ def path_figure(scenario, loops, t, data, references):
     return fig
 
 
-def _by_system(loops):
+def _grid(loops, rows, height):
+    """A figure with ``rows`` panels for each kind of system (a column each), and the loops by system."""
     systems = {}
     for loop in loops:
         systems.setdefault(loop.system, []).append(loop)
-    return list(systems.values())
+    groups = list(systems.values())
+    fig, axes = _plt().subplots(rows, len(groups), figsize=(7 * len(groups), height), squeeze=False)
+    return fig, axes, groups
 
 
 def states_figure(scenario, loops, t, data, references):
     """Rows: the three plant states; columns: one per kind of system; every loop in each panel."""
-    plt = _plt()
-    groups = _by_system(loops)
-    fig, axes = plt.subplots(3, len(groups), figsize=(7 * len(groups), 9), squeeze=False)
+    fig, axes, groups = _grid(loops, 3, 9)
     for col, group in enumerate(groups):
         several = len(group) > 1
         for row in range(3):
             ax = axes[row, col]
             for j, loop in enumerate(group):
-                ax.plot(t, data[loop.states[row]], f"C{2 * j}", label=_cosim_label(scenario, loop, several))
                 ref = references.get(loop.controller)
-                if ref is not None:
-                    ax.plot(t, ref.states[:, row], f"C{2 * j + 1}--", lw=1,
-                            label=f"{loop.plant}: continuous reference" if several else "continuous reference")
+                _against_reference(ax, scenario, t, data[loop.states[row]], None if ref is None else ref.states[:, row],
+                                   j, f"{loop.plant}: " if several else "")
             ax.set(xlabel="t (s)", ylabel=axis_label(scenario, group[0].states[row]),
                    title=variable_description(scenario, group[0].states[row]))
             ax.grid(alpha=0.3)
@@ -132,19 +137,16 @@ def states_figure(scenario, loops, t, data, references):
 
 def inputs_figure(scenario, loops, t, data, references):
     """Per kind of system: u2 of every controller (and its reference), then the active branch."""
-    plt = _plt()
-    groups = _by_system(loops)
-    fig, axes = plt.subplots(2, len(groups), figsize=(7 * len(groups), 6.5), squeeze=False)
+    fig, axes, groups = _grid(loops, 2, 6.5)
     for col, group in enumerate(groups):
         several = len(group) > 1
         ax_u, ax_b = axes[0, col], axes[1, col]
         for j, loop in enumerate(group):
             who = f"{loop.controller}: " if several else ""
             if loop.column("u2") in data:
-                ax_u.plot(t, data[loop.column("u2")], f"C{2 * j}", label=f"{who}co-simulation")
                 ref = references.get(loop.controller)
-                if ref is not None:
-                    ax_u.plot(t, ref.inputs[:, 1], f"C{2 * j + 1}--", lw=1, label=f"{who}continuous reference")
+                _against_reference(ax_u, scenario, t, data[loop.column("u2")], None if ref is None else ref.inputs[:, 1],
+                                   j, who)
             if loop.column("branch") in data:
                 ax_b.step(t, data[loop.column("branch")], f"C{2 * j}", where="post", label=f"{who}branch")
         names = BRANCH_NAMES[group[0].system]
