@@ -40,9 +40,13 @@ def _print_summary(summary, out):
         print(f"  {name}: min {ext['min']:.4g}, max {ext['max']:.4g}")
     for name, n in summary["branch_switches"].items():
         print(f"  {name}: {n} switch{'' if n == 1 else 'es'}")
-    for ctrl, entry in summary.get("reference", {}).items():
-        worst = ", ".join(f"{c} {d:.3g}" for c, d in entry["max_deviation"].items())
-        print(f"  max deviation from the continuous reference ({ctrl}): {worst}")
+    reference = summary.get("reference", {})
+    if "error" in reference:
+        print(f"  no continuous reference: {reference['error']}")
+    for ctrl, entry in reference.items():
+        if ctrl != "error":
+            worst = ", ".join(f"{c} {d:.3g}" for c, d in entry["max_deviation"].items())
+            print(f"  max deviation from the continuous reference ({ctrl}): {worst}")
     print(f"  results in {out}")
 
 
@@ -51,7 +55,7 @@ def _run(args):
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
 
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
-    scenario = load_scenario(path, args.fmu_dir)
+    scenario = load_scenario(path, args.fmu_dir, check_parameters=False)  # checked with the overrides
     scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or ())
     out = args.out or Path("out") / scenario.name
     result = run_scenario(scenario, out, reference=args.reference)

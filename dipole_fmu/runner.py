@@ -128,7 +128,10 @@ def run_scenario(scenario, out_dir, progress=None, reference=False):
         summary["interrupted_by"] = master.stop_requested
     loops, references = find_loops(scenario), {}
     if reference and error is None:
-        references, summary["reference"] = compare_with_references(loops, t, data)
+        try:
+            references, summary["reference"] = compare_with_references(loops, t, data)
+        except Exception as exc:  # the run and its results stand; say why there is no reference
+            summary["reference"] = {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
     write_json(out_dir / "summary.json", summary)
     if error is not None:
         raise error

@@ -105,9 +105,13 @@ class Scenario:
             _check_not_driven(where, comp, var, self.connections)
             comps[comp][var] = _typed(where, md_vars[var], _number(where, value, from_text=True))
             changed.setdefault(comp, []).append(item)
-        # the combination is checked once every value is applied (k and k1 may come in any order)
-        for comp, items in changed.items():
-            _check_model_parameters("--set " + " --set ".join(items), self.descriptions[comp], comps[comp])
+        # the combination is checked once every value is applied (k and k1 may come in any order,
+        # and a --set may complete a file's values: load the file with check_parameters=False)
+        for comp, values in comps.items():
+            items = changed.get(comp)
+            where = (f"--set {' --set '.join(items)}" if items
+                     else f"{self.path}: components.{comp}.parameters")
+            _check_model_parameters(where, self.descriptions[comp], values)
         out = dataclasses.replace(
             self, components=[Component(c.name, c.fmu, comps[c.name]) for c in self.components])
         if master is not None:
@@ -229,7 +233,7 @@ def find_scenario(name):
     return path
 
 
-def load_scenario(path, fmu_dir):
+def load_scenario(path, fmu_dir, check_parameters=True):
     """Read and validate a scenario file: TOML, or an SSP archive (``.ssp``).
 
     Parameters
@@ -238,6 +242,9 @@ def load_scenario(path, fmu_dir):
         The TOML or SSP file.
     fmu_dir : path-like
         Where built-in FMUs are (built if missing or stale).
+    check_parameters : bool
+        Check the parameter values of our FMUs with their models' own analysis. Pass False when
+        command-line overrides follow: :meth:`Scenario.with_overrides` checks them all, once.
 
     Returns
     -------
@@ -251,7 +258,7 @@ def load_scenario(path, fmu_dir):
             raw = read_ssp(path)
         except SspError as exc:
             raise ScenarioError(str(exc)) from None
-        return scenario_from_dict(raw, path, fmu_dir)
+        return scenario_from_dict(raw, path, fmu_dir, check_parameters)
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -266,10 +273,10 @@ def load_scenario(path, fmu_dir):
         raise ScenarioError(f"{f}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{f}: invalid TOML: {exc}") from None
-    return scenario_from_dict(raw, path, fmu_dir)
+    return scenario_from_dict(raw, path, fmu_dir, check_parameters)
 
 
-def scenario_from_dict(raw, path, fmu_dir):
+def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
     """Validate a scenario given as a dictionary (the TOML structure); errors name ``path``."""
     path = Path(path)
     f = str(path)
@@ -315,7 +322,8 @@ def scenario_from_dict(raw, path, fmu_dir):
             _check_settable(f"{where}.parameters.{var}", var, md_vars)
             values[var] = _typed(f"{where}.parameters.{var}", md_vars[var],
                                  _number(f"{where}.parameters.{var}", value))
-        _check_model_parameters(f"{where}.parameters", md, values)
+        if check_parameters:
+            _check_model_parameters(f"{where}.parameters", md, values)
         components.append(Component(name, fmu, values))
 
     def variable(where, ref):

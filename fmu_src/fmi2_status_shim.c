@@ -28,6 +28,7 @@ typedef struct {
     char *name;
     fmi2Status pending;              /* worst status logged during the current call */
     fmi2Boolean host_logging;        /* the host's loggingOn: OK-status messages only then */
+    long reporting_vr;        /* value reference of "error_reporting", or -1 */
 } Shim;
 
 static void *lib = NULL;
@@ -99,6 +100,15 @@ static long reporting_vr(fmi2String resource_uri) {
     return vr;
 }
 
+/* tell the model that refusals are reported as fmi2Error (at instantiation, and again after
+   fmi2Reset, which makes pythonfmu create a fresh model with the variable back at 0) */
+static void enable_reporting(Shim *s) {
+    if (s->reporting_vr < 0) return;
+    fmi2ValueReference ref = (fmi2ValueReference)s->reporting_vr;
+    fmi2Integer on = 1;
+    p_fmi2SetInteger(s->inner, &ref, 1, &on);
+}
+
 static fmi2Status worst(Shim *s, fmi2Status st) {
     fmi2Status p = s->pending;
     s->pending = fmi2OK;
@@ -132,12 +142,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     /* the inner binary always logs: pythonfmu drops every message otherwise, errors included */
     s->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->own, visible, fmi2True);
     if (!s->inner) { free(s->name); free(s); return NULL; }
-    long vr = reporting_vr(fmuResourceLocation);
-    if (vr >= 0) {
-        fmi2ValueReference ref = (fmi2ValueReference)vr;
-        fmi2Integer on = 1;
-        p_fmi2SetInteger(s->inner, &ref, 1, &on);
-    }
+    s->reporting_vr = reporting_vr(fmuResourceLocation);
+    enable_reporting(s);
     s->pending = fmi2OK;
     return s;
 }
@@ -160,7 +166,12 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fm
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { CALL(p_fmi2EnterInitializationMode(S->inner)); }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) { CALL(p_fmi2ExitInitializationMode(S->inner)); }
 fmi2Status fmi2Terminate(fmi2Component c) { CALL(p_fmi2Terminate(S->inner)); }
-fmi2Status fmi2Reset(fmi2Component c) { CALL(p_fmi2Reset(S->inner)); }
+fmi2Status fmi2Reset(fmi2Component c) {
+    S->pending = fmi2OK;
+    fmi2Status st = p_fmi2Reset(S->inner);
+    if (st <= fmi2Warning) enable_reporting(S);
+    return worst(S, st);
+}
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) { CALL(p_fmi2GetReal(S->inner, vr, n, v)); }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { CALL(p_fmi2GetInteger(S->inner, vr, n, v)); }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { CALL(p_fmi2GetBoolean(S->inner, vr, n, v)); }

@@ -58,12 +58,15 @@ def _fmi_tool(name):
     prefix = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fmi-checkers"
     script, folder = FMI_TOOLS[name]
     path = prefix / folder / name
+    built = ""
     if not path.is_file() and (FMI_CHECKERS_KIT / script).is_file():
-        subprocess.run(["bash", str(FMI_CHECKERS_KIT / script)], check=True, capture_output=True)
+        # CI (.ci/run) builds the tools before the tests; here a missing one is built now (cached)
+        r = subprocess.run(["bash", str(FMI_CHECKERS_KIT / script)], capture_output=True, text=True)
+        built = f"; the kit's build failed: {' '.join(r.stderr.split())[-300:]}" if r.returncode else ""
     if path.is_file():
         return path
     reason = (f"{name} is not built: run bash {FMI_CHECKERS_KIT / script} (the kit of "
-              "../shared/tools/fmi-checkers)")
+              f"../shared/tools/fmi-checkers){built}")
     if os.environ.get("DIPOLE_REQUIRE_FMI_TOOLS"):
         pytest.fail(reason)
     pytest.skip(reason)

@@ -198,15 +198,37 @@ def test_do_step_commits_the_branch_of_the_outputs_read_before_it(instance):
     assert tuple(c.get("u1", "u2", "h", "d", "branch")) == tuple(latched) and latched.branch == 1
 
 
+# Two poses in the regular branch with D of opposite signs (|D| = 0.5 > epsilon): after one, the
+# other means the band was stepped over between two samples, which only the committed D tells.
+D_PLUS_POSE, D_MINUS_POSE = (0.0, 1.0, 1.74), (0.0, 1.0, 1.4)
+
+
 def test_do_step_without_a_read_commits_the_branch_of_the_current_inputs(instance):
     g = UnicycleGains()
+    plus, minus = unicycle_law(*D_PLUS_POSE, g), unicycle_law(*D_MINUS_POSE, g)
+    assert plus.branch == minus.branch == 0 and plus.d > 0.1 and minus.d < -0.1
     c = instance("DipoleUnicycleController")
     c.initialize()
-    c.set(x=NEAR_BAND_POSE[0], y=NEAR_BAND_POSE[1], theta=NEAR_BAND_POSE[2])
+    c.set(x=D_PLUS_POSE[0], y=D_PLUS_POSE[1], theta=D_PLUS_POSE[2])
     c.doStep(0.0, 1e-3)  # nothing read since initialization: the current inputs decide
-    c.set(x=BAND_POSE[0], y=BAND_POSE[1], theta=BAND_POSE[2])
-    first = unicycle_law(*NEAR_BAND_POSE, g)
-    assert c.get("branch") == [unicycle_law(*BAND_POSE, g, first.branch, previous_d=first.d).branch]
+    c.set(x=D_MINUS_POSE[0], y=D_MINUS_POSE[1], theta=D_MINUS_POSE[2])
+    assert c.get("branch") == [1]  # D changed sign since the committed D: the band
+
+
+def test_outputs_read_in_initialization_are_not_committed(instance):
+    # an importer reads outputs during initialization (inputs at their start values 0), sets the
+    # inputs only after it and steps without reading: doStep decides on those inputs
+    c = instance("DipoleUnicycleController")
+    c.fmu.setupExperiment(startTime=0.0)
+    c.fmu.enterInitializationMode()
+    c.set(x_goal=1.0, y_goal=1.0)
+    c.get("u1", "u2", "d")  # at (0, 0, 0): D = 4 in the goal frame
+    c.fmu.exitInitializationMode()
+    c.set(x=2.0, y=1.0, theta=math.pi)  # D = -4 here: a committed D = 4 would fake a sign change
+    c.doStep(0.0, 1e-3)
+    g = UnicycleGains(x_goal=1.0, y_goal=1.0)
+    now = unicycle_law(2.0, 1.0, math.pi, g)
+    assert c.get("branch") == [unicycle_law(2.0, 1.0, math.pi, g, now.branch, previous_d=now.d).branch] == [0]
 
 
 def test_outputs_read_twice_in_one_step_commit_the_last_read(instance):

@@ -304,6 +304,33 @@ def test_invalid_combination_is_refused_at_the_next_step_and_can_be_corrected(in
     assert tuple(c.get("u1", "u2")) == brockett_law(1.0, 0.5, 0.2, BrockettGains(k=1.5, k1=0.5), branch=0)[:2]
 
 
+def test_epsilon_exit_of_2_or_more_is_refused_when_set(instance):
+    c = instance("DipoleUnicycleController")
+    c.initialize()
+    with pytest.raises(FMICallException) as info:
+        c.set(epsilon_exit=3.0)  # wrong by itself: refused at once, not at the next step
+    assert info.value.status == 3 and "epsilon_exit = 3.0 must be < 2" in c.messages[-1][2]
+    assert c.get("epsilon_exit") == [0.5]
+
+
+def test_refusals_stay_fmi2_error_after_reset(instance):
+    c = instance("DipoleBrockettController")
+    c.initialize(k=3.0, k1=1.0)
+    c.fmu.reset()  # pythonfmu makes a fresh model: the shim must enable error reporting again
+    c.initialize(k=3.0, k1=1.0)
+    c.set(x1=1.0, x2=0.5, x3=0.2)
+    with pytest.raises(FMICallException) as info:
+        c.set(k1=math.nan)
+    assert info.value.status == 3
+    c.set(k=1.5)
+    with pytest.raises(FMICallException) as info:
+        c.doStep(0.0, 1e-3)
+    assert info.value.status == 3  # not fmi2Fatal
+    c.set(k1=0.5)
+    c.doStep(0.0, 1e-3)
+    assert tuple(c.get("u1", "u2")) == brockett_law(1.0, 0.5, 0.2, BrockettGains(k=1.5, k1=0.5), branch=0)[:2]
+
+
 def test_invalid_combination_is_refused_when_leaving_initialization(instance):
     c = instance("DipoleUnicycleController")
     c.fmu.setupExperiment(startTime=0.0)

@@ -74,6 +74,18 @@ def test_set_checks_the_combination_once_all_values_are_applied(fmu_dir, tmp_pat
     assert s["parameters"]["controller"]["k"] == 2.0 and s["parameters"]["controller"]["k1"] == 0.5
 
 
+def test_set_can_complete_an_invalid_combination_of_the_file(fmu_dir, tmp_path):
+    path = tmp_path / "k2.toml"
+    text = (SCENARIO_DIR / "fig7_brockett.toml").read_text()
+    assert "k = 3.0, k1 = 1.0" in text
+    path.write_text(text.replace("k = 3.0, k1 = 1.0", "k = 2.0, k1 = 1.0"))
+    bad = _cli("run", str(path), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert bad.returncode == 2 and f"{path}: components.controller.parameters" in bad.stderr, bad.stderr
+    r = _cli("run", str(path), "--set", "controller.k1=0.5", "--stop-time", "1", "--out", str(tmp_path / "o"),
+             "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode in (0, 3), r.stderr
+
+
 def test_set_of_an_invalid_combination_names_every_value(fmu_dir, tmp_path):
     r = _cli("run", "fig7_brockett", "--set", "controller.k1=1.5", "--set", "controller.k=2.5",
              "--fmu-dir", str(fmu_dir), cwd=tmp_path)
@@ -118,7 +130,7 @@ BAD = [
     ("name = 'x'\n[simulation]\nstep = 0.1\nstop_time = 1.0\n", "components: expected one [components.NAME] table"),
     (FIG3.replace("k = 1.0,", "k = -1.0,"),
      "components.controller.parameters: DipoleUnicycleController: parameter k = -1.0 must be a finite number > 0"),
-    (FIG3.replace("epsilon = 1e-3", "epsilon = 3.0"), "need epsilon < epsilon_exit < 2"),
+    (FIG3.replace("epsilon = 1e-3", "epsilon = 3.0"), "need epsilon < epsilon_exit (the band"),
     (FIG3.replace("stop_time = 30.0", "stop_time = inf"), "simulation.stop_time: expected a finite number, got inf"),
     (FIG3.replace("step = 1e-3", "step = 1e-12"), "gives more than 100,000,000 steps"),
     (FIG3.replace('name = "fig3_unicycle"', "name = 5"), "name: expected a simple name"),

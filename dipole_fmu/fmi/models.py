@@ -134,7 +134,11 @@ class FmuModel:
             return self.refuse(f"{self.model_name}: " + "; ".join(problems))
         self.initialized = True
         self.parameters_unchecked = False
+        self.initialization_done()
         return True
+
+    def initialization_done(self):
+        """Called once initialization mode is left successfully."""
 
     def do_step(self, current_time, step_size):
         """fmi2DoStep; returns True (fmi2OK).  Refused (nothing advances) before a successful
@@ -204,6 +208,11 @@ class _ControllerModel(FmuModel):
             state = [self.values[n] for n in self.state_inputs]
             self._command = type(self).law(*state, self.gains(), self.branch, **self.previous)
         return self._command
+
+    def initialization_done(self):
+        # Outputs read in initialization mode are not committed: an importer may set the inputs
+        # only after it, and doStep must then decide on those.
+        self._evaluated = None
 
     def evaluated(self):
         """The command at the current inputs, remembered as the last one whose outputs were read."""

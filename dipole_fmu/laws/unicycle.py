@@ -130,11 +130,14 @@ def unicycle_gain_problems(g: UnicycleGains):
     """
     problems = positive("k", g.k) + positive("epsilon", g.epsilon)
     problems += positive("epsilon_exit", g.epsilon_exit)
-    if not problems and not g.epsilon < g.epsilon_exit < 2.0:
+    if not problems and not g.epsilon_exit < 2.0:
+        problems.append(Problem(("epsilon_exit",), f"parameter epsilon_exit = {g.epsilon_exit!r} must be < 2 "
+                                "(|D| = 2|F| >= 2 on the flow lines must lie outside the band)"))
+    elif not problems and not g.epsilon < g.epsilon_exit:
         problems.append(Problem(
             ("epsilon", "epsilon_exit"),
-            f"parameters epsilon = {g.epsilon!r}, epsilon_exit = {g.epsilon_exit!r}: need "
-            "epsilon < epsilon_exit < 2 (|D| = 2|F| >= 2 on the flow lines must lie outside the band)"))
+            f"parameters epsilon = {g.epsilon!r}, epsilon_exit = {g.epsilon_exit!r}: need epsilon < epsilon_exit "
+            "(the band is left only beyond where it is entered)"))
     for name in ("x_goal", "y_goal", "theta_goal"):
         problems += finite(name, getattr(g, name))
     if g.heading_mode not in (PAPER_HEADING, EXACT_HEADING):
