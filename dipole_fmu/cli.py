@@ -141,6 +141,7 @@ def main(argv=None):
     from .cosim.master import MasterError
     from .cosim.system import SystemDefinitionError
     from .fmi.build import BuildError, FMUS_BY_NAME
+    from .fmi.loaded import FmuLoadError
     from .scenario import ScenarioError
 
     try:
@@ -149,7 +150,7 @@ def main(argv=None):
             if unknown:
                 raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
         return args.func(args)
-    except (UsageError, ScenarioError, SystemDefinitionError) as exc:
+    except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError) as exc:
         print(f"dipole-fmu: error: {exc}", file=sys.stderr)
         return 2
     except MasterError as exc:
@@ -174,9 +175,9 @@ def exit_without_finalization(code):
     ("corrupted double-linked list", seen in about 1 of 10 runs under test load), after all
     work is done. Every result file is closed before this is called.
     """
-    ssp = sys.modules.get("dipole_fmu.ssp")
-    if ssp is not None:
-        ssp.remove_extractions()  # atexit does not run after os._exit
+    for module in ("dipole_fmu.ssp", "dipole_fmu.fmi.loaded"):  # atexit does not run after os._exit
+        if module in sys.modules:
+            sys.modules[module].remove_extractions()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

@@ -12,11 +12,11 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fmpy import read_model_description
 
 from .cosim.master import MASTERS
 from .cosim.system import Component, Connection
 from .fmi.build import FMUS_BY_NAME, build_fmu, is_stale
+from .fmi.loaded import FmuLoadError, load_fmu
 
 from importlib import resources as _resources
 
@@ -308,10 +308,9 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
             raise ScenarioError(f"{where}.fmu: unknown FMU {table['fmu']!r}{_hint(table['fmu'], FMUS_BY_NAME)}"
                                 " (neither a built-in FMU nor an existing file)")
         try:
-            md = read_model_description(str(fmu))
-        except Exception as exc:  # fmpy raises zipfile, XML and validation errors alike
-            raise ScenarioError(f"{where}.fmu: {fmu} is not a valid FMU: {type(exc).__name__}: "
-                                + " ".join(str(exc).split())[:300]) from None
+            md = load_fmu(fmu).model_description  # extracted and loaded once per process
+        except FmuLoadError as exc:
+            raise ScenarioError(f"{where}.fmu: {exc}") from None
         descriptions[name] = md
         md_vars = {v.name: v for v in md.modelVariables}
         params = table.get("parameters", {})

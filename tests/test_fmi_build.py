@@ -10,7 +10,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from dipole_fmu.fmi.build import FMUS_BY_NAME, bundle_name, is_stale, rewrite_imports, source_digest
+from dipole_fmu.fmi.build import FMUS_BY_NAME, bundle_name, is_stale, script_module, source_digest
 from dipole_fmu.plants import brockett_step, unicycle_step
 
 NAMES = list(FMUS_BY_NAME)
@@ -126,17 +126,17 @@ def test_fmus_run_where_dipole_fmu_cannot_be_imported(fmu, tmp_path):
     assert math.isclose(u1, math.tanh(math.hypot(-1.0, 0.5)))
 
 
-def test_bundle_is_content_addressed_and_imports_are_rewritten(fmu):
+def test_bundle_and_script_module_are_content_addressed(fmu):
     source = FMUS_BY_NAME["UnicyclePlant"]
     digest = source_digest(source)
+    module = script_module("UnicyclePlant", digest)
     with zipfile.ZipFile(fmu("UnicyclePlant")) as z:
         names = z.namelist()
-        script = z.read("resources/unicycle_plant.py").decode()
+        script = z.read(f"resources/{module}.py").decode()
+        assert z.read("resources/slavemodule.txt").decode().strip() == module
     assert any(n.startswith(f"resources/{bundle_name(digest)}/") for n in names)
-    assert "from dipole_fmu" not in script and f"from {bundle_name(digest)}.fmi.models import" in script
+    assert "dipole_fmu" not in script and f"from {bundle_name(digest)}.fmi import models, slave" in script
     assert not is_stale("UnicyclePlant", fmu("UnicyclePlant"))
-    text = "from dipole_fmu.fmi.models import X\nimport os\nfrom dipole_fmu import y\n"
-    assert rewrite_imports(text, "pkg") == "from pkg.fmi.models import X\nimport os\nfrom pkg import y\n"
 
 
 def test_readme_documents_every_variable_with_its_unit():
@@ -162,3 +162,31 @@ def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu, tmp_path
                     "--stop-time", "5", "--output-interval", "1", "--output-file", "plant.csv"],
                    check=True, capture_output=True, cwd=tmp_path)
     assert (tmp_path / "plant.csv").read_text().splitlines() == expected
+
+
+def test_two_builds_of_one_fmu_from_different_sources_run_their_own_code(fmu, tmp_path, monkeypatch):
+    # Python caches modules by name: the second build must not be served the first one's script
+    from dipole_fmu.fmi import build
+    from dipole_fmu.fmi.instance import FmuInstance
+    variant = tmp_path / "src"
+    variant.mkdir()
+    for f in build.fmu_source_dir().iterdir():
+        if f.is_file():
+            (variant / f.name).write_bytes(f.read_bytes())
+    template = (variant / build.SCRIPT_TEMPLATE).read_text()
+    (variant / build.SCRIPT_TEMPLATE).write_text(template + textwrap.indent(textwrap.dedent("""
+        def do_step(self, current_time, step_size):  # the variant steps twice as far
+            return super().do_step(current_time, 2 * step_size)
+        """), " " * 8))
+    monkeypatch.setattr(build, "fmu_source_dir", lambda: variant)
+    other = build.build_fmu("UnicyclePlant", tmp_path / "variant")
+    finals = []
+    for path in (fmu("UnicyclePlant"), other, fmu("UnicyclePlant")):
+        p = FmuInstance(path, "p")
+        p.initialize(u1=0.5, u2=0.2)
+        p.doStep(0.0, 0.1)
+        finals.append(p.get("x")[0])
+        p.free()
+    start = (0.1, 0.5, -math.pi / 2)
+    assert finals[0] == finals[2] == unicycle_step(*start, 0.5, 0.2, 0.1)[0]
+    assert finals[1] == unicycle_step(*start, 0.5, 0.2, 0.2)[0]

@@ -5,7 +5,9 @@ import math
 import signal
 import subprocess
 import sys
+import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,6 +33,7 @@ OUTPUTS = {
     "UnicyclePlant": ("x", "y", "theta"),
     "BrockettPlant": ("x1", "x2", "x3"),
 }
+ROOT = Path(__file__).resolve().parents[1]
 FIXED = {"UnicyclePlant": "x0", "BrockettPlant": "x3_0", "DipoleUnicycleController": "heading_mode"}
 
 
@@ -340,3 +343,23 @@ def test_invalid_combination_is_refused_when_leaving_initialization(instance):
     with pytest.raises(FMICallException) as info:
         c.fmu.exitInitializationMode()
     assert info.value.status == 3 and "epsilon_exit" in c.messages[-1][2]
+
+
+def test_thousands_of_runs_in_one_process_do_not_leak(fmu_dir, tmp_path):
+    # each FMU is extracted and loaded once per process (by content); pythonfmu's own leak is
+    # kept small by the script template. Measured over 10,000 runs: 2.5 kB a run
+    # (benchmarks/bench_memory.py); before: 11.9 kB, and instantiation failed after ~5,000.
+    script = tmp_path / "runs.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(ROOT / "benchmarks")!r})
+        from bench_memory import growth_per_run
+        per_run, seconds, r0, r1 = growth_per_run(1000, {str(fmu_dir)!r}, {str(tmp_path / "out")!r})
+        from dipole_fmu.fmi.loaded import loaded_count
+        print(per_run, loaded_count())
+        import os; os._exit(0)
+    """))
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    per_run, loaded = r.stdout.split()
+    assert float(per_run) < 10_000 and int(loaded) == 2

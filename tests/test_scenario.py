@@ -193,7 +193,7 @@ def test_bad_files_and_paths_are_one_line_errors(fmu_dir, tmp_path):
     a_file.write_text("x")
     (tmp_path / "adir").mkdir()
     cases = [
-        (("run", str(broken)), "components.plant.fmu:", "is not a valid FMU"),
+        (("run", str(broken)), "components.plant.fmu:", "not a readable FMU (zip) file"),
         (("run", str(latin)), "latin.toml", "not a UTF-8 text file"),
         (("run", str(tmp_path / "adir")), "adir", "is a directory"),
         (("run", "fig7_brockett", "--stop-time", "1", "--out", str(a_file / "sub")), "a_file", ""),

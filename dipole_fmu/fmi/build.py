@@ -3,8 +3,8 @@
 For each FMU the build
 
 1. copies the library modules the FMU needs (:data:`CORE_FILES`) into a package with a
-   content-addressed name ``dipole_core_<hash>``, and the FMU script with its
-   ``dipole_fmu`` imports pointed at that package.  The FMU then runs where dipole_fmu is not
+   content-addressed name ``dipole_core_<hash>``, and writes the FMU's script from
+   ``fmu_src/fmu_script.py.template`` as a module ``<Model>_<hash>`` importing that package.  The FMU then runs where dipole_fmu is not
    installed, and FMUs built from different sources never share cached modules in one
    process (Python caches modules by name; FMUs built from the same sources share them
    harmlessly);
@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-import re
 import shutil
+import string
 import subprocess
 import sys
 import sysconfig
@@ -53,26 +53,24 @@ SHIM_INFO = "resources/dipole_shim.txt"
 
 @dataclass(frozen=True)
 class FmuSource:
-    """One FMU: its model name, script in fmu_src/ and a default experiment for standalone runs."""
+    """One FMU: its model (a key of :data:`~dipole_fmu.fmi.models.MODELS`) and a default
+    experiment for standalone runs."""
 
     model_name: str
-    script: str
     default_experiment: dict
     default: bool = True  # built by ``dipole-fmu build`` without --fmu
 
 
+_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}
 FMUS = (
-    FmuSource("DipoleUnicycleController", "dipole_unicycle_controller.py",
-              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
-    FmuSource("UnicyclePlant", "unicycle_plant.py",
-              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
-    FmuSource("DipoleBrockettController", "dipole_brockett_controller.py",
-              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
-    FmuSource("BrockettPlant", "brockett_plant.py",
-              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}),
-    FmuSource("FaultyUnicyclePlant", "faulty_unicycle_plant.py",
-              {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}, default=False),
+    FmuSource("DipoleUnicycleController", _EXPERIMENT),
+    FmuSource("UnicyclePlant", _EXPERIMENT),
+    FmuSource("DipoleBrockettController", _EXPERIMENT),
+    FmuSource("BrockettPlant", _EXPERIMENT),
+    FmuSource("FaultyUnicyclePlant", _EXPERIMENT, default=False),
 )
+#: the template of every FMU's pythonfmu script (``string.Template``)
+SCRIPT_TEMPLATE = "fmu_script.py.template"
 FMUS_BY_NAME = {f.model_name: f for f in FMUS}
 
 
@@ -81,16 +79,16 @@ class BuildError(RuntimeError):
 
 
 def fmu_source_dir():
-    """Directory of the FMU scripts (``fmu_src/``, installed as ``dipole_fmu.fmu_src``)."""
+    """Directory of the FMU sources (``fmu_src/``, installed as ``dipole_fmu.fmu_src``)."""
     return Path(str(resources.files("dipole_fmu.fmu_src")))
 
 
 def source_digest(source: FmuSource):
-    """Content hash of everything that goes into one FMU (library files and script)."""
+    """Content hash of everything that goes into one FMU (library files, script template, shim)."""
     h = hashlib.sha256()
     for rel in CORE_FILES:
         h.update(rel.encode() + b"\0" + (PACKAGE_ROOT / rel).read_bytes() + b"\0")
-    h.update((fmu_source_dir() / source.script).read_bytes())
+    h.update(source.model_name.encode() + b"\0" + (fmu_source_dir() / SCRIPT_TEMPLATE).read_bytes())
     h.update((fmu_source_dir() / SHIM_SOURCE).read_bytes())
     return h.hexdigest()
 
@@ -130,12 +128,10 @@ def bundle_name(digest):
     return f"dipole_core_{digest[:12]}"
 
 
-_IMPORT = re.compile(r"^(\s*from\s+)dipole_fmu(\.[\w.]+)?(\s+import\b)", re.MULTILINE)
-
-
-def rewrite_imports(script_text, package):
-    """Point the script's ``from dipole_fmu... import`` lines at the bundled package."""
-    return _IMPORT.sub(lambda m: f"{m.group(1)}{package}{m.group(2) or ''}{m.group(3)}", script_text)
+def script_module(model_name, digest):
+    """Module name of an FMU's script: unique per source digest, since Python caches modules by
+    name and two builds of one FMU from different sources must not share one in a process."""
+    return f"{model_name}_{digest[:12]}"
 
 
 def _stage(source: FmuSource, digest, stage_dir: Path):
@@ -147,8 +143,10 @@ def _stage(source: FmuSource, digest, stage_dir: Path):
         shutil.copy2(PACKAGE_ROOT / rel, target)
     (core / "__init__.py").write_text(
         f'"""dipole_fmu library modules bundled into the FMU (source digest {digest[:12]})."""\n')
-    script = stage_dir / source.script
-    script.write_text(rewrite_imports((fmu_source_dir() / source.script).read_text(), package))
+    script = stage_dir / f"{script_module(source.model_name, digest)}.py"
+    template = string.Template((fmu_source_dir() / SCRIPT_TEMPLATE).read_text())
+    script.write_text(template.substitute(model_name=source.model_name, package=package,
+                                          model_class=MODELS[source.model_name].__name__))
     return script, core
 
 

@@ -6,16 +6,16 @@ can be reported with what the FMU said) and name -> value reference lookup.
 """
 from __future__ import annotations
 
-import shutil
 from ctypes import byref
 from pathlib import Path
 
-from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real,
                        fmi2ValueReference)
+
+from .loaded import FmuLoadError, load_fmu
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
@@ -41,7 +41,7 @@ class FmuInstance:
     Parameters
     ----------
     fmu_path : path-like
-        The .fmu file (or an already extracted directory).
+        The .fmu file.
     instance_name : str
         Instance name passed to fmi2Instantiate.
     logging_on : bool
@@ -59,17 +59,17 @@ class FmuInstance:
     """
 
     def __init__(self, fmu_path, instance_name, logging_on=True):
-        fmu_path = Path(fmu_path)
-        self.path = fmu_path
+        self.path = Path(fmu_path)
         self.instance_name = instance_name
-        self.model_description = read_model_description(str(fmu_path))
-        self._own_dir = not fmu_path.is_dir()
-        self.unzip_dir = extract(str(fmu_path)) if self._own_dir else str(fmu_path)
+        loaded = load_fmu(self.path)  # extracted and loaded once per process (by content)
+        self.model_description = loaded.model_description
+        self.unzip_dir = loaded.unzip_dir
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.messages = []
+        self._freed = True  # until instantiated
+        self.failed_status = None
         self._env_id = _next_id[0]
         _next_id[0] += 1
-        _INSTANCES[self._env_id] = self
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = _DISPATCH
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -79,10 +79,15 @@ class FmuInstance:
         addLoggerProxy(byref(self._callbacks))
         self.fmu = FMU2Slave(guid=self.model_description.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=self.model_description.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+                             instanceName=instance_name, libraryPath=loaded.library_path)
+        _INSTANCES[self._env_id] = self
+        try:
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        except Exception:  # fmpy: "Failed to instantiate FMU" (fmi2Instantiate returned NULL)
+            _INSTANCES.pop(self._env_id, None)
+            said = f": {' '.join(self.last_message().split())}" if self.messages else ""
+            raise FmuLoadError(f"{self.path}: fmi2Instantiate of {instance_name!r} failed{said}") from None
         self._freed = False
-        self.failed_status = None
 
     def failed(self, exc):
         """Record a failed FMI call (fmpy's FMICallException); returns ``exc`` for re-raising.
@@ -165,9 +170,10 @@ class FmuInstance:
             raise self.failed(exc)
 
     def free(self):
-        """fmi2Terminate (if possible), fmi2FreeInstance, and remove the extracted files.
+        """fmi2Terminate (if possible) and fmi2FreeInstance.
 
-        The shared library stays loaded until the process ends (see the comment below).
+        The extracted files and the library stay for the next instance of the same FMU
+        (:mod:`dipole_fmu.fmi.loaded`).
         """
         if self._freed:
             return
@@ -181,14 +187,11 @@ class FmuInstance:
                 self.fmu.terminate()
             except FMICallException:
                 pass  # terminate is refused after an error; freeing is still allowed
-            # fmi2FreeInstance without fmpy's freeLibrary: unloading a pythonfmu binary (whose
-            # interpreter state runs a thread of its own) corrupted the heap now and then
-            # (about 1 run in 7 that loaded and unloaded several FMUs).
-            self.fmu.fmi2FreeInstance(self.fmu.component)
+            # fmpy's freeInstance also closes this instance's handle to the library; the loaded
+            # FMU's own handle keeps it mapped (unloading a pythonfmu binary corrupted the heap).
+            self.fmu.freeInstance()
         finally:
             _INSTANCES.pop(self._env_id, None)
-            if self._own_dir:
-                shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
     def __enter__(self):
         return self

@@ -1,0 +1,109 @@
+"""FMUs extracted and loaded once per process, keyed by their content.
+
+A parameter sweep instantiates the same FMUs thousands of times in one process.  Extracting an
+FMU for every instance and loading a fresh copy of its library (a new path each time) grew the
+process by ~0.3 MB an instance until loading failed.  :func:`load_fmu` extracts each FMU once,
+under a folder named by the SHA-256 of the file, so that every instance of it uses the same
+library path (the dynamic loader then maps it once); the cache is keyed by the content, not the
+path, so an FMU rebuilt in place is extracted anew, never served from the old copy.  The cache
+holds its own handle to each library, so fmpy's ``freeInstance`` (which also unloads the library)
+never unmaps code that other instances, or pythonfmu's interpreter state, still use.
+"""
+from __future__ import annotations
+
+import atexit
+import ctypes
+import hashlib
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from fmpy import extract, platform, read_model_description, sharedLibraryExtension
+
+
+class FmuLoadError(ValueError):
+    """An FMU cannot be used here; one line naming the file and what is missing."""
+
+
+@dataclass(frozen=True)
+class LoadedFmu:
+    """An FMU extracted and its co-simulation library loaded."""
+
+    path: Path
+    digest: str
+    unzip_dir: str
+    model_description: object
+    library_path: str
+    library: ctypes.CDLL
+
+
+_LOADED = {}
+_FOLDERS = []
+
+
+def file_digest(path):
+    """SHA-256 of a file, in hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def load_fmu(path):
+    """The :class:`LoadedFmu` of an ``.fmu`` file, extracted and loaded on first use.
+
+    Raises
+    ------
+    FmuLoadError
+        Not a zip file, no valid modelDescription, no co-simulation interface, or no binary for
+        this platform (or one that does not load).
+    """
+    path = Path(path)
+    try:
+        digest = file_digest(path)
+    except OSError as exc:
+        raise FmuLoadError(f"{path}: cannot read: {exc.strerror}") from None
+    loaded = _LOADED.get(digest)
+    if loaded is not None:
+        return loaded
+    folder = tempfile.mkdtemp(prefix=f"dipole_fmu_{digest[:12]}_")
+    _FOLDERS.append(folder)
+    try:
+        extract(str(path), unzipdir=folder)
+        md = read_model_description(folder)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise FmuLoadError(f"{path}: not a readable FMU (zip) file: {exc}") from None
+    except Exception as exc:  # fmpy raises XML and validation errors alike
+        raise FmuLoadError(f"{path}: invalid modelDescription.xml: {type(exc).__name__}: "
+                           + " ".join(str(exc).split())[:300]) from None
+    if md.coSimulation is None:
+        raise FmuLoadError(f"{path}: {md.modelName} has no CoSimulation interface (a model-exchange "
+                           "FMU cannot be co-simulated here)")
+    library = Path(folder) / "binaries" / platform / (md.coSimulation.modelIdentifier + sharedLibraryExtension)
+    if not library.is_file():
+        raise FmuLoadError(f"{path}: no binary for this platform ({platform}): "
+                           f"binaries/{platform}/{library.name} is missing")
+    try:
+        handle = ctypes.CDLL(str(library))
+    except OSError as exc:
+        raise FmuLoadError(f"{path}: binaries/{platform}/{library.name} does not load: {exc}") from None
+    loaded = LoadedFmu(path, digest, folder, md, str(library), handle)
+    _LOADED[digest] = loaded
+    return loaded
+
+
+def loaded_count():
+    """How many distinct FMUs this process has loaded."""
+    return len(_LOADED)
+
+
+def remove_extractions():
+    """Remove the extraction folders (the libraries stay mapped; called at exit)."""
+    while _FOLDERS:
+        shutil.rmtree(_FOLDERS.pop(), ignore_errors=True)
+
+
+atexit.register(remove_extractions)

@@ -1,9 +1,0 @@
-"""BrockettPlant FMU: Brockett's integrator (14), exact under a held input. Built by ``dipole-fmu build``."""
-from dipole_fmu.fmi.models import BrockettPlantModel
-from dipole_fmu.fmi.slave import ModelSlave, keep_script_namespace
-
-keep_script_namespace(globals())  # works around a reference-count bug of pythonfmu 0.7.0
-
-
-class BrockettPlant(ModelSlave):
-    model_class = BrockettPlantModel
