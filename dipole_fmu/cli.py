@@ -141,7 +141,9 @@ def main(argv=None):
     from .cosim.master import MasterError
     from .cosim.system import SystemDefinitionError
     from .fmi.build import BuildError, FMUS_BY_NAME
+    from .cosim.results import ResultWriteError
     from .fmi.loaded import FmuLoadError
+    from .runner import OutputBusyError
     from .scenario import ScenarioError
 
     try:
@@ -150,12 +152,15 @@ def main(argv=None):
             if unknown:
                 raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
         return args.func(args)
-    except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError) as exc:
+    except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError) as exc:
         print(f"dipole-fmu: error: {exc}", file=sys.stderr)
         return 2
     except MasterError as exc:
         print(f"dipole-fmu: run failed: {exc} (results up to the failure are on disk)", file=sys.stderr)
         return 1
+    except ResultWriteError as exc:
+        print(f"dipole-fmu: error writing results: {exc}", file=sys.stderr)
+        return 4
     except BuildError as exc:
         print(f"dipole-fmu: build error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1

@@ -1,6 +1,7 @@
 """The main job: co-simulate a scenario, write results, summary and figures."""
 from __future__ import annotations
 
+import os
 import signal
 import time
 from contextlib import contextmanager
@@ -10,33 +11,59 @@ from typing import NamedTuple
 import numpy as np
 
 from .cosim.master import MASTERS, MasterError, RunStatus
-from .cosim.results import ResultWriter, write_json
+from .cosim.results import ResultWriteError, ResultWriter, RunStatistics, read_results, write_json
 from .loops import deviation, find_loops, loop_reference
 
 
-def summarize(scenario, t, data, status, message, wall):
-    """The JSON summary of a run (see the README for the fields)."""
-    final = {c: float(v[-1]) for c, v in data.items()} if len(t) else {}
+def summarize(scenario, stats, status, message, wall):
+    """The JSON summary of a run (see the README for the fields), from its running statistics
+    (:class:`~dipole_fmu.cosim.results.RunStatistics`)."""
+    final = stats.final()
     summary = {"scenario": scenario.name, "master": scenario.master, "step": scenario.step,
-               "status": status, "message": message, "end_time": float(t[-1]) if len(t) else None,
-               "steps": max(len(t) - 1, 0), "wall_time_s": wall, "final": final,
-               "parameters": {c.name: dict(c.start_values) for c in scenario.components}}
-    extremes = {}
-    for c, v in data.items():
-        if c.endswith((".u1", ".u2")) and len(v):
-            extremes[c] = {"min": float(np.min(v)), "max": float(np.max(v)), "max_abs": float(np.max(np.abs(v)))}
-    summary["input_extremes"] = extremes
-    summary["branch_switches"] = {c: int(np.count_nonzero(np.diff(v))) for c, v in data.items()
-                                  if c.endswith(".branch")}
+               "status": status, "message": message, "end_time": stats.last_time,
+               "steps": max(stats.rows - 1, 0), "wall_time_s": wall, "final": final,
+               "parameters": {c.name: dict(c.start_values) for c in scenario.components},
+               "input_extremes": stats.input_extremes(), "branch_switches": stats.branch_switches()}
     stop = scenario.stop
-    if stop is not None and len(t):
-        state = np.array([data[s] for s in stop.state])
-        pos, head, which = stop.error(state[:, -1])
-        reached = [stop.reached(state[:, i]) for i in range(state.shape[1])]
-        first = next((float(t[i]) for i, r in enumerate(reached) if r), None)
-        summary["goal"] = {"goal": stop.goal, "reached": bool(reached[-1]), "time_to_tolerance": first,
+    if stop is not None and stats.rows:
+        # the run ends at the first point that reaches the goal: if the last one does, that is it
+        pos, head, which = stop.error([final[s] for s in stop.state])
+        reached = stop.reached([final[s] for s in stop.state])
+        summary["goal"] = {"goal": stop.goal, "reached": bool(reached),
+                           "time_to_tolerance": stats.last_time if reached else None,
                            "distance": pos, "heading_error": head, "heading_reached": which}
     return summary
+
+
+class OutputBusyError(RuntimeError):
+    """Another run is writing into the same output folder."""
+
+
+@contextmanager
+def output_lock(out_dir):
+    """Hold an exclusive lock on ``out_dir`` (``out_dir/.lock``) for a run; a second run into the
+    same folder is refused at once with :class:`OutputBusyError` instead of mixing its files."""
+    import fcntl
+    path = Path(out_dir) / ".lock"
+    with open(path, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip()
+            raise OutputBusyError(f"{out_dir}: another run is writing into this folder"
+                                  + (f" (process {holder})" if holder else "")
+                                  + "; wait for it or choose another --out") from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"{os.getpid()}\n")
+        f.flush()
+        try:
+            yield
+        finally:
+            f.seek(0)
+            f.truncate()
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 @contextmanager
@@ -102,8 +129,12 @@ def run_scenario(scenario, out_dir, progress=None, reference=False):
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    with output_lock(out_dir):
+        return _run_locked(scenario, out_dir, progress, reference)
+
+
+def _run_locked(scenario, out_dir, progress, reference):
     columns = [f"{c}.{v}" for c, v in scenario.record]
-    writer = ResultWriter(out_dir / "results.csv", columns)
     stop = scenario.stop
     stop_fn = None
     if stop is not None:
@@ -112,21 +143,34 @@ def run_scenario(scenario, out_dir, progress=None, reference=False):
     master = MASTERS[scenario.master](scenario.components, scenario.connections, scenario.step,
                                       scenario.stop_time, scenario.start_time, scenario.record, stop_fn,
                                       progress)
+    master.setup()  # FMUs instantiated, order and exchanges prepared: nothing is written before
     start = time.perf_counter()
     error = None
+    writer = None
     try:
+        writer = ResultWriter(out_dir / "results.csv", columns)
         with stop_on_signals(master):
             status = master.run(writer)
         message = master.message
-    except MasterError as exc:
+    except (MasterError, ResultWriteError) as exc:
         status, message, error = RunStatus.FAILED, str(exc), exc
     finally:
-        writer.close()
-    t, data = writer.arrays()
-    summary = summarize(scenario, t, data, status, message, time.perf_counter() - start)
+        master.free()
+        if writer is not None:
+            try:
+                writer.close()
+            except ResultWriteError as exc:
+                status, message, error = RunStatus.FAILED, str(exc), error or exc
+    stats = writer.stats if writer is not None else RunStatistics(columns)
+    summary = summarize(scenario, stats, status, message, time.perf_counter() - start)
     if master.stop_requested is not None:
         summary["interrupted_by"] = master.stop_requested
     loops, references = find_loops(scenario), {}
+    t, data = np.empty(0), {}
+    if stats.rows and not isinstance(error, ResultWriteError):
+        t, data, every = read_results(out_dir / "results.csv")  # at most READ_BACK_ROWS rows
+        if every > 1:
+            summary["figures_every"] = every
     if reference and error is None:
         try:
             references, summary["reference"] = compare_with_references(loops, t, data)

@@ -34,6 +34,15 @@ def fmu_dir(tmp_path_factory):
     return out
 
 
+def edited_fmu(source, target, edit):
+    """Copy an FMU, replacing members: ``edit(name, data)`` returns the new bytes of each member."""
+    import zipfile
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for item in zin.infolist():
+            zout.writestr(item, edit(item.filename, zin.read(item)))
+    return target
+
+
 @pytest.fixture(scope="session")
 def fmu(fmu_dir):
     """Path of a built FMU by model name."""

@@ -94,3 +94,34 @@ def test_algebraic_loop_is_reported(fmu):
     conns = [Connection("a", "u1", "b", "x"), Connection("b", "u1", "a", "x")]
     with pytest.raises(SystemDefinitionError, match="algebraic loop.*a, b"):
         GaussSeidelMaster(comps, conns, 1e-2, 1.0).run(ResultWriter(None, []))
+
+
+def test_streamed_run_keeps_nothing_per_step(fmu, tmp_path):
+    # peak Python memory of a run writing its CSV must not grow with its length (it was ~400 B a
+    # step: 1e6 steps peaked at 558 MB); measured with tracemalloc around the run
+    import tracemalloc
+    peaks = []
+    for steps in (3000, 30000):
+        comps, conns = _system(fmu)
+        m = GaussSeidelMaster(comps, conns, 1e-3, steps * 1e-3, record=REC)
+        m.setup()
+        w = ResultWriter(tmp_path / "r.csv", [f"{a}.{b}" for a, b in REC])
+        tracemalloc.start()
+        m.run(w)
+        w.close()
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+        assert w.stats.rows == steps + 1 and not w.rows
+    # measured 1.13 and 1.29 MB (the CSV block buffer and its copy), and 1.30 MB at 300,000 steps
+    assert peaks[1] - peaks[0] < 400_000 and peaks[1] < 2_000_000, peaks
+
+
+def test_results_read_back_are_bounded_and_keep_the_last_row(tmp_path):
+    from dipole_fmu.cosim.results import read_results
+    w = ResultWriter(tmp_path / "r.csv", ["a.x", 'a, "odd"\nname'])
+    for k in range(1001):
+        w.row(k * 0.5, [float(k), -float(k)])
+    w.close()
+    t, data, every = read_results(tmp_path / "r.csv", max_rows=100)
+    assert every == 11 and len(t) == 92 and t[-1] == 500.0 and t[1] == 5.5
+    assert list(data) == ["a.x", 'a, "odd"\nname'] and np.array_equal(data["a.x"], 2 * t)

@@ -363,3 +363,14 @@ def test_thousands_of_runs_in_one_process_do_not_leak(fmu_dir, tmp_path):
     assert r.returncode == 0, r.stderr
     per_run, loaded = r.stdout.split()
     assert float(per_run) < 10_000 and int(loaded) == 2
+
+
+def test_wrong_guid_is_refused_at_instantiation(fmu, tmp_path):
+    import re
+    from conftest import edited_fmu
+    from dipole_fmu.fmi.loaded import FmuLoadError
+    wrong = "{00000000-0000-0000-0000-000000000000}"
+    other = edited_fmu(fmu("UnicyclePlant"), tmp_path / "Other.fmu", lambda name, data: re.sub(
+        rb'guid="[^"]+"', f'guid="{wrong}"'.encode(), data) if name == "modelDescription.xml" else data)
+    with pytest.raises(FmuLoadError, match="fmi2Instantiate refused: the GUID does not match .*" + re.escape(wrong)):
+        FmuInstance(other, "wrong")

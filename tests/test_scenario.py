@@ -220,3 +220,67 @@ def test_fmu_message_is_reported_when_the_failing_fmu_is_not_the_last_loaded(fmu
                     + ctrl + "[[connections]]" + plant.split("[[connections]]", 1)[1])
     r = _cli("run", str(path), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 1 and "injected fault in doStep at t=0.5" in r.stderr, r.stderr
+
+
+def test_second_run_into_the_same_folder_is_refused(fmu_dir, tmp_path):
+    from dipole_fmu.runner import output_lock
+    out = tmp_path / "o"
+    out.mkdir()
+    with output_lock(out):  # another run holds the folder
+        r = _cli("run", "fig3_unicycle", "--out", str(out), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "another run is writing into this folder" in r.stderr and f"process {__import__('os').getpid()}" in r.stderr
+    assert not (out / "results.csv").exists()
+    r = _cli("run", "fig3_unicycle", "--stop-time", "0.5", "--out", str(out), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 3, r.stderr  # the lock is released with its holder
+
+
+def test_fmu_failing_to_instantiate_leaves_the_previous_results_untouched(fmu_dir, tmp_path):
+    out = tmp_path / "o"
+    r = _cli("run", "fig3_unicycle", "--stop-time", "0.5", "--out", str(out), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.suffix in (".csv", ".json")}
+    from conftest import edited_fmu
+    # its script module does not exist: the shim refuses to instantiate (pythonfmu's binary crashed)
+    broken = edited_fmu(fmu_dir / "UnicyclePlant.fmu", tmp_path / "Broken.fmu", lambda name, data: (
+        b"no_such_module" if name == "resources/slavemodule.txt" else data))
+    path = tmp_path / "broken.toml"
+    path.write_text(FIG3.replace('fmu = "UnicyclePlant"', f'fmu = "{broken}"'))
+    r = _cli("run", str(path), "--out", str(out), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"{broken}: fmi2Instantiate of 'plant' failed: fmi2Instantiate refused: no Python script" in r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.suffix in (".csv", ".json")} == before
+
+
+def test_disk_full_ends_the_csv_on_a_whole_row_and_says_which_file(fmu_dir, tmp_path):
+    import resource
+    import signal
+
+    def limit_file_size():  # writes past 1.5 MB fail with EFBIG, as on a full disk
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1_500_000, 1_500_000))
+    out = tmp_path / "o"  # two_robots: 40 s at h = 1e-3, 12 columns, about 8 MB of CSV
+    r = subprocess.run([sys.executable, "-m", "dipole_fmu.cli", "run", "two_robots", "--out", str(out),
+                        "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, cwd=tmp_path,
+                       preexec_fn=limit_file_size)
+    assert r.returncode == 4 and r.stderr.count("\n") == 1, r.stderr
+    assert f"{out / 'results.csv'}: cannot write after t = " in r.stderr
+    text = (out / "results.csv").read_text()
+    assert text.endswith("\n") and 1_000_000 < len(text) <= 1_500_000
+    widths = {len(line.split(",")) for line in text.splitlines()}
+    assert widths == {13}  # time and 12 variables on every line, the last one whole
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "results.csv: cannot write" in summary["message"]
+
+
+def test_summary_is_written_atomically(tmp_path, monkeypatch):
+    from dipole_fmu.cosim import results
+    path = tmp_path / "summary.json"
+    results.write_json(path, {"status": "completed"})
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(results.json, "dump", full)
+    with pytest.raises(results.ResultWriteError, match=f"{path}: cannot write: No space left on device"):
+        results.write_json(path, {"status": "failed"})
+    assert json.loads(path.read_text()) == {"status": "completed"}
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]  # no temporary file left

@@ -155,8 +155,24 @@ class FixedStepMaster:
         self.last_time = None
         #: communication steps completed so far
         self.steps_done = 0
+        self._set_up = False
 
     # -- preparation ---------------------------------------------------------------------
+    def setup(self):
+        """Instantiate every FMU, find the stepping order and prepare the exchanges (no FMI call
+        beyond fmi2Instantiate); :meth:`run` calls it if it has not been called.  A problem here
+        (an FMU that does not instantiate, an algebraic loop) raises before anything is written.
+        On failure the instances made so far are freed."""
+        if self._set_up:
+            return
+        try:
+            self._instantiate()
+            self._prepare()
+        except BaseException:
+            self.free()
+            raise
+        self._set_up = True
+
     def _instantiate(self):
         for comp in self.components:
             if comp.name in self.instances:
@@ -279,8 +295,7 @@ class FixedStepMaster:
         times = self.times()
         bar = None
         try:
-            self._instantiate()
-            self._prepare()
+            self.setup()
             self._initialize()
             t = times[0]
             values = self._sample(t)

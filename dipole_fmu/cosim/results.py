@@ -1,60 +1,196 @@
-"""Result files: a CSV written as the run goes (so a failure or an interrupt leaves a valid,
-truncated file), and the arrays kept in memory for the summary and the figures."""
+"""Result files: a CSV streamed to disk as the run goes, the running statistics the summary
+needs, and reading the CSV back for figures.
+
+The CSV is written in whole rows (RFC 4180 quoting, by :mod:`csv`), in blocks; after every block
+the file ends on a complete row, so a failure, an interrupt or a full disk leaves a valid,
+truncated file.  Nothing per step is kept in memory (unless asked, for tests and small runs):
+peak memory does not depend on the length of the run.  The summary JSON is written atomically.
+"""
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
+import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
 
+class ResultWriteError(RuntimeError):
+    """A result file could not be written (disk full, no permission); one line naming the file
+    and the time reached.  The command line exits with its own status (4) for it."""
+
+
+class RunStatistics:
+    """What the summary needs, accumulated row by row: count, first and last row, the extremes
+    of the input columns (``*.u1``, ``*.u2``) and the number of changes of the branch columns."""
+
+    def __init__(self, columns):
+        self.columns = list(columns)
+        self.rows = 0
+        self.first_time = self.last_time = None
+        self.last = None
+        self._extreme = [i for i, c in enumerate(self.columns) if c.endswith((".u1", ".u2"))]
+        self._switch = [i for i, c in enumerate(self.columns) if c.endswith(".branch")]
+        self.minimum = {i: math.inf for i in self._extreme}
+        self.maximum = {i: -math.inf for i in self._extreme}
+        self.switches = {i: 0 for i in self._switch}
+
+    def add(self, t, values):
+        """Account for one recorded row."""
+        if self.rows == 0:
+            self.first_time = t
+        else:
+            for i in self._switch:
+                if values[i] != self.last[i]:
+                    self.switches[i] += 1
+        for i in self._extreme:
+            v = values[i]
+            if v < self.minimum[i]:
+                self.minimum[i] = v
+            if v > self.maximum[i]:
+                self.maximum[i] = v
+        self.rows += 1
+        self.last_time, self.last = t, list(values)
+
+    def final(self):
+        """The last row by column name (empty before the first row)."""
+        return dict(zip(self.columns, self.last)) if self.last is not None else {}
+
+    def input_extremes(self):
+        """``{column: {"min", "max", "max_abs"}}`` of the input columns."""
+        return {self.columns[i]: {"min": self.minimum[i], "max": self.maximum[i],
+                                  "max_abs": max(abs(self.minimum[i]), abs(self.maximum[i]))}
+                for i in self._extreme if self.rows}
+
+    def branch_switches(self):
+        """``{column: number of changes}`` of the branch columns."""
+        return {self.columns[i]: self.switches[i] for i in self._switch}
+
+
 class ResultWriter:
-    """Write ``time`` and the recorded variables to CSV, row by row.
+    """Write ``time`` and the recorded variables to CSV, row by row, and keep the statistics.
 
     Parameters
     ----------
     path : path-like or None
-        CSV file; None keeps the results in memory only.
+        CSV file; None writes no file.
     columns : list of str
         Column names after ``time`` (``component.variable``).
+    keep : bool or None
+        Also keep every row in memory (:attr:`times`, :attr:`rows`, :meth:`arrays`); default:
+        only when there is no file.
     flush_every : int
-        Rows between flushes to disk.
+        Rows per block written to the file.
     """
 
-    def __init__(self, path, columns, flush_every=2000):
+    def __init__(self, path, columns, keep=None, flush_every=2000):
         self.columns = list(columns)
-        self.times = []
-        self.rows = []
-        self._file = None
+        self.path = None if path is None else Path(path)
+        self.keep = path is None if keep is None else keep
+        self.times, self.rows = [], []
+        self.stats = RunStatistics(self.columns)
         self._flush_every = flush_every
-        if path is not None:
-            self._file = open(path, "w", newline="")
-            self._file.write(",".join(["time"] + self.columns) + "\n")
+        self._pending = 0
+        self._buffer = io.StringIO()
+        self._csv = csv.writer(self._buffer, lineterminator="\n")
+        self._file = None
+        if self.path is not None:
+            self._file = open(self.path, "w", newline="", encoding="utf-8")
+            self._csv.writerow(["time"] + self.columns)
+            self._write_block()
 
     def row(self, t, values):
         """Append one communication point."""
-        self.times.append(t)
-        self.rows.append(values)
+        self.stats.add(t, values)
+        if self.keep:
+            self.times.append(t)
+            self.rows.append(list(values))
         if self._file is not None:
-            self._file.write(",".join(map(repr, [t] + values)) + "\n")
-            if len(self.rows) % self._flush_every == 0:
-                self._file.flush()
+            self._csv.writerow([repr(t)] + [repr(v) for v in values])
+            self._pending += 1
+            if self._pending >= self._flush_every:
+                self._write_block()
+
+    def _write_block(self):
+        """Write the buffered rows; on failure, cut the file back to its last whole row."""
+        text = self._buffer.getvalue()
+        self._buffer.seek(0)
+        self._buffer.truncate()
+        self._pending = 0
+        good = self._file.tell()
+        try:
+            self._file.write(text)
+            self._file.flush()
+        except OSError as exc:
+            try:
+                self._file.truncate(good)
+                self._file.close()
+            except OSError:
+                pass
+            self._file = None
+            when = f" after t = {self.stats.last_time!r}" if self.stats.last_time is not None else ""
+            raise ResultWriteError(f"{self.path}: cannot write{when}: {exc.strerror or exc}; the file "
+                                   "keeps the rows up to its last complete one") from None
 
     def close(self):
-        """Flush and close the CSV file (every row written so far is complete)."""
+        """Write what is buffered and close the CSV file (it ends on a complete row)."""
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            try:
+                self._write_block()
+            finally:
+                if self._file is not None:
+                    self._file.close()
+                    self._file = None
 
     def arrays(self):
-        """``(t, data)``: a time array and a dict of column arrays."""
+        """``(t, data)`` of the rows kept in memory (``keep=True``)."""
+        if not self.keep:
+            raise ValueError("the rows were streamed to the file, not kept: read_results(path)")
         t = np.array(self.times)
         data = np.array(self.rows, dtype=float).reshape(len(self.rows), len(self.columns))
         return t, {c: data[:, i] for i, c in enumerate(self.columns)}
 
 
+def read_results(path, max_rows=200_000):
+    """Read a result CSV back, every n-th row so that at most ``max_rows`` (and the last) come back.
+
+    Memory is bounded by ``max_rows``, whatever the length of the run.
+
+    Returns
+    -------
+    (numpy.ndarray, dict, int)
+        Times, columns by name, and the decimation n (1: every row).
+    """
+    with open(path, newline="", encoding="utf-8") as f:
+        header = next(csv.reader(f))
+        total = sum(1 for _ in f)
+    every = max(1, math.ceil(total / max_rows))
+    keep = range(0, total, every)
+    table = np.empty((len(keep) + (1 if total and (total - 1) % every else 0), len(header)))
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.reader(f)
+        next(reader)
+        i = 0
+        for k, row in enumerate(reader):
+            if k % every == 0 or k == total - 1:
+                table[i] = [float(v) for v in row]
+                i += 1
+    return table[:, 0], {c: table[:, j + 1] for j, c in enumerate(header[1:])}, every
+
+
 def write_json(path, summary):
-    """Write a summary dict as JSON (non-finite numbers as strings, so the file stays valid JSON)."""
+    """Write a summary dict as JSON, atomically (a temporary file renamed over the target), with
+    non-finite numbers as strings so that the file stays valid JSON.
+
+    Raises
+    ------
+    ResultWriteError
+        Naming the file; the previous file, if any, is left as it was.
+    """
     def clean(v):
         if isinstance(v, float) and not math.isfinite(v):
             return str(v)
@@ -65,6 +201,16 @@ def write_json(path, summary):
         if isinstance(v, np.generic):
             return clean(v.item())
         return v
-    with open(path, "w") as f:
-        json.dump(clean(summary), f, indent=2)
-        f.write("\n")
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(clean(summary), f, indent=2)
+            f.write("\n")
+        os.replace(tmp, path)
+    except OSError as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise ResultWriteError(f"{path}: cannot write: {exc.strerror or exc}") from None

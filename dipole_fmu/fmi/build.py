@@ -27,6 +27,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
 from importlib import resources
@@ -215,7 +216,8 @@ def build_fmu(model_name, out_dir):
         names = [v.name for v in model_class.interface]
         replacements[linux] = shim.read_bytes()
         replacements[f"binaries/linux64/{model_name}.pythonfmu.so"] = pythonfmu_binary
-        replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n"
+        guid = ET.fromstring(replacements["modelDescription.xml"]).get("guid")
+        replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n{guid}\n"
         info = {"model_name": model_name, "source_digest": digest, "bundle": bundle_name(digest),
                 "status_shim": True}
         replacements[BUILD_INFO] = json.dumps(info, indent=2)
