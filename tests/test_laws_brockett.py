@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import given, strategies as st
+from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 
 from dipole_fmu.laws.brockett import (PUSH_OFF, REGULAR, UNSET, BrockettGains, brockett_gain_problems,
@@ -130,3 +130,13 @@ def test_bad_gains_are_named(field, value):
     g = BrockettGains(**{field: value})
     with pytest.raises(ParameterError, match=field):
         check_brockett_gains(g)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(*[st.floats(allow_nan=False, allow_infinity=False)] * 3)
+def test_outputs_are_finite_for_every_finite_input(x1, x2, x3):
+    # x1 = x3 = 1e200 made h = x1 x3 overflow to inf (6,159 of 60,000 random inputs in a fuzz run)
+    for branch in (UNSET, REGULAR, PUSH_OFF):
+        out = brockett_law(x1, x2, x3, BrockettGains(), branch)
+        assert all(math.isfinite(v) for v in out[:3]), (x1, x2, x3, branch, out)
+    assert brockett_law(1e200, 1.0, 1e200, BrockettGains()).h == 1.7976931348623157e308

@@ -374,3 +374,80 @@ def test_wrong_guid_is_refused_at_instantiation(fmu, tmp_path):
         rb'guid="[^"]+"', f'guid="{wrong}"'.encode(), data) if name == "modelDescription.xml" else data)
     with pytest.raises(FmuLoadError, match="fmi2Instantiate refused: the GUID does not match .*" + re.escape(wrong)):
         FmuInstance(other, "wrong")
+
+
+@pytest.mark.parametrize("name", ["UnicyclePlant", "BrockettPlant", "DipoleUnicycleController"])
+@pytest.mark.parametrize("t,h", [(0.0, -1e-3), (0.0, math.nan), (0.0, math.inf), (0.0, 0.0), (math.nan, 1e-3)])
+def test_bad_step_sizes_are_refused_with_fmi2_error(instance, name, t, h):
+    # h < 0 integrated backwards, h = nan returned fmi2OK with a nan state, h = inf was fmi2Fatal
+    f = instance(name)
+    f.initialize()
+    f.set(**{n: 0.3 for n in INPUTS[name]})
+    before = f.get(*OUTPUTS[name])
+    with pytest.raises(FMICallException) as info:
+        f.doStep(t, h)
+    assert info.value.status == 3 and "must be a finite number > 0" in f.messages[-1][2]
+    assert f.get(*OUTPUTS[name]) == before
+    f.doStep(0.0, 1e-3)  # still usable
+
+
+def _state_bytes(f):
+    return bytes(f.fmu.serializeFMUstate(f.fmu.getFMUstate()))
+
+
+@pytest.mark.parametrize("case", ["nan in a value", "garbage bytes", "another FMU's state", "nan in the plant"])
+def test_invalid_fmu_states_are_refused_with_fmi2_error(instance, case):
+    import json as _json
+    from fmpy.fmi2 import fmi2FMUstate  # noqa: F401
+    p = instance("UnicyclePlant", "p")
+    p.initialize()
+    p.set(u1=0.5, u2=0.1)
+    p.doStep(0.0, 0.1)
+    good = p.get("x", "y", "theta")
+    state = _json.loads(_state_bytes(p))
+    if case == "nan in a value":
+        state["values"]["u1"] = math.nan
+        raw = _json.dumps(state).encode()
+    elif case == "nan in the plant":
+        state["internal"]["state"][0] = math.nan
+        raw = _json.dumps(state).encode()
+    elif case == "garbage bytes":
+        raw = b"\x00\xffnot a state"
+    else:
+        c = instance("DipoleUnicycleController", "c")
+        c.initialize()
+        raw = _state_bytes(c)
+    restored = p.fmu.deSerializeFMUstate(raw)
+    with pytest.raises(FMICallException) as info:
+        p.fmu.setFMUstate(restored)
+    assert info.value.status == 3 and "fmi2SetFMUstate refused" in p.messages[-1][2]
+    assert p.get("x", "y", "theta") == good  # the current state is kept, the instance usable
+    p.doStep(0.1, 0.1)
+
+
+@pytest.mark.parametrize("call", ["unknown reference", "Integer through GetReal", "Real through SetInteger"])
+def test_bad_value_references_are_refused_with_fmi2_error(instance, call):
+    from fmpy.fmi2 import fmi2Integer
+    c = instance("DipoleUnicycleController")
+    c.initialize()
+    fmu = c.fmu
+    with pytest.raises(FMICallException) as info:
+        if call == "unknown reference":
+            fmu.fmi2GetReal(fmu.component, (fmi2ValueReference * 1)(999), 1, (fmi2Real * 1)())
+        elif call == "Integer through GetReal":
+            fmu.fmi2GetReal(fmu.component, (fmi2ValueReference * 1)(c.vr("branch")), 1, (fmi2Real * 1)())
+        else:
+            fmu.fmi2SetInteger(fmu.component, (fmi2ValueReference * 1)(c.vr("k")), 1, (fmi2Integer * 1)(2))
+    assert info.value.status == 3 and "value reference" in c.messages[-1][2]
+    assert c.get("k") == [1.0]
+    c.set(x=0.1, y=0.5, theta=0.0)
+    c.doStep(0.0, 1e-3)
+
+
+def test_do_step_after_terminate_is_refused(instance):
+    p = instance("UnicyclePlant")
+    p.initialize()
+    p.fmu.terminate()
+    with pytest.raises(FMICallException) as info:
+        p.doStep(0.0, 1e-3)
+    assert info.value.status == 3 and "after fmi2Terminate" in p.messages[-1][2]

@@ -26,6 +26,11 @@ from .interface import (DISCRETE, ERROR_REPORTING, FIXED, INPUT, INTEGER, OUTPUT
 ERROR = 3
 
 
+def is_finite_number(value):
+    """A finite int or float (not a bool), as a restored state must hold."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 class FmuModel:
     """Base class: variable store, initialization, and the FMU state for get/setFMUstate.
 
@@ -53,6 +58,7 @@ class FmuModel:
         self.initialized = False
         #: tunable parameters were set after initialization and their combination is not checked yet
         self.parameters_unchecked = False
+        self.terminated = False
         self.reset_internal()
 
     # -- hooks -------------------------------------------------------------------------
@@ -107,6 +113,8 @@ class FmuModel:
         var = self.variables[name]
         if var.causality == OUTPUT:
             return self.refuse(f"{self.model_name}: output {name} cannot be set")
+        if self.terminated:
+            return self.refuse(f"{self.model_name}: {name} cannot be set after fmi2Terminate")
         if self.initialized and var.causality == PARAMETER and var.variability == FIXED:
             return self.refuse(f"{self.model_name}: parameter {name} is fixed and cannot be set after initialization")
         if var.type == REAL and not math.isfinite(value):
@@ -147,6 +155,13 @@ class FmuModel:
         if not self.initialized:
             self.refuse(f"{self.model_name}: doStep at t={current_time!r} before a successful initialization")
             return True
+        if self.terminated:
+            self.refuse(f"{self.model_name}: doStep at t={current_time!r} after fmi2Terminate")
+            return True
+        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size > 0.0):
+            self.refuse(f"{self.model_name}: doStep refused: the communication step {step_size!r} at "
+                        f"t={current_time!r} must be a finite number > 0 (and the time finite)")
+            return True
         if self.parameters_unchecked:
             problems = self.parameter_problems()
             if problems:
@@ -156,17 +171,52 @@ class FmuModel:
         self.advance(current_time, step_size)
         return True
 
+    def terminate(self):
+        """fmi2Terminate: no doStep and no set is accepted afterwards (until fmi2Reset)."""
+        self.terminated = True
+
     def get_state(self):
         """Snapshot for fmi2GetFMUstate (JSON-serializable, floats round-trip exactly)."""
-        return {"values": dict(self.values), "initialized": self.initialized,
+        return {"model": self.model_name, "values": dict(self.values), "initialized": self.initialized,
                 "parameters_unchecked": self.parameters_unchecked, "internal": self.internal_state()}
 
+    def state_problems(self, state):
+        """Why ``state`` is not a snapshot of this model that :meth:`set_state` can take (a list).
+
+        A state must come from this model (not another FMU's), hold every variable with a value
+        of its type, finite Reals, and an internal state the model accepts."""
+        if not isinstance(state, dict) or state.get("model") != self.model_name:
+            found = state.get("model") if isinstance(state, dict) else type(state).__name__
+            return [f"not a state of {self.model_name} (it is of {found!r})"]
+        values = state.get("values")
+        if not isinstance(values, dict) or set(values) != set(self.values):
+            return ["the variables do not match"]
+        problems = []
+        for name, value in values.items():
+            var = self.variables[name]
+            ok = (isinstance(value, int) and not isinstance(value, bool) if var.type == INTEGER
+                  else is_finite_number(value))
+            if not ok:
+                problems.append(f"{name} = {value!r} is not a valid {var.type}")
+        if not isinstance(state.get("initialized"), bool):
+            problems.append("no initialization flag")
+        return problems or self.internal_problems(state.get("internal"))
+
+    def internal_problems(self, internal):
+        """Problems with the internal part of a state (a list)."""
+        return [] if isinstance(internal, dict) else ["no internal state"]
+
     def set_state(self, state):
-        """Restore a snapshot taken by :meth:`get_state`."""
+        """Restore a snapshot taken by :meth:`get_state`; anything else is refused (fmi2Error)
+        and the current state kept."""
+        problems = self.state_problems(state)
+        if problems:
+            return self.refuse(f"{self.model_name}: fmi2SetFMUstate refused: " + "; ".join(problems))
         self.values = dict(state["values"])
         self.initialized = state["initialized"]
-        self.parameters_unchecked = state.get("parameters_unchecked", False)
+        self.parameters_unchecked = bool(state.get("parameters_unchecked", False))
         self.restore_internal(state["internal"])
+        return True
 
 
 class _ControllerModel(FmuModel):
@@ -242,6 +292,18 @@ class _ControllerModel(FmuModel):
     def internal_state(self):
         evaluated = None if self._evaluated is None else list(self._evaluated)
         return {"branch": self.branch, "previous": dict(self.previous), "evaluated": evaluated}
+
+    def internal_problems(self, internal):
+        branches = set(self.law_module.BRANCH_NAMES) | {self.law_module.UNSET}
+        if not isinstance(internal, dict) or internal.get("branch") not in branches:
+            return ["no valid branch"]
+        previous, evaluated = internal.get("previous", {}), internal.get("evaluated")
+        if not isinstance(previous, dict) or not all(is_finite_number(v) for v in previous.values()):
+            return ["invalid memory of the previous evaluation"]
+        if evaluated is not None and not (isinstance(evaluated, list) and len(evaluated) == len(self.command_type._fields)
+                                          and all(is_finite_number(v) for v in evaluated) and evaluated[-1] in branches):
+            return ["invalid pending evaluation"]
+        return []
 
     def restore_internal(self, state):
         self.branch = state["branch"]
@@ -365,6 +427,13 @@ class _PlantModel(FmuModel):
 
     def internal_state(self):
         return {"state": list(self.state)}
+
+    def internal_problems(self, internal):
+        state = internal.get("state") if isinstance(internal, dict) else None
+        if not (isinstance(state, list) and len(state) == len(self.state_outputs)
+                and all(is_finite_number(v) for v in state)):
+            return [f"the plant state {state!r} is not {len(self.state_outputs)} finite numbers"]
+        return []
 
     def restore_internal(self, state):
         self.state = list(state["state"])

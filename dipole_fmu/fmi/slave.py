@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
-from pythonfmu.variables import Integer, Real
+from pythonfmu.variables import Boolean, Integer, Real, String
 
 from .interface import INTEGER
 
@@ -73,8 +73,58 @@ class ModelSlave(Fmi2Slave):
     def do_step(self, current_time, step_size):
         return self.model.do_step(current_time, step_size)
 
+    def terminate(self):
+        self.model.terminate()
+
     def _get_fmu_state(self):
         return self.model.get_state()
 
     def _set_fmu_state(self, state):
         self.model.set_state(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state):
+        # pythonfmu calls this on the class (no instance to log with): bytes that are no JSON
+        # state become a state that set_state refuses with fmi2Error (instead of fmi2Fatal here)
+        try:
+            return Fmi2Slave._fmu_state_from_bytes(state)
+        except (UnicodeDecodeError, ValueError) as exc:
+            return {"model": f"<bytes that are no serialized state: {exc}>"}
+
+    # pythonfmu raises (fmi2Fatal) on a value reference it does not know or of another type;
+    # these refuse the call with fmi2Error instead, and the instance stays usable
+    def _known(self, vrs, kind, call):
+        bad = next((vr for vr in vrs if not isinstance(self.vars.get(vr), kind)), None)
+        if bad is None:
+            return True
+        what = type(self.vars[bad]).__name__ if bad in self.vars else "no variable"
+        self.model.refuse(f"{self.model.model_name}: {call}: value reference {bad} is {what}, not {kind.__name__}")
+        return False
+
+    def get_real(self, vrs):
+        return super().get_real(vrs) if self._known(vrs, Real, "fmi2GetReal") else [0.0] * len(vrs)
+
+    def get_integer(self, vrs):
+        return super().get_integer(vrs) if self._known(vrs, Integer, "fmi2GetInteger") else [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        return super().get_boolean(vrs) if self._known(vrs, Boolean, "fmi2GetBoolean") else [False] * len(vrs)
+
+    def get_string(self, vrs):
+        return super().get_string(vrs) if self._known(vrs, String, "fmi2GetString") else [""] * len(vrs)
+
+    def set_real(self, vrs, values):
+        if self._known(vrs, Real, "fmi2SetReal"):
+            super().set_real(vrs, values)
+
+    def set_integer(self, vrs, values):
+        if self._known(vrs, Integer, "fmi2SetInteger"):
+            super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        if self._known(vrs, Boolean, "fmi2SetBoolean"):
+            super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        if self._known(vrs, String, "fmi2SetString"):
+            super().set_string(vrs, values)

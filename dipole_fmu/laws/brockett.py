@@ -42,7 +42,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
-from .common import Problem, positive, raise_problems
+from .common import Problem, positive, raise_problems, saturate
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
 REGULAR, PUSH_OFF = 0, 1
@@ -152,13 +152,15 @@ def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET, hold=False):
     """
     if not hold:
         branch = next_branch(branch, x1, x3, g.band)
+    # each product saturates at the largest double instead of overflowing (inputs up to 1e308),
+    # and so does each sum: the outputs stay finite, never inf - inf = nan
     if branch == REGULAR:
-        u1 = -g.k1 * x1
-        u2 = -(g.k - g.k1) * (x3 / x1) - g.k1 * x2
+        u1 = saturate(-g.k1 * x1)
+        u2 = saturate(saturate(-(g.k - g.k1) * (x3 / x1)) - saturate(g.k1 * x2))
     else:
-        u1 = -g.k3 * x3
-        u2 = -g.k2 * x2
-    return BrockettCommand(u1, u2, x1 * x3, branch)
+        u1 = saturate(-g.k3 * x3)
+        u2 = saturate(-g.k2 * x2)
+    return BrockettCommand(u1, u2, saturate(x1 * x3), branch)
 
 
 def regular_closed_loop(t, x0, g: BrockettGains):
