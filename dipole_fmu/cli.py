@@ -51,14 +51,20 @@ def _print_summary(summary, out):
 
 
 def _run(args):
+    from .cosim.system import SystemDefinitionError
     from .runner import run_scenario
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
 
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
-    scenario = load_scenario(path, args.fmu_dir, check_parameters=False)  # checked with the overrides
+    scenario = load_scenario(path, args.fmu_dir, check_parameters=False,  # checked with the overrides
+                             allow_external_fmus=args.allow_external_fmus,
+                             simulation_defaults={"step": args.step, "stop_time": args.stop_time})
     scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or ())
     out = args.out or Path("out") / scenario.name
-    result = run_scenario(scenario, out, reference=args.reference)
+    try:
+        result = run_scenario(scenario, out, reference=args.reference)
+    except SystemDefinitionError as exc:  # an algebraic loop, found when the FMUs are instantiated
+        raise UsageError(f"{path}: {exc}") from None
     summary = result.summary
     try:
         from .plots import plot_run
@@ -123,6 +129,8 @@ def make_parser():
                         "and add the largest deviation from it to the summary")
     r.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                    help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
+    r.add_argument("--allow-external-fmus", action="store_true",
+                   help="for an SSP: also load FMUs that it names outside the archive (their native code runs)")
     r.set_defaults(func=_run)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)")
     e.add_argument("scenario", help="scenario TOML file, or the name of a shipped one")
@@ -145,6 +153,7 @@ def main(argv=None):
     from .fmi.loaded import FmuLoadError
     from .runner import OutputBusyError
     from .scenario import ScenarioError
+    from .ssp import SspError
 
     try:
         if getattr(args, "fmu", None):
@@ -152,12 +161,16 @@ def main(argv=None):
             if unknown:
                 raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
         return args.func(args)
-    except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError) as exc:
+    except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError, SspError) as exc:
         print(f"dipole-fmu: error: {exc}", file=sys.stderr)
         return 2
     except MasterError as exc:
         print(f"dipole-fmu: run failed: {exc} (results up to the failure are on disk)", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # outside a run (a run stops by itself): building FMUs, loading
+        print("dipole-fmu: interrupted (nothing half-written is left: FMUs are built in a temporary "
+              "folder and moved into place)", file=sys.stderr)
+        return 130
     except ResultWriteError as exc:
         print(f"dipole-fmu: error writing results: {exc}", file=sys.stderr)
         return 4

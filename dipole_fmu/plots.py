@@ -22,6 +22,16 @@ _UNIT_TEXT = {"m2": "m²", "1/(m.s)": "1/(m·s)"}
 _SYMBOL = {"theta": "θ"}
 
 
+#: The longest text put in a title or label (a 200 kB description made a 2-million-pixel PNG).
+MAX_LABEL = 100
+
+
+def short(text, limit=MAX_LABEL):
+    """``text`` on one line, cut to ``limit`` characters (with an ellipsis)."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
 def _plt():
     import matplotlib
     matplotlib.use("Agg")
@@ -34,17 +44,17 @@ def axis_label(scenario, column):
     component, name = column.split(".", 1)
     var = next(v for v in scenario.descriptions[component].modelVariables if v.name == name)
     symbol = _SYMBOL.get(name, name)
-    return f"{symbol} ({_UNIT_TEXT.get(var.unit, var.unit)})" if var.unit else symbol
+    return short(f"{symbol} ({_UNIT_TEXT.get(var.unit, var.unit)})" if var.unit else symbol)
 
 
 def variable_description(scenario, column):
     """The FMU's description of a recorded column's variable."""
     component, name = column.split(".", 1)
-    return next(v.description for v in scenario.descriptions[component].modelVariables if v.name == name)
+    return short(next(v.description or name for v in scenario.descriptions[component].modelVariables if v.name == name))
 
 
 def _cosim_label(scenario, who=""):
-    return f"{who}co-simulation ({scenario.master}, h = {scenario.step:g} s)"
+    return short(f"{who}co-simulation ({scenario.master}, h = {scenario.step:g} s)")
 
 
 def _against_reference(ax, scenario, t, values, reference, j, who):
@@ -101,7 +111,7 @@ def path_figure(scenario, loops, t, data, references):
                    zlabel=axis_label(scenario, loop.states[2]))
             ax.set_title(f"{loop.plant}: path in state space")
         ax.legend(loc="best", fontsize="small")
-    fig.suptitle(scenario.description or scenario.name)
+    fig.suptitle(short(scenario.description or scenario.name))
     return fig
 
 
@@ -130,7 +140,7 @@ def states_figure(scenario, loops, t, data, references):
                    title=variable_description(scenario, group[0].states[row]))
             ax.grid(alpha=0.3)
             ax.legend(loc="best", fontsize="small")
-    fig.suptitle(scenario.description or scenario.name)
+    fig.suptitle(short(scenario.description or scenario.name))
     fig.tight_layout()
     return fig
 
@@ -159,7 +169,7 @@ def inputs_figure(scenario, loops, t, data, references):
             ax.grid(alpha=0.3)
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(loc="best", fontsize="small")
-    fig.suptitle(scenario.description or scenario.name)
+    fig.suptitle(short(scenario.description or scenario.name))
     fig.tight_layout()
     return fig
 

@@ -17,6 +17,7 @@ from .cosim.master import MASTERS
 from .cosim.system import Component, Connection
 from .fmi.build import FMUS_BY_NAME, build_fmu, is_stale
 from .fmi.loaded import FmuLoadError, load_fmu
+from .ssp import ANNOTATION_TYPE
 
 from importlib import resources as _resources
 
@@ -28,6 +29,10 @@ TOP_KEYS = {"name", "description", "simulation", "components", "connections", "o
 SIMULATION_KEYS = {"master", "step", "start_time", "stop_time"}
 COMPONENT_KEYS = {"fmu", "parameters"}
 STOP_KEYS = {"state", "goal", "position_tolerance", "heading_tolerance", "accept_opposite_heading", "tolerance"}
+
+
+#: Component names: plain identifiers (they start CSV column names and ``--set COMPONENT.NAME``).
+COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 class ScenarioError(ValueError):
@@ -194,7 +199,7 @@ def _check_not_driven(where, component, var, connections):
 
 
 def _check_times(where, step, start, stop, key):
-    from .cosim.master import MAX_STEPS
+    from .cosim.master import MAX_STEPS, time_grid_problem
     for name, value in (("step", step), ("start_time", start), ("stop_time", stop)):
         if not math.isfinite(value):
             raise ScenarioError(f"{where}: {key}: {name} must be finite, got {value!r}")
@@ -206,6 +211,9 @@ def _check_times(where, step, start, stop, key):
         raise ScenarioError(f"{where}: {key}: step {step!r} is longer than the run ({stop - start!r})")
     if (stop - start) / step > MAX_STEPS:
         raise ScenarioError(f"{where}: {key}: step {step!r} gives more than {MAX_STEPS:,} steps")
+    problem = time_grid_problem(step, start, stop)
+    if problem:
+        raise ScenarioError(f"{where}: {key}: {problem}")
 
 
 def resolve_fmu(spec, scenario_path, fmu_dir):
@@ -233,7 +241,26 @@ def find_scenario(name):
     return path
 
 
-def load_scenario(path, fmu_dir, check_parameters=True):
+#: The largest scenario file read (a scenario is a few kB; more is not a scenario).
+MAX_SCENARIO_BYTES = 1 << 20
+
+
+def _read_scenario_text(path):
+    """The text of a scenario file: a regular file, at most MAX_SCENARIO_BYTES, UTF-8 (a BOM is
+    allowed); a FIFO or a device is refused instead of read (it could block or never end)."""
+    f = str(path)
+    if path.is_dir():
+        raise ScenarioError(f"{f}: is a directory, not a scenario file")
+    if path.exists() and not path.is_file():
+        raise ScenarioError(f"{f}: not a regular file (a device or a pipe cannot be a scenario)")
+    with open(path, "rb") as stream:
+        data = stream.read(MAX_SCENARIO_BYTES + 1)
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"{f}: larger than {MAX_SCENARIO_BYTES:,} bytes: not a scenario file")
+    return data.decode("utf-8-sig")
+
+
+def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=False, simulation_defaults=None):
     """Read and validate a scenario file: TOML, or an SSP archive (``.ssp``).
 
     Parameters
@@ -245,6 +272,11 @@ def load_scenario(path, fmu_dir, check_parameters=True):
     check_parameters : bool
         Check the parameter values of our FMUs with their models' own analysis. Pass False when
         command-line overrides follow: :meth:`Scenario.with_overrides` checks them all, once.
+    allow_external_fmus : bool
+        For an SSP: load FMUs that its SSD names outside the archive (refused by default).
+    simulation_defaults : dict or None
+        ``[simulation]`` values to use where the file has none (``--step`` for an SSP from another
+        tool, which carries no step).
 
     Returns
     -------
@@ -255,12 +287,13 @@ def load_scenario(path, fmu_dir, check_parameters=True):
     if path.suffix == ".ssp":
         from .ssp import SspError, read_ssp
         try:
-            raw = read_ssp(path)
+            raw = read_ssp(path, allow_external_fmus)
         except SspError as exc:
             raise ScenarioError(str(exc)) from None
+        _fill(raw, simulation_defaults)
         return scenario_from_dict(raw, path, fmu_dir, check_parameters)
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = tomllib.loads(_read_scenario_text(path))
     except FileNotFoundError:
         shipped = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
         raise ScenarioError(f"{f}: no such scenario file{_hint(path.stem, shipped)}; shipped scenarios: "
@@ -273,7 +306,17 @@ def load_scenario(path, fmu_dir, check_parameters=True):
         raise ScenarioError(f"{f}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{f}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{f}: invalid TOML: nested too deeply") from None
+    _fill(raw, simulation_defaults)
     return scenario_from_dict(raw, path, fmu_dir, check_parameters)
+
+
+def _fill(raw, simulation_defaults):
+    """Put ``simulation_defaults`` where the scenario has no such ``[simulation]`` value."""
+    sim = raw.get("simulation")
+    if simulation_defaults and (sim is None or isinstance(sim, dict)):
+        raw["simulation"] = {**{k: v for k, v in simulation_defaults.items() if v is not None}, **(sim or {})}
 
 
 def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
@@ -288,7 +331,9 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
         raise ScenarioError(f"{f}: simulation.master: unknown master {master!r}; choose from {', '.join(MASTERS)}")
     for key in ("step", "stop_time"):
         if key not in sim:
-            raise ScenarioError(f"{f}: simulation.{key}: missing")
+            hint = (f" (an SSP without the {ANNOTATION_TYPE} annotation of dipole-fmu: give "
+                    f"--{key.replace('_', '-')})" if path.suffix == ".ssp" else "")
+            raise ScenarioError(f"{f}: simulation.{key}: missing{hint}")
     step = _number(f"{f}: simulation.step", sim["step"])
     start = _number(f"{f}: simulation.start_time", sim.get("start_time", 0.0))
     stop = _number(f"{f}: simulation.stop_time", sim["stop_time"])
@@ -300,6 +345,9 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
     components, descriptions = [], {}
     for name, table in comps_raw.items():
         where = f"{f}: components.{name}"
+        if not COMPONENT_NAME.fullmatch(name):
+            raise ScenarioError(f"{where}: a component name is a letter or '_' followed by letters, digits "
+                                f"and '_' (it names CSV columns and --set COMPONENT.NAME), got {name!r}")
         _check_keys(where, table, COMPONENT_KEYS)
         if "fmu" not in table or not isinstance(table["fmu"], str):
             raise ScenarioError(f"{where}.fmu: missing (a built-in FMU name or a path to an .fmu file)")

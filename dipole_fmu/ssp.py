@@ -18,6 +18,8 @@ Other tools ignore both.
 from __future__ import annotations
 
 import atexit
+import math
+import os
 import shutil
 import tempfile
 import zipfile
@@ -133,12 +135,14 @@ def export_ssp(scenario, target):
     root = ET.Element(_q("ssd:SystemStructureDescription"), {"version": "1.0", "name": scenario.name})
     system = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name, "description": scenario.description})
     elements = ET.SubElement(system, _q("ssd:Elements"))
-    units, sources = {}, {}
+    for comp in scenario.components:
+        if target.exists() and Path(comp.fmu).exists() and os.path.samefile(target, comp.fmu):
+            raise SspError(f"{target}: is the FMU of component {comp.name}; write the SSP somewhere else")
+    units, sources, by_digest = {}, {}, {}
     for comp in scenario.components:
         md = scenario.descriptions[comp.name]
         base_units = {u.name: _base_unit(u) for u in md.unitDefinitions}
-        source = f"resources/{Path(comp.fmu).name}"
-        sources[source] = comp.fmu
+        source = _archive_name(comp.fmu, sources, by_digest)
         el = ET.SubElement(elements, _q("ssd:Component"),
                            {"name": comp.name, "source": source, "type": "application/x-fmu-sharedlibrary"})
         connectors = ET.SubElement(el, _q("ssd:Connectors"))
@@ -183,12 +187,38 @@ def export_ssp(scenario, target):
     ET.indent(root)
     xml = ET.tostring(root, "UTF-8", xml_declaration=True)
     target.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr(SSD, xml)
-        for arcname, fmu in sources.items():
-            z.write(fmu, arcname)
+    # written beside the target and renamed over it: a failure never leaves half an archive
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    try:
+        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr(SSD, xml)
+            for arcname, fmu in sources.items():
+                z.write(fmu, arcname)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return target
 
+
+def _archive_name(fmu, sources, by_digest):
+    """The archive member of an FMU: ``resources/<file name>``, shared by components that use the
+    same file content, and made unique (``<stem>_<digest>``) for different FMUs with one name."""
+    from .fmi.loaded import file_digest
+    digest = file_digest(fmu)
+    if digest in by_digest:
+        return by_digest[digest]
+    name = f"resources/{Path(fmu).name}"
+    if name in sources:
+        name = f"resources/{Path(fmu).stem}_{digest[:12]}{Path(fmu).suffix}"
+    sources[name], by_digest[digest] = fmu, name
+    return name
+
+
+#: What reading an SSP may cost at the most: the SSD, one FMU, and all that is extracted.
+MAX_SSD_BYTES = 16 << 20
+MAX_FMU_BYTES = 512 << 20
+MAX_EXTRACTED_BYTES = 1 << 30
 
 _EXTRACTIONS = []
 
@@ -202,64 +232,171 @@ def remove_extractions():
 atexit.register(remove_extractions)
 
 
-def _extract(path):
-    tmp = Path(tempfile.mkdtemp(prefix="dipole_fmu_ssp_"))
-    _EXTRACTIONS.append(tmp)
+def _member(archive, name, where):
+    """The zip member an SSD refers to: a relative path inside the archive, or None."""
+    if not name or name.startswith(("/", "\\")) or ":" in name.split("/")[0]:
+        return None
+    parts = [p for p in name.replace("\\", "/").split("/") if p not in ("", ".")]
+    if ".." in parts:
+        return None
+    member = "/".join(parts)
     try:
-        with zipfile.ZipFile(path) as z:
-            z.extractall(tmp)
-    except zipfile.BadZipFile:
-        raise SspError(f"{path}: not an SSP archive (not a zip file)") from None
-    return tmp
+        return archive.getinfo(member)
+    except KeyError:
+        raise SspError(f"{where}: {name!r} is not in the archive") from None
 
 
-def read_ssp(path):
+def _read_member(archive, info, limit, where):
+    """A member's bytes, refused beyond ``limit`` (checked while reading, not only in the header)."""
+    if info.file_size > limit:
+        raise SspError(f"{where}: {info.filename} is {info.file_size:,} bytes, more than the {limit:,} allowed")
+    with archive.open(info) as f:
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise SspError(f"{where}: {info.filename} is more than the {limit:,} bytes allowed")
+    return data
+
+
+class _Reader:
+    """One SSP archive being read: its SSD, and the members extracted so far (within the limits)."""
+
+    def __init__(self, path, archive, folder, allow_external_fmus):
+        self.path, self.where, self.archive, self.folder = path, str(path), archive, folder
+        self.allow_external_fmus = allow_external_fmus
+        self.extracted = 0
+
+    def extract(self, info):
+        if self.extracted + info.file_size > MAX_EXTRACTED_BYTES:
+            raise SspError(f"{self.where}: the FMUs it references exceed {MAX_EXTRACTED_BYTES:,} bytes")
+        data = _read_member(self.archive, info, MAX_FMU_BYTES, self.where)
+        self.extracted += len(data)
+        target = self.folder / info.filename
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(data)
+        return target
+
+    def fmu(self, component, source):
+        """The FMU file of a component's ``source``: from the archive, or outside it only if allowed."""
+        info = _member(self.archive, source, f"{self.where}: component {component}")
+        if info is not None:
+            return self.extract(info)
+        outside = Path(source[7:] if source.startswith("file:") else source)
+        if not self.allow_external_fmus:
+            raise SspError(f"{self.where}: component {component}: source {source!r} is outside the archive; "
+                           "an SSP's FMUs come from inside it (run with --allow-external-fmus to load it anyway)")
+        outside = outside if outside.is_absolute() else self.path.parent / outside
+        if not outside.is_file():
+            raise SspError(f"{self.where}: component {component}: no FMU at {outside}")
+        return outside
+
+    def number(self, text, what, integer=False):
+        try:
+            value = int(text) if integer else float(text)
+        except (TypeError, ValueError):
+            kind = "an Integer" if integer else "a number"
+            raise SspError(f"{self.where}: {SSD}: {what}: expected {kind}, got {text!r}") from None
+        if not integer and not math.isfinite(value):
+            raise SspError(f"{self.where}: {SSD}: {what}: expected a finite number, got {text!r}")
+        return value
+
+    def parameters(self, component, element):
+        """Parameter values of a component's bindings: inline ``ssv:ParameterSet`` or ``.ssv`` files."""
+        values = {}
+        for binding in element.iterfind(f"{_q('ssd:ParameterBindings')}/{_q('ssd:ParameterBinding')}"):
+            if binding.find(_q("ssd:ParameterMapping")) is not None:
+                raise SspError(f"{self.where}: {SSD}: component {component}: parameter mappings (ssm) are not "
+                               "supported; give the values directly")
+            source = binding.get("source")
+            if source is None:
+                sets = binding.iterfind(f"{_q('ssd:ParameterValues')}/{_q('ssv:ParameterSet')}")
+            else:  # an .ssv file in the archive
+                info = _member(self.archive, source, f"{self.where}: component {component}")
+                if info is None:
+                    raise SspError(f"{self.where}: component {component}: parameter file {source!r} is outside "
+                                   "the archive")
+                try:
+                    sets = [ET.fromstring(_read_member(self.archive, info, MAX_SSD_BYTES, self.where))]
+                except ET.ParseError as exc:
+                    raise SspError(f"{self.where}: {source}: invalid XML: {exc}") from None
+            prefix = binding.get("prefix", "")
+            for pset in sets:
+                for p in pset.iterfind(f"{_q('ssv:Parameters')}/{_q('ssv:Parameter')}"):
+                    name = p.get("name", "")
+                    what = f"parameter {component}.{name}"
+                    value = next(iter(p), None)
+                    if not name or value is None or value.get("value") is None:
+                        raise SspError(f"{self.where}: {SSD}: {what} has no name or no value")
+                    kind = value.tag.split("}")[-1]
+                    if kind not in ("Real", "Integer"):
+                        raise SspError(f"{self.where}: {SSD}: {what}: {kind} values are not supported")
+                    values[name[len(prefix):] if prefix and name.startswith(prefix) else name] = self.number(
+                        value.get("value"), what, integer=kind == "Integer")
+        return values
+
+
+def read_ssp(path, allow_external_fmus=False):
     """Read an SSP archive into the scenario dictionary that :func:`scenario_from_dict` takes.
 
-    The FMUs are extracted to a temporary folder that lives until the process ends.
+    Only what the SSD references is extracted (the FMUs, ``.ssv`` parameter files), within
+    :data:`MAX_SSD_BYTES`, :data:`MAX_FMU_BYTES` and :data:`MAX_EXTRACTED_BYTES`, into a temporary
+    folder that lives until the process ends (removed at once if reading fails).  An FMU outside
+    the archive is refused unless ``allow_external_fmus``.
 
     Returns
     -------
     dict
     """
     path = Path(path)
-    where = str(path)
     if not path.is_file():
-        raise SspError(f"{where}: no such SSP file")
-    base = _extract(path)
-    ssd = base / SSD
-    if not ssd.is_file():
-        raise SspError(f"{where}: no {SSD} in the archive")
+        raise SspError(f"{path}: no such SSP file")
+    folder = Path(tempfile.mkdtemp(prefix="dipole_fmu_ssp_"))
     try:
-        root = ET.parse(ssd).getroot()
+        with zipfile.ZipFile(path) as archive:
+            raw = _read(_Reader(path, archive, folder, allow_external_fmus))
+    except zipfile.BadZipFile:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise SspError(f"{path}: not an SSP archive (not a zip file)") from None
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    _EXTRACTIONS.append(folder)
+    return raw
+
+
+def _read(reader):
+    where = reader.where
+    try:
+        info = reader.archive.getinfo(SSD)
+    except KeyError:
+        raise SspError(f"{where}: no {SSD} in the archive") from None
+    try:
+        root = ET.fromstring(_read_member(reader.archive, info, MAX_SSD_BYTES, where))
     except ET.ParseError as exc:
         raise SspError(f"{where}: {SSD}: invalid XML: {exc}") from None
     system = root.find(_q("ssd:System"))
     if system is None:
         raise SspError(f"{where}: {SSD}: no ssd:System")
-    raw = {"name": root.get("name", path.stem), "components": {}, "connections": []}
+    raw = {"name": root.get("name", reader.path.stem), "components": {}, "connections": []}
     for comp in system.iterfind(f"{_q('ssd:Elements')}/{_q('ssd:Component')}"):
         name, source = comp.get("name"), comp.get("source")
         if not name or not source:
             raise SspError(f"{where}: {SSD}: ssd:Component needs 'name' and 'source'")
-        params = {}
-        for p in comp.iterfind(f".//{_q('ssv:Parameter')}"):
-            value = next(iter(p), None)
-            if value is None or value.get("value") is None:
-                raise SspError(f"{where}: {SSD}: parameter {name}.{p.get('name')} has no value")
-            kind = value.tag.split("}")[1]
-            params[p.get("name")] = int(value.get("value")) if kind == "Integer" else float(value.get("value"))
-        raw["components"][name] = {"fmu": str((base / source).resolve()), "parameters": params}
-    for c in system.iterfind(f"{_q('ssd:Connections')}/{_q('ssd:Connection')}"):
+        if name in raw["components"]:
+            raise SspError(f"{where}: {SSD}: component name {name!r} is used twice")
+        raw["components"][name] = {"fmu": str(reader.fmu(name, source)), "parameters": reader.parameters(name, comp)}
+    for i, c in enumerate(system.iterfind(f"{_q('ssd:Connections')}/{_q('ssd:Connection')}")):
+        missing = [k for k in ("startElement", "startConnector", "endElement", "endConnector") if not c.get(k)]
+        if missing:  # a connection to the system's own connectors has no element: not supported
+            raise SspError(f"{where}: {SSD}: connection {i}: no {missing[0]} (connections to the system's own "
+                           "connectors are not supported)")
         raw["connections"].append({"from": f"{c.get('startElement')}.{c.get('startConnector')}",
                                    "to": f"{c.get('endElement')}.{c.get('endConnector')}"})
     sim = {}
     experiment = root.find(_q("ssd:DefaultExperiment"))
     if experiment is not None:
-        if experiment.get("startTime") is not None:
-            sim["start_time"] = float(experiment.get("startTime"))
-        if experiment.get("stopTime") is not None:
-            sim["stop_time"] = float(experiment.get("stopTime"))
+        for attr, key in (("startTime", "start_time"), ("stopTime", "stop_time")):
+            if experiment.get(attr) is not None:
+                sim[key] = reader.number(experiment.get(attr), f"ssd:DefaultExperiment {attr}")
     for annotation in system.iterfind(f"{_q('ssd:Annotations')}/{_q('ssc:Annotation')}"):
         run = annotation.find(_q("dfmu:Run"))
         if annotation.get("type") == ANNOTATION_TYPE and run is not None:

@@ -86,3 +86,11 @@ def fmi_tool():
     """``fmi_tool(name)``: path of fmuCheck.linux64, fmusim or OMSimulator (skips if unavailable,
     fails instead when DIPOLE_REQUIRE_FMI_TOOLS is set, as in CI)."""
     return _fmi_tool
+
+
+@pytest.fixture(autouse=True)
+def close_figures():
+    """Close the matplotlib figures a test made (make_figures returns them open)."""
+    yield
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close("all")

@@ -46,7 +46,7 @@ def test_build_without_a_c_compiler_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "dipole_fmu.cli", "build", "--out", str(tmp_path / "f"),
                         "--fmu", "UnicyclePlant"], capture_output=True, text=True, env=env)
     assert r.returncode == 1 and r.stderr.count("\n") == 1, r.stderr
-    assert "no C compiler found" in r.stderr and "apt-get install gcc" in r.stderr
+    assert "dipole-fmu: build error: no C compiler found" in r.stderr and "apt-get install gcc" in r.stderr
     assert not (tmp_path / "f" / "UnicyclePlant.fmu").exists()
 
 

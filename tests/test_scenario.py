@@ -284,3 +284,110 @@ def test_summary_is_written_atomically(tmp_path, monkeypatch):
         results.write_json(path, {"status": "failed"})
     assert json.loads(path.read_text()) == {"status": "completed"}
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]  # no temporary file left
+
+
+@pytest.mark.parametrize("make,message", [
+    (lambda p: p.write_text("a = " + "[" * 5000 + "]" * 5000), "invalid TOML: nested too deeply"),
+    (lambda p: p.write_bytes(b"\xef\xbb\xbf" + FIG3.encode()), None),  # a UTF-8 BOM is fine
+    (lambda p: p.write_text(FIG3 + "\n# " + "x" * (1 << 20)), "larger than 1,048,576 bytes"),
+    (lambda p: __import__("os").mkfifo(p), "not a regular file"),
+])
+def test_unreadable_scenario_files_are_one_line_errors(fmu_dir, tmp_path, make, message):
+    path = tmp_path / "s.toml"
+    make(path)
+    r = _cli("run", str(path), "--stop-time", "0.2", "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir),
+             cwd=tmp_path)
+    if message is None:
+        assert r.returncode == 3, r.stderr
+        return
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert message in r.stderr
+
+
+def test_a_device_is_not_read_as_a_scenario(fmu_dir, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "dipole_fmu.cli", "run", "/dev/zero", "--fmu-dir", str(fmu_dir)],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "/dev/zero: not a regular file" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("name", ["robot.a", "robot,a", 'robot"a', "1robot"])
+def test_component_names_are_plain_identifiers(fmu_dir, tmp_path, name):
+    path = tmp_path / "s.toml"
+    path.write_text(FIG3.replace("[components.plant]", f"[components.{__import__('json').dumps(name)}]"))
+    with pytest.raises(ScenarioError, match="a component name is a letter or '_'"):
+        load_scenario(path, fmu_dir)
+
+
+def test_a_start_time_too_large_for_the_step_is_refused(fmu_dir, tmp_path):
+    path = tmp_path / "late.toml"
+    path.write_text(FIG3.replace("stop_time = 30.0", "start_time = 1e14\nstop_time = 100000000000001.0"))
+    r = _cli("run", str(path), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and "is too small for times up to 100000000000001.0" in r.stderr, r.stderr
+
+
+def test_algebraic_loop_error_names_the_file(fmu_dir, tmp_path):
+    # two Brockett controllers whose h (m2) feeds the other's x3 (m2): h depends on x3 directly
+    path = tmp_path / "loop.toml"
+    path.write_text("""
+[simulation]
+step = 0.01
+stop_time = 1.0
+[components.a]
+fmu = "DipoleBrockettController"
+[components.b]
+fmu = "DipoleBrockettController"
+[components.plant]
+fmu = "BrockettPlant"
+""" + "".join(f'[[connections]]\nfrom = "{s}"\nto = "{d}"\n' for s, d in [
+        ("plant.x1", "a.x1"), ("plant.x2", "a.x2"), ("plant.x1", "b.x1"), ("plant.x2", "b.x2"),
+        ("a.h", "b.x3"), ("b.h", "a.x3"), ("a.u1", "plant.u1"), ("a.u2", "plant.u2")]))
+    r = _cli("run", str(path), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"{path}: algebraic loop through direct feedthrough between: a, b" in r.stderr
+    assert not (tmp_path / "o" / "results.csv").exists()
+
+
+def test_long_text_is_cut_in_figures(fmu_dir, tmp_path):
+    import dataclasses
+    from dipole_fmu.plots import MAX_LABEL, make_figures
+    from dipole_fmu.runner import run_scenario
+    scenario = load_scenario(SCENARIO_DIR / "fig3_unicycle.toml", fmu_dir)
+    scenario = dataclasses.replace(scenario, description="x" * 200_000, stop_time=0.5, step=0.01)
+    result = run_scenario(scenario, tmp_path / "o")
+    for fig in make_figures(scenario, result.loops, result.t, result.data).values():
+        assert len(fig._suptitle.get_text()) == MAX_LABEL
+        assert fig.get_size_inches()[0] < 20
+
+
+@pytest.mark.parametrize("edit,message", [
+    (lambda name, data: __import__("re").sub(rb"<CoSimulation[^>]*/>", b"", data) if name == "modelDescription.xml"
+     else data, "has no CoSimulation interface"),
+    (lambda name, data: None if name.startswith("binaries/linux64/") else data, "no binary for this platform (linux64)"),
+    (lambda name, data: b"not a library" if name == "binaries/linux64/UnicyclePlant.so" else data, "does not load"),
+])
+def test_third_party_fmu_problems_name_the_file(fmu_dir, tmp_path, edit, message):
+    import zipfile
+    broken = tmp_path / "Other.fmu"
+    with zipfile.ZipFile(fmu_dir / "UnicyclePlant.fmu") as zin, zipfile.ZipFile(broken, "w") as zout:
+        for item in zin.infolist():
+            data = edit(item.filename, zin.read(item))
+            if data is not None:
+                zout.writestr(item, data)
+    path = tmp_path / "s.toml"
+    path.write_text(FIG3.replace('fmu = "UnicyclePlant"', f'fmu = "{broken}"'))
+    r = _cli("run", str(path), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "internal error" not in r.stderr, r.stderr
+    assert f"{broken}: " in r.stderr and message in r.stderr
+
+
+def test_ctrl_c_during_the_first_use_build_is_one_line(tmp_path):
+    import signal
+    import time
+    proc = subprocess.Popen([sys.executable, "-m", "dipole_fmu.cli", "run", "--fmu-dir", str(tmp_path / "fmus"),
+                             "--out", str(tmp_path / "o")], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    time.sleep(1.0)  # importing and building the first FMUs takes several seconds
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 130 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "interrupted" in err
+    assert not [p for p in (tmp_path / "fmus").glob("*") if p.suffix != ".fmu"]  # nothing half-built

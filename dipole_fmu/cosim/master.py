@@ -84,6 +84,17 @@ class _Sampler:
 MAX_STEPS = 100_000_000
 
 
+def time_grid_problem(step, start, stop):
+    """Why ``t0 + k h`` cannot be represented up to ``stop`` to within 1e-6 h (or None): one ulp
+    of the largest time must be below 1e-6 of the step (start 1e14 with h = 1e-3 gave 500 rows
+    with 33 distinct times)."""
+    ulp = math.ulp(max(abs(start), abs(stop)))
+    if ulp > 1e-6 * step:
+        return (f"step {step!r} is too small for times up to {max(abs(start), abs(stop))!r}: doubles there are "
+                f"{ulp!r} apart, more than 1e-6 of the step (shift the start time towards 0)")
+    return None
+
+
 class TimeGrid:
     """Communication points ``t_k = t0 + k h`` (no accumulated drift), the last one at the stop
     time; each point is computed on demand, so the grid itself is not stored (the recorded rows
@@ -140,6 +151,9 @@ class FixedStepMaster:
             raise SystemDefinitionError(f"stop time {stop_time!r} must be finite and after the start time {start_time!r}")
         if (stop_time - start_time) / step > MAX_STEPS:
             raise SystemDefinitionError(f"step {step!r} gives more than {MAX_STEPS:,} steps up to {stop_time!r}")
+        problem = time_grid_problem(step, start_time, stop_time)
+        if problem:
+            raise SystemDefinitionError(problem)
         self.components = list(components)
         self.connections = list(connections)
         self.step, self.start_time, self.stop_time = float(step), float(start_time), float(stop_time)

@@ -1,0 +1,156 @@
+"""SSP archives: what is read from them (inside the archive only, within limits), parameter files,
+bad values, archives of other tools, and export onto its own inputs or with clashing names."""
+import re
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+from dipole_fmu.scenario import ScenarioError, find_scenario, load_scenario
+from dipole_fmu.ssp import MAX_SSD_BYTES, SSD, export_ssp, read_ssp
+
+
+@pytest.fixture(scope="module")
+def fig3_ssp(fmu_dir, tmp_path_factory):
+    return export_ssp(load_scenario(find_scenario("fig3_unicycle"), fmu_dir), tmp_path_factory.mktemp("ssp") / "fig3.ssp")
+
+
+def rewritten(ssp, target, edit_ssd=lambda text: text, extra=None, drop=()):
+    """A copy of an SSP archive with its SSD edited (text -> text) and members added or dropped."""
+    with zipfile.ZipFile(ssp) as zin, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename in drop:
+                continue
+            data = zin.read(item)
+            if item.filename == SSD:
+                data = edit_ssd(data.decode()).encode()
+            zout.writestr(item, data)
+        for name, data in (extra or {}).items():
+            zout.writestr(name, data)
+    return target
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.mark.parametrize("source", ["../../UnicyclePlant.fmu", "/tmp/UnicyclePlant.fmu", "resources/../../x.fmu"])
+def test_an_fmu_from_outside_the_archive_is_refused(fig3_ssp, fmu_dir, tmp_path, source):
+    ssp = rewritten(fig3_ssp, tmp_path / "evil.ssp", lambda t: t.replace('source="resources/UnicyclePlant.fmu"',
+                                                                          f'source="{source}"'))
+    with pytest.raises(ScenarioError, match="outside the archive.*--allow-external-fmus"):
+        load_scenario(ssp, fmu_dir)
+
+
+def test_an_outside_fmu_is_loaded_only_when_allowed(fig3_ssp, fmu_dir, tmp_path):
+    ssp = rewritten(fig3_ssp, tmp_path / "ext.ssp", lambda t: t.replace('source="resources/UnicyclePlant.fmu"',
+                                                                         f'source="{fmu_dir / "UnicyclePlant.fmu"}"'))
+    scenario = load_scenario(ssp, fmu_dir, allow_external_fmus=True)
+    assert scenario.component("plant").fmu == fmu_dir / "UnicyclePlant.fmu"
+    r = _cli("run", str(ssp), "--allow-external-fmus", "--stop-time", "0.2", "--out", str(tmp_path / "o"),
+             "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 3, r.stderr  # ran (the goal is not reached in 0.2 s)
+
+
+def test_only_what_the_ssd_references_is_extracted_within_limits(fig3_ssp, tmp_path):
+    bomb = rewritten(fig3_ssp, tmp_path / "bomb.ssp", extra={"resources/unused.bin": b"\0" * (64 << 20)})
+    raw = read_ssp(bomb)  # the unused 64 MB member is never extracted
+    folder = next(iter(raw["components"].values()))["fmu"].rsplit("/resources/", 1)[0]
+    extracted = sorted(p.relative_to(folder).as_posix() for p in __import__("pathlib").Path(folder).rglob("*")
+                       if p.is_file())
+    assert extracted == ["resources/DipoleUnicycleController.fmu", "resources/UnicyclePlant.fmu"]
+    big = rewritten(fig3_ssp, tmp_path / "big.ssp", lambda t: t.replace("<ssd:System", "<!--" + " " * MAX_SSD_BYTES
+                                                                       + "--><ssd:System", 1))
+    with pytest.raises(Exception, match="SystemStructure.ssd is .* bytes, more than"):
+        read_ssp(big)
+
+
+def test_a_failed_read_leaves_no_extraction_behind(fig3_ssp, tmp_path, monkeypatch):
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    bad = rewritten(fig3_ssp, tmp_path / "bad.ssp", lambda t: t.replace('value="1.0"', 'value="fast"', 1))
+    with pytest.raises(Exception, match="expected a number, got 'fast'"):
+        read_ssp(bad)
+    assert list((tmp_path / "tmp").iterdir()) == []
+
+
+@pytest.mark.parametrize("edit,message", [
+    (lambda t: t.replace('value="1.0"', 'value="fast"', 1), "parameter controller.k: expected a number, got 'fast'"),
+    (lambda t: t.replace('<ssv:Integer value="0"', '<ssv:Integer value="0.5"', 1),
+     "parameter controller.heading_mode: expected an Integer, got '0.5'"),
+    (lambda t: t.replace('stopTime="30.0"', 'stopTime="soon"'), "ssd:DefaultExperiment stopTime: expected a number"),
+    (lambda t: t.replace('startElement="plant" ', "", 1), "connection 0: no startElement"),
+    (lambda t: t.replace('name="plant" source', 'name="controller" source'), "component name 'controller' is used twice"),
+])
+def test_bad_ssp_values_are_one_line_errors(fig3_ssp, fmu_dir, tmp_path, edit, message):
+    ssp = rewritten(fig3_ssp, tmp_path / "bad.ssp", edit)
+    r = _cli("run", str(ssp), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert message in r.stderr, r.stderr
+
+
+def test_parameter_files_are_read(fig3_ssp, fmu_dir, tmp_path):
+    # the controller's parameters moved into resources/controller.ssv (ssd:ParameterBinding source)
+    def to_file(text):
+        block = re.search(r"<ssd:ParameterBinding>.*?</ssd:ParameterBinding>", text, re.S).group(0)
+        return text.replace(block, '<ssd:ParameterBinding source="resources/controller.ssv" />', 1)
+    with zipfile.ZipFile(fig3_ssp) as z:
+        ssd = z.read(SSD).decode()
+    pset = re.search(r"<ssv:ParameterSet .*?</ssv:ParameterSet>", ssd, re.S).group(0).replace("k = 1.0", "")
+    ssv = ('<?xml version="1.0"?>\n' + pset.replace("<ssv:ParameterSet ", '<ssv:ParameterSet xmlns:ssv='
+           '"http://ssp-standard.org/SSP1/SystemStructureParameterValues" ', 1).replace('value="1.0"', 'value="2.5"', 1))
+    ssp = rewritten(fig3_ssp, tmp_path / "ssv.ssp", to_file, extra={"resources/controller.ssv": ssv.encode()})
+    scenario = load_scenario(ssp, fmu_dir)
+    assert scenario.component("controller").start_values["k"] == 2.5
+
+
+def test_parameter_mappings_are_refused_not_ignored(fig3_ssp, fmu_dir, tmp_path):
+    ssp = rewritten(fig3_ssp, tmp_path / "ssm.ssp", lambda t: t.replace(
+        "</ssd:ParameterValues>", '</ssd:ParameterValues><ssd:ParameterMapping source="resources/m.ssm" />', 1))
+    with pytest.raises(ScenarioError, match="parameter mappings .ssm. are not supported"):
+        load_scenario(ssp, fmu_dir)
+
+
+def test_an_ssp_of_another_tool_runs_with_step(fig3_ssp, fmu_dir, tmp_path):
+    ssp = rewritten(fig3_ssp, tmp_path / "plain.ssp", lambda t: re.sub(
+        r'<ssc:Annotation type="org.dipole-fmu.run">.*?</ssc:Annotation>', "", t, flags=re.S))
+    r = _cli("run", str(ssp), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and "simulation.step: missing" in r.stderr and "give --step" in r.stderr, r.stderr
+    r = _cli("run", str(ssp), "--step", "0.01", "--stop-time", "0.5", "--out", str(tmp_path / "o"),
+             "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr  # no stop condition: completed
+
+
+def test_export_onto_one_of_its_own_fmus_is_refused(fmu_dir, tmp_path):
+    import shutil
+    fmus = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, fmus)
+    before = (fmus / "UnicyclePlant.fmu").read_bytes()
+    r = _cli("export-ssp", "fig3_unicycle", "-o", str(fmus / "UnicyclePlant.fmu"), "--fmu-dir", str(fmus),
+             cwd=tmp_path)
+    assert r.returncode == 2 and "is the FMU of component plant" in r.stderr, r.stderr
+    assert (fmus / "UnicyclePlant.fmu").read_bytes() == before
+    assert sorted(p.name for p in fmus.iterdir()) == sorted(p.name for p in fmu_dir.iterdir())
+
+
+def test_different_fmus_with_one_file_name_stay_apart(fmu_dir, tmp_path):
+    import dataclasses
+    import shutil
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    # two different FMUs, both named plant.fmu, and one FMU used by two components
+    shutil.copy(fmu_dir / "UnicyclePlant.fmu", tmp_path / "a" / "plant.fmu")
+    shutil.copy(fmu_dir / "DipoleUnicycleController.fmu", tmp_path / "b" / "plant.fmu")
+    scenario = load_scenario(find_scenario("two_robots"), fmu_dir)
+    comps = [dataclasses.replace(c, fmu=tmp_path / ("b" if c.name.startswith("controller") else "a") / "plant.fmu")
+             for c in scenario.components]
+    ssp = export_ssp(dataclasses.replace(scenario, components=comps), tmp_path / "two.ssp")
+    with zipfile.ZipFile(ssp) as z:
+        members = sorted(n for n in z.namelist() if n.endswith(".fmu"))
+    assert len(members) == 2 and "resources/plant.fmu" in members
+    again = load_scenario(ssp, fmu_dir)
+    models = {c.name: again.descriptions[c.name].modelName for c in again.components}
+    assert models == {"controller_a": "DipoleUnicycleController", "robot_a": "UnicyclePlant",
+                      "controller_b": "DipoleUnicycleController", "robot_b": "UnicyclePlant"}
