@@ -108,7 +108,7 @@ class Scenario:
             md_vars = {v.name: v for v in self.descriptions[comp].modelVariables}
             _check_settable(where, var, md_vars)
             _check_not_driven(where, comp, var, self.connections)
-            comps[comp][var] = _typed(where, md_vars[var], _number(where, value, from_text=True))
+            comps[comp][var] = _typed(where, md_vars[var], value, from_text=True)
             changed.setdefault(comp, []).append(item)
         # the combination is checked once every value is applied (k and k1 may come in any order,
         # and a --set may complete a file's values: load the file with check_parameters=False)
@@ -150,11 +150,26 @@ def _number(where, value, from_text=False):
     return value
 
 
-def _typed(where, var, value):
-    """Check a start value against the variable's type (Integer variables take whole numbers)."""
-    if var.type == "Integer":
+_BOOLEAN_TEXT = {"true": True, "false": False, "1": True, "0": False}
+
+
+def _typed(where, var, value, from_text=False):
+    """A start value of the variable's FMI type: a finite number for Real, a whole number for
+    Integer and Enumeration, true/false (or 1/0) for Boolean, text for String."""
+    if var.type == "String":
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: {var.name} is a String, got {value!r}")
+        return value
+    if var.type == "Boolean":
+        if from_text and isinstance(value, str) and value.strip().lower() in _BOOLEAN_TEXT:
+            return _BOOLEAN_TEXT[value.strip().lower()]
+        if isinstance(value, bool) or (isinstance(value, int) and value in (0, 1)):
+            return bool(value)
+        raise ScenarioError(f"{where}: {var.name} is a Boolean: expected true or false, got {value!r}")
+    value = _number(where, value, from_text)
+    if var.type in ("Integer", "Enumeration"):
         if float(value) != int(value):
-            raise ScenarioError(f"{where}: {var.name} is an Integer, got {value!r}")
+            raise ScenarioError(f"{where}: {var.name} is an {var.type}, got {value!r}")
         return int(value)
     return float(value)
 
@@ -367,8 +382,7 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
         values = {}
         for var, value in params.items():
             _check_settable(f"{where}.parameters.{var}", var, md_vars)
-            values[var] = _typed(f"{where}.parameters.{var}", md_vars[var],
-                                 _number(f"{where}.parameters.{var}", value))
+            values[var] = _typed(f"{where}.parameters.{var}", md_vars[var], value)
         if check_parameters:
             _check_model_parameters(f"{where}.parameters", md, values)
         components.append(Component(name, fmu, values))
@@ -420,7 +434,11 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
         refs = [f"{n}.{v.name}" for n, md in descriptions.items() for v in md.modelVariables if v.causality == "output"]
     record = []
     for i, ref in enumerate(refs):
-        comp, var, _ = variable(f"{f}: output.variables[{i}]", ref)
+        comp, var, decl = variable(f"{f}: output.variables[{i}]", ref)
+        if decl.type == "String":
+            if "variables" in output:
+                raise ScenarioError(f"{f}: output.variables[{i}]: {ref} is a String: only numbers are recorded")
+            continue  # the default records every output that is a number
         record.append((comp, var))
 
     stop_cond = None

@@ -156,6 +156,8 @@ def export_ssp(scenario, target):
             if v.type == "Real" and v.unit:
                 attrib["unit"] = v.unit
                 units[v.unit] = base_units.get(v.unit, {})
+            if v.type == "Enumeration":
+                attrib["name"] = v.declaredType.name if v.declaredType is not None else v.name
             ET.SubElement(c, _q(f"ssc:{v.type}"), attrib)
         if comp.start_values:
             bindings = ET.SubElement(el, _q("ssd:ParameterBindings"))
@@ -165,8 +167,8 @@ def export_ssp(scenario, target):
             params = ET.SubElement(pset, _q("ssv:Parameters"))
             for name, value in comp.start_values.items():
                 p = ET.SubElement(params, _q("ssv:Parameter"), {"name": name})
-                kind = "Integer" if types.get(name) == "Integer" else "Real"
-                ET.SubElement(p, _q(f"ssv:{kind}"), {"value": _number(int(value) if kind == "Integer" else float(value))})
+                kind, text = _ssv_value(types[name], value)
+                ET.SubElement(p, _q(f"ssv:{kind}"), {"value": text})
     connections = ET.SubElement(system, _q("ssd:Connections"))
     for c in scenario.connections:
         ET.SubElement(connections, _q("ssd:Connection"), {"startElement": c.src, "startConnector": c.src_var,
@@ -199,6 +201,18 @@ def export_ssp(scenario, target):
         Path(tmp).unlink(missing_ok=True)
         raise
     return target
+
+
+def _ssv_value(fmi_type, value):
+    """(ssv element, value text) of a parameter value of an FMI type.  An Enumeration's value is
+    written as its FMI value, an ``ssv:Integer`` (our reader and the FMU take the number)."""
+    if fmi_type == "Boolean":
+        return "Boolean", "true" if value else "false"
+    if fmi_type == "String":
+        return "String", str(value)
+    if fmi_type in ("Integer", "Enumeration"):
+        return "Integer", str(int(value))
+    return "Real", _number(float(value))
 
 
 def _archive_name(fmu, sources, by_digest):
@@ -326,11 +340,18 @@ class _Reader:
                     value = next(iter(p), None)
                     if not name or value is None or value.get("value") is None:
                         raise SspError(f"{self.where}: {SSD}: {what} has no name or no value")
-                    kind = value.tag.split("}")[-1]
-                    if kind not in ("Real", "Integer"):
+                    kind, text = value.tag.split("}")[-1], value.get("value")
+                    if kind == "Boolean":
+                        if text not in ("true", "false", "1", "0"):
+                            raise SspError(f"{self.where}: {SSD}: {what}: expected true or false, got {text!r}")
+                        parsed = text in ("true", "1")
+                    elif kind == "String":
+                        parsed = text
+                    elif kind in ("Real", "Integer"):
+                        parsed = self.number(text, what, integer=kind == "Integer")
+                    else:
                         raise SspError(f"{self.where}: {SSD}: {what}: {kind} values are not supported")
-                    values[name[len(prefix):] if prefix and name.startswith(prefix) else name] = self.number(
-                        value.get("value"), what, integer=kind == "Integer")
+                    values[name[len(prefix):] if prefix and name.startswith(prefix) else name] = parsed
         return values
 
 

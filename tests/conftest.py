@@ -94,3 +94,32 @@ def close_figures():
     yield
     if "matplotlib.pyplot" in sys.modules:
         sys.modules["matplotlib.pyplot"].close("all")
+
+
+@pytest.fixture(scope="session")
+def feedthrough_fmu(tmp_path_factory):
+    """The Reference-FMUs' Feedthrough model (every FMI type as input, output and parameter) as an
+    FMI 2.0 co-simulation FMU, compiled from the kit's Reference-FMUs sources: a third-party FMU."""
+    import tarfile
+    import zipfile
+    archive = next(FMI_CHECKERS_KIT.glob("Reference-FMUs-*.tar.gz"), None)
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if archive is None or gcc is None:
+        reason = f"no Reference-FMUs sources in {FMI_CHECKERS_KIT} (or no C compiler)"
+        pytest.fail(reason) if os.environ.get("DIPOLE_REQUIRE_FMI_TOOLS") else pytest.skip(reason)
+    work = tmp_path_factory.mktemp("feedthrough")
+    with tarfile.open(archive) as tar:
+        top = tar.getnames()[0].split("/")[0]
+        wanted = [m for m in tar.getmembers() if m.name.split("/")[1:2] in (["include"], ["src"], ["Feedthrough"])]
+        tar.extractall(work, members=wanted, filter="data")
+    src = work / top
+    (work / "all.c").write_text('#define FMI_VERSION 2\n#include "fmi2Functions.c"\n#include "model.c"\n'
+                                '#include "cosimulation.c"\n')
+    library = work / "Feedthrough.so"
+    subprocess.run([gcc, "-shared", "-fPIC", "-O2", "-DDISABLE_PREFIX", "-I", str(src / "include"), "-I", str(src / "src"),
+                    "-I", str(src / "Feedthrough"), str(work / "all.c"), "-o", str(library)], check=True)
+    fmu = work / "Feedthrough.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.write(src / "Feedthrough" / "FMI2.xml", "modelDescription.xml")
+        z.write(library, "binaries/linux64/Feedthrough.so")
+    return fmu

@@ -125,3 +125,38 @@ def test_results_read_back_are_bounded_and_keep_the_last_row(tmp_path):
     t, data, every = read_results(tmp_path / "r.csv", max_rows=100)
     assert every == 11 and len(t) == 92 and t[-1] == 500.0 and t[1] == 5.5
     assert list(data) == ["a.x", 'a, "odd"\nname'] and np.array_equal(data["a.x"], 2 * t)
+
+
+@pytest.mark.parametrize("master_cls", [GaussSeidelMaster, JacobiMaster])
+def test_every_fmi_type_takes_its_own_calls(feedthrough_fmu, master_cls):
+    # a third-party FMU with Real, Integer, Boolean, String and Enumeration variables: values of
+    # every type set as start values of A reach B through connections of their own type (Boolean
+    # values went through fmi2SetReal, which this FMU refuses: no Real has that reference)
+    starts = {"Float64_continuous_input": 1.5, "Float64_discrete_input": -2.0, "Int32_input": 7,
+              "Boolean_input": True, "String_input": "hello, FMI", "Enumeration_input": 2,
+              "Float64_tunable_parameter": 0.25}
+    pairs = [("Float64_continuous_output", "Float64_continuous_input"), ("Float64_discrete_output", "Float64_discrete_input"),
+             ("Int32_output", "Int32_input"), ("Boolean_output", "Boolean_input"), ("String_output", "String_input"),
+             ("Enumeration_output", "Enumeration_input")]
+    comps = [Component("a", feedthrough_fmu, starts), Component("b", feedthrough_fmu, {})]
+    conns = [Connection("a", out, "b", inp) for out, inp in pairs]
+    record = [("b", out) for out, _ in pairs if not out.startswith("String")]
+    w = ResultWriter(None, [f"{c}.{v}" for c, v in record])
+    m = master_cls(comps, conns, 0.1, 0.3, record=record)
+    m.setup()
+    m._initialize()
+    m.step_once(0.0, 0.1)
+    m.step_once(0.1, 0.1)
+    assert m.instances["b"].get("String_output", "Boolean_output", "Enumeration_output") == ["hello, FMI", True, 2]
+    assert m.instances["b"].get("Float64_continuous_output", "Int32_output") == [1.5, 7]
+    assert m.instances["a"].get("Float64_tunable_parameter") == [0.25]
+    m.free()
+    assert m.run(w) == RunStatus.COMPLETED  # recording Boolean and Enumeration columns as numbers
+    assert w.rows[-1] == [1.5, -2.0, 7, 1, 2]
+
+
+def test_a_string_cannot_be_recorded(feedthrough_fmu):
+    from dipole_fmu.cosim.system import SystemDefinitionError
+    m = GaussSeidelMaster([Component("a", feedthrough_fmu, {})], [], 0.1, 0.3, record=[("a", "String_output")])
+    with pytest.raises(SystemDefinitionError, match="a.String_output is a String: it cannot be recorded"):
+        m.run(ResultWriter(None, ["a.String_output"]))

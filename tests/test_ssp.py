@@ -154,3 +154,26 @@ def test_different_fmus_with_one_file_name_stay_apart(fmu_dir, tmp_path):
     models = {c.name: again.descriptions[c.name].modelName for c in again.components}
     assert models == {"controller_a": "DipoleUnicycleController", "robot_a": "UnicyclePlant",
                       "controller_b": "DipoleUnicycleController", "robot_b": "UnicyclePlant"}
+
+
+def test_boolean_and_string_parameter_values_round_trip(fig3_ssp, tmp_path):
+    from dipole_fmu.ssp import _ssv_value
+    assert [_ssv_value(t, v) for t, v in [("Boolean", True), ("String", "a b"), ("Enumeration", 2), ("Real", 0.5)]] == [
+        ("Boolean", "true"), ("String", "a b"), ("Integer", "2"), ("Real", "0.5")]
+    ssp = rewritten(fig3_ssp, tmp_path / "types.ssp", lambda t: t.replace(
+        "</ssv:Parameters>", '<ssv:Parameter name="flag"><ssv:Boolean value="true" /></ssv:Parameter>'
+        '<ssv:Parameter name="label"><ssv:String value="x, y" /></ssv:Parameter></ssv:Parameters>', 1))
+    params = read_ssp(ssp)["components"]["controller"]["parameters"]
+    assert params["flag"] is True and params["label"] == "x, y"
+
+
+def test_start_values_take_the_variable_type():
+    from types import SimpleNamespace
+    from dipole_fmu.scenario import _typed
+    boolean, string, enum = (SimpleNamespace(type=t, name="v") for t in ("Boolean", "String", "Enumeration"))
+    assert _typed("w", boolean, True) is True and _typed("w", boolean, "false", from_text=True) is False
+    assert _typed("w", string, "text") == "text" and _typed("w", enum, 3.0) == 3
+    for var, value, message in [(boolean, 0.5, "is a Boolean"), (string, 1.0, "is a String"),
+                                (enum, 1.5, "is an Enumeration"), (boolean, "yes", "is a Boolean")]:
+        with pytest.raises(ScenarioError, match=message):
+            _typed("w", var, value, from_text=True)

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import sys
 from collections import defaultdict
-from ctypes import c_double, c_int, c_uint
+from ctypes import c_uint
 
 from fmpy.fmi1 import FMICallException
 
@@ -50,18 +50,16 @@ class _Exchange:
     __slots__ = ("src", "dst", "get", "set", "src_c", "dst_c", "src_vr", "dst_vr", "n", "buf", "src_name",
                  "dst_name", "get_name", "set_name")
 
-    def __init__(self, src, dst, pairs, integer):
+    def __init__(self, src, dst, pairs, kind):
         self.src, self.dst = src, dst
         self.src_name, self.dst_name = src.instance_name, dst.instance_name
         n = len(pairs)
         self.n = n
         self.src_vr = (c_uint * n)(*[src.vr(a) for a, _ in pairs])
         self.dst_vr = (c_uint * n)(*[dst.vr(b) for _, b in pairs])
-        self.buf = ((c_int if integer else c_double) * n)()
-        self.get = src.fmu.fmi2GetInteger if integer else src.fmu.fmi2GetReal
-        self.set = dst.fmu.fmi2SetInteger if integer else dst.fmu.fmi2SetReal
-        self.get_name = "fmi2GetInteger" if integer else "fmi2GetReal"
-        self.set_name = "fmi2SetInteger" if integer else "fmi2SetReal"
+        self.buf = (kind.ctype * n)()  # a String is passed on as the source's pointer, set at once
+        self.get, self.set = getattr(src.fmu, kind.get), getattr(dst.fmu, kind.set)
+        self.get_name, self.set_name = kind.get, kind.set
         self.src_c, self.dst_c = src.fmu.component, dst.fmu.component
 
 
@@ -70,13 +68,12 @@ class _Sampler:
 
     __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns")
 
-    def __init__(self, inst, items, integer):
+    def __init__(self, inst, items, kind):
         self.name, self.component = inst.instance_name, inst.fmu.component
-        self.get = inst.fmu.fmi2GetInteger if integer else inst.fmu.fmi2GetReal
-        self.get_name = "fmi2GetInteger" if integer else "fmi2GetReal"
+        self.get, self.get_name = getattr(inst.fmu, kind.get), kind.get
         self.n = len(items)
         self.vr = (c_uint * self.n)(*[vr for _, vr in items])
-        self.buf = ((c_int if integer else c_double) * self.n)()
+        self.buf = (kind.ctype * self.n)()  # Boolean values are recorded as 0 and 1
         self.columns = [column for column, _ in items]  # positions in the recorded row
 
 
@@ -200,25 +197,24 @@ class FixedStepMaster:
         dst = self.instances[dst_name]
         for c in self.connections:
             if c.dst == dst_name:
-                integer = dst.variable(c.dst_var).type == "Integer"
-                groups[(c.src, integer)].append((c.src_var, c.dst_var))
-        return [_Exchange(self.instances[src], dst, pairs, integer) for (src, integer), pairs in groups.items()]
+                groups[(c.src, dst.fmi_type(c.dst_var).get)].append((c.src_var, c.dst_var))
+        return [_Exchange(self.instances[src], dst, pairs, dst.fmi_type(pairs[0][1]))
+                for (src, _), pairs in groups.items()]
 
     def _prepare(self):
         self.exchanges_into = {name: self._exchanges(name) for name in self.order}
         self.all_exchanges = [e for name in self.order for e in self.exchanges_into[name]]
         # recording: for each component one Real and one Integer get
         self.samplers = []
-        by_component = defaultdict(lambda: ([], []))
+        by_call = {}  # (component, get function) -> (type, [(column, value reference)])
         for i, (comp, var) in enumerate(self.record):
             inst = self.instances[comp]
-            kind = 1 if inst.variable(var).type == "Integer" else 0
-            by_component[comp][kind].append((i, inst.vr(var)))
-        for comp, (reals, ints) in by_component.items():
-            inst = self.instances[comp]
-            for items, integer in ((reals, False), (ints, True)):
-                if items:
-                    self.samplers.append(_Sampler(inst, items, integer))
+            kind = inst.fmi_type(var)
+            if kind.name == "String":
+                raise SystemDefinitionError(f"{comp}.{var} is a String: it cannot be recorded (not a number)")
+            by_call.setdefault((comp, kind.get), (kind, []))[1].append((i, inst.vr(var)))
+        for (comp, _), (kind, items) in by_call.items():
+            self.samplers.append(_Sampler(self.instances[comp], items, kind))
 
     # -- FMI calls with error reporting ---------------------------------------------------
     def _fail(self, comp, t, exc):
@@ -357,9 +353,12 @@ class FixedStepMaster:
             self.free()
 
     def free(self):
-        """Terminate and free every instance (none after fmi2Fatal)."""
+        """Terminate and free every instance (none after fmi2Fatal); a later :meth:`run` starts
+        with new instances."""
         for inst in self.instances.values():
             inst.free()
+        self.instances = {}
+        self._set_up = False
 
 
 class GaussSeidelMaster(FixedStepMaster):

@@ -11,13 +11,46 @@ from pathlib import Path
 
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi1 import calloc, free
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real,
-                       fmi2ValueReference)
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2False, fmi2Integer, fmi2Real, fmi2String,
+                       fmi2True, fmi2ValueReference)
 
 from .loaded import FmuLoadError, load_fmu
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+class FmiType:
+    """How values of one FMI 2.0 variable type are read and written: the get and set function
+    names and the C element type of their value arrays.  Value references are per type in FMI 2.0
+    (a Boolean and a Real may share a number), so each type takes its own calls."""
+
+    __slots__ = ("name", "get", "set", "ctype")
+
+    def __init__(self, name, call, ctype):
+        self.name, self.get, self.set, self.ctype = name, f"fmi2Get{call}", f"fmi2Set{call}", ctype
+
+    def to_c(self, value):
+        """A Python value as the call's C value (a String as UTF-8 bytes)."""
+        if self.name == "String":
+            return str(value).encode("utf-8")
+        if self.name == "Boolean":
+            return fmi2True if value else fmi2False
+        return self.ctype(value).value if self.name != "Real" else float(value)
+
+    def from_c(self, value):
+        """A C value read from the FMU as Python (Boolean as bool, String as str)."""
+        if self.name == "String":
+            return value.decode("utf-8", errors="replace") if value is not None else ""
+        if self.name == "Boolean":
+            return bool(value)
+        return value
+
+
+#: FMI 2.0 variable types by the name fmpy gives them (an Enumeration is read as an Integer).
+FMI_TYPES = {t.name: t for t in (FmiType("Real", "Real", fmi2Real), FmiType("Integer", "Integer", fmi2Integer),
+                                 FmiType("Enumeration", "Integer", fmi2Integer),
+                                 FmiType("Boolean", "Boolean", fmi2Boolean), FmiType("String", "String", fmi2String))}
 
 # fmpy's logger proxy (which formats the FMU's printf-style messages) keeps ONE Python logger
 # for the whole process: the last one installed.  So there is one process-wide dispatcher, and
@@ -121,35 +154,36 @@ class FmuInstance:
         """Value reference of a variable."""
         return self.variable(name).valueReference
 
-    def set(self, **values):
-        """Set variables by name (Real and Integer); any status but fmi2OK raises
+    def fmi_type(self, name):
+        """The :class:`FmiType` of a variable."""
+        return FMI_TYPES[self.variable(name).type]
+
+    def call(self, fname, *args):
+        """One raw FMI call (fmpy's function of that name); any status but fmi2OK raises
         FMICallException (fmpy itself raises only above fmi2Warning)."""
+        try:
+            status = getattr(self.fmu, fname)(self.fmu.component, *args)
+        except FMICallException as exc:
+            raise self.failed(exc)
+        if status:  # fmi2Warning: treated as a failure too
+            raise self.failed(FMICallException(fname, status))
+
+    def set(self, **values):
+        """Set variables by name, each with the call of its type (Real, Integer, Enumeration,
+        Boolean, String)."""
         for name, value in values.items():
-            var = self.variable(name)
-            vr = (fmi2ValueReference * 1)(var.valueReference)
-            if var.type == "Integer":
-                name, call, buf = "fmi2SetInteger", self.fmu.fmi2SetInteger, (fmi2Integer * 1)(int(value))
-            else:
-                name, call, buf = "fmi2SetReal", self.fmu.fmi2SetReal, (fmi2Real * 1)(float(value))
-            try:
-                status = call(self.fmu.component, vr, 1, buf)
-            except FMICallException as exc:
-                raise self.failed(exc)
-            if status:  # fmi2Warning: treated as a failure too
-                raise self.failed(FMICallException(name, status))
+            kind = self.fmi_type(name)
+            self.call(kind.set, (fmi2ValueReference * 1)(self.vr(name)), 1, (kind.ctype * 1)(kind.to_c(value)))
 
     def get(self, *names):
-        """Values of variables by name, in order (Integer variables as int)."""
+        """Values of variables by name, in order (Integer and Enumeration as int, Boolean as bool,
+        String as str)."""
         out = []
         for name in names:
-            var = self.variable(name)
-            try:
-                if var.type == "Integer":
-                    out.append(self.fmu.getInteger([var.valueReference])[0])
-                else:
-                    out.append(self.fmu.getReal([var.valueReference])[0])
-            except FMICallException as exc:
-                raise self.failed(exc)
+            kind = self.fmi_type(name)
+            buf = (kind.ctype * 1)()
+            self.call(kind.get, (fmi2ValueReference * 1)(self.vr(name)), 1, buf)
+            out.append(kind.from_c(buf[0]))
         return out
 
     def initialize(self, start_time=0.0, stop_time=None, **values):
