@@ -61,16 +61,17 @@ def _run(args):
                              simulation_defaults={"step": args.step, "stop_time": args.stop_time})
     scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or ())
     out = args.out or Path("out") / scenario.name
+    def figures(result):  # written while the output folder is still locked
+        try:
+            from .plots import plot_run
+            plot_run(out, scenario, result.loops, result.t, result.data, result.references)
+        except Exception as exc:  # results and summary are already on disk; say why figures are missing
+            print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
     try:
-        result = run_scenario(scenario, out, reference=args.reference)
+        result = run_scenario(scenario, out, reference=args.reference, after=figures)
     except SystemDefinitionError as exc:  # an algebraic loop, found when the FMUs are instantiated
         raise UsageError(f"{path}: {exc}") from None
     summary = result.summary
-    try:
-        from .plots import plot_run
-        plot_run(out, scenario, result.loops, result.t, result.data, result.references)
-    except Exception as exc:  # results and summary are already on disk; say why figures are missing
-        print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
     _print_summary(summary, out)
     goal = summary.get("goal")
     if summary["status"] == "interrupted":

@@ -61,7 +61,7 @@ def _against_reference(ax, scenario, t, values, reference, j, who):
     """A co-simulated signal (colour pair j) and, if given, its reference dashed."""
     ax.plot(t, values, f"C{2 * j}", label=_cosim_label(scenario, who))
     if reference is not None:
-        ax.plot(t, reference, f"C{2 * j + 1}--", lw=1, label=f"{who}continuous reference")
+        ax.plot(t, reference, f"C{2 * j + 1}--", lw=1, label=short(f"{who}continuous reference"))
 
 
 def _flow_lines(ax, goal, span):
@@ -99,7 +99,7 @@ def path_figure(scenario, loops, t, data, references):
             ax.plot([goal[0]], [goal[1]], "r*", ms=12, label="goal")
             ax.set(xlabel=axis_label(scenario, loop.states[0]), ylabel=axis_label(scenario, loop.states[1]),
                    aspect="equal")
-            ax.set_title(f"{loop.plant}: path in the dipole field of its goal")
+            ax.set_title(short(f"{loop.plant}: path in the dipole field of its goal"))
         else:
             ax = fig.add_subplot((n + 1) // 2, min(n, 2), i + 1, projection="3d")
             ax.plot(*states, "C0", lw=2, label=label)
@@ -109,7 +109,7 @@ def path_figure(scenario, loops, t, data, references):
             ax.plot(*[[g] for g in loop.goal], "r*", ms=12, label="goal")
             ax.set(xlabel=axis_label(scenario, loop.states[0]), ylabel=axis_label(scenario, loop.states[1]),
                    zlabel=axis_label(scenario, loop.states[2]))
-            ax.set_title(f"{loop.plant}: path in state space")
+            ax.set_title(short(f"{loop.plant}: path in state space"))
         ax.legend(loc="best", fontsize="small")
     fig.suptitle(short(scenario.description or scenario.name))
     return fig
@@ -158,7 +158,7 @@ def inputs_figure(scenario, loops, t, data, references):
                 _against_reference(ax_u, scenario, t, data[loop.column("u2")], None if ref is None else ref.inputs[:, 1],
                                    j, who)
             if loop.column("branch") in data:
-                ax_b.step(t, data[loop.column("branch")], f"C{2 * j}", where="post", label=f"{who}branch")
+                ax_b.step(t, data[loop.column("branch")], f"C{2 * j}", where="post", label=short(f"{who}branch"))
         names = BRANCH_NAMES[group[0].system]
         ax_b.set_yticks(sorted(names), [f"{k}: {v}" for k, v in sorted(names.items())])
         ax_b.set_ylim(min(names) - 0.3, max(names) + 0.3)

@@ -108,7 +108,7 @@ def compare_with_references(loops, t, data):
     return references, entry
 
 
-def run_scenario(scenario, out_dir, progress=None, reference=False):
+def run_scenario(scenario, out_dir, progress=None, reference=False, after=None):
     """Co-simulate ``scenario`` and write ``results.csv`` and ``summary.json`` into ``out_dir``.
 
     Parameters
@@ -120,6 +120,8 @@ def run_scenario(scenario, out_dir, progress=None, reference=False):
     reference : bool
         Also integrate the continuous-time reference of each loop (solve_ivp) and add the largest
         deviation from it to the summary (``"reference"``).
+    after : callable or None
+        ``after(result)`` while the output folder is still locked (the figures).
 
     Returns
     -------
@@ -130,7 +132,10 @@ def run_scenario(scenario, out_dir, progress=None, reference=False):
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with output_lock(out_dir):
-        return _run_locked(scenario, out_dir, progress, reference)
+        result = _run_locked(scenario, out_dir, progress, reference)
+        if after is not None:
+            after(result)
+        return result
 
 
 def _run_locked(scenario, out_dir, progress, reference):
@@ -147,6 +152,9 @@ def _run_locked(scenario, out_dir, progress, reference):
     start = time.perf_counter()
     error = None
     writer = None
+    # before the old CSV is truncated: a summary that says a run is under way, never an old one
+    # beside new results (if the final summary cannot be written, or the process is killed)
+    write_json(out_dir / "summary.json", {"scenario": scenario.name, "status": "running", "pid": os.getpid()})
     try:
         writer = ResultWriter(out_dir / "results.csv", columns)
         with stop_on_signals(master):
@@ -176,7 +184,12 @@ def _run_locked(scenario, out_dir, progress, reference):
             references, summary["reference"] = compare_with_references(loops, t, data)
         except Exception as exc:  # the run and its results stand; say why there is no reference
             summary["reference"] = {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
-    write_json(out_dir / "summary.json", summary)
+    try:
+        write_json(out_dir / "summary.json", summary)
+    except ResultWriteError as exc:
+        if error is not None:  # the first failure is the one to report; name both
+            raise ResultWriteError(f"{error}; and {exc}") from None
+        raise
     if error is not None:
         raise error
     return RunResult(summary, t, data, loops, references)

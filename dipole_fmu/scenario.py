@@ -32,7 +32,7 @@ STOP_KEYS = {"state", "goal", "position_tolerance", "heading_tolerance", "accept
 
 
 #: Component names: plain identifiers (they start CSV column names and ``--set COMPONENT.NAME``).
-COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 
 
 class ScenarioError(ValueError):
@@ -168,8 +168,8 @@ def _typed(where, var, value, from_text=False):
         raise ScenarioError(f"{where}: {var.name} is a Boolean: expected true or false, got {value!r}")
     value = _number(where, value, from_text)
     if var.type in ("Integer", "Enumeration"):
-        if float(value) != int(value):
-            raise ScenarioError(f"{where}: {var.name} is an {var.type}, got {value!r}")
+        if float(value) != int(value) or not -2**31 <= int(value) < 2**31:
+            raise ScenarioError(f"{where}: {var.name} is an {var.type} (32 bits), got {value!r}")
         return int(value)
     return float(value)
 
@@ -361,8 +361,9 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
     for name, table in comps_raw.items():
         where = f"{f}: components.{name}"
         if not COMPONENT_NAME.fullmatch(name):
-            raise ScenarioError(f"{where}: a component name is a letter or '_' followed by letters, digits "
-                                f"and '_' (it names CSV columns and --set COMPONENT.NAME), got {name!r}")
+            raise ScenarioError(f"{where}: a component name is a letter or '_' followed by at most 63 letters, "
+                                f"digits and '_' (it names CSV columns and --set COMPONENT.NAME), got "
+                                f"{name[:80]!r}")
         _check_keys(where, table, COMPONENT_KEYS)
         if "fmu" not in table or not isinstance(table["fmu"], str):
             raise ScenarioError(f"{where}.fmu: missing (a built-in FMU name or a path to an .fmu file)")

@@ -25,6 +25,8 @@ import tempfile
 import zipfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from urllib.parse import urlparse
+from urllib.request import url2pathname
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -190,16 +192,11 @@ def export_ssp(scenario, target):
     xml = ET.tostring(root, "UTF-8", xml_declaration=True)
     target.parent.mkdir(parents=True, exist_ok=True)
     # written beside the target and renamed over it: a failure never leaves half an archive
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr(SSD, xml)
-            for arcname, fmu in sources.items():
-                z.write(fmu, arcname)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from .cosim.results import replaced_atomically
+    with replaced_atomically(target) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr(SSD, xml)
+        for arcname, fmu in sources.items():
+            z.write(fmu, arcname)
     return target
 
 
@@ -278,6 +275,7 @@ class _Reader:
         self.path, self.where, self.archive, self.folder = path, str(path), archive, folder
         self.allow_external_fmus = allow_external_fmus
         self.extracted = 0
+        self.done = {}
 
     def extract(self, info):
         if self.extracted + info.file_size > MAX_EXTRACTED_BYTES:
@@ -293,8 +291,10 @@ class _Reader:
         """The FMU file of a component's ``source``: from the archive, or outside it only if allowed."""
         info = _member(self.archive, source, f"{self.where}: component {component}")
         if info is not None:
-            return self.extract(info)
-        outside = Path(source[7:] if source.startswith("file:") else source)
+            if info.filename not in self.done:  # one member used by several components: once
+                self.done[info.filename] = self.extract(info)
+            return self.done[info.filename]
+        outside = Path(url2pathname(urlparse(source).path) if source.startswith("file:") else source)
         if not self.allow_external_fmus:
             raise SspError(f"{self.where}: component {component}: source {source!r} is outside the archive; "
                            "an SSP's FMUs come from inside it (run with --allow-external-fmus to load it anyway)")
@@ -330,7 +330,7 @@ class _Reader:
                                    "the archive")
                 try:
                     sets = [ET.fromstring(_read_member(self.archive, info, MAX_SSD_BYTES, self.where))]
-                except ET.ParseError as exc:
+                except (ET.ParseError, LookupError, ValueError) as exc:  # LookupError: unknown encoding
                     raise SspError(f"{self.where}: {source}: invalid XML: {exc}") from None
             prefix = binding.get("prefix", "")
             for pset in sets:
@@ -392,7 +392,7 @@ def _read(reader):
         raise SspError(f"{where}: no {SSD} in the archive") from None
     try:
         root = ET.fromstring(_read_member(reader.archive, info, MAX_SSD_BYTES, where))
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError, ValueError) as exc:  # LookupError: an unknown encoding
         raise SspError(f"{where}: {SSD}: invalid XML: {exc}") from None
     system = root.find(_q("ssd:System"))
     if system is None:

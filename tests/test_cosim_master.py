@@ -160,3 +160,13 @@ def test_a_string_cannot_be_recorded(feedthrough_fmu):
     m = GaussSeidelMaster([Component("a", feedthrough_fmu, {})], [], 0.1, 0.3, record=[("a", "String_output")])
     with pytest.raises(SystemDefinitionError, match="a.String_output is a String: it cannot be recorded"):
         m.run(ResultWriter(None, ["a.String_output"]))
+
+
+def test_run_statistics_report_nan_extremes():
+    from dipole_fmu.cosim.results import RunStatistics
+    stats = RunStatistics(["c.u1", "c.u2", "c.branch"])
+    for row in ([0.5, 1.0, 0], [math.nan, -2.0, 1], [0.25, 3.0, 1]):
+        stats.add(0.0, row)
+    extremes = stats.input_extremes()
+    assert all(math.isnan(v) for v in extremes["c.u1"].values())
+    assert extremes["c.u2"] == {"min": -2.0, "max": 3.0, "max_abs": 3.0} and stats.branch_switches() == {"c.branch": 1}

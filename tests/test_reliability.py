@@ -451,3 +451,51 @@ def test_do_step_after_terminate_is_refused(instance):
     with pytest.raises(FMICallException) as info:
         p.doStep(0.0, 1e-3)
     assert info.value.status == 3 and "after fmi2Terminate" in p.messages[-1][2]
+
+
+def test_a_restored_state_keeps_the_error_contract_and_the_parameter_checks(instance):
+    import json as _json
+    p = instance("DipoleUnicycleController", "c")
+    p.initialize()
+    good = _json.loads(_state_bytes(p))
+    off = dict(good, values=dict(good["values"], error_reporting=0))
+    p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(_json.dumps(off).encode()))
+    with pytest.raises(FMICallException) as info:
+        p.doStep(0.0, -1.0)
+    assert info.value.status == 3  # still fmi2Error: the shim's setting is not taken from a state
+    for values in ({"k": -5.0}, {"epsilon": 0.0}, {"heading_mode": 7}):
+        bad = dict(good, values=dict(good["values"], **values))
+        with pytest.raises(FMICallException) as info:
+            p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(_json.dumps(bad).encode()))
+        assert info.value.status == 3 and "fmi2SetFMUstate refused" in p.messages[-1][2], values
+    for branch in (True, 1.0):
+        bad = dict(good, internal=dict(good["internal"], branch=branch))
+        with pytest.raises(FMICallException):
+            p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(_json.dumps(bad).encode()))
+    with pytest.raises(FMICallException) as info:  # nested deeper than the JSON reader goes
+        p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(b"[" * 100_000))
+    assert info.value.status == 3
+
+
+def test_a_plant_step_that_would_overflow_is_refused(instance):
+    p = instance("UnicyclePlant")
+    p.initialize()
+    p.set(u1=1e308, u2=0.0)
+    before = p.get("x", "y", "theta")
+    with pytest.raises(FMICallException) as info:
+        p.doStep(0.0, 10.0)
+    assert info.value.status == 3 and "the state would not be finite" in p.messages[-1][2]
+    assert p.get("x", "y", "theta") == before
+    p.fmu.setFMUstate(p.fmu.getFMUstate())  # its own state is still accepted
+
+
+def test_an_fmu_that_unpacks_beyond_the_limit_is_refused(fmu, tmp_path, monkeypatch):
+    from dipole_fmu.fmi import loaded
+    monkeypatch.setattr(loaded, "MAX_FMU_UNPACKED_BYTES", 100_000)
+    copy = tmp_path / "Copy.fmu"  # new content: not in the cache yet
+    from conftest import edited_fmu
+    edited_fmu(fmu("UnicyclePlant"), copy, lambda name, data: data + b" " if name == "modelDescription.xml" else data)
+    folders = set(Path(__import__("tempfile").gettempdir()).glob("dipole_fmu_*"))
+    with pytest.raises(loaded.FmuLoadError, match="unpacks to .* bytes, more than 100,000"):
+        loaded.load_fmu(copy)
+    assert set(Path(__import__("tempfile").gettempdir()).glob("dipole_fmu_*")) == folders  # nothing left

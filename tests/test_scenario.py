@@ -123,7 +123,7 @@ BAD = [
     (FIG3.replace("stop_time = 30.0", "stoptime = 30.0"), "unknown key 'stoptime' (did you mean 'stop_time'?)"),
     (FIG3.replace('fmu = "UnicyclePlant"', 'fmu = "missing/Robot.fmu"'), "unknown FMU 'missing/Robot.fmu'"),
     (FIG3.replace("k = 1.0,", 'k = "1.0",'), "parameters.k: expected a number, got '1.0'"),
-    (FIG3.replace("heading_mode = 0", "heading_mode = 0.5"), "heading_mode is an Integer, got 0.5"),
+    (FIG3.replace("heading_mode = 0", "heading_mode = 0.5"), "heading_mode is an Integer (32 bits), got 0.5"),
     (FIG3.replace('from = "plant.x"', "from = 3"), "connections[0].from: expected 'component.variable', got 3"),
     (FIG3.replace("goal = [0.0, 0.0, 0.0]", "goal = [0.0, 0.0]"), "'state' and 'goal' must be lists of the same length"),
     (FIG3.replace("step = 1e-3", "step = 0.0"), "step must be > 0"),
@@ -391,3 +391,42 @@ def test_ctrl_c_during_the_first_use_build_is_one_line(tmp_path):
     assert proc.returncode == 130 and err.count("\n") == 1 and "Traceback" not in err, err
     assert "interrupted" in err
     assert not [p for p in (tmp_path / "fmus").glob("*") if p.suffix != ".fmu"]  # nothing half-built
+
+
+def test_a_failed_final_summary_leaves_running_not_an_old_status(fmu_dir, tmp_path, monkeypatch):
+    import dataclasses
+    from dipole_fmu import runner
+    from dipole_fmu.cosim.results import ResultWriteError
+    out = tmp_path / "o"
+    scenario = dataclasses.replace(load_scenario(SCENARIO_DIR / "fig3_unicycle.toml", fmu_dir), stop_time=0.2)
+    runner.run_scenario(scenario, out)
+    assert json.loads((out / "summary.json").read_text())["status"] == "completed"
+    real, calls = runner.write_json, []
+
+    def failing_second(path, summary):
+        calls.append(summary["status"])
+        if len(calls) == 2:
+            raise ResultWriteError(f"{path}: cannot write: No space left on device")
+        real(path, summary)
+    monkeypatch.setattr(runner, "write_json", failing_second)
+    with pytest.raises(ResultWriteError, match="summary.json: cannot write"):
+        runner.run_scenario(scenario, out)
+    assert calls[0] == "running" and json.loads((out / "summary.json").read_text())["status"] == "running"
+
+
+def test_output_files_get_the_usual_mode(fmu_dir, tmp_path):
+    import os
+    import stat
+    r = subprocess.run(["sh", "-c", f"umask 022 && {sys.executable} -m dipole_fmu.cli run fig3_unicycle --stop-time 0.2"
+                        f" --out {tmp_path / 'o'} --fmu-dir {fmu_dir}; {sys.executable} -m dipole_fmu.cli export-ssp"
+                        f" fig3_unicycle -o {tmp_path / 'x.ssp'} --fmu-dir {fmu_dir}"], capture_output=True, text=True)
+    assert r.returncode in (0, 3), r.stderr
+    for path in (tmp_path / "o" / "summary.json", tmp_path / "x.ssp", tmp_path / "o" / "results.csv"):
+        assert stat.S_IMODE(os.stat(path).st_mode) == 0o644, path
+
+
+def test_integer_values_beyond_32_bits_are_refused(fmu_dir, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(FIG3.replace("heading_mode = 0", f"heading_mode = {2**32 + 1}"))
+    with pytest.raises(ScenarioError, match="heading_mode is an Integer .32 bits."):
+        load_scenario(path, fmu_dir)

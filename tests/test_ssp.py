@@ -177,3 +177,18 @@ def test_start_values_take_the_variable_type():
                                 (enum, 1.5, "is an Enumeration"), (boolean, "yes", "is a Boolean")]:
         with pytest.raises(ScenarioError, match=message):
             _typed("w", var, value, from_text=True)
+
+
+def test_an_unknown_xml_encoding_is_a_one_line_error(fig3_ssp, fmu_dir, tmp_path):
+    ssp = rewritten(fig3_ssp, tmp_path / "enc.ssp", lambda t: t.replace("encoding='UTF-8'", "encoding='bogus'", 1))
+    with pytest.raises(ScenarioError, match="SystemStructure.ssd: invalid XML"):
+        load_scenario(ssp, fmu_dir)
+
+
+def test_file_uri_sources_are_outside_the_archive(fig3_ssp, fmu_dir, tmp_path):
+    uri = (fmu_dir / "UnicyclePlant.fmu").as_uri()
+    ssp = rewritten(fig3_ssp, tmp_path / "uri.ssp", lambda t: t.replace('source="resources/UnicyclePlant.fmu"',
+                                                                         f'source="{uri}"'))
+    with pytest.raises(ScenarioError, match="outside the archive"):
+        load_scenario(ssp, fmu_dir)
+    assert load_scenario(ssp, fmu_dir, allow_external_fmus=True).component("plant").fmu == fmu_dir / "UnicyclePlant.fmu"

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,7 @@ class RunStatistics:
         self._switch = [i for i, c in enumerate(self.columns) if c.endswith(".branch")]
         self.minimum = {i: math.inf for i in self._extreme}
         self.maximum = {i: -math.inf for i in self._extreme}
+        self.nan = set()  # input columns that held a NaN: their extremes are NaN
         self.switches = {i: 0 for i in self._switch}
 
     def add(self, t, values):
@@ -53,6 +55,8 @@ class RunStatistics:
                 self.minimum[i] = v
             if v > self.maximum[i]:
                 self.maximum[i] = v
+            if v != v:
+                self.nan.add(i)
         self.rows += 1
         self.last_time, self.last = t, list(values)
 
@@ -62,9 +66,11 @@ class RunStatistics:
 
     def input_extremes(self):
         """``{column: {"min", "max", "max_abs"}}`` of the input columns."""
-        return {self.columns[i]: {"min": self.minimum[i], "max": self.maximum[i],
-                                  "max_abs": max(abs(self.minimum[i]), abs(self.maximum[i]))}
-                for i in self._extreme if self.rows}
+        out = {}
+        for i in self._extreme if self.rows else ():
+            low, high = (math.nan, math.nan) if i in self.nan else (self.minimum[i], self.maximum[i])
+            out[self.columns[i]] = {"min": low, "max": high, "max_abs": max(abs(low), abs(high))}
+        return out
 
     def branch_switches(self):
         """``{column: number of changes}`` of the branch columns."""
@@ -202,15 +208,28 @@ def write_json(path, summary):
             return clean(v.item())
         return v
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
+        with replaced_atomically(path, "w", encoding="utf-8") as f:
             json.dump(clean(summary), f, indent=2)
             f.write("\n")
-        os.replace(tmp, path)
     except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
         raise ResultWriteError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+@contextmanager
+def replaced_atomically(path, mode="wb", **kwargs):
+    """Open a temporary file beside ``path`` for writing, and rename it over ``path`` when the
+    block ends without error (else remove it): readers see the old file or the new one, whole.
+    The new file gets the mode a plain ``open`` would give it (umask applied)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
+        with os.fdopen(fd, mode, **kwargs) as f:
+            yield f
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

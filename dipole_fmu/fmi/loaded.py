@@ -14,6 +14,7 @@ from __future__ import annotations
 import atexit
 import ctypes
 import hashlib
+import io
 import shutil
 import tempfile
 import zipfile
@@ -42,6 +43,10 @@ class LoadedFmu:
 _LOADED = {}
 _FOLDERS = []
 
+#: The largest FMU file, and the most its members may unpack to (a zip bomb is refused).
+MAX_FMU_FILE_BYTES = 1 << 30
+MAX_FMU_UNPACKED_BYTES = 1 << 30
+
 
 def file_digest(path):
     """SHA-256 of a file, in hex."""
@@ -63,19 +68,38 @@ def load_fmu(path):
     """
     path = Path(path)
     try:
-        digest = file_digest(path)
+        if path.stat().st_size > MAX_FMU_FILE_BYTES:
+            raise FmuLoadError(f"{path}: larger than {MAX_FMU_FILE_BYTES:,} bytes")
+        data = path.read_bytes()  # hashed and extracted from the same bytes
     except OSError as exc:
         raise FmuLoadError(f"{path}: cannot read: {exc.strerror}") from None
+    digest = hashlib.sha256(data).hexdigest()
     loaded = _LOADED.get(digest)
     if loaded is not None:
         return loaded
     folder = tempfile.mkdtemp(prefix=f"dipole_fmu_{digest[:12]}_")
-    _FOLDERS.append(folder)
     try:
-        extract(str(path), unzipdir=folder)
+        loaded = _load(path, data, digest, folder)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    _FOLDERS.append(folder)
+    _LOADED[digest] = loaded
+    return loaded
+
+
+def _load(path, data, digest, folder):
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            unpacked = sum(info.file_size for info in archive.infolist())
+            if unpacked > MAX_FMU_UNPACKED_BYTES:  # sizes are enforced while reading, too
+                raise FmuLoadError(f"{path}: unpacks to {unpacked:,} bytes, more than {MAX_FMU_UNPACKED_BYTES:,}")
+        extract(io.BytesIO(data), unzipdir=folder)  # fmpy checks the member names (no zip slip)
         md = read_model_description(folder)
     except (zipfile.BadZipFile, OSError) as exc:
         raise FmuLoadError(f"{path}: not a readable FMU (zip) file: {exc}") from None
+    except FmuLoadError:
+        raise
     except Exception as exc:  # fmpy raises XML and validation errors alike
         raise FmuLoadError(f"{path}: invalid modelDescription.xml: {type(exc).__name__}: "
                            + " ".join(str(exc).split())[:300]) from None
@@ -90,9 +114,7 @@ def load_fmu(path):
         handle = ctypes.CDLL(str(library))
     except OSError as exc:
         raise FmuLoadError(f"{path}: binaries/{platform}/{library.name} does not load: {exc}") from None
-    loaded = LoadedFmu(path, digest, folder, md, str(library), handle)
-    _LOADED[digest] = loaded
-    return loaded
+    return LoadedFmu(path, digest, folder, md, str(library), handle)
 
 
 def loaded_count():

@@ -200,7 +200,21 @@ class FmuModel:
                 problems.append(f"{name} = {value!r} is not a valid {var.type}")
         if not isinstance(state.get("initialized"), bool):
             problems.append("no initialization flag")
-        return problems or self.internal_problems(state.get("internal"))
+        return problems or self.internal_problems(state.get("internal")) or self._candidate_problems(values)
+
+    def _candidate_problems(self, values):
+        """The parameter problems the values of a state would have (the state is not taken yet)."""
+        current = self.values
+        self.values = dict(values)
+        try:
+            self.changed_parameters()
+            return [f"its {p}" for p in self.parameter_problems()]
+        finally:
+            self.values = current
+            self.changed_parameters()
+
+    def changed_parameters(self):
+        """Forget what was derived from the parameters (after they were replaced)."""
 
     def internal_problems(self, internal):
         """Problems with the internal part of a state (a list)."""
@@ -212,7 +226,10 @@ class FmuModel:
         problems = self.state_problems(state)
         if problems:
             return self.refuse(f"{self.model_name}: fmi2SetFMUstate refused: " + "; ".join(problems))
+        reporting = self.values.get(ERROR_REPORTING.name)
         self.values = dict(state["values"])
+        self.values[ERROR_REPORTING.name] = reporting  # the shim's setting, not the saved one's
+        self.changed_parameters()
         self.initialized = state["initialized"]
         self.parameters_unchecked = bool(state.get("parameters_unchecked", False))
         self.restore_internal(state["internal"])
@@ -247,6 +264,10 @@ class _ControllerModel(FmuModel):
 
     def parameter_problems(self):
         return type(self).problems(self.gains())
+
+    def changed_parameters(self):
+        self._gains = None
+        self._command = None
 
     def changed(self, name):
         self._command = None
@@ -295,13 +316,15 @@ class _ControllerModel(FmuModel):
 
     def internal_problems(self, internal):
         branches = set(self.law_module.BRANCH_NAMES) | {self.law_module.UNSET}
-        if not isinstance(internal, dict) or internal.get("branch") not in branches:
-            return ["no valid branch"]
+        branch = internal.get("branch") if isinstance(internal, dict) else None
+        if type(branch) is not int or branch not in branches:
+            return [f"no valid branch ({branch!r})"]
         previous, evaluated = internal.get("previous", {}), internal.get("evaluated")
         if not isinstance(previous, dict) or not all(is_finite_number(v) for v in previous.values()):
             return ["invalid memory of the previous evaluation"]
         if evaluated is not None and not (isinstance(evaluated, list) and len(evaluated) == len(self.command_type._fields)
-                                          and all(is_finite_number(v) for v in evaluated) and evaluated[-1] in branches):
+                                          and all(is_finite_number(v) for v in evaluated)
+                                          and type(evaluated[-1]) is int and evaluated[-1] in branches):
             return ["invalid pending evaluation"]
         return []
 
@@ -423,7 +446,12 @@ class _PlantModel(FmuModel):
 
     def advance(self, current_time, step_size):
         u1, u2 = self.values["u1"], self.values["u2"]
-        self.state = list(type(self).step(*self.state, u1, u2, step_size))
+        state = list(type(self).step(*self.state, u1, u2, step_size))
+        if not all(math.isfinite(v) for v in state):  # finite inputs, but the state overflows
+            self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: the state would not be finite "
+                        f"({state!r}) with u1 = {u1!r}, u2 = {u2!r} over {step_size!r} s; kept {self.state!r}")
+            return
+        self.state = state
 
     def internal_state(self):
         return {"state": list(self.state)}

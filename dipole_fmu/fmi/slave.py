@@ -88,43 +88,52 @@ class ModelSlave(Fmi2Slave):
         # state become a state that set_state refuses with fmi2Error (instead of fmi2Fatal here)
         try:
             return Fmi2Slave._fmu_state_from_bytes(state)
-        except (UnicodeDecodeError, ValueError) as exc:
-            return {"model": f"<bytes that are no serialized state: {exc}>"}
+        except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+            return {"model": f"<bytes that are no serialized state: {type(exc).__name__}>"}
 
     # pythonfmu raises (fmi2Fatal) on a value reference it does not know or of another type;
-    # these refuse the call with fmi2Error instead, and the instance stays usable
-    def _known(self, vrs, kind, call):
+    # these refuse the call with fmi2Error instead, and the instance stays usable. The check
+    # runs only when pythonfmu's call failed: nothing is added to a good call.
+    def _refused(self, vrs, kind, call):
         bad = next((vr for vr in vrs if not isinstance(self.vars.get(vr), kind)), None)
         if bad is None:
-            return True
+            raise  # not a value reference problem: pythonfmu's own error stands
         what = type(self.vars[bad]).__name__ if bad in self.vars else "no variable"
         self.model.refuse(f"{self.model.model_name}: {call}: value reference {bad} is {what}, not {kind.__name__}")
-        return False
+
+    def _get(self, getter, vrs, kind, call, default):
+        try:
+            return getter(vrs)
+        except (KeyError, TypeError):
+            self._refused(vrs, kind, call)
+            return [default] * len(vrs)
+
+    def _set(self, setter, vrs, values, kind, call):
+        try:
+            setter(vrs, values)
+        except (KeyError, TypeError):
+            self._refused(vrs, kind, call)
 
     def get_real(self, vrs):
-        return super().get_real(vrs) if self._known(vrs, Real, "fmi2GetReal") else [0.0] * len(vrs)
+        return self._get(super().get_real, vrs, Real, "fmi2GetReal", 0.0)
 
     def get_integer(self, vrs):
-        return super().get_integer(vrs) if self._known(vrs, Integer, "fmi2GetInteger") else [0] * len(vrs)
+        return self._get(super().get_integer, vrs, Integer, "fmi2GetInteger", 0)
 
     def get_boolean(self, vrs):
-        return super().get_boolean(vrs) if self._known(vrs, Boolean, "fmi2GetBoolean") else [False] * len(vrs)
+        return self._get(super().get_boolean, vrs, Boolean, "fmi2GetBoolean", False)
 
     def get_string(self, vrs):
-        return super().get_string(vrs) if self._known(vrs, String, "fmi2GetString") else [""] * len(vrs)
+        return self._get(super().get_string, vrs, String, "fmi2GetString", "")
 
     def set_real(self, vrs, values):
-        if self._known(vrs, Real, "fmi2SetReal"):
-            super().set_real(vrs, values)
+        self._set(super().set_real, vrs, values, Real, "fmi2SetReal")
 
     def set_integer(self, vrs, values):
-        if self._known(vrs, Integer, "fmi2SetInteger"):
-            super().set_integer(vrs, values)
+        self._set(super().set_integer, vrs, values, Integer, "fmi2SetInteger")
 
     def set_boolean(self, vrs, values):
-        if self._known(vrs, Boolean, "fmi2SetBoolean"):
-            super().set_boolean(vrs, values)
+        self._set(super().set_boolean, vrs, values, Boolean, "fmi2SetBoolean")
 
     def set_string(self, vrs, values):
-        if self._known(vrs, String, "fmi2SetString"):
-            super().set_string(vrs, values)
+        self._set(super().set_string, vrs, values, String, "fmi2SetString")
