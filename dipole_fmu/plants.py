@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+from . import generated_formulas
+
 
 def unicycle_rhs(t, x, u, params=None):
     """Unicycle kinematics (9): ``(cos theta u1, sin theta u1, u2)``.
@@ -32,27 +34,19 @@ def unicycle_rhs(t, x, u, params=None):
     return [math.cos(theta) * u[0], math.sin(theta) * u[0], u[1]]
 
 
-def sinc(a):
-    """``sin(a) / a``, accurate near 0 (value 1)."""
-    if abs(a) < 1e-4:
-        return 1.0 - a * a / 6.0
-    return math.sin(a) / a
-
-
 def unicycle_step(x, y, theta, u1, u2, dt):
     """Exact solution of (9) after ``dt`` with (u1, u2) held.
 
     The robot moves on a circular arc: with ``a = u2 dt / 2`` the chord has length
-    ``u1 dt sinc(a)`` and direction ``theta + a``; a straight line when u2 = 0.
+    ``u1 dt sin(a)/a`` (``1 - a^2/6`` near 0) and direction ``theta + a``; a straight line when
+    u2 = 0.  Evaluated by the code generated from :mod:`dipole_fmu.codegen` (the native FMUs
+    run the same graph in C).
 
     Returns
     -------
     (x, y, theta) : tuple of float
     """
-    a = 0.5 * u2 * dt
-    chord = u1 * dt * sinc(a)
-    mid = theta + a
-    return x + chord * math.cos(mid), y + chord * math.sin(mid), theta + u2 * dt
+    return generated_formulas.unicycle_step(x, y, theta, u1, u2, dt)
 
 
 def brockett_rhs(t, x, u, params=None):
@@ -86,4 +80,4 @@ def brockett_step(x1, x2, x3, u1, u2, dt):
     -------
     (x1, x2, x3) : tuple of float
     """
-    return x1 + u1 * dt, x2 + u2 * dt, x3 + (x1 * u2 - x2 * u1) * dt
+    return generated_formulas.brockett_step(x1, x2, x3, u1, u2, dt)

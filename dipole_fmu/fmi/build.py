@@ -42,7 +42,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 
 #: Library files bundled into every FMU (relative to the dipole_fmu package).
 CORE_FILES = (
-    "fields.py", "plants.py",
+    "fields.py", "plants.py", "generated_formulas.py",
     "laws/__init__.py", "laws/common.py", "laws/unicycle.py", "laws/brockett.py",
     "fmi/__init__.py", "fmi/interface.py", "fmi/models.py", "fmi/slave.py",
 )
