@@ -11,7 +11,8 @@ two give the same doubles (tested), elsewhere within a few ulp.
     python -m dipole_fmu.codegen            # rewrite dipole_fmu/generated_formulas.py
     python -m dipole_fmu.codegen --check    # exit 1 if the committed module is stale
 
-So far the exact plant steps (9) and (14) come from here; the fields and the laws follow.
+So far the exact plant steps (9) and (14) and the two branches of Brockett's law (17) come from
+here; the unicycle's field and law follow.
 Build-time only: sympy is imported here and nowhere at run time.
 """
 from __future__ import annotations
@@ -36,6 +37,9 @@ class Formula:
     doc: str
     arguments: tuple
     results: tuple
+    #: ``(symbol, expression)`` statements evaluated first, in order, that the results use: where
+    #: the order of operations matters (sympy would reorder ``a * (b / c)`` into ``a * b / c``)
+    definitions: tuple = ()
 
 
 def _unicycle_step():
@@ -56,7 +60,28 @@ def _brockett_step():
                    (x1 + u1 * dt, x2 + u2 * dt, x3 + (x1 * u2 - x2 * u1) * dt))
 
 
-FORMULAS = (_unicycle_step(), _brockett_step())
+def _saturate(value):
+    """``value`` limited to the finite doubles (:func:`dipole_fmu.laws.common.saturate`)."""
+    largest = sp.Float(1.7976931348623157e308)
+    return sp.Min(sp.Max(value, -largest), largest)
+
+
+def _brockett_laws():
+    x1, x2, x3, k, k1, k2, k3 = sp.symbols("x1 x2 x3 k k1 k2 k3", real=True)
+    # (17) with u1 = -k1 x1 simplified to u2 = -(k - k1) x3/x1 - k1 x2; each product and the sum
+    # saturate, so that finite inputs give finite outputs (never inf - inf)
+    ratio = sp.Symbol("ratio", real=True)  # x3/x1 first: x3 (k - k1) may overflow where x3/x1 does not
+    regular = Formula("brockett_regular", "Regular branch of (17), x1 != 0: (u1, u2, h).",
+                      (x1, x2, x3, k, k1),
+                      (_saturate(-k1 * x1), _saturate(_saturate(-(k - k1) * ratio) - _saturate(k1 * x2)),
+                       _saturate(x1 * x3)), ((ratio, x3 / x1),))
+    push_off = Formula("brockett_push_off", "The x1 = 0 branch of (17): (u1, u2, h).",
+                       (x1, x2, x3, k2, k3),
+                       (_saturate(-k3 * x3), _saturate(-k2 * x2), _saturate(x1 * x3)))
+    return regular, push_off
+
+
+FORMULAS = (_unicycle_step(), _brockett_step(), *_brockett_laws())
 
 
 class _Python(PythonCodePrinter):
@@ -85,7 +110,7 @@ def python_source():
     for f in FORMULAS:
         subs, results = _statements(f)
         out += ["", f"def {f.name}({', '.join(map(str, f.arguments))}):", f'    """{f.doc}"""']
-        out += [f"    {s} = {printer.doprint(e)}" for s, e in subs]
+        out += [f"    {s} = {printer.doprint(e)}" for s, e in (*f.definitions, *subs)]
         out.append(f"    return ({', '.join(printer.doprint(e) for e in results)},)")
         out.append("")
     return "\n".join(out).replace("\n\n\n\n", "\n\n\n").rstrip() + "\n"
@@ -100,7 +125,7 @@ def c_source():
         subs, results = _statements(f)
         args = ", ".join(f"double {a}" for a in f.arguments)
         out += [f"/* {f.doc} */", f"void {f.name}({args}, double *out) {{"]
-        out += [f"    const double {s} = {printer.doprint(e)};" for s, e in subs]
+        out += [f"    const double {s} = {printer.doprint(e)};" for s, e in (*f.definitions, *subs)]
         out += [f"    out[{i}] = {printer.doprint(e)};" for i, e in enumerate(results)]
         out += ["}", ""]
     return "\n".join(out)

@@ -17,3 +17,14 @@ def unicycle_step(x, y, theta, u1, u2, dt):
 def brockett_step(x1, x2, x3, u1, u2, dt):
     """Exact solution of (14) after ``dt`` with (u1, u2) held."""
     return (dt*u1 + x1, dt*u2 + x2, dt*(-u1*x2 + u2*x1) + x3,)
+
+
+def brockett_regular(x1, x2, x3, k, k1):
+    """Regular branch of (17), x1 != 0: (u1, u2, h)."""
+    ratio = x3/x1
+    return (min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -k1*x1)), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -min(1.7976931348623157e+308, max(-1.7976931348623157e+308, k1*x2)) + min(1.7976931348623157e+308, max(-1.7976931348623157e+308, ratio*(-k + k1))))), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, x1*x3)),)
+
+
+def brockett_push_off(x1, x2, x3, k2, k3):
+    """The x1 = 0 branch of (17): (u1, u2, h)."""
+    return (min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -k3*x3)), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -k2*x2)), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, x1*x3)),)

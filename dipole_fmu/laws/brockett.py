@@ -42,7 +42,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
-from .common import Problem, positive, raise_problems, saturate
+from .. import generated_formulas
+from .common import Problem, positive, raise_problems
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
 REGULAR, PUSH_OFF = 0, 1
@@ -152,15 +153,13 @@ def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET, hold=False):
     """
     if not hold:
         branch = next_branch(branch, x1, x3, g.band)
-    # each product saturates at the largest double instead of overflowing (inputs up to 1e308),
-    # and so does each sum: the outputs stay finite, never inf - inf = nan
+    # the formulas come from dipole_fmu.codegen (the native FMUs run the same graph in C); each
+    # product saturates at the largest double instead of overflowing, and so does each sum
     if branch == REGULAR:
-        u1 = saturate(-g.k1 * x1)
-        u2 = saturate(saturate(-(g.k - g.k1) * (x3 / x1)) - saturate(g.k1 * x2))
+        u1, u2, h = generated_formulas.brockett_regular(x1, x2, x3, g.k, g.k1)
     else:
-        u1 = saturate(-g.k3 * x3)
-        u2 = saturate(-g.k2 * x2)
-    return BrockettCommand(u1, u2, saturate(x1 * x3), branch)
+        u1, u2, h = generated_formulas.brockett_push_off(x1, x2, x3, g.k2, g.k3)
+    return BrockettCommand(u1, u2, h, branch)
 
 
 def regular_closed_loop(t, x0, g: BrockettGains):

@@ -12,17 +12,6 @@ class ParameterError(ValueError):
     """
 
 
-def saturate(value):
-    """``value`` limited to the finite doubles: an overflow to +-inf becomes +-1.8e308.
-
-    Used where a law's exact output exceeds the double range for finite inputs (Brockett's
-    ``h = x1 x3`` at x1 = x3 = 1e200), so that every output stays finite."""
-    return max(-_LARGEST, min(_LARGEST, value))
-
-
-_LARGEST = 1.7976931348623157e308
-
-
 def wrap_angle(a):
     """Wrap an angle to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
