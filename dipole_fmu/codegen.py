@@ -11,13 +11,15 @@ two give the same doubles (tested), elsewhere within a few ulp.
     python -m dipole_fmu.codegen            # rewrite dipole_fmu/generated_formulas.py
     python -m dipole_fmu.codegen --check    # exit 1 if the committed module is stale
 
-So far the exact plant steps (9) and (14) and the two branches of Brockett's law (17) come from
-here; the unicycle's field and law follow.
+The field (7), the unicycle law (12)/(13), Brockett's law (17) and the exact plant steps (9)
+and (14) come from here; the branch logic stays hand-written (it is small, and decides on the
+quantities these formulas return).
 Build-time only: sympy is imported here and nowhere at run time.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,19 +83,74 @@ def _brockett_laws():
     return regular, push_off
 
 
-FORMULAS = (_unicycle_step(), _brockett_step(), *_brockett_laws())
+PI, TWO_PI = sp.Float(math.pi), sp.Float(2 * math.pi)  # literals: strict C99 has no M_PI
 
 
-class _Python(PythonCodePrinter):
-    """Python with ``math.`` functions (no numpy), floats printed to round-trip."""
+def _field(phi):
+    """The planar point-dipole field direction (7) at polar angle phi, moment along +x."""
+    return 2 * sp.cos(phi) ** 2 - sp.sin(phi) ** 2, 3 * sp.sin(phi) * sp.cos(phi)
+
+
+def _dipole_field():
+    x, y, phi = sp.symbols("x y phi", real=True)
+    return Formula("point_dipole_field", "Field (7) direction at (x, y): (F_x, F_y); at the origin phi = 0.",
+                   (x, y), _field(phi), ((phi, sp.atan2(y, x)),))
+
+
+def _unicycle():
+    x, y, theta, xg, yg, thg, k = sp.symbols("x y theta x_goal y_goal theta_goal k", real=True)
+    xr, yr, th, r, phi, shifted, misalignment, h, d = sp.symbols("xr yr th r phi shifted misalignment h d", real=True)
+    zero = sp.UnevaluatedExpr(sp.Float(0.0))  # "+ 0.0" turns -0.0 into 0.0 (atan2(0, -0.0) is pi)
+    c, s = sp.cos(thg), sp.sin(thg)
+    frame = ((xr, sp.Add(c * (x - xg) + s * (y - yg), zero, evaluate=False)),
+             (yr, sp.Add(-s * (x - xg) + c * (y - yg), zero, evaluate=False)),
+             (th, theta - thg))
+    fx, fy = _field(phi)
+    geometry = frame + (
+        (r, sp.sqrt(xr ** 2 + yr ** 2)), (phi, sp.atan2(yr, xr)),
+        (shifted, sp.atan2(fy, fx) - th + PI),  # wrapped to [-pi, pi) with floor, the same in C and Python
+        (misalignment, shifted - TWO_PI * sp.floor(shifted / TWO_PI) - PI))
+    outputs = (r, phi, th, (3 * sp.sin(2 * phi - th) - sp.sin(th)) / 2, 3 * sp.cos(2 * phi - th) + sp.cos(th),
+               misalignment, sp.tanh(r))
+    tanh_over_r = sp.Piecewise((1 - r ** 2 / 3, r < sp.Float("1e-4")), (sp.tanh(r) / r, True))
+    return (
+        Formula("goal_frame", "A pose in the goal frame (origin at the goal, x axis along theta_goal).",
+                (x, y, theta, xg, yg, thg), (xr, yr, th), frame),
+        Formula("unicycle_geometry", "The quantities of law (12)/(13) at a pose, in the goal frame: "
+                "(r, phi, theta, h, D, theta_d - theta wrapped, u1 = tanh r).",
+                (x, y, theta, xg, yg, thg), outputs, geometry),
+        Formula("unicycle_regular_u2", "Corrected (12): the u2 that gives dh/dt = -k h (D != 0).",
+                (r, phi, th, h, d, k), ((2 * k * h + 6 * tanh_over_r * sp.sin(th - phi) * sp.cos(2 * phi - th)) / d,)),
+        Formula("unicycle_turn_u2", "The lower branch of (13) and the turn in place: u2 = k (theta_d - theta).",
+                (misalignment, k), (k * misalignment,)),
+    )
+
+
+FORMULAS = (_unicycle_step(), _brockett_step(), *_brockett_laws(), _dipole_field(), *_unicycle())
+
+
+class _Printing:
+    """What both printers share: floats that round-trip, and squares as a product.
+
+    ``x**2`` would be ``pow(x, 2)``: C compilers turn that into ``x*x`` while Python calls libm's
+    ``pow``, which may differ by an ulp; ``x*x`` is the same in both."""
 
     def _print_Float(self, expr):
         return repr(float(expr))
 
+    def _print_Pow(self, expr, *args, **kwargs):
+        if expr.exp == 2:
+            base = self.parenthesize(expr.base, 100)  # above every operator: a product of atoms
+            return f"({base}*{base})"
+        return super()._print_Pow(expr, *args, **kwargs)
 
-class _C(C99CodePrinter):
-    def _print_Float(self, expr):
-        return repr(float(expr))
+
+class _Python(_Printing, PythonCodePrinter):
+    """Python with ``math.`` functions (no numpy)."""
+
+
+class _C(_Printing, C99CodePrinter):
+    """C99 with libm."""
 
 
 def _statements(formula):

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from . import generated_formulas
+
 
 def point_dipole_field(x, y):
     """Planar point-dipole field direction of Section IV.A, moment p along +x.
@@ -28,9 +30,7 @@ def point_dipole_field(x, y):
     -------
     (F_x, F_y) : tuple of float
     """
-    phi = math.atan2(y, x)
-    c, s = math.cos(phi), math.sin(phi)
-    return 2.0 * c * c - s * s, 3.0 * s * c
+    return generated_formulas.point_dipole_field(x, y)
 
 
 def point_dipole_heading(x, y):

@@ -10,7 +10,7 @@ def unicycle_step(x, y, theta, u1, u2, dt):
     t_0 = dt*u2
     t_1 = (1/2)*t_0
     t_2 = t_1 + theta
-    t_3 = dt*u1*((-1/24*dt**2*u2**2 + 1) if (abs(t_0) < 0.0002) else (2*math.sin(t_1)/(dt*u2)))
+    t_3 = dt*u1*((-1/24*(dt*dt)*(u2*u2) + 1) if (abs(t_0) < 0.0002) else (2*math.sin(t_1)/(dt*u2)))
     return (t_3*math.cos(t_2) + x, t_3*math.sin(t_2) + y, t_0 + theta,)
 
 
@@ -28,3 +28,43 @@ def brockett_regular(x1, x2, x3, k, k1):
 def brockett_push_off(x1, x2, x3, k2, k3):
     """The x1 = 0 branch of (17): (u1, u2, h)."""
     return (min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -k3*x3)), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -k2*x2)), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, x1*x3)),)
+
+
+def point_dipole_field(x, y):
+    """Field (7) direction at (x, y): (F_x, F_y); at the origin phi = 0."""
+    phi = math.atan2(y, x)
+    t_0 = math.sin(phi)
+    t_1 = math.cos(phi)
+    return (-(t_0*t_0) + 2*(t_1*t_1), 3*t_0*t_1,)
+
+
+def goal_frame(x, y, theta, x_goal, y_goal, theta_goal):
+    """A pose in the goal frame (origin at the goal, x axis along theta_goal)."""
+    xr = ((x - x_goal)*math.cos(theta_goal) + (y - y_goal)*math.sin(theta_goal)) + 0.0
+    yr = (-(x - x_goal)*math.sin(theta_goal) + (y - y_goal)*math.cos(theta_goal)) + 0.0
+    th = theta - theta_goal
+    return (xr, yr, th,)
+
+
+def unicycle_geometry(x, y, theta, x_goal, y_goal, theta_goal):
+    """The quantities of law (12)/(13) at a pose, in the goal frame: (r, phi, theta, h, D, theta_d - theta wrapped, u1 = tanh r)."""
+    xr = ((x - x_goal)*math.cos(theta_goal) + (y - y_goal)*math.sin(theta_goal)) + 0.0
+    yr = (-(x - x_goal)*math.sin(theta_goal) + (y - y_goal)*math.cos(theta_goal)) + 0.0
+    th = theta - theta_goal
+    r = math.sqrt((xr*xr) + (yr*yr))
+    phi = math.atan2(yr, xr)
+    shifted = -th + math.atan2(3*math.sin(phi)*math.cos(phi), -((math.sin(phi))*(math.sin(phi))) + 2*((math.cos(phi))*(math.cos(phi)))) + 3.141592653589793
+    misalignment = shifted - 6.283185307179586*math.floor(0.15915494309189535*shifted) - 3.141592653589793
+    t_0 = 2*phi - th
+    return (r, phi, th, (3/2)*math.sin(t_0) - 1/2*math.sin(th), 3*math.cos(t_0) + math.cos(th), misalignment, math.tanh(r),)
+
+
+def unicycle_regular_u2(r, phi, th, h, d, k):
+    """Corrected (12): the u2 that gives dh/dt = -k h (D != 0)."""
+    t_0 = -th
+    return ((2*h*k - 6*((1 - 1/3*(r*r)) if (r < 0.0001) else (math.tanh(r)/r))*math.sin(phi + t_0)*math.cos(2*phi + t_0))/d,)
+
+
+def unicycle_turn_u2(misalignment, k):
+    """The lower branch of (13) and the turn in place: u2 = k (theta_d - theta)."""
+    return (k*misalignment,)

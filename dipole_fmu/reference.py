@@ -6,29 +6,25 @@ conditions), so the reference switches exactly where the continuous-time law wou
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .fields import point_dipole_heading
 from .laws import brockett, unicycle
-from .laws.common import wrap_angle
 from .plants import brockett_rhs, unicycle_rhs
 
 
 def _unicycle_events(g, branch, q0):
     """(event function, direction, next branch) for the switches out of ``branch``."""
 
-    def local(q):
-        return unicycle.to_goal_frame(*q, g.x_goal, g.y_goal, g.theta_goal)
+    def geometry(q):  # (r, phi, theta, h, D, misalignment, u1) in the goal frame
+        return unicycle.unicycle_geometry(*q, g)
 
     def abs_d(q):
-        return abs(unicycle.dipole_denominator(*local(q)))
+        return abs(geometry(q)[4])
 
     def r(t, q):
-        xr, yr, _ = local(q)
-        return math.hypot(xr, yr) - g.r_stop
+        return geometry(q)[0] - g.r_stop
 
     def after_turn(q):  # the turn ends: the law decides between band and regular
         return unicycle.BAND if abs_d(q) <= g.epsilon else unicycle.REGULAR
@@ -40,8 +36,7 @@ def _unicycle_events(g, branch, q0):
         events.append((lambda t, q: abs_d(q) - g.epsilon_exit, +1, lambda q: unicycle.REGULAR))
     elif branch == unicycle.TURN:
         def misalignment(t, q):
-            xr, yr, th = local(q)
-            return abs(wrap_angle(point_dipole_heading(xr, yr) - th)) - g.align_tol
+            return abs(geometry(q)[5]) - g.align_tol
         events.append((misalignment, -1, after_turn))
     return events
 

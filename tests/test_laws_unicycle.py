@@ -11,7 +11,7 @@ from dipole_fmu.fields import point_dipole_field
 from dipole_fmu.laws.common import ParameterError
 from dipole_fmu.laws.unicycle import (AT_GOAL, BAND, EXACT_HEADING, REGULAR, TURN, UNSET, UnicycleGains,
                                       check_unicycle_gains, dipole_denominator, dipole_output,
-                                      printed_u2_eq12, printed_u2_eq13, regular_u2, tanh_over_r,
+                                      printed_u2_eq12, printed_u2_eq13, regular_u2,
                                       to_goal_frame, unicycle_gain_problems, unicycle_law)
 from dipole_fmu.plants import unicycle_rhs, unicycle_step
 
@@ -66,7 +66,7 @@ def test_printed_eq12_and_eq13_do_not_regulate_h():
         hdot = 3 * math.cos(2 * phi - th) * dphi - dipole_denominator(x, y, th) / 2 * u2
         return hdot + k * dipole_output(x, y, th)
 
-    ours = regular_u2(x, y, th, k, tanh_over_r(math.hypot(x, y)))
+    ours = regular_u2(x, y, th, k)
     assert abs(residual(ours)) < 1e-12
     assert abs(residual(printed_u2_eq12(x, y, th, k, u1))) > 0.1
     assert abs(residual(printed_u2_eq13(x, y, th, k, u1))) > 0.1

@@ -12,11 +12,6 @@ class ParameterError(ValueError):
     """
 
 
-def wrap_angle(a):
-    """Wrap an angle to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class Problem(str):
     """A readable problem with a parameter set; :attr:`names` are the parameters it involves.
 

@@ -67,8 +67,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
-from ..fields import point_dipole_heading
-from .common import Problem, finite, positive, raise_problems, wrap_angle
+from .. import generated_formulas
+from .common import Problem, finite, positive, raise_problems
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
 REGULAR, BAND, TURN, AT_GOAL = 0, 1, 2, 3
@@ -160,60 +160,40 @@ UNICYCLE_GAIN_NAMES = tuple(f.name for f in fields(UnicycleGains))
 
 def to_goal_frame(x, y, theta, x_goal, y_goal, theta_goal):
     """Express a pose in the goal frame (origin at the goal position, x axis along theta_goal)."""
-    dx, dy = x - x_goal, y - y_goal
-    c, s = math.cos(theta_goal), math.sin(theta_goal)
-    # "+ 0.0" turns -0.0 into 0.0: at the goal itself atan2(0, -0.0) would be pi, not 0
-    return c * dx + s * dy + 0.0, -s * dx + c * dy + 0.0, theta - theta_goal
+    return generated_formulas.goal_frame(x, y, theta, x_goal, y_goal, theta_goal)
+
+
+def unicycle_geometry(x, y, theta, g: UnicycleGains):
+    """The quantities the law decides on and uses, at a world-frame pose (generated formulas).
+
+    Returns
+    -------
+    tuple of float
+        ``(r, phi, theta, h, D, misalignment, u1)`` in the goal frame: distance and polar angle
+        of the position, heading, output h, denominator D, ``theta_d - theta`` wrapped to
+        [-pi, pi) and the forward speed ``tanh r``.
+    """
+    return generated_formulas.unicycle_geometry(x, y, theta, g.x_goal, g.y_goal, g.theta_goal)
 
 
 def dipole_output(x, y, theta):
     """Output ``h = 0.5 [3 sin(2 phi - theta) - sin theta]`` of Section IV.A (``= -a^T F``)."""
-    phi = math.atan2(y, x)
-    return 0.5 * (3.0 * math.sin(2.0 * phi - theta) - math.sin(theta))
+    return generated_formulas.unicycle_geometry(x, y, theta, 0.0, 0.0, 0.0)[3]
 
 
 def dipole_denominator(x, y, theta):
     """``D = 3 cos(2 phi - theta) + cos theta``, the denominator of (12) (``= 2 <g1, F>``)."""
-    phi = math.atan2(y, x)
-    return 3.0 * math.cos(2.0 * phi - theta) + math.cos(theta)
+    return generated_formulas.unicycle_geometry(x, y, theta, 0.0, 0.0, 0.0)[4]
 
 
-def tanh_over_r(r):
-    """``tanh(r) / r``, continuous at r = 0 (value 1)."""
-    if r < 1e-4:
-        return 1.0 - r * r / 3.0
-    return math.tanh(r) / r
+def regular_u2(x, y, theta, k):
+    """Corrected (12) at a goal-frame pose: ``[2 k h + 6 (tanh(r)/r) sin(theta - phi) cos(2 phi - theta)] / D``.
 
-
-def forward_speed(r):
-    """The paper's forward speed ``u1 = tanh r``."""
-    return math.tanh(r)
-
-
-def regular_u2(x, y, theta, k, u1_over_r):
-    """Corrected (12): the u2 that gives ``dh/dt = -k h`` along (9).
-
-    Parameters
-    ----------
-    x, y, theta : float
-        State in the goal frame.
-    k : float
-        Decay rate of h.
-    u1_over_r : float
-        Forward speed divided by r (``tanh(r)/r`` for the paper's u1), finite at r = 0.
-
-    Returns
-    -------
-    float
-        ``[2 k h + 6 (u1/r) sin(theta - phi) cos(2 phi - theta)] / D``; infinite or huge
-        where D = 0 (the caller switches branch there).
+    The u2 that gives ``dh/dt = -k h`` along (9); infinite or huge where D = 0 (the law
+    switches branch there).
     """
-    phi = math.atan2(y, x)
-    c2 = math.cos(2.0 * phi - theta)
-    h = 0.5 * (3.0 * math.sin(2.0 * phi - theta) - math.sin(theta))
-    d = 3.0 * c2 + math.cos(theta)
-    num = 2.0 * k * h + 6.0 * u1_over_r * math.sin(theta - phi) * c2
-    return num / d
+    r, phi, th, h, d, _, _ = generated_formulas.unicycle_geometry(x, y, theta, 0.0, 0.0, 0.0)
+    return generated_formulas.unicycle_regular_u2(r, phi, th, h, d, k)[0]
 
 
 def printed_u2_eq12(x, y, theta, k, u1):
@@ -309,24 +289,16 @@ def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET, previous_d=None, h
     UnicycleCommand
         Inputs (u1, u2), diagnostics (h, D) and the branch now active.
     """
-    xr, yr, th = to_goal_frame(x, y, theta, g.x_goal, g.y_goal, g.theta_goal)
-    r = math.hypot(xr, yr)
-    phi = math.atan2(yr, xr)
-    h = 0.5 * (3.0 * math.sin(2.0 * phi - th) - math.sin(th))
-    d = 3.0 * math.cos(2.0 * phi - th) + math.cos(th)
-    misalignment = wrap_angle(point_dipole_heading(xr, yr) - th)
+    r, phi, th, h, d, misalignment, speed = unicycle_geometry(x, y, theta, g)
     if not hold:
         crossed = branch == REGULAR and previous_d is not None and previous_d * d < 0.0
         branch = BAND if crossed and r > g.r_stop else next_branch(branch, r, d, misalignment, g)
     if branch == REGULAR:
-        u1 = forward_speed(r)
-        u2 = regular_u2(xr, yr, th, g.k, tanh_over_r(r))
+        u1, (u2,) = speed, generated_formulas.unicycle_regular_u2(r, phi, th, h, d, g.k)
     elif branch == BAND:
-        u1 = forward_speed(r)
-        u2 = g.k * misalignment
+        u1, (u2,) = speed, generated_formulas.unicycle_turn_u2(misalignment, g.k)
     elif branch == TURN:
-        u1 = 0.0
-        u2 = g.k * misalignment
+        u1, (u2,) = 0.0, generated_formulas.unicycle_turn_u2(misalignment, g.k)
     else:
         u1 = u2 = 0.0
     return UnicycleCommand(u1, u2, h, d, branch)
