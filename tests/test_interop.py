@@ -272,3 +272,21 @@ def test_standalone_hosts_commit_the_branch_by_the_memory_rule(host, band_start_
     # fmusim prints %.16g, the checker interpolates at a drifting time: measured <= 5.3e-15
     for col, i in (("u1", 4), ("u2", 5)):
         assert np.max(np.abs(theirs[col][1:] - ours_rows[:-1, i])) < 1e-12
+
+
+@pytest.mark.parametrize("name", ["DipoleUnicycleController", "UnicyclePlant", "DipoleBrockettController",
+                                  "BrockettPlant", "FaultyUnicyclePlant"])
+def test_every_fmu_passes_the_compliance_checker_and_fmusim(name, fmu, fmi_tool, tmp_path):
+    from dipole_fmu.interop.native_host import native_environment
+    env = native_environment()
+    (tmp_path / "unpack").mkdir()
+    r = subprocess.run([str(fmi_tool("fmuCheck.linux64")), "-h", "0.01", "-s", "0.5", "-t", str(tmp_path / "unpack"),
+                        "-o", str(tmp_path / "check.csv"), "-e", str(tmp_path / "check.log"), str(fmu(name))],
+                       capture_output=True, text=True, env=env, timeout=300)
+    log = (tmp_path / "check.log").read_text()
+    assert r.returncode == 0 and "\t0 Warning(s)" in log and "\t0 Error(s)" in log, log[-800:]
+    r = subprocess.run([str(fmi_tool("fmusim")), "--interface-type", "cs", "--stop-time", "0.5",
+                        "--output-file", str(tmp_path / "fmusim.csv"), str(fmu(name))],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "fmusim.csv").read_text().count("\n") > 2
