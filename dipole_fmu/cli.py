@@ -143,14 +143,12 @@ def make_parser():
     return parser
 
 
-def main(argv=None):
-    """Entry point of the ``dipole-fmu`` console script; returns the exit status."""
-    parser = make_parser()
-    args = parser.parse_args(argv)
+def _failure(args):
+    """Run the command; every failure the user can cause becomes one line and an exit status."""
     from .cosim.master import MasterError
+    from .cosim.results import ResultWriteError
     from .cosim.system import SystemDefinitionError
     from .fmi.build import BuildError, FMUS_BY_NAME
-    from .cosim.results import ResultWriteError
     from .fmi.loaded import FmuLoadError
     from .runner import OutputBusyError
     from .scenario import ScenarioError
@@ -161,30 +159,52 @@ def main(argv=None):
             unknown = [n for n in args.fmu if n not in FMUS_BY_NAME]
             if unknown:
                 raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
-        return args.func(args)
+        return args.func(args), None
     except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError, SspError) as exc:
-        print(f"dipole-fmu: error: {exc}", file=sys.stderr)
-        return 2
+        return 2, f"error: {exc}"
     except MasterError as exc:
-        print(f"dipole-fmu: run failed: {exc} (results up to the failure are on disk)", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:  # outside a run (a run stops by itself): building FMUs, loading
-        print("dipole-fmu: interrupted (nothing half-written is left: FMUs are built in a temporary "
-              "folder and moved into place)", file=sys.stderr)
-        return 130
+        return 1, f"run failed: {exc} (results up to the failure are on disk)"
+    except KeyboardInterrupt:
+        return 130, ""
     except ResultWriteError as exc:
-        print(f"dipole-fmu: error writing results: {exc}", file=sys.stderr)
-        return 4
+        return 4, f"error writing results: {exc}"
     except BuildError as exc:
-        print(f"dipole-fmu: build error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
+        return 1, f"build error: {' '.join(str(exc).split())}"
     except OSError as exc:  # output paths: an existing file where a folder is wanted, no permission...
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"dipole-fmu: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return 2, f"error: {where}{exc.strerror or exc}"
     except Exception as exc:  # last resort: one line, never a bare traceback
-        print(f"dipole-fmu: internal error: {type(exc).__name__}: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
+        return 1, f"internal error: {type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+def main(argv=None):
+    """Entry point of the ``dipole-fmu`` console script; returns the exit status."""
+    import signal
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    interrupted = []
+
+    def on_sigint(signum, frame):  # as Python's own handler, but remembered: a KeyboardInterrupt
+        interrupted.append(signum)  # raised inside an FMU's embedded Python comes back as an error
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGINT, on_sigint)
+    except ValueError:  # not the main thread
+        previous = None
+    try:
+        code, message = _failure(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    if interrupted and code != 130:  # Ctrl-C outside a run (a run stops by itself, with 130)
+        code, message = 130, ""
+    if code == 130 and message == "":
+        message = ("interrupted outside the run (an FMU being built is discarded: FMUs are built in a "
+                   "temporary folder and moved into place; results written so far are complete)")
+    if message:
+        print(f"dipole-fmu: {message}", file=sys.stderr)
+    return code
 
 
 def exit_without_finalization(code):

@@ -383,10 +383,16 @@ def test_third_party_fmu_problems_name_the_file(fmu_dir, tmp_path, edit, message
 def test_ctrl_c_during_the_first_use_build_is_one_line(tmp_path):
     import signal
     import time
+    import os
+    temp = tmp_path / "tmp"
+    temp.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "dipole_fmu.cli", "run", "--fmu-dir", str(tmp_path / "fmus"),
-                             "--out", str(tmp_path / "o")], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    time.sleep(1.0)  # importing and building the first FMUs takes several seconds
-    proc.send_signal(signal.SIGINT)
+                             "--out", str(tmp_path / "o")], stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            env=dict(os.environ, TMPDIR=str(temp)))
+    deadline = time.monotonic() + 60
+    while not list(temp.glob("dipole_fmu_build_*")) and time.monotonic() < deadline:
+        time.sleep(0.01)  # until the first FMU build has started
+    proc.send_signal(signal.SIGINT)  # wherever it lands before the run (build, instantiation): one line
     err = proc.communicate(timeout=120)[1]
     assert proc.returncode == 130 and err.count("\n") == 1 and "Traceback" not in err, err
     assert "interrupted" in err
