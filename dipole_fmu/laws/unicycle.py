@@ -249,6 +249,20 @@ def next_branch(branch, r, d, misalignment, g: UnicycleGains):
     return BAND if ad <= g.epsilon else REGULAR
 
 
+def decide_branch(branch, r, d, misalignment, previous_d, g: UnicycleGains):
+    """The branch decision of the law: :func:`next_branch`, and band entry on a sign change of D.
+
+    With a small epsilon a sampled loop can step over the band (D changes sign between two
+    samples while |D| > epsilon at both): in the regular branch a D of the other sign than
+    ``previous_d`` (the D of the previous decision; None before the first) enters the band, as if
+    the sample had landed in it.  The C of the native FMUs (``fmu_src/native/branch_logic.c``)
+    decides the same way (tested on long random sequences).
+    """
+    if branch == REGULAR and previous_d is not None and previous_d * d < 0.0 and r > g.r_stop:
+        return BAND
+    return next_branch(branch, r, d, misalignment, g)
+
+
 class UnicycleCommand(NamedTuple):
     """Result of :func:`unicycle_law`."""
 
@@ -291,8 +305,7 @@ def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET, previous_d=None, h
     """
     r, phi, th, h, d, misalignment, speed = unicycle_geometry(x, y, theta, g)
     if not hold:
-        crossed = branch == REGULAR and previous_d is not None and previous_d * d < 0.0
-        branch = BAND if crossed and r > g.r_stop else next_branch(branch, r, d, misalignment, g)
+        branch = decide_branch(branch, r, d, misalignment, previous_d, g)
     if branch == REGULAR:
         u1, (u2,) = speed, generated_formulas.unicycle_regular_u2(r, phi, th, h, d, g.k)
     elif branch == BAND:
