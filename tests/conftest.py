@@ -34,6 +34,21 @@ def fmu_dir(tmp_path_factory):
     return out
 
 
+#: what the C of the native FMUs and of the formulas is compiled with
+STRICT_C = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off")
+
+
+def compile_c(target, sources, *flags, libs=()):
+    """Compile C ``sources`` into ``target`` with the machine's C compiler (skip without one);
+    ``libs`` (``-lm``) come after the sources, as the linker needs them."""
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        pytest.skip("no C compiler (gcc or cc) on this machine")
+    subprocess.run([gcc, *map(str, flags), *map(str, sources), *libs, "-o", str(target)], check=True,
+                   capture_output=True)
+    return target
+
+
 def edited_fmu(source, target, edit):
     """Copy an FMU, replacing members: ``edit(name, data)`` returns the new bytes of each member."""
     import zipfile
@@ -103,9 +118,8 @@ def feedthrough_fmu(tmp_path_factory):
     import tarfile
     import zipfile
     archive = next(FMI_CHECKERS_KIT.glob("Reference-FMUs-*.tar.gz"), None)
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    if archive is None or gcc is None:
-        reason = f"no Reference-FMUs sources in {FMI_CHECKERS_KIT} (or no C compiler)"
+    if archive is None:
+        reason = f"no Reference-FMUs sources in {FMI_CHECKERS_KIT}"
         pytest.fail(reason) if os.environ.get("DIPOLE_REQUIRE_FMI_TOOLS") else pytest.skip(reason)
     work = tmp_path_factory.mktemp("feedthrough")
     with tarfile.open(archive) as tar:
@@ -115,9 +129,8 @@ def feedthrough_fmu(tmp_path_factory):
     src = work / top
     (work / "all.c").write_text('#define FMI_VERSION 2\n#include "fmi2Functions.c"\n#include "model.c"\n'
                                 '#include "cosimulation.c"\n')
-    library = work / "Feedthrough.so"
-    subprocess.run([gcc, "-shared", "-fPIC", "-O2", "-DDISABLE_PREFIX", "-I", str(src / "include"), "-I", str(src / "src"),
-                    "-I", str(src / "Feedthrough"), str(work / "all.c"), "-o", str(library)], check=True)
+    library = compile_c(work / "Feedthrough.so", [work / "all.c"], "-shared", "-fPIC", "-O2", "-DDISABLE_PREFIX",
+                        "-I", src / "include", "-I", src / "src", "-I", src / "Feedthrough")
     fmu = work / "Feedthrough.fmu"
     with zipfile.ZipFile(fmu, "w") as z:
         z.write(src / "Feedthrough" / "FMI2.xml", "modelDescription.xml")

@@ -3,8 +3,6 @@ same long random sequences of the quantities it decides on."""
 import ctypes
 import math
 import random
-import shutil
-import subprocess
 
 import pytest
 
@@ -19,13 +17,9 @@ class UnicycleBranchParameters(ctypes.Structure):
 
 @pytest.fixture(scope="module")
 def branch_logic(tmp_path_factory):
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    if gcc is None:
-        pytest.skip("no C compiler")
-    library = tmp_path_factory.mktemp("branch_logic") / "branch_logic.so"
-    subprocess.run([gcc, "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off",
-                    "-shared", "-fPIC", str(fmu_source_dir() / "native" / "branch_logic.c"), "-lm", "-o", str(library)],
-                   check=True)
+    from conftest import STRICT_C, compile_c
+    library = compile_c(tmp_path_factory.mktemp("branch_logic") / "branch_logic.so",
+                        [fmu_source_dir() / "native" / "branch_logic.c"], *STRICT_C, "-shared", "-fPIC", libs=["-lm"])
     lib = ctypes.CDLL(str(library))
     lib.unicycle_decide_branch.argtypes = [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                            ctypes.c_int, ctypes.c_double, ctypes.POINTER(UnicycleBranchParameters)]

@@ -2,8 +2,6 @@
 import ctypes
 import math
 import random
-import shutil
-import subprocess
 
 import pytest
 
@@ -16,15 +14,10 @@ def test_committed_python_is_what_the_generator_writes():
 
 @pytest.fixture(scope="module")
 def c_formulas(tmp_path_factory):
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    if gcc is None:
-        pytest.skip("no C compiler")
+    from conftest import STRICT_C, compile_c
     work = tmp_path_factory.mktemp("formulas")
     (work / "formulas.c").write_text(codegen.c_source())
-    library = work / "formulas.so"
-    subprocess.run([gcc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off",
-                    "-shared", "-fPIC", str(work / "formulas.c"), "-lm", "-o", str(library)], check=True)
-    return ctypes.CDLL(str(library))
+    return ctypes.CDLL(str(compile_c(work / "formulas.so", [work / "formulas.c"], *STRICT_C, "-shared", "-fPIC", libs=["-lm"])))
 
 
 def _ulps(a, b):

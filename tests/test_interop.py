@@ -124,13 +124,9 @@ def test_sequential_container_matches_our_gauss_seidel_master(scenario, tmp_path
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory):
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    if gcc is None:
-        pytest.skip("no C compiler (gcc) on this machine")
-    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([gcc, "-O2", "-Wall", "-I", str(headers), str(HERE / "c_host" / "fmi2_host.c"), "-ldl",
-                    "-o", str(exe)], check=True, capture_output=True)
+    from conftest import compile_c
+    exe = compile_c(tmp_path_factory.mktemp("c_host") / "fmi2_host", [HERE / "c_host" / "fmi2_host.c"],
+                    "-O2", "-Wall", "-I", Path(fmpy.__file__).parent / "c-code", libs=["-ldl"])
     return exe
 
 
