@@ -58,7 +58,7 @@ class RunStatistics:
             if v != v:
                 self.nan.add(i)
         self.rows += 1
-        self.last_time, self.last = t, list(values)
+        self.last_time, self.last = t, values  # the masters make a new row list for every point
 
     def final(self):
         """The last row by column name (empty before the first row)."""
@@ -114,7 +114,7 @@ class ResultWriter:
         self.stats.add(t, values)
         if self.keep:
             self.times.append(t)
-            self.rows.append(list(values))
+            self.rows.append(values)
         if self._file is not None:
             self._csv.writerow([repr(t)] + [repr(v) for v in values])
             self._pending += 1
