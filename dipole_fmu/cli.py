@@ -19,7 +19,7 @@ class UsageError(Exception):
 def _build(args):
     from .fmi.build import build_all
 
-    for path in build_all(args.out, args.fmu or None):
+    for path in build_all(args.out, args.fmu or None, args.backend):
         print(f"built {path}")
     return 0
 
@@ -58,7 +58,8 @@ def _run(args):
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
     scenario = load_scenario(path, args.fmu_dir, check_parameters=False,  # checked with the overrides
                              allow_external_fmus=args.allow_external_fmus,
-                             simulation_defaults={"step": args.step, "stop_time": args.stop_time})
+                             simulation_defaults={"step": args.step, "stop_time": args.stop_time},
+                             backend=args.backend)
     scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or ())
     out = args.out or Path("out") / scenario.name
     def figures(result):  # written while the output folder is still locked
@@ -89,7 +90,7 @@ def _export_ssp(args):
     from .scenario import find_scenario, load_scenario
     from .ssp import export_ssp
 
-    scenario = load_scenario(find_scenario(args.scenario), args.fmu_dir)
+    scenario = load_scenario(find_scenario(args.scenario), args.fmu_dir, backend=args.backend)
     print(f"wrote {export_ssp(scenario, args.output)}")
     return 0
 
@@ -109,13 +110,20 @@ def make_parser():
     parser = argparse.ArgumentParser(
         prog="dipole-fmu",
         description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 FMUs.")
+    from .fmi.build import BACKENDS, FMUS_BY_NAME
+
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+
+    def backend_option(p, what):
+        p.add_argument("--backend", choices=BACKENDS, default=None if what else "python",
+                       help=what or "python: pythonfmu FMUs, embedding CPython (default); native: C, no Python "
+                                    f"inside (into <out>/native/)")
     sub = parser.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build the FMUs (validated with fmpy; needs a C compiler for the status shim)")
     b.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, help=f"output directory (default {DEFAULT_FMU_DIR})")
     b.add_argument("--fmu", action="append", metavar="NAME",
-                   help="build only this FMU (repeatable): DipoleUnicycleController, UnicyclePlant, "
-                        "DipoleBrockettController, BrockettPlant")
+                   help="build only this FMU (repeatable): " + ", ".join(FMUS_BY_NAME))
+    backend_option(b, None)
     b.set_defaults(func=_build)
     r = sub.add_parser("run", help="co-simulate a scenario (default: the paper's Fig. 3 unicycle run)")
     r.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")
@@ -132,11 +140,14 @@ def make_parser():
                    help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
     r.add_argument("--allow-external-fmus", action="store_true",
                    help="for an SSP: also load FMUs that it names outside the archive (their native code runs)")
+    backend_option(r, "the backend of the built-in FMUs, instead of the scenario's simulation.backend "
+                      "(python: pythonfmu; native: C, no Python inside)")
     r.set_defaults(func=_run)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)")
     e.add_argument("scenario", help="scenario TOML file, or the name of a shipped one")
     e.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
     e.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help="where built-in FMUs are built")
+    backend_option(e, "the backend of the FMUs put into the archive, instead of the scenario's")
     e.set_defaults(func=_export_ssp)
     n = sub.add_parser("native-env", help="print the environment a non-Python FMI host needs for our FMUs")
     n.set_defaults(func=_native_env)
@@ -155,10 +166,9 @@ def _failure(args):
     from .ssp import SspError
 
     try:
-        if getattr(args, "fmu", None):
-            unknown = [n for n in args.fmu if n not in FMUS_BY_NAME]
-            if unknown:
-                raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
+        unknown = [n for n in getattr(args, "fmu", None) or () if n not in FMUS_BY_NAME]
+        if unknown:
+            raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
         return args.func(args), None
     except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError, SspError) as exc:
         return 2, f"error: {exc}"

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .cosim.master import MASTERS
 from .cosim.system import Component, Connection
-from .fmi.build import FMUS_BY_NAME, build_fmu, is_stale
+from .fmi.build import BACKENDS, DEFAULT_BACKEND, FMUS_BY_NAME, build, fmu_path, is_stale
 from .fmi.loaded import FmuLoadError, load_fmu
 from .ssp import ANNOTATION_TYPE
 
@@ -26,8 +26,8 @@ SCENARIO_DIR = Path(str(_resources.files("dipole_fmu.scenarios")))
 DEFAULT_SCENARIO = "fig3_unicycle.toml"
 
 TOP_KEYS = {"name", "description", "simulation", "components", "connections", "output", "stop"}
-SIMULATION_KEYS = {"master", "step", "start_time", "stop_time"}
-COMPONENT_KEYS = {"fmu", "parameters"}
+SIMULATION_KEYS = {"master", "step", "start_time", "stop_time", "backend"}
+COMPONENT_KEYS = {"fmu", "parameters", "backend"}
 STOP_KEYS = {"state", "goal", "position_tolerance", "heading_tolerance", "accept_opposite_heading", "tolerance"}
 
 
@@ -88,6 +88,8 @@ class Scenario:
     record: list
     stop: StopCondition = None
     descriptions: dict = field(default_factory=dict)
+    #: the backend of the built-in FMUs (``simulation.backend``, or ``run --backend``)
+    backend: str = DEFAULT_BACKEND
 
     def component(self, name):
         return next(c for c in self.components if c.name == name)
@@ -231,13 +233,13 @@ def _check_times(where, step, start, stop, key):
         raise ScenarioError(f"{where}: {key}: {problem}")
 
 
-def resolve_fmu(spec, scenario_path, fmu_dir):
-    """Path of a component's FMU: a built-in name (built into ``fmu_dir`` if missing or stale)
-    or a path relative to the scenario file."""
+def resolve_fmu(spec, scenario_path, fmu_dir, backend=DEFAULT_BACKEND):
+    """Path of a component's FMU: a built-in name (the FMU of ``backend``, built under ``fmu_dir``
+    if missing or stale) or a path relative to the scenario file."""
     if spec in FMUS_BY_NAME:
-        path = Path(fmu_dir) / f"{spec}.fmu"
-        if is_stale(spec, path):
-            build_fmu(spec, fmu_dir)
+        path = fmu_path(fmu_dir, spec, backend)
+        if is_stale(spec, path, backend):
+            build(spec, fmu_dir, backend)
         return path
     path = (Path(scenario_path).parent / spec).resolve()
     if not path.is_file():
@@ -275,7 +277,8 @@ def _read_scenario_text(path):
     return data.decode("utf-8-sig")
 
 
-def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=False, simulation_defaults=None):
+def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=False, simulation_defaults=None,
+                  backend=None):
     """Read and validate a scenario file: TOML, or an SSP archive (``.ssp``).
 
     Parameters
@@ -292,6 +295,8 @@ def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=Fals
     simulation_defaults : dict or None
         ``[simulation]`` values to use where the file has none (``--step`` for an SSP from another
         tool, which carries no step).
+    backend : str or None
+        The backend of the built-in FMUs, instead of the file's ``simulation.backend``.
 
     Returns
     -------
@@ -306,7 +311,7 @@ def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=Fals
         except SspError as exc:
             raise ScenarioError(str(exc)) from None
         _fill(raw, simulation_defaults)
-        return scenario_from_dict(raw, path, fmu_dir, check_parameters)
+        return scenario_from_dict(raw, path, fmu_dir, check_parameters, backend)
     try:
         raw = tomllib.loads(_read_scenario_text(path))
     except FileNotFoundError:
@@ -324,7 +329,7 @@ def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=Fals
     except RecursionError:
         raise ScenarioError(f"{f}: invalid TOML: nested too deeply") from None
     _fill(raw, simulation_defaults)
-    return scenario_from_dict(raw, path, fmu_dir, check_parameters)
+    return scenario_from_dict(raw, path, fmu_dir, check_parameters, backend)
 
 
 def _fill(raw, simulation_defaults):
@@ -334,8 +339,17 @@ def _fill(raw, simulation_defaults):
         raw["simulation"] = {**{k: v for k, v in simulation_defaults.items() if v is not None}, **(sim or {})}
 
 
-def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
-    """Validate a scenario given as a dictionary (the TOML structure); errors name ``path``."""
+def _backend(where, value):
+    if value not in BACKENDS:
+        raise ScenarioError(f"{where}: unknown backend {value!r}; choose from {', '.join(BACKENDS)}")
+    return value
+
+
+def scenario_from_dict(raw, path, fmu_dir, check_parameters=True, backend=None):
+    """Validate a scenario given as a dictionary (the TOML structure); errors name ``path``.
+
+    ``backend`` (``"python"`` or ``"native"``) replaces the scenario's ``simulation.backend``
+    (a component's own ``backend`` key stays)."""
     path = Path(path)
     f = str(path)
     _check_keys(f, raw, TOP_KEYS)
@@ -353,6 +367,8 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
     start = _number(f"{f}: simulation.start_time", sim.get("start_time", 0.0))
     stop = _number(f"{f}: simulation.stop_time", sim["stop_time"])
     _check_times(f, step, start, stop, "simulation")
+    if backend is None:
+        backend = _backend(f"{f}: simulation.backend", sim.get("backend", DEFAULT_BACKEND))
 
     comps_raw = raw.get("components")
     if not isinstance(comps_raw, dict) or not comps_raw:
@@ -367,7 +383,8 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
         _check_keys(where, table, COMPONENT_KEYS)
         if "fmu" not in table or not isinstance(table["fmu"], str):
             raise ScenarioError(f"{where}.fmu: missing (a built-in FMU name or a path to an .fmu file)")
-        fmu = resolve_fmu(table["fmu"], path, fmu_dir)
+        own = _backend(f"{where}.backend", table["backend"]) if "backend" in table else backend
+        fmu = resolve_fmu(table["fmu"], path, fmu_dir, own)
         if fmu is None:
             raise ScenarioError(f"{where}.fmu: unknown FMU {table['fmu']!r}{_hint(table['fmu'], FMUS_BY_NAME)}"
                                 " (neither a built-in FMU nor an existing file)")
@@ -479,4 +496,4 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True):
     if not isinstance(description, str):
         raise ScenarioError(f"{f}: description: expected a string, got {description!r}")
     return Scenario(path, name, description, components, connections,
-                    master, step, start, stop, record, stop_cond, descriptions)
+                    master, step, start, stop, record, stop_cond, descriptions, backend)

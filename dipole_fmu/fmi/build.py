@@ -218,8 +218,8 @@ def build_fmu(model_name, out_dir):
         replacements[f"binaries/linux64/{model_name}.pythonfmu.so"] = pythonfmu_binary
         guid = ET.fromstring(replacements["modelDescription.xml"]).get("guid")
         replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n{guid}\n"
-        info = {"model_name": model_name, "source_digest": digest, "bundle": bundle_name(digest),
-                "status_shim": True}
+        info = {"model_name": model_name, "source_digest": digest, "backend": "python",
+                "bundle": bundle_name(digest), "status_shim": True}
         replacements[BUILD_INFO] = json.dumps(info, indent=2)
         _rewrite_zip(target, replacements)
         problems = validate_fmu(str(target))
@@ -230,20 +230,60 @@ def build_fmu(model_name, out_dir):
     return final
 
 
-def build_all(out_dir, names=None):
-    """Build the default FMUs (or the named ones) into ``out_dir``; returns their paths."""
-    return [build_fmu(name, out_dir) for name in (names or [f.model_name for f in FMUS if f.default])]
+#: The backends an FMU is built with: ``python`` (pythonfmu, the default) and ``native`` (C, no
+#: Python inside: :mod:`dipole_fmu.fmi.native`).
+BACKENDS = ("python", "native")
+DEFAULT_BACKEND = "python"
 
 
-def built_digest(fmu_path):
-    """Source digest recorded in a built FMU, or None if it has none (not built by us)."""
+def backend_dir(fmu_dir, backend=DEFAULT_BACKEND):
+    """Where the FMUs of a backend are under an FMU folder: the folder itself for pythonfmu, its
+    ``native/`` subfolder for the native FMUs (a model has one name in both backends)."""
+    return Path(fmu_dir) if backend == "python" else Path(fmu_dir) / backend
+
+
+def fmu_path(fmu_dir, model_name, backend=DEFAULT_BACKEND):
+    """Path of a built-in FMU of a backend under ``fmu_dir``."""
+    return backend_dir(fmu_dir, backend) / f"{model_name}.fmu"
+
+
+def build(model_name, fmu_dir, backend=DEFAULT_BACKEND):
+    """Build one FMU of ``backend`` into its place under ``fmu_dir`` (:func:`fmu_path`)."""
+    if backend not in BACKENDS:
+        raise BuildError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    if backend == "native":
+        from .native import build_native_fmu
+        return build_native_fmu(model_name, backend_dir(fmu_dir, backend))
+    return build_fmu(model_name, fmu_dir)
+
+
+def build_all(fmu_dir, names=None, backend=DEFAULT_BACKEND):
+    """Build the default FMUs (or the named ones) of ``backend`` under ``fmu_dir``; returns their paths."""
+    return [build(name, fmu_dir, backend) for name in (names or [f.model_name for f in FMUS if f.default])]
+
+
+def built_info(fmu_path):
+    """The build record of an FMU we built (a dict), or None (not built by us)."""
     try:
         with zipfile.ZipFile(fmu_path) as z:
-            return json.loads(z.read(BUILD_INFO))["source_digest"]
+            return json.loads(z.read(BUILD_INFO))
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         return None
 
 
-def is_stale(model_name, fmu_path):
+def built_digest(fmu_path):
+    """Source digest recorded in a built FMU, or None if it has none (not built by us)."""
+    return (built_info(fmu_path) or {}).get("source_digest")
+
+
+def current_digest(model_name, backend=DEFAULT_BACKEND):
+    """The source digest an FMU of ``backend`` built now would record."""
+    if backend == "native":
+        from .native import native_source_digest
+        return native_source_digest(model_name)
+    return source_digest(FMUS_BY_NAME[model_name])
+
+
+def is_stale(model_name, fmu_path, backend=DEFAULT_BACKEND):
     """True if ``fmu_path`` is missing or was built from other sources than the current ones."""
-    return built_digest(fmu_path) != source_digest(FMUS_BY_NAME[model_name])
+    return built_digest(fmu_path) != current_digest(model_name, backend)

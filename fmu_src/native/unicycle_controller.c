@@ -1,0 +1,138 @@
+/*
+ * DipoleUnicycleController: the dipole law (12)/(13) for the unicycle, as
+ * dipole_fmu.laws.unicycle.unicycle_law and the memory rule of dipole_fmu.fmi.models
+ * (README, "When the controller commits its branch"). The formulas are generated
+ * (formulas.c, from dipole_fmu/codegen.py); the branch decision is branch_logic.c.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "branch_logic.h"
+#include "formulas.h"
+#include "model.h"
+
+typedef struct {
+    double u1, u2, h, d;
+    int branch;
+} Command;
+
+static Command evaluate(const ModelState *s) {
+    const fmi2Real *v = s->real;
+    UnicycleBranchParameters g;
+    double geometry[7], u2[1]; /* r, phi, theta, h, D, theta_d - theta, tanh r (goal frame) */
+    Command c;
+    g.epsilon = v[VR_epsilon];
+    g.epsilon_exit = v[VR_epsilon_exit];
+    g.align_tol = v[VR_align_tol];
+    g.r_stop = v[VR_r_stop];
+    g.heading_mode = s->integer[VR_heading_mode];
+    unicycle_geometry(v[VR_x], v[VR_y], v[VR_theta], v[VR_x_goal], v[VR_y_goal], v[VR_theta_goal], geometry);
+    c.h = geometry[3];
+    c.d = geometry[4];
+    c.branch = unicycle_decide_branch(s->internal.branch, geometry[0], geometry[4], geometry[5],
+                                      s->internal.has_previous, s->internal.previous_d, &g);
+    if (c.branch == UNICYCLE_REGULAR) {
+        c.u1 = geometry[6];
+        unicycle_regular_u2(geometry[0], geometry[1], geometry[2], geometry[3], geometry[4], v[VR_k], u2);
+        c.u2 = u2[0];
+    } else if (c.branch == UNICYCLE_BAND || c.branch == UNICYCLE_TURN) {
+        c.u1 = c.branch == UNICYCLE_BAND ? geometry[6] : 0.0;
+        unicycle_turn_u2(geometry[5], v[VR_k], u2);
+        c.u2 = u2[0];
+    } else {
+        c.u1 = c.u2 = 0.0;
+    }
+    return c;
+}
+
+void model_reset(ModelState *s) {
+    s->internal.branch = BRANCH_UNSET;
+    s->internal.has_previous = 0;
+    s->internal.has_pending = 0;
+}
+
+void model_parameter_problems(const ModelState *s, Problems *p) {
+    const fmi2Real *v = s->real;
+    char a[32], b[32];
+    int before = p->count;
+    require_positive(p, s, VR_k);
+    require_positive(p, s, VR_epsilon);
+    require_positive(p, s, VR_epsilon_exit);
+    if (p->count == before && !(v[VR_epsilon_exit] < 2.0))
+        add_problem(p, BIT(VR_epsilon_exit), "parameter epsilon_exit = %s must be < 2 (|D| = 2|F| >= 2 on the "
+                    "flow lines must lie outside the band)", format_real(a, v[VR_epsilon_exit]));
+    else if (p->count == before && !(v[VR_epsilon] < v[VR_epsilon_exit]))
+        add_problem(p, BIT(VR_epsilon) | BIT(VR_epsilon_exit), "parameters epsilon = %s, epsilon_exit = %s: need "
+                    "epsilon < epsilon_exit (the band is left only beyond where it is entered)",
+                    format_real(a, v[VR_epsilon]), format_real(b, v[VR_epsilon_exit]));
+    require_finite(p, s, VR_x_goal);
+    require_finite(p, s, VR_y_goal);
+    require_finite(p, s, VR_theta_goal);
+    if (s->integer[VR_heading_mode] != PAPER_HEADING && s->integer[VR_heading_mode] != EXACT_HEADING)
+        add_problem(p, BIT(VR_heading_mode), "parameter heading_mode = %d must be 0 (paper) or 1 (exact heading)",
+                    (int)s->integer[VR_heading_mode]);
+    if (!(0.0 < v[VR_align_tol] && v[VR_align_tol] < 1.5707963267948966))
+        add_problem(p, BIT(VR_align_tol), "parameter align_tol = %s must be in (0, pi/2)", format_real(a, v[VR_align_tol]));
+    if (!(isfinite(v[VR_r_stop]) && v[VR_r_stop] >= 0.0))
+        add_problem(p, BIT(VR_r_stop), "parameter r_stop = %s must be a finite number >= 0", format_real(a, v[VR_r_stop]));
+}
+
+void model_changed(ModelState *s, int vr) {
+    (void)s;
+    (void)vr;
+}
+
+void model_outputs(ModelState *s, fmi2Real *real, fmi2Integer *integer) {
+    Command c = evaluate(s);
+    real[VR_u1] = c.u1;
+    real[VR_u2] = c.u2;
+    real[VR_h] = c.h;
+    real[VR_d] = c.d;
+    integer[VR_branch] = c.branch;
+    /* remembered: doStep commits the branch of the last outputs read (the memory rule) */
+    s->internal.has_pending = 1;
+    s->internal.pending[0] = c.u1;
+    s->internal.pending[1] = c.u2;
+    s->internal.pending[2] = c.h;
+    s->internal.pending[3] = c.d;
+    s->internal.pending_branch = c.branch;
+}
+
+void model_before_step(const ModelState *s, double t, double h, StepResult *result) {
+    (void)s; (void)t; (void)h; (void)result;
+}
+
+void model_advance(ModelState *s, double t, double h, StepResult *result) {
+    (void)t; (void)h; (void)result;
+    if (s->internal.has_pending) {
+        s->internal.branch = s->internal.pending_branch;
+        s->internal.previous_d = s->internal.pending[3];
+    } else {
+        Command c = evaluate(s);
+        s->internal.branch = c.branch;
+        s->internal.previous_d = c.d;
+    }
+    s->internal.has_previous = 1;
+    s->internal.has_pending = 0;
+}
+
+static int valid_branch(int branch) { return branch >= BRANCH_UNSET && branch <= UNICYCLE_AT_GOAL; }
+
+void model_internal_problems(const ModelState *s, char *message, size_t size) {
+    const ModelInternal *in = &s->internal;
+    int i;
+    message[0] = '\0';
+    if (!valid_branch(in->branch)) {
+        snprintf(message, size, "no valid branch (%d)", in->branch);
+    } else if ((in->has_previous & ~1) || (in->has_previous && !isfinite(in->previous_d))) {
+        snprintf(message, size, "invalid memory of the previous evaluation");
+    } else if (in->has_pending & ~1) {
+        snprintf(message, size, "invalid pending evaluation");
+    } else if (in->has_pending) {
+        for (i = 0; i < 4; i++)
+            if (!isfinite(in->pending[i])) break;
+        if (i < 4 || !valid_branch(in->pending_branch) || in->pending_branch == BRANCH_UNSET)
+            snprintf(message, size, "invalid pending evaluation");
+    }
+}
