@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from dipole_fmu.fmi.build import FMUS_BY_NAME, build_all
+from dipole_fmu.fmi.build import BACKENDS, FMUS_BY_NAME, build_all, fmu_path
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -28,9 +28,11 @@ def pytest_unconfigure(config):
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
-    """Directory with every FMU, freshly built (the test-support one included)."""
+    """Directory with every FMU of both backends, freshly built (the test-support one included):
+    pythonfmu ones in it, native ones in its native/ subfolder."""
     out = tmp_path_factory.mktemp("fmus")
-    build_all(out, list(FMUS_BY_NAME))
+    for backend in BACKENDS:
+        build_all(out, list(FMUS_BY_NAME), backend)
     return out
 
 
@@ -49,6 +51,14 @@ def compile_c(target, sources, *flags, libs=()):
     return target
 
 
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory):
+    """The project's C test host (tests/c_host/fmi2_host.c), compiled."""
+    import fmpy
+    return compile_c(tmp_path_factory.mktemp("c_host") / "fmi2_host", [Path(__file__).parent / "c_host" / "fmi2_host.c"],
+                     "-O2", "-Wall", "-I", Path(fmpy.__file__).parent / "c-code", libs=["-ldl"])
+
+
 def edited_fmu(source, target, edit):
     """Copy an FMU, replacing members: ``edit(name, data)`` returns the new bytes of each member."""
     import zipfile
@@ -60,8 +70,20 @@ def edited_fmu(source, target, edit):
 
 @pytest.fixture(scope="session")
 def fmu(fmu_dir):
-    """Path of a built FMU by model name."""
-    return lambda name: fmu_dir / f"{name}.fmu"
+    """Path of a built pythonfmu FMU by model name."""
+    return lambda name: fmu_path(fmu_dir, name, "python")
+
+
+@pytest.fixture(scope="session")
+def native_fmu(fmu_dir):
+    """Path of a built native FMU by model name."""
+    return lambda name: fmu_path(fmu_dir, name, "native")
+
+
+@pytest.fixture(scope="module", params=BACKENDS)
+def fmu_of_each_backend(request, fmu_dir):
+    """Path of a built FMU by model name, once per backend (a test using it runs for each)."""
+    return lambda name: fmu_path(fmu_dir, name, request.param)
 
 
 #: The offline build kit of the third-party FMI tools (read-only, beside the repository).
@@ -136,3 +158,50 @@ def feedthrough_fmu(tmp_path_factory):
         z.write(src / "Feedthrough" / "FMI2.xml", "modelDescription.xml")
         z.write(library, "binaries/linux64/Feedthrough.so")
     return fmu
+
+
+def _native_state_type(n_variables):
+    """The serialized state of a native FMU with ``n_variables`` variables, as ctypes: the layout of
+    StoredState in fmu_src/native/fmi2_cosim.c and ModelState in model.h (the size is checked)."""
+    import ctypes as c
+
+    class Internal(c.Structure):
+        _fields_ = [("branch", c.c_int), ("has_previous", c.c_int), ("previous_d", c.c_double),
+                    ("has_pending", c.c_int), ("pending", c.c_double * 4), ("pending_branch", c.c_int),
+                    ("plant", c.c_double * 3)]
+
+    class Model(c.Structure):
+        _fields_ = [("real", c.c_double * n_variables), ("integer", c.c_int * n_variables), ("mode", c.c_int),
+                    ("parameters_unchecked", c.c_int), ("internal", Internal)]
+
+    class Stored(c.Structure):
+        _fields_ = [("magic", c.c_char * 8), ("guid", c.c_char * 48), ("s", Model)]
+    return Stored
+
+
+def edited_state(instance, raw, values=(), branch=None, plant=None):
+    """A serialized FMU state of ``instance`` (either backend) with variable values, the latched
+    branch or the plant state replaced: how a test makes a state that must be refused."""
+    import json
+    values = dict(values)
+    if raw.startswith(b"DIPOLEF2"):  # native: the C struct
+        md = {v.name: v for v in instance.model_description.modelVariables}
+        stored = _native_state_type(len(md)).from_buffer_copy(raw)
+        assert len(raw) == len(bytes(stored))
+        for name, value in values.items():
+            array = stored.s.integer if md[name].type == "Integer" else stored.s.real
+            array[md[name].valueReference] = value
+        if branch is not None:
+            stored.s.internal.branch = int(branch)
+        if plant is not None:
+            for i, value in plant.items():
+                stored.s.internal.plant[i] = value
+        return bytes(stored)
+    state = json.loads(raw)  # pythonfmu: our JSON
+    state["values"].update(values)
+    if branch is not None:
+        state["internal"]["branch"] = branch
+    if plant is not None:
+        for i, value in plant.items():
+            state["internal"]["state"][i] = value
+    return json.dumps(state).encode()

@@ -17,6 +17,13 @@ def test_build_writes_valid_fmus(tmp_path):
     assert all(validate_fmu(str(p)) == [] for p in (tmp_path / "fmus").iterdir())
 
 
+def test_build_native_writes_valid_fmus_into_native(tmp_path):
+    r = _cli("build", "--backend", "native", "--out", str(tmp_path / "fmus"), "--fmu", "DipoleBrockettController")
+    assert r.returncode == 0, r.stderr
+    built = tmp_path / "fmus" / "native" / "DipoleBrockettController.fmu"
+    assert r.stdout == f"built {built}\n" and validate_fmu(str(built)) == []
+
+
 def test_unknown_fmu_is_one_line_and_exit_2(tmp_path):
     r = _cli("build", "--out", str(tmp_path), "--fmu", "Nope")
     assert r.returncode == 2

@@ -18,7 +18,8 @@ UNITS = {"m", "rad", "m/s", "rad/s", "1/s"}
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_fmpy_validate_finds_no_problem(fmu, name):
+def test_fmpy_validate_finds_no_problem(fmu_of_each_backend, name):
+    fmu = fmu_of_each_backend
     assert validate_fmu(str(fmu(name))) == []
     result = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(fmu(name))],
                             capture_output=True, text=True)
@@ -26,8 +27,8 @@ def test_fmpy_validate_finds_no_problem(fmu, name):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_model_description_is_complete(fmu, name):
-    md = read_model_description(str(fmu(name)))
+def test_model_description_is_complete(fmu_of_each_backend, name):
+    md = read_model_description(str(fmu_of_each_backend(name)))
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     units = {u.name for u in md.unitDefinitions}
     assert units <= UNITS | {"m2", "1/(m.s)", "s"}

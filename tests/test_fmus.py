@@ -14,6 +14,12 @@ UNICYCLE_POINTS = [(0.1, 0.5, -math.pi / 2), (-1.0, 2.0, 0.3), (0.0, 0.0, 0.0), 
 BROCKETT_POINTS = [(1.0, 1.0, 1.0), (0.0, 1.0, 1.0), (-0.3, 0.2, 0.0), (1e-9, -1.0, 2.0), (0.0, 0.0, 0.0)]
 
 
+@pytest.fixture(scope="module")
+def fmu(fmu_of_each_backend):
+    """Every test here runs on the pythonfmu and on the native FMU of each model."""
+    return fmu_of_each_backend
+
+
 @pytest.fixture
 def instance(fmu):
     made = []

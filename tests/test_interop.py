@@ -122,14 +122,6 @@ def test_sequential_container_matches_our_gauss_seidel_master(scenario, tmp_path
     assert np.max(np.abs(theirs - mine)) < TOL
 
 
-@pytest.fixture(scope="module")
-def c_host(tmp_path_factory):
-    from conftest import compile_c
-    exe = compile_c(tmp_path_factory.mktemp("c_host") / "fmi2_host", [HERE / "c_host" / "fmi2_host.c"],
-                    "-O2", "-Wall", "-I", Path(fmpy.__file__).parent / "c-code", libs=["-ldl"])
-    return exe
-
-
 @pytest.mark.parametrize("master", [GaussSeidelMaster, JacobiMaster])
 def test_native_c_host_matches_our_master_bit_for_bit(scenario, c_host, master, tmp_path):
     from dipole_fmu.cosim.system import stepping_order

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import edited_state
 from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings, strategies as st
 
@@ -35,6 +36,12 @@ OUTPUTS = {
 }
 ROOT = Path(__file__).resolve().parents[1]
 FIXED = {"UnicyclePlant": "x0", "BrockettPlant": "x3_0", "DipoleUnicycleController": "heading_mode"}
+
+
+@pytest.fixture(scope="module")
+def fmu(fmu_of_each_backend):
+    """Every test here runs on the pythonfmu and on the native FMU of each model."""
+    return fmu_of_each_backend
 
 
 @pytest.fixture
@@ -404,23 +411,19 @@ def test_invalid_fmu_states_are_refused_with_fmi2_error(instance, case):
     p.set(u1=0.5, u2=0.1)
     p.doStep(0.0, 0.1)
     good = p.get("x", "y", "theta")
-    state = _json.loads(_state_bytes(p))
     if case == "nan in a value":
-        state["values"]["u1"] = math.nan
-        raw = _json.dumps(state).encode()
+        raw = edited_state(p, _state_bytes(p), {"u1": math.nan})
     elif case == "nan in the plant":
-        state["internal"]["state"][0] = math.nan
-        raw = _json.dumps(state).encode()
+        raw = edited_state(p, _state_bytes(p), plant={0: math.nan})
     elif case == "garbage bytes":
         raw = b"\x00\xffnot a state"
     else:
         c = instance("DipoleUnicycleController", "c")
         c.initialize()
         raw = _state_bytes(c)
-    restored = p.fmu.deSerializeFMUstate(raw)
-    with pytest.raises(FMICallException) as info:
-        p.fmu.setFMUstate(restored)
-    assert info.value.status == 3 and "fmi2SetFMUstate refused" in p.messages[-1][2]
+    with pytest.raises(FMICallException) as info:  # the native FMU refuses bytes that are no state of
+        p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(raw))  # its own at once, pythonfmu when set
+    assert info.value.status == 3 and "FMUstate refused" in p.messages[-1][2]
     assert p.get("x", "y", "theta") == good  # the current state is kept, the instance usable
     p.doStep(0.1, 0.1)
 
@@ -457,21 +460,20 @@ def test_a_restored_state_keeps_the_error_contract_and_the_parameter_checks(inst
     import json as _json
     p = instance("DipoleUnicycleController", "c")
     p.initialize()
-    good = _json.loads(_state_bytes(p))
-    off = dict(good, values=dict(good["values"], error_reporting=0))
-    p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(_json.dumps(off).encode()))
+    good = _state_bytes(p)
+    off = edited_state(p, good, {"error_reporting": 0})
+    p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(off))
     with pytest.raises(FMICallException) as info:
         p.doStep(0.0, -1.0)
     assert info.value.status == 3  # still fmi2Error: the shim's setting is not taken from a state
     for values in ({"k": -5.0}, {"epsilon": 0.0}, {"heading_mode": 7}):
-        bad = dict(good, values=dict(good["values"], **values))
         with pytest.raises(FMICallException) as info:
-            p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(_json.dumps(bad).encode()))
+            p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(edited_state(p, good, values)))
         assert info.value.status == 3 and "fmi2SetFMUstate refused" in p.messages[-1][2], values
-    for branch in (True, 1.0):
-        bad = dict(good, internal=dict(good["internal"], branch=branch))
+    native = good.startswith(b"DIPOLEF2")
+    for branch in ((7, -2) if native else (True, 1.0)):
         with pytest.raises(FMICallException):
-            p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(_json.dumps(bad).encode()))
+            p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(edited_state(p, good, branch=branch)))
     with pytest.raises(FMICallException) as info:  # nested deeper than the JSON reader goes
         p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(b"[" * 100_000))
     assert info.value.status == 3

@@ -133,6 +133,10 @@ BAD = [
     (FIG3.replace("epsilon = 1e-3", "epsilon = 3.0"), "need epsilon < epsilon_exit (the band"),
     (FIG3.replace("stop_time = 30.0", "stop_time = inf"), "simulation.stop_time: expected a finite number, got inf"),
     (FIG3.replace("step = 1e-3", "step = 1e-12"), "gives more than 100,000,000 steps"),
+    (FIG3.replace('master = "gauss-seidel"', 'master = "gauss-seidel"\nbackend = "rust"'),
+     "simulation.backend: unknown backend 'rust'; choose from python, native"),
+    (FIG3.replace('[components.plant]\nfmu = "UnicyclePlant"', '[components.plant]\nfmu = "UnicyclePlant"\nbackend = 1'),
+     "components.plant.backend: unknown backend 1; choose from python, native"),
     (FIG3.replace('name = "fig3_unicycle"', "name = 5"), "name: expected a simple name"),
     (FIG3.replace('name = "fig3_unicycle"', 'name = "../../x"'), "name: expected a simple name"),
 ]
@@ -165,13 +169,14 @@ def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path, name):
 
 @pytest.mark.parametrize("mode,status", [(1, "fmi2Warning"), (2, "fmi2Discard"), (4, "fmi2Fatal")])
 @pytest.mark.parametrize("master", ["gauss-seidel", "jacobi"])
-def test_failing_fmu_mid_run_keeps_the_results_up_to_the_failure(fmu_dir, tmp_path, mode, status, master):
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_failing_fmu_mid_run_keeps_the_results_up_to_the_failure(fmu_dir, tmp_path, mode, status, master, backend):
     text = FIG3.replace('fmu = "UnicyclePlant"', 'fmu = "FaultyUnicyclePlant"').replace(
         "theta0 = -1.5707963267948966 }", f"theta0 = -1.5707963267948966, fail_time = 0.5, fail_mode = {mode} }}")
     path = tmp_path / "faulty.toml"
     path.write_text(text)
     r = _cli("run", str(path), "--master", master, "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir),
-             cwd=tmp_path)
+             "--backend", backend, cwd=tmp_path)
     assert r.returncode == 1 and "Traceback" not in r.stderr and r.stderr.count("\n") == 1
     assert "plant at t=0.5: fmi2DoStep returned " + status in r.stderr
     assert "injected fault in doStep at t=0.5" in r.stderr

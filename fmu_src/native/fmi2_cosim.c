@@ -39,14 +39,21 @@ static const char *CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDisca
 
 /* -- shared helpers of the models ------------------------------------------------------------ */
 const char *format_real(char buf[32], double value) {
-    int precision;
+    /* Python's repr: the fewest significant digits that read back as the same double, positional
+       for decimal exponents in [-4, 16), else scientific; "1.0", not "1" */
+    int digits, exponent;
     if (isnan(value)) return strcpy(buf, "nan");
     if (isinf(value)) return strcpy(buf, value > 0 ? "inf" : "-inf");
-    for (precision = 1; precision <= 17; precision++) {
-        snprintf(buf, 32, "%.*g", precision, value);
+    for (digits = 1; digits < 17; digits++) {
+        snprintf(buf, 32, "%.*e", digits - 1, value);
         if (strtod(buf, NULL) == value) break;
     }
-    if (!strpbrk(buf, ".e")) strcat(buf, ".0"); /* as Python's repr: 1.0, not 1 */
+    snprintf(buf, 32, "%.*e", digits - 1, value);
+    exponent = atoi(strchr(buf, 'e') + 1);
+    if (exponent >= -4 && exponent < 16) { /* else %e is already repr's form: 1.5e-05, 1e+16 */
+        snprintf(buf, 32, "%.*f", digits - 1 - exponent > 0 ? digits - 1 - exponent : 0, value);
+        if (!strchr(buf, '.')) strcat(buf, ".0");
+    }
     return buf;
 }
 
@@ -162,8 +169,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
-        log_message(&probe, fmi2Error, "fmi2Instantiate: GUID %s is not this FMU's (%s): the modelDescription.xml "
-                    "belongs to another build", fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+        log_message(&probe, fmi2Error, "fmi2Instantiate refused: the GUID does not match this FMU's "
+                    "modelDescription.xml (GUID given: %s, this binary's: %s)", fmuGUID ? fmuGUID : "none", MODEL_GUID);
         return NULL;
     }
     c = (Instance *)calloc(1, sizeof *c);
