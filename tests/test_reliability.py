@@ -501,3 +501,28 @@ def test_an_fmu_that_unpacks_beyond_the_limit_is_refused(fmu, tmp_path, monkeypa
     with pytest.raises(loaded.FmuLoadError, match="unpacks to .* bytes, more than 100,000"):
         loaded.load_fmu(copy)
     assert set(Path(__import__("tempfile").gettempdir()).glob("dipole_fmu_*")) == folders  # nothing left
+
+
+@pytest.mark.parametrize("calls,refused", [
+    (["exit"], "fmi2ExitInitializationMode: not allowed in instantiated"),
+    (["terminate"], "fmi2Terminate: not allowed in instantiated"),
+    (["setup", "enter", "enter"], "fmi2EnterInitializationMode: not allowed in initialization mode"),
+    (["setup", "enter", "setup"], "fmi2SetupExperiment: not allowed in initialization mode"),
+    (["setup", "enter", "step"], "doStep at t=0.0 before a successful initialization"),
+    (["setup", "enter", "exit", "exit"], "fmi2ExitInitializationMode: not allowed in step mode"),
+    (["setup", "enter", "exit", "terminate", "terminate"], "fmi2Terminate: not allowed in terminated"),
+])
+def test_calls_in_the_wrong_mode_are_refused_and_the_instance_stays_usable(instance, calls, refused):
+    f = instance("DipoleUnicycleController")
+    do = {"setup": lambda: f.fmu.setupExperiment(startTime=0.0), "enter": f.fmu.enterInitializationMode,
+          "exit": f.fmu.exitInitializationMode, "terminate": f.fmu.terminate, "step": lambda: f.fmu.doStep(0.0, 1e-3)}
+    for call in calls[:-1]:
+        do[call]()
+    with pytest.raises(FMICallException) as info:
+        do[calls[-1]]()
+    assert info.value.status == 3 and f.messages[-1][2] == f"DipoleUnicycleController: {refused}"
+    f.fmu.reset()  # FMI 2.0's way back; then the whole sequence works
+    f.initialize()
+    f.set(x=0.1, y=0.5, theta=0.0)
+    f.doStep(0.0, 1e-3)
+    assert f.get("branch") == [0]

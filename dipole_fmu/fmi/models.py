@@ -24,6 +24,10 @@ from .interface import (DISCRETE, ERROR_REPORTING, FIXED, INPUT, INTEGER, OUTPUT
 
 #: fmi2Error, for :meth:`FmuModel.refuse`
 ERROR = 3
+#: FMI 2.0 co-simulation modes (:attr:`FmuModel.mode`, part of the FMU state); the native FMUs'
+#: ``Mode`` of fmu_src/native/model.h, with the same names in messages
+INSTANTIATED, INITIALIZATION, STEP, TERMINATED = range(4)
+MODE_NAMES = ("instantiated", "initialization mode", "step mode", "terminated")
 
 
 def is_finite_number(value):
@@ -55,11 +59,26 @@ class FmuModel:
         self.log = log or (lambda message, status=None: None)
         self.variables = {v.name: v for v in self.interface}
         self.values = {v.name: v.start for v in self.interface if v.causality != OUTPUT}
-        self.initialized = False
+        #: the FMI mode: INSTANTIATED, INITIALIZATION, STEP or TERMINATED
+        self.mode = INSTANTIATED
         #: tunable parameters were set after initialization and their combination is not checked yet
         self.parameters_unchecked = False
-        self.terminated = False
         self.reset_internal()
+
+    @property
+    def initialized(self):
+        """Initialization mode was left successfully (step mode, or terminated since)."""
+        return self.mode in (STEP, TERMINATED)
+
+    @property
+    def terminated(self):
+        return self.mode == TERMINATED
+
+    def in_mode(self, call, *modes):
+        """True if the FMU is in one of ``modes``; else the call is refused (fmi2Error) naming it."""
+        if self.mode in modes:
+            return True
+        return self.refuse(f"{self.model_name}: {call}: not allowed in {MODE_NAMES[self.mode]}")
 
     # -- hooks -------------------------------------------------------------------------
     def reset_internal(self):
@@ -135,12 +154,25 @@ class FmuModel:
             self.parameters_unchecked = True
         return True
 
+    def setup_experiment(self):
+        """fmi2SetupExperiment: allowed only before initialization mode."""
+        return self.in_mode("fmi2SetupExperiment", INSTANTIATED)
+
+    def enter_initialization_mode(self):
+        """fmi2EnterInitializationMode."""
+        if self.in_mode("fmi2EnterInitializationMode", INSTANTIATED):
+            self.mode = INITIALIZATION
+            return True
+        return False
+
     def exit_initialization_mode(self):
         """Check the parameters (the message names the bad ones) and leave initialization."""
+        if not self.in_mode("fmi2ExitInitializationMode", INITIALIZATION):
+            return False
         problems = self.parameter_problems()
         if problems:
             return self.refuse(f"{self.model_name}: " + "; ".join(problems))
-        self.initialized = True
+        self.mode = STEP
         self.parameters_unchecked = False
         self.initialization_done()
         return True
@@ -152,11 +184,11 @@ class FmuModel:
         """fmi2DoStep; returns True (fmi2OK).  Refused (nothing advances) before a successful
         initialization, or while tunable parameters set since the last step form an invalid
         combination (the values stay, so that the host can correct them)."""
-        if not self.initialized:
-            self.refuse(f"{self.model_name}: doStep at t={current_time!r} before a successful initialization")
-            return True
         if self.terminated:
             self.refuse(f"{self.model_name}: doStep at t={current_time!r} after fmi2Terminate")
+            return True
+        if not self.initialized:
+            self.refuse(f"{self.model_name}: doStep at t={current_time!r} before a successful initialization")
             return True
         if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size > 0.0):
             self.refuse(f"{self.model_name}: doStep refused: the communication step {step_size!r} at "
@@ -172,12 +204,14 @@ class FmuModel:
         return True
 
     def terminate(self):
-        """fmi2Terminate: no doStep and no set is accepted afterwards (until fmi2Reset)."""
-        self.terminated = True
+        """fmi2Terminate (from initialization or step mode): no doStep and no set is accepted
+        afterwards (until fmi2Reset)."""
+        if self.in_mode("fmi2Terminate", INITIALIZATION, STEP):
+            self.mode = TERMINATED
 
     def get_state(self):
         """Snapshot for fmi2GetFMUstate (JSON-serializable, floats round-trip exactly)."""
-        return {"model": self.model_name, "values": dict(self.values), "initialized": self.initialized,
+        return {"model": self.model_name, "values": dict(self.values), "mode": self.mode,
                 "parameters_unchecked": self.parameters_unchecked, "internal": self.internal_state()}
 
     def state_problems(self, state):
@@ -198,8 +232,9 @@ class FmuModel:
                   else is_finite_number(value))
             if not ok:
                 problems.append(f"{name} = {value!r} is not a valid {var.type}")
-        if not isinstance(state.get("initialized"), bool):
-            problems.append("no initialization flag")
+        mode = state.get("mode")
+        if type(mode) is not int or mode not in range(len(MODE_NAMES)):
+            problems.append(f"no valid mode ({mode!r})")
         return problems or self.internal_problems(state.get("internal")) or self._candidate_problems(values)
 
     def _candidate_problems(self, values):
@@ -230,7 +265,7 @@ class FmuModel:
         self.values = dict(state["values"])
         self.values[ERROR_REPORTING.name] = reporting  # the shim's setting, not the saved one's
         self.changed_parameters()
-        self.initialized = state["initialized"]
+        self.mode = state["mode"]
         self.parameters_unchecked = bool(state.get("parameters_unchecked", False))
         self.restore_internal(state["internal"])
         return True

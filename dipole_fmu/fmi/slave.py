@@ -67,6 +67,12 @@ class ModelSlave(Fmi2Slave):
         self.model = self.model_class(log=lambda message, status=0: self.log(message, Fmi2Status(status)))
         register_interface(self, self.model)
 
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.model.setup_experiment()
+
+    def enter_initialization_mode(self):
+        self.model.enter_initialization_mode()
+
     def exit_initialization_mode(self):
         self.model.exit_initialization_mode()
 
