@@ -9,8 +9,9 @@ measured in the same run (these machines are noisy: compare ratios, not absolute
 Engines: ``ours-gs`` and ``ours-jacobi`` (dipole_fmu masters on fmpy), ``fmpy-loop`` (the peer:
 the Gauss-Seidel loop a user writes with plain fmpy, ``FMU2Slave.getReal/setReal/doStep``), ``ecos`` (in-process,
 and ``ecos-pinned`` under ``taskset -c 1``), ``container`` (fmu-manipulation-toolbox container
-FMU under fmpy), ``c-host`` (tests/c_host/fmi2_host.c). Engines that are not installed are
-reported as skipped with the reason.
+FMU under fmpy), ``c-host`` (tests/c_host/fmi2_host.c). An engine name ending in ``-native`` runs
+the same loop on the native FMUs (``--backend native``; the C host then with an empty
+environment). Engines that are not installed are reported as skipped with the reason.
 """
 from __future__ import annotations
 
@@ -27,12 +28,19 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3
-ENGINES = ["ours-gs", "ours-jacobi", "fmpy-loop", "ecos", "ecos-pinned", "container", "c-host"]
+ENGINES = ["ours-gs", "ours-jacobi", "fmpy-loop", "ecos", "ecos-pinned", "container", "c-host",
+           "ours-gs-native", "ours-jacobi-native", "fmpy-loop-native", "ecos-pinned-native", "c-host-native"]
+NATIVE = "-native"
 
 
-def _scenario(fmu_dir):
+def _backend(engine):
+    """(engine without the backend suffix, backend)."""
+    return (engine[:-len(NATIVE)], "native") if engine.endswith(NATIVE) else (engine, "python")
+
+
+def _scenario(fmu_dir, backend="python"):
     from dipole_fmu.scenario import find_scenario, load_scenario
-    sc = load_scenario(find_scenario("fig3_unicycle"), fmu_dir)
+    sc = load_scenario(find_scenario("fig3_unicycle"), fmu_dir, backend=backend)
     sc.record = [("plant", "x"), ("plant", "y"), ("plant", "theta"), ("controller", "u1"), ("controller", "u2")]
     sc.step = H
     return sc
@@ -40,7 +48,8 @@ def _scenario(fmu_dir):
 
 def run_engine(engine, steps, fmu_dir, work):
     """Run one engine in this process; returns (stepping seconds, final plant x)."""
-    sc = _scenario(fmu_dir)
+    engine, backend = _backend(engine)
+    sc = _scenario(fmu_dir, backend)
     T = steps * H
     if engine in ("ours-gs", "ours-jacobi"):
         from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster
@@ -109,7 +118,7 @@ def _fmpy_loop(sc, steps):
     return elapsed, x
 
 
-def _c_host(steps, fmu_dir, work):
+def _c_host(steps, fmu_dir, work, backend):
     import fmpy
     from fmpy import extract
     from dipole_fmu.cosim.system import stepping_order
@@ -120,32 +129,35 @@ def _c_host(steps, fmu_dir, work):
     exe = Path(work) / "fmi2_host"
     subprocess.run([gcc, "-O2", "-I", str(Path(fmpy.__file__).parent / "c-code"),
                     str(ROOT / "tests" / "c_host" / "fmi2_host.c"), "-ldl", "-o", str(exe)], check=True)
-    sc = _scenario(fmu_dir)
+    sc = _scenario(fmu_dir, backend)
     dirs = {c.name: extract(str(c.fmu)) for c in sc.components}
     order = stepping_order([c.name for c in sc.components], sc.connections, sc.descriptions)
-    text = system_description(sc, order, dirs, "gauss-seidel", steps)
+    # the host prints only the last point: its loop time (measured inside it) is exchange and doStep
+    text = system_description(sc, order, dirs, "gauss-seidel", steps, every=steps)
     cmd = ["/usr/bin/time", "-f", "%e %M", str(exe)] if Path("/usr/bin/time").exists() else [str(exe)]
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, input=text, capture_output=True, text=True, env=native_environment())
+    env = {} if backend == "native" else native_environment()  # the native FMUs need nothing
+    r = subprocess.run(cmd, input=text, capture_output=True, text=True, env=env)
     elapsed = time.perf_counter() - t0
     if r.returncode != 0:
         return {"skipped": f"c host failed: {r.stderr.strip()[-300:]}"}
     rss = None
     if cmd[0] == "/usr/bin/time":
         rss = int(r.stderr.strip().splitlines()[-1].split()[1])
-    return {"seconds": elapsed, "peak_rss_mb": rss / 1024 if rss else None,
+    loop = [float(line.split()[1]) for line in r.stderr.splitlines() if line.startswith("loop_seconds ")]
+    return {"seconds": loop[0] if loop else elapsed, "process_seconds": elapsed, "peak_rss_mb": rss / 1024 if rss else None,
             "final_x": float(r.stdout.splitlines()[-1].split(",")[1])}
 
 
 def measure(engine, steps, fmu_dir):
     """Run ``engine`` in a subprocess; returns a dict (seconds, steps/s, peak RSS) or a skip reason."""
     with tempfile.TemporaryDirectory() as work:
-        if engine == "c-host":
-            out = _c_host(steps, fmu_dir, work)
+        if _backend(engine)[0] == "c-host":
+            out = _c_host(steps, fmu_dir, work, _backend(engine)[1])
         else:
             cmd = [sys.executable, __file__, "--child", engine, "--steps", str(steps), "--fmu-dir", str(fmu_dir),
                    "--work", work]
-            if engine == "ecos-pinned":
+            if _backend(engine)[0] == "ecos-pinned":
                 if shutil.which("taskset") is None:
                     return {"skipped": "no taskset"}
                 cmd = ["taskset", "-c", "1"] + cmd
@@ -183,23 +195,27 @@ def main(argv=None):
         sys.stdout.flush()
         os._exit(0)
     from dipole_fmu.scenario import load_scenario, find_scenario
-    load_scenario(find_scenario("fig3_unicycle"), args.fmu_dir)  # builds the FMUs if needed
+    for backend in ("python", "native"):  # builds the FMUs if needed
+        load_scenario(find_scenario("fig3_unicycle"), args.fmu_dir, backend=backend)
     results = {}
     for engine in args.engines:
         runs = [measure(engine, args.steps, args.fmu_dir) for _ in range(args.repeat)]
         ok = [r for r in runs if "seconds" in r]
         results[engine] = min(ok, key=lambda r: r["seconds"]) if ok else runs[0]
     base = results.get("ours-gs", {}).get("steps_per_s")
+    native = results.get("ours-gs-native", {}).get("steps_per_s")
     print(f"fig3 unicycle loop, {args.steps} steps of h = {H}, best of {args.repeat}, each engine in its own process")
-    print(f"{'engine':<14}{'steps/s':>12}{'vs ours-gs':>12}{'peak RSS MB':>14}{'final x':>24}")
+    print(f"{'engine':<20}{'steps/s':>12}{'vs ours-gs':>12}{'vs ours-gs-native':>19}{'peak RSS MB':>13}"
+          f"{'final x':>24}")
     for engine, r in results.items():
         if "steps_per_s" not in r:
-            print(f"{engine:<14}  skipped: {r.get('skipped')}")
+            print(f"{engine:<20}  skipped: {r.get('skipped')}")
             continue
-        ratio = r["steps_per_s"] / base if base else float("nan")
-        r["ratio_vs_ours_gs"] = ratio
+        r["ratio_vs_ours_gs"] = ratio = r["steps_per_s"] / base if base else float("nan")
+        r["ratio_vs_ours_gs_native"] = ratio_native = r["steps_per_s"] / native if native else float("nan")
         rss = f"{r['peak_rss_mb']:.0f}" if r.get("peak_rss_mb") else "?"
-        print(f"{engine:<14}{r['steps_per_s']:>12.0f}{ratio:>12.2f}{rss:>14}{r['final_x']:>24.17g}")
+        print(f"{engine:<20}{r['steps_per_s']:>12.0f}{ratio:>12.2f}{ratio_native:>19.2f}{rss:>13}"
+              f"{r['final_x']:>24.17g}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"steps": args.steps, "step": H, "results": results}, indent=2) + "\n")
     print(f"written {args.out}")

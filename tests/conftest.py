@@ -168,7 +168,7 @@ def _native_state_type(n_variables):
     class Internal(c.Structure):
         _fields_ = [("branch", c.c_int), ("has_previous", c.c_int), ("previous_d", c.c_double),
                     ("has_pending", c.c_int), ("pending", c.c_double * 4), ("pending_branch", c.c_int),
-                    ("plant", c.c_double * 3)]
+                    ("fresh", c.c_int), ("plant", c.c_double * 3)]
 
     class Model(c.Structure):
         _fields_ = [("real", c.c_double * n_variables), ("integer", c.c_int * n_variables), ("mode", c.c_int),

@@ -57,7 +57,7 @@ def native_environment(base=None):
     return env
 
 
-def system_description(scenario, order, unzip_dirs, algorithm, n_steps):
+def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1):
     """The C host's input text for a scenario.
 
     Parameters
@@ -71,6 +71,8 @@ def system_description(scenario, order, unzip_dirs, algorithm, n_steps):
         ``"gauss-seidel"`` or ``"jacobi"``.
     n_steps : int
         Number of steps of ``scenario.step``.
+    every : int
+        Print every ``every``-th communication point (and the last).
 
     Returns
     -------
@@ -99,4 +101,5 @@ def system_description(scenario, order, unzip_dirs, algorithm, n_steps):
     for comp, var in scenario.record:
         lines.append(f"record {index[comp]} {ref(comp, var)}")
     lines.append(f"run {algorithm} {scenario.step!r} {n_steps}")
+    lines.append(f"every {every}")
     return "\n".join(lines) + "\n"

@@ -30,6 +30,7 @@ void model_reset(ModelState *s) {
     s->internal.branch = BRANCH_UNSET;
     s->internal.has_previous = 0;
     s->internal.has_pending = 0;
+    s->internal.fresh = 0;
 }
 
 void model_parameter_problems(const ModelState *s, Problems *p) {
@@ -46,20 +47,23 @@ void model_parameter_problems(const ModelState *s, Problems *p) {
 }
 
 void model_changed(ModelState *s, int vr) {
-    (void)s;
     (void)vr;
+    s->internal.fresh = 0;
 }
 
 void model_outputs(ModelState *s, fmi2Real *real, fmi2Integer *integer) {
-    Command c = evaluate(s);
-    real[VR_u1] = c.out[0];
-    real[VR_u2] = c.out[1];
-    real[VR_h] = c.out[2];
-    integer[VR_branch] = c.branch;
-    s->internal.has_pending = 1; /* doStep commits the branch of the last outputs read */
-    memcpy(s->internal.pending, c.out, sizeof c.out);
-    s->internal.pending[3] = 0.0;
-    s->internal.pending_branch = c.branch;
+    ModelInternal *in = &s->internal;
+    if (!(in->has_pending && in->fresh)) { /* else nothing was set since the last evaluation */
+        Command c = evaluate(s);
+        in->has_pending = in->fresh = 1; /* doStep commits the branch of the last outputs read */
+        memcpy(in->pending, c.out, sizeof c.out);
+        in->pending[3] = 0.0;
+        in->pending_branch = c.branch;
+    }
+    real[VR_u1] = in->pending[0];
+    real[VR_u2] = in->pending[1];
+    real[VR_h] = in->pending[2];
+    integer[VR_branch] = in->pending_branch;
 }
 
 void model_before_step(const ModelState *s, double t, double h, StepResult *result) {
@@ -69,7 +73,7 @@ void model_before_step(const ModelState *s, double t, double h, StepResult *resu
 void model_advance(ModelState *s, double t, double h, StepResult *result) {
     (void)t; (void)h; (void)result;
     s->internal.branch = s->internal.has_pending ? s->internal.pending_branch : evaluate(s).branch;
-    s->internal.has_pending = 0;
+    s->internal.has_pending = s->internal.fresh = 0;
 }
 
 static int valid_branch(int branch) { return branch >= BRANCH_UNSET && branch <= BROCKETT_PUSH_OFF; }

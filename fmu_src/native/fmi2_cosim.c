@@ -405,18 +405,18 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
         if (result.status != fmi2Warning) return result.status;
         before = fmi2Warning; /* a warning, and the step goes on */
     }
-    format_real(tt, t);
-    format_real(hh, h);
-    if (c->s.mode == MODE_TERMINATED) return REFUSE(c, "doStep at t=%s after fmi2Terminate", tt);
-    if (c->s.mode != MODE_STEP) return REFUSE(c, "doStep at t=%s before a successful initialization", tt);
+    /* (the numbers are formatted only for a refusal: format_real costs microseconds) */
+    if (c->s.mode == MODE_TERMINATED) return REFUSE(c, "doStep at t=%s after fmi2Terminate", format_real(tt, t));
+    if (c->s.mode != MODE_STEP)
+        return REFUSE(c, "doStep at t=%s before a successful initialization", format_real(tt, t));
     if (!(isfinite(t) && isfinite(h) && h > 0.0))
         return REFUSE(c, "doStep refused: the communication step %s at t=%s must be a finite number > 0 "
-                      "(and the time finite)", hh, tt);
+                      "(and the time finite)", format_real(hh, h), format_real(tt, t));
     if (c->s.parameters_unchecked) {
         problems.count = 0;
         model_parameter_problems(&c->s, &problems);
         if (join_problems(&problems, 0, "", message, sizeof message))
-            return REFUSE(c, "doStep at t=%s refused: %s", tt, message);
+            return REFUSE(c, "doStep at t=%s refused: %s", format_real(tt, t), message);
         c->s.parameters_unchecked = 0;
     }
     result.status = fmi2OK;
@@ -549,6 +549,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate FMUstate) {
     if (problems[0]) return REFUSE(c, "fmi2SetFMUstate refused: %s", problems);
     c->s = ((const StoredState *)FMUstate)->s;
     c->s.integer[VR_error_reporting] = 1;
+    c->s.internal.fresh = 0; /* outputs are evaluated anew, not taken from the state */
     return fmi2OK;
 }
 

@@ -46,8 +46,9 @@ typedef struct {
     int has_previous;      /* previous_d holds the D of the last committed evaluation */
     double previous_d;
     int has_pending;       /* outputs were read since the last doStep: pending holds them */
-    double pending[4];   /* u1, u2, h, d */
+    double pending[4];     /* u1, u2, h, d */
     int pending_branch;
+    int fresh;             /* pending was evaluated at the current values (nothing was set since) */
     double plant[3];       /* the plants' state */
 } ModelInternal;
 

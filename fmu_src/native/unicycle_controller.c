@@ -50,6 +50,7 @@ void model_reset(ModelState *s) {
     s->internal.branch = BRANCH_UNSET;
     s->internal.has_previous = 0;
     s->internal.has_pending = 0;
+    s->internal.fresh = 0;
 }
 
 void model_parameter_problems(const ModelState *s, Problems *p) {
@@ -79,24 +80,27 @@ void model_parameter_problems(const ModelState *s, Problems *p) {
 }
 
 void model_changed(ModelState *s, int vr) {
-    (void)s;
     (void)vr;
+    s->internal.fresh = 0;
 }
 
 void model_outputs(ModelState *s, fmi2Real *real, fmi2Integer *integer) {
-    Command c = evaluate(s);
-    real[VR_u1] = c.u1;
-    real[VR_u2] = c.u2;
-    real[VR_h] = c.h;
-    real[VR_d] = c.d;
-    integer[VR_branch] = c.branch;
-    /* remembered: doStep commits the branch of the last outputs read (the memory rule) */
-    s->internal.has_pending = 1;
-    s->internal.pending[0] = c.u1;
-    s->internal.pending[1] = c.u2;
-    s->internal.pending[2] = c.h;
-    s->internal.pending[3] = c.d;
-    s->internal.pending_branch = c.branch;
+    ModelInternal *in = &s->internal;
+    if (!(in->has_pending && in->fresh)) { /* else nothing was set since the last evaluation */
+        Command c = evaluate(s);
+        /* remembered: doStep commits the branch of the last outputs read (the memory rule) */
+        in->has_pending = in->fresh = 1;
+        in->pending[0] = c.u1;
+        in->pending[1] = c.u2;
+        in->pending[2] = c.h;
+        in->pending[3] = c.d;
+        in->pending_branch = c.branch;
+    }
+    real[VR_u1] = in->pending[0];
+    real[VR_u2] = in->pending[1];
+    real[VR_h] = in->pending[2];
+    real[VR_d] = in->pending[3];
+    integer[VR_branch] = in->pending_branch;
 }
 
 void model_before_step(const ModelState *s, double t, double h, StepResult *result) {
@@ -114,7 +118,7 @@ void model_advance(ModelState *s, double t, double h, StepResult *result) {
         s->internal.previous_d = c.d;
     }
     s->internal.has_previous = 1;
-    s->internal.has_pending = 0;
+    s->internal.has_pending = s->internal.fresh = 0;
 }
 
 static int valid_branch(int branch) { return branch >= BRANCH_UNSET && branch <= UNICYCLE_AT_GOAL; }

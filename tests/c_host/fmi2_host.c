@@ -9,16 +9,20 @@
  *   connect <src fmu#> <src vr> <dst fmu#> <dst vr> <R|I>
  *   record <fmu#> <vr> <R|I>
  *   run <gauss-seidel|jacobi> <step> <n steps>
+ *   every <n>      (optional: print every n-th communication point and the last; default 1)
  *
  * FMUs are numbered in file order; for Gauss-Seidel that order is the stepping order.
  * Output: one CSV line per communication point (time, then the recorded values, %.17g),
- * so that the caller can compare it bit for bit with its own master.
+ * so that the caller can compare it bit for bit with its own master. On stderr, the seconds the
+ * step loop took ("loop_seconds <s>", for the benchmark).
  */
+#define _POSIX_C_SOURCE 199309L
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 
@@ -87,7 +91,8 @@ int main(void) {
     static Start starts[MAX_ITEMS]; static Link links[MAX_ITEMS]; static Rec recs[MAX_ITEMS];
     int nstart = 0, nlink = 0, nrec = 0;
     char kind[32], algorithm[32] = "";
-    double h = 0.0; long nsteps = 0;
+    double h = 0.0; long nsteps = 0, every = 1;
+    struct timespec loop_start, loop_end;
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
 
     while (scanf("%31s", kind) == 1) {
@@ -116,6 +121,8 @@ int main(void) {
             if (scanf("%d %u %c", &r->fmu, &r->vr, &r->type) != 3) die("parse", "record line");
         } else if (!strcmp(kind, "run")) {
             if (scanf("%31s %lf %ld", algorithm, &h, &nsteps) != 3) die("parse", "run line");
+        } else if (!strcmp(kind, "every")) {
+            if (scanf("%ld", &every) != 1 || every < 1) die("parse", "every line");
         } else die("parse", kind);
     }
 
@@ -134,11 +141,14 @@ int main(void) {
     }
 
     int jacobi = !strcmp(algorithm, "jacobi");
+    clock_gettime(CLOCK_MONOTONIC, &loop_start);
     for (long k = 0; k <= nsteps; k++) {
         double t = k * h, v;
-        printf("%.17g", t);
-        for (int i = 0; i < nrec; i++) { get_value(&fmus[recs[i].fmu], recs[i].vr, recs[i].type, &v); printf(",%.17g", v); }
-        printf("\n");
+        if (k % every == 0 || k == nsteps) {
+            printf("%.17g", t);
+            for (int i = 0; i < nrec; i++) { get_value(&fmus[recs[i].fmu], recs[i].vr, recs[i].type, &v); printf(",%.17g", v); }
+            printf("\n");
+        }
         if (k == nsteps) break;
         if (jacobi) {
             for (int i = 0; i < nlink; i++) get_value(&fmus[links[i].src], links[i].svr, links[i].type, &links[i].buf);
@@ -155,6 +165,9 @@ int main(void) {
             }
         }
     }
+    clock_gettime(CLOCK_MONOTONIC, &loop_end);
+    fprintf(stderr, "loop_seconds %.9f\n",
+            (double)(loop_end.tv_sec - loop_start.tv_sec) + 1e-9 * (double)(loop_end.tv_nsec - loop_start.tv_nsec));
     for (int i = 0; i < nfmu; i++) {
         fmus[i].terminate(fmus[i].c);
         fmus[i].freeInstance(fmus[i].c);
