@@ -153,16 +153,21 @@ def test_readme_documents_every_variable_with_its_unit():
             assert cells[2:6] == [v.causality, v.variability, v.type, v.unit or "1"], row
 
 
-def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu, tmp_path):
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu_dir, backend, tmp_path):
+    from dipole_fmu.fmi.build import fmu_path
+    fmu = lambda name: fmu_path(fmu_dir, name, backend)  # noqa: E731
     from pathlib import Path
     readme = (Path(__file__).parents[1] / "README.md").read_text()
     shown = readme.split("    cat plant.csv\n", 1)[1].split('    "time"', 1)[1].split("\n\n", 1)[0]
     expected = ['"time"' + shown.splitlines()[0]] + [line.strip() for line in shown.splitlines()[1:]]
     (tmp_path / "u.csv").write_text("time,u1,u2\n0,0.5,0.2\n5,0.5,0.2\n")
-    subprocess.run([sys.executable, "-m", "fmpy.cli", "simulate", str(fmu("UnicyclePlant")), "--input-file", "u.csv",
-                    "--stop-time", "5", "--output-interval", "1", "--output-file", "plant.csv"],
-                   check=True, capture_output=True, cwd=tmp_path)
+    r = subprocess.run([sys.executable, "-m", "fmpy.cli", "simulate", str(fmu("UnicyclePlant")), "--input-file",
+                        "u.csv", "--stop-time", "5", "--output-interval", "1", "--output-file", "plant.csv"],
+                       capture_output=True, cwd=tmp_path)
     assert (tmp_path / "plant.csv").read_text().splitlines() == expected
+    # a pythonfmu binary may abort the process at exit after complete output (README, "Known limits")
+    assert r.returncode == 0 or backend == "python", r.stderr
 
 
 def test_two_builds_of_one_fmu_from_different_sources_run_their_own_code(fmu, tmp_path, monkeypatch):
