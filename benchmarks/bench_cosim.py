@@ -52,8 +52,8 @@ def run_engine(engine, steps, fmu_dir, work):
     sc = _scenario(fmu_dir, backend)
     T = steps * H
     if engine in ("ours-gs", "ours-jacobi"):
-        from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster
-        from dipole_fmu.cosim.results import ResultWriter
+        from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster
+        from dipole_fmu.sim.results import ResultWriter
         cls = GaussSeidelMaster if engine == "ours-gs" else JacobiMaster
         w = ResultWriter(None, ["x"] * len(sc.record))
         m = cls(sc.components, sc.connections, H, T, record=sc.record, progress=False)
@@ -121,7 +121,7 @@ def _fmpy_loop(sc, steps):
 def _c_host(steps, fmu_dir, work, backend):
     import fmpy
     from fmpy import extract
-    from dipole_fmu.cosim.system import stepping_order
+    from dipole_fmu.sim.system import stepping_order
     from dipole_fmu.interop.native_host import native_environment, system_description
     gcc = shutil.which("gcc") or shutil.which("cc")
     if gcc is None:

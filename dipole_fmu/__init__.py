@@ -1,7 +1,11 @@
 """dipole-fmu: dipole-like vector field controllers for nonholonomic systems as FMI 2.0 FMUs.
 
 Panagou, Tanner, Kyriakopoulos, "Dipole-like fields for stabilization of systems with Pfaffian
-constraints".  The math is in :mod:`dipole_fmu.fields`, :mod:`dipole_fmu.laws` and
-:mod:`dipole_fmu.plants`; :mod:`dipole_fmu.fmi` packages it as FMUs.
+constraints".  The math is in :mod:`dipole_fmu.core` (formulas, laws, plant steps; standard
+library only); :mod:`dipole_fmu.fmu` puts it behind FMI, :mod:`dipole_fmu.build` makes the FMUs
+(pythonfmu and native C), :mod:`dipole_fmu.sim` runs them, :mod:`dipole_fmu.scenario` reads
+scenarios and SSP archives, :mod:`dipole_fmu.analysis` compares and draws.
+
+Dependencies point one way: core <- fmu <- build; core <- sim <- scenario <- runner <- cli.
 """
 __version__ = "0.1.0"

@@ -17,7 +17,7 @@ class UsageError(Exception):
 
 
 def _build(args):
-    from .fmi.build import build_all
+    from .build.backends import build_all
 
     for path in build_all(args.out, args.fmu or None, args.backend):
         print(f"built {path}")
@@ -51,7 +51,7 @@ def _print_summary(summary, out):
 
 
 def _run(args):
-    from .cosim.system import SystemDefinitionError
+    from .sim.system import SystemDefinitionError
     from .runner import run_scenario
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
 
@@ -64,7 +64,7 @@ def _run(args):
     out = args.out or Path("out") / scenario.name
     def figures(result):  # written while the output folder is still locked
         try:
-            from .plots import plot_run
+            from .analysis.plots import plot_run
             plot_run(out, scenario, result.loops, result.t, result.data, result.references)
         except Exception as exc:  # results and summary are already on disk; say why figures are missing
             print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
@@ -88,7 +88,7 @@ def _run(args):
 
 def _export_ssp(args):
     from .scenario import find_scenario, load_scenario
-    from .ssp import export_ssp
+    from .scenario.ssp import export_ssp
 
     scenario = load_scenario(find_scenario(args.scenario), args.fmu_dir, backend=args.backend)
     print(f"wrote {export_ssp(scenario, args.output)}")
@@ -110,7 +110,7 @@ def make_parser():
     parser = argparse.ArgumentParser(
         prog="dipole-fmu",
         description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 FMUs.")
-    from .fmi.build import BACKENDS, FMUS_BY_NAME
+    from .build.backends import BACKENDS, FMUS_BY_NAME
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
 
@@ -156,14 +156,14 @@ def make_parser():
 
 def _failure(args):
     """Run the command; every failure the user can cause becomes one line and an exit status."""
-    from .cosim.master import MasterError
-    from .cosim.results import ResultWriteError
-    from .cosim.system import SystemDefinitionError
-    from .fmi.build import BuildError, FMUS_BY_NAME
-    from .fmi.loaded import FmuLoadError
+    from .sim.master import MasterError
+    from .sim.results import ResultWriteError
+    from .sim.system import SystemDefinitionError
+    from .build.backends import BuildError, FMUS_BY_NAME
+    from .sim.loaded import FmuLoadError
     from .runner import OutputBusyError
     from .scenario import ScenarioError
-    from .ssp import SspError
+    from .scenario.ssp import SspError
 
     try:
         unknown = [n for n in getattr(args, "fmu", None) or () if n not in FMUS_BY_NAME]
@@ -224,7 +224,7 @@ def exit_without_finalization(code):
     ("corrupted double-linked list", seen in about 1 of 10 runs under test load), after all
     work is done. Every result file is closed before this is called.
     """
-    for module in ("dipole_fmu.ssp", "dipole_fmu.fmi.loaded"):  # atexit does not run after os._exit
+    for module in ("dipole_fmu.scenario.ssp", "dipole_fmu.sim.loaded"):  # atexit does not run after os._exit
         if module in sys.modules:
             sys.modules[module].remove_extractions()
     sys.stdout.flush()

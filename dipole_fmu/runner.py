@@ -10,14 +10,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .cosim.master import MASTERS, MasterError, RunStatus
-from .cosim.results import ResultWriteError, ResultWriter, RunStatistics, read_results, write_json
-from .loops import deviation, find_loops, loop_reference
+from .sim.master import MASTERS, MasterError, RunStatus
+from .sim.results import ResultWriteError, ResultWriter, RunStatistics, read_results, write_json
+from .analysis.loops import deviation, find_loops, loop_reference
 
 
 def summarize(scenario, stats, status, message, wall):
     """The JSON summary of a run (see the README for the fields), from its running statistics
-    (:class:`~dipole_fmu.cosim.results.RunStatistics`)."""
+    (:class:`~dipole_fmu.sim.results.RunStatistics`)."""
     final = stats.final()
     summary = {"scenario": scenario.name, "master": scenario.master, "step": scenario.step,
                "status": status, "message": message, "end_time": stats.last_time,
@@ -92,9 +92,9 @@ class RunResult(NamedTuple):
     data: dict
     """Recorded columns by ``component.variable``."""
     loops: list
-    """The scenario's controller-plant loops (:func:`~dipole_fmu.loops.find_loops`)."""
+    """The scenario's controller-plant loops (:func:`~dipole_fmu.analysis.loops.find_loops`)."""
     references: dict
-    """Controller name -> :class:`~dipole_fmu.loops.LoopReference` (with ``reference=True``)."""
+    """Controller name -> :class:`~dipole_fmu.analysis.loops.LoopReference` (with ``reference=True``)."""
 
 
 def compare_with_references(loops, t, data):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from dipole_fmu.fmi.build import BACKENDS, FMUS_BY_NAME, build_all, fmu_path
+from dipole_fmu.build.backends import BACKENDS, FMUS_BY_NAME, build_all, fmu_path
 
 
 def pytest_sessionfinish(session, exitstatus):

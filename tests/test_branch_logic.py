@@ -6,8 +6,8 @@ import random
 
 import pytest
 
-from dipole_fmu.fmi.build import fmu_source_dir
-from dipole_fmu.laws import brockett, unicycle
+from dipole_fmu.build.backends import fmu_source_dir
+from dipole_fmu.core import brockett, unicycle
 
 
 class UnicycleBranchParameters(ctypes.Structure):

@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster, RunStatus
-from dipole_fmu.cosim.results import ResultWriter
-from dipole_fmu.cosim.system import Component, Connection
-from dipole_fmu.laws.unicycle import UNSET, UnicycleGains, unicycle_law
-from dipole_fmu.plants import unicycle_step
+from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster, RunStatus
+from dipole_fmu.sim.results import ResultWriter
+from dipole_fmu.sim.system import Component, Connection
+from dipole_fmu.core.unicycle import UNSET, UnicycleGains, unicycle_law
+from dipole_fmu.core.plants import unicycle_step
 
 X0 = (0.1, 0.5, -math.pi / 2)
 REC = [("plant", "x"), ("plant", "y"), ("plant", "theta"), ("controller", "u1"), ("controller", "u2")]
@@ -89,7 +89,7 @@ def test_progress_bar_counts_every_step(fmu, monkeypatch, stop_time, progress, b
 
 
 def test_algebraic_loop_is_reported(fmu):
-    from dipole_fmu.cosim.system import SystemDefinitionError
+    from dipole_fmu.sim.system import SystemDefinitionError
     comps = [Component("a", fmu("DipoleUnicycleController")), Component("b", fmu("DipoleUnicycleController"))]
     conns = [Connection("a", "u1", "b", "x"), Connection("b", "u1", "a", "x")]
     with pytest.raises(SystemDefinitionError, match="algebraic loop.*a, b"):
@@ -117,7 +117,7 @@ def test_streamed_run_keeps_nothing_per_step(fmu, tmp_path):
 
 
 def test_results_read_back_are_bounded_and_keep_the_last_row(tmp_path):
-    from dipole_fmu.cosim.results import read_results
+    from dipole_fmu.sim.results import read_results
     w = ResultWriter(tmp_path / "r.csv", ["a.x", 'a, "odd"\nname'])
     for k in range(1001):
         w.row(k * 0.5, [float(k), -float(k)])
@@ -156,14 +156,14 @@ def test_every_fmi_type_takes_its_own_calls(feedthrough_fmu, master_cls):
 
 
 def test_a_string_cannot_be_recorded(feedthrough_fmu):
-    from dipole_fmu.cosim.system import SystemDefinitionError
+    from dipole_fmu.sim.system import SystemDefinitionError
     m = GaussSeidelMaster([Component("a", feedthrough_fmu, {})], [], 0.1, 0.3, record=[("a", "String_output")])
     with pytest.raises(SystemDefinitionError, match="a.String_output is a String: it cannot be recorded"):
         m.run(ResultWriter(None, ["a.String_output"]))
 
 
 def test_run_statistics_report_nan_extremes():
-    from dipole_fmu.cosim.results import RunStatistics
+    from dipole_fmu.sim.results import RunStatistics
     stats = RunStatistics(["c.u1", "c.u2", "c.branch"])
     for row in ([0.5, 1.0, 0], [math.nan, -2.0, 1], [0.25, 3.0, 1]):
         stats.add(0.0, row)

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from dipole_fmu.field_arrays import dipole_like_field, flow_line, point_dipole_polar
-from dipole_fmu.fields import brockett_field, flow_line_constant, point_dipole_field, point_dipole_heading
+from dipole_fmu.analysis.field_arrays import dipole_like_field, flow_line, point_dipole_polar
+from dipole_fmu.core.fields import brockett_field, flow_line_constant, point_dipole_field, point_dipole_heading
 
 ANGLES = np.linspace(-math.pi, math.pi, 37)[:-1] + 0.01
 

@@ -10,8 +10,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from dipole_fmu.fmi.build import FMUS_BY_NAME, bundle_name, is_stale, script_module, source_digest
-from dipole_fmu.plants import brockett_step, unicycle_step
+from dipole_fmu.build.backends import FMUS_BY_NAME, bundle_name, is_stale, script_module, source_digest
+from dipole_fmu.core.plants import brockett_step, unicycle_step
 
 NAMES = list(FMUS_BY_NAME)
 UNITS = {"m", "rad", "m/s", "rad/s", "1/s"}
@@ -136,13 +136,13 @@ def test_bundle_and_script_module_are_content_addressed(fmu):
         script = z.read(f"resources/{module}.py").decode()
         assert z.read("resources/slavemodule.txt").decode().strip() == module
     assert any(n.startswith(f"resources/{bundle_name(digest)}/") for n in names)
-    assert "dipole_fmu" not in script and f"from {bundle_name(digest)}.fmi import models, slave" in script
+    assert "dipole_fmu" not in script and f"from {bundle_name(digest)}.fmu import models, slave" in script
     assert not is_stale("UnicyclePlant", fmu("UnicyclePlant"))
 
 
 def test_readme_documents_every_variable_with_its_unit():
     from pathlib import Path
-    from dipole_fmu.fmi.models import MODELS
+    from dipole_fmu.fmu.models import MODELS
     readme = (Path(__file__).parents[1] / "README.md").read_text()
     for name, model in MODELS.items():
         section = readme.split(f"#### {name}\n", 1)[1].split("####", 1)[0]
@@ -155,7 +155,7 @@ def test_readme_documents_every_variable_with_its_unit():
 
 @pytest.mark.parametrize("backend", ["native", "python"])
 def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu_dir, backend, tmp_path):
-    from dipole_fmu.fmi.build import fmu_path
+    from dipole_fmu.build.backends import fmu_path
     fmu = lambda name: fmu_path(fmu_dir, name, backend)  # noqa: E731
     from pathlib import Path
     readme = (Path(__file__).parents[1] / "README.md").read_text()
@@ -172,8 +172,8 @@ def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu_dir, back
 
 def test_two_builds_of_one_fmu_from_different_sources_run_their_own_code(fmu, tmp_path, monkeypatch):
     # Python caches modules by name: the second build must not be served the first one's script
-    from dipole_fmu.fmi import build
-    from dipole_fmu.fmi.instance import FmuInstance
+    from dipole_fmu.build import backends as build
+    from dipole_fmu.sim.instance import FmuInstance
     variant = tmp_path / "src"
     variant.mkdir()
     for f in build.fmu_source_dir().iterdir():

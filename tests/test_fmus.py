@@ -4,10 +4,10 @@ import math
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from dipole_fmu.fmi.instance import FmuInstance
-from dipole_fmu.laws.brockett import BrockettGains, brockett_law
-from dipole_fmu.laws.unicycle import UnicycleGains, dipole_output, unicycle_law
-from dipole_fmu.plants import brockett_step, unicycle_step
+from dipole_fmu.sim.instance import FmuInstance
+from dipole_fmu.core.brockett import BrockettGains, brockett_law
+from dipole_fmu.core.unicycle import UnicycleGains, dipole_output, unicycle_law
+from dipole_fmu.core.plants import brockett_step, unicycle_step
 
 UNICYCLE_POINTS = [(0.1, 0.5, -math.pi / 2), (-1.0, 2.0, 0.3), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0),
                    (1.0, 0.0, math.pi / 2), (3.0, -2.0, 7.0), (1e-12, 1e-12, -2.0)]

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from fmpy import extract, simulate_fmu
 
-from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster
-from dipole_fmu.cosim.results import ResultWriter
-from dipole_fmu.laws.brockett import BrockettGains, brockett_law
-from dipole_fmu.laws.unicycle import UnicycleGains, unicycle_law
+from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster
+from dipole_fmu.sim.results import ResultWriter
+from dipole_fmu.core.brockett import BrockettGains, brockett_law
+from dipole_fmu.core.unicycle import UnicycleGains, unicycle_law
 from dipole_fmu.scenario import find_scenario, load_scenario
-from dipole_fmu.ssp import export_ssp
+from dipole_fmu.scenario.ssp import export_ssp
 
 H, T = 1e-2, 2.0
 TOL = 1e-9
@@ -124,7 +124,7 @@ def test_sequential_container_matches_our_gauss_seidel_master(scenario, tmp_path
 
 @pytest.mark.parametrize("master", [GaussSeidelMaster, JacobiMaster])
 def test_native_c_host_matches_our_master_bit_for_bit(scenario, c_host, master, tmp_path):
-    from dipole_fmu.cosim.system import stepping_order
+    from dipole_fmu.sim.system import stepping_order
     from dipole_fmu.interop.native_host import native_environment, system_description
     dirs = {c.name: extract(str(c.fmu)) for c in scenario.components}
     order = stepping_order([c.name for c in scenario.components], scenario.connections, scenario.descriptions)
@@ -147,7 +147,7 @@ def test_native_c_host_matches_our_master_bit_for_bit(scenario, c_host, master, 
 
 
 def test_c_host_without_the_environment_fails_with_the_missing_symbol(scenario, c_host):
-    from dipole_fmu.cosim.system import stepping_order
+    from dipole_fmu.sim.system import stepping_order
     from dipole_fmu.interop.native_host import system_description
     import dataclasses
     import os
@@ -208,7 +208,7 @@ BAND_START = (0.0, 1.0, math.pi / 2)  # D(q0) = 0: the band branch is chosen at 
 @pytest.fixture(scope="module")
 def band_start_run(fmu, tmp_path_factory):
     """Our Gauss-Seidel run from a band start (h = 0.01, 1 s) and its plant states as an input file."""
-    from dipole_fmu.cosim.system import Component, Connection
+    from dipole_fmu.sim.system import Component, Connection
     comps = [Component("controller", fmu("DipoleUnicycleController"), {"k": 1.0}),
              Component("plant", fmu("UnicyclePlant"), dict(zip(("x0", "y0", "theta0"), BAND_START)))]
     conns = [Connection("plant", v, "controller", v) for v in ("x", "y", "theta")]

@@ -7,11 +7,11 @@ import sympy as sp
 from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 
-from dipole_fmu.laws.brockett import (PUSH_OFF, REGULAR, UNSET, BrockettGains, brockett_gain_problems,
+from dipole_fmu.core.brockett import (PUSH_OFF, REGULAR, UNSET, BrockettGains, brockett_gain_problems,
                                       brockett_law, check_brockett_gains, printed_u2_eq17b,
                                       regular_closed_loop)
-from dipole_fmu.laws.common import ParameterError
-from dipole_fmu.plants import brockett_rhs, brockett_step
+from dipole_fmu.core.problems import ParameterError
+from dipole_fmu.core.plants import brockett_rhs, brockett_step
 
 FIG7_START = (1.0, 1.0, 1.0)
 

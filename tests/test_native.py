@@ -17,10 +17,10 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from conftest import compile_c, edited_fmu
-from dipole_fmu.cosim.master import MASTERS
-from dipole_fmu.cosim.results import ResultWriter
-from dipole_fmu.fmi.build import FMUS_BY_NAME
-from dipole_fmu.fmi.instance import FmuInstance
+from dipole_fmu.sim.master import MASTERS
+from dipole_fmu.sim.results import ResultWriter
+from dipole_fmu.build.backends import FMUS_BY_NAME
+from dipole_fmu.sim.instance import FmuInstance
 from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 
 NAMES = list(FMUS_BY_NAME)
@@ -227,7 +227,7 @@ def _ours(scenario, master):
 
 @pytest.mark.parametrize("master", list(MASTERS))
 def test_c_host_runs_the_native_loop_with_no_python_at_all(native_scenario, c_host, master, tmp_path):
-    from dipole_fmu.cosim.system import stepping_order
+    from dipole_fmu.sim.system import stepping_order
     from dipole_fmu.interop.native_host import system_description
     sc = native_scenario
     dirs = {c.name: extract(str(c.fmu)) for c in sc.components}
@@ -244,7 +244,7 @@ def test_c_host_runs_the_native_loop_with_no_python_at_all(native_scenario, c_ho
 
 def test_omsimulator_runs_our_ssp_with_native_fmus_with_an_empty_environment(native_scenario, fmi_tool, tmp_path):
     from dipole_fmu.interop.omsimulator import run_omsimulator
-    from dipole_fmu.ssp import export_ssp
+    from dipole_fmu.scenario.ssp import export_ssp
     sc = native_scenario
     ssp = export_ssp(sc, tmp_path / "system.ssp")
     with zipfile.ZipFile(ssp) as z:  # the archive holds the native FMUs

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from dipole_fmu.plants import brockett_rhs, brockett_step, unicycle_rhs, unicycle_step
+from dipole_fmu.core.plants import brockett_rhs, brockett_step, unicycle_rhs, unicycle_step
 
 CASES = [  # state, inputs, step
     ((0.1, 0.5, -math.pi / 2), (0.8, 1.7), 0.3),

@@ -3,7 +3,7 @@ import dataclasses
 
 import pytest
 
-from dipole_fmu.plots import make_figures
+from dipole_fmu.analysis.plots import make_figures
 from dipole_fmu.runner import run_scenario
 from dipole_fmu.scenario import find_scenario, load_scenario
 

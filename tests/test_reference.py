@@ -4,12 +4,12 @@ import math
 import numpy as np
 import pytest
 
-from dipole_fmu.cosim.master import GaussSeidelMaster, JacobiMaster
-from dipole_fmu.cosim.results import ResultWriter
-from dipole_fmu.cosim.system import Component, Connection
-from dipole_fmu.laws.brockett import BrockettGains
-from dipole_fmu.laws.unicycle import UnicycleGains, dipole_output
-from dipole_fmu.reference import closed_loop_reference
+from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster
+from dipole_fmu.sim.results import ResultWriter
+from dipole_fmu.sim.system import Component, Connection
+from dipole_fmu.core.brockett import BrockettGains
+from dipole_fmu.core.unicycle import UnicycleGains, dipole_output
+from dipole_fmu.analysis.reference import closed_loop_reference
 
 SYSTEMS = {
     "unicycle": ("DipoleUnicycleController", "UnicyclePlant", ("x", "y", "theta"), ("x0", "y0", "theta0"),
@@ -66,9 +66,9 @@ def test_trajectory_at_h_1e_3_stays_within_tolerance(fmu, system, master, tol):
 
 def _sampled_loop(system, x0, gains, h, T):
     """Gauss-Seidel zero-order-hold loop of the library (what the FMUs do), sampled at h."""
-    from dipole_fmu.laws.brockett import brockett_law
-    from dipole_fmu.laws.unicycle import unicycle_law
-    from dipole_fmu.plants import brockett_step, unicycle_step
+    from dipole_fmu.core.brockett import brockett_law
+    from dipole_fmu.core.unicycle import unicycle_law
+    from dipole_fmu.core.plants import brockett_step, unicycle_step
     q, b, memory, out = tuple(x0), -1, {}, [tuple(x0)]
     for _ in range(int(round(T / h))):
         if system == "unicycle":

@@ -17,9 +17,9 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-from dipole_fmu.fmi.instance import FmuInstance
-from dipole_fmu.laws.brockett import BrockettGains, brockett_law
-from dipole_fmu.laws.unicycle import BAND, REGULAR, UnicycleGains, unicycle_law
+from dipole_fmu.sim.instance import FmuInstance
+from dipole_fmu.core.brockett import BrockettGains, brockett_law
+from dipole_fmu.core.unicycle import BAND, REGULAR, UnicycleGains, unicycle_law
 from dipole_fmu.scenario import SCENARIO_DIR
 
 INPUTS = {
@@ -232,8 +232,8 @@ def _cli(*args, cwd):
 
 def test_two_robots_in_one_system_have_no_cross_talk(fmu_dir, tmp_path):
     import dataclasses
-    from dipole_fmu.cosim.master import GaussSeidelMaster
-    from dipole_fmu.cosim.results import ResultWriter
+    from dipole_fmu.sim.master import GaussSeidelMaster
+    from dipole_fmu.sim.results import ResultWriter
     from dipole_fmu.scenario import load_scenario
     r = _cli("run", "two_robots", "--out", str(tmp_path / "two"), "--fmu-dir", str(fmu_dir), "--stop-time", "10",
              cwd=tmp_path)
@@ -362,7 +362,7 @@ def test_thousands_of_runs_in_one_process_do_not_leak(fmu_dir, tmp_path):
         sys.path.insert(0, {str(ROOT / "benchmarks")!r})
         from bench_memory import growth_per_run
         per_run, seconds, r0, r1 = growth_per_run(1000, {str(fmu_dir)!r}, {str(tmp_path / "out")!r})
-        from dipole_fmu.fmi.loaded import loaded_count
+        from dipole_fmu.sim.loaded import loaded_count
         print(per_run, loaded_count())
         import os; os._exit(0)
     """))
@@ -375,7 +375,7 @@ def test_thousands_of_runs_in_one_process_do_not_leak(fmu_dir, tmp_path):
 def test_wrong_guid_is_refused_at_instantiation(fmu, tmp_path):
     import re
     from conftest import edited_fmu
-    from dipole_fmu.fmi.loaded import FmuLoadError
+    from dipole_fmu.sim.loaded import FmuLoadError
     wrong = "{00000000-0000-0000-0000-000000000000}"
     other = edited_fmu(fmu("UnicyclePlant"), tmp_path / "Other.fmu", lambda name, data: re.sub(
         rb'guid="[^"]+"', f'guid="{wrong}"'.encode(), data) if name == "modelDescription.xml" else data)
@@ -492,7 +492,7 @@ def test_a_plant_step_that_would_overflow_is_refused(instance):
 
 
 def test_an_fmu_that_unpacks_beyond_the_limit_is_refused(fmu, tmp_path, monkeypatch):
-    from dipole_fmu.fmi import loaded
+    from dipole_fmu.sim import loaded
     monkeypatch.setattr(loaded, "MAX_FMU_UNPACKED_BYTES", 100_000)
     copy = tmp_path / "Copy.fmu"  # new content: not in the cache yet
     from conftest import edited_fmu

@@ -8,7 +8,7 @@ import zipfile
 import pytest
 
 from dipole_fmu.scenario import ScenarioError, find_scenario, load_scenario
-from dipole_fmu.ssp import MAX_SSD_BYTES, SSD, export_ssp, read_ssp
+from dipole_fmu.scenario.ssp import MAX_SSD_BYTES, SSD, export_ssp, read_ssp
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +157,7 @@ def test_different_fmus_with_one_file_name_stay_apart(fmu_dir, tmp_path):
 
 
 def test_boolean_and_string_parameter_values_round_trip(fig3_ssp, tmp_path):
-    from dipole_fmu.ssp import _ssv_value
+    from dipole_fmu.scenario.ssp import _ssv_value
     assert [_ssv_value(t, v) for t, v in [("Boolean", True), ("String", "a b"), ("Enumeration", 2), ("Real", 0.5)]] == [
         ("Boolean", "true"), ("String", "a b"), ("Integer", "2"), ("Real", "0.5")]
     ssp = rewritten(fig3_ssp, tmp_path / "types.ssp", lambda t: t.replace(
@@ -169,7 +169,7 @@ def test_boolean_and_string_parameter_values_round_trip(fig3_ssp, tmp_path):
 
 def test_start_values_take_the_variable_type():
     from types import SimpleNamespace
-    from dipole_fmu.scenario import _typed
+    from dipole_fmu.scenario.loader import _typed
     boolean, string, enum = (SimpleNamespace(type=t, name="v") for t in ("Boolean", "String", "Enumeration"))
     assert _typed("w", boolean, True) is True and _typed("w", boolean, "false", from_text=True) is False
     assert _typed("w", string, "text") == "text" and _typed("w", enum, 3.0) == 3

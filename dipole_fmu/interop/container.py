@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ..cosim.system import stepping_order
+from ..sim.system import stepping_order
 
 
 def output_name(component, variable):

@@ -1,4 +1,4 @@
-/* The branch logic of the switching laws (see branch_logic.h); mirrors dipole_fmu/laws/. */
+/* The branch logic of the switching laws (see branch_logic.h); mirrors dipole_fmu/core/unicycle.py and brockett.py. */
 #include <math.h>
 
 #include "branch_logic.h"

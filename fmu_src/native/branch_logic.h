@@ -1,5 +1,5 @@
 /* The branch logic of the switching laws, for the native FMUs: the same decisions as
-   dipole_fmu.laws.unicycle.decide_branch / next_branch and dipole_fmu.laws.brockett.next_branch
+   dipole_fmu.core.unicycle.decide_branch / next_branch and dipole_fmu.core.brockett.next_branch
    (tests/test_branch_logic.py feeds both the same long random sequences). */
 #ifndef DIPOLE_BRANCH_LOGIC_H
 #define DIPOLE_BRANCH_LOGIC_H

@@ -1,7 +1,7 @@
 /*
  * DipoleBrockettController: the switching law (17) with the latched band around x1 = 0, as
- * dipole_fmu.laws.brockett.brockett_law and the memory rule of dipole_fmu.fmi.models. The
- * formulas are generated (formulas.c, from dipole_fmu/codegen.py); the branch decision is
+ * dipole_fmu.core.brockett.brockett_law and the memory rule of dipole_fmu.fmu.models. The
+ * formulas are generated (formulas.c, from dipole_fmu/build/codegen.py); the branch decision is
  * branch_logic.c.
  */
 #include <math.h>

@@ -1,8 +1,8 @@
 /*
  * The plants: UnicyclePlant (9), BrockettPlant (14) and the fault-injection FaultyUnicyclePlant,
- * as dipole_fmu.fmi.models._PlantModel. model_config.h (generated from the model's declaration)
+ * as dipole_fmu.fmu.models._PlantModel. model_config.h (generated from the model's declaration)
  * names the plant's initial-state parameters (PLANT_INITIAL), its state outputs (PLANT_OUTPUTS)
- * and its exact step (PLANT_STEP, a formula generated from dipole_fmu/codegen.py); a model with
+ * and its exact step (PLANT_STEP, a formula generated from dipole_fmu/build/codegen.py); a model with
  * fail_time and fail_mode parameters injects the fault of FaultyUnicyclePlantModel.
  */
 #include <math.h>

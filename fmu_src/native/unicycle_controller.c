@@ -1,8 +1,8 @@
 /*
  * DipoleUnicycleController: the dipole law (12)/(13) for the unicycle, as
- * dipole_fmu.laws.unicycle.unicycle_law and the memory rule of dipole_fmu.fmi.models
+ * dipole_fmu.core.unicycle.unicycle_law and the memory rule of dipole_fmu.fmu.models
  * (README, "When the controller commits its branch"). The formulas are generated
- * (formulas.c, from dipole_fmu/codegen.py); the branch decision is branch_logic.c.
+ * (formulas.c, from dipole_fmu/build/codegen.py); the branch decision is branch_logic.c.
  */
 #include <math.h>
 #include <stdio.h>

@@ -1,5 +1,5 @@
 """The pythonfmu facade shared by the FMU scripts in ``fmu_src/``: one base slave,
-:class:`ModelSlave`, that forwards every FMI call to a :class:`~dipole_fmu.fmi.models.FmuModel`.
+:class:`ModelSlave`, that forwards every FMI call to a :class:`~dipole_fmu.fmu.models.FmuModel`.
 
 Bundled into the FMUs: relative imports, the standard library and pythonfmu only.
 """
@@ -58,7 +58,7 @@ class ModelSlave(Fmi2Slave):
     inheritance, taking the most derived one).
     """
 
-    #: the :class:`~dipole_fmu.fmi.models.FmuModel` subclass behind the FMU
+    #: the :class:`~dipole_fmu.fmu.models.FmuModel` subclass behind the FMU
     model_class = None
 
     def __init__(self, **kwargs):

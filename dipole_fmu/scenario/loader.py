@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
-from .cosim.master import MASTERS
-from .cosim.system import Component, Connection
-from .fmi.build import BACKENDS, DEFAULT_BACKEND, FMUS_BY_NAME, build, fmu_path, is_stale
-from .fmi.loaded import FmuLoadError, load_fmu
+from ..sim.master import MASTERS
+from ..sim.system import Component, Connection
+from ..build.backends import BACKENDS, DEFAULT_BACKEND, FMUS_BY_NAME, build, fmu_path, is_stale
+from ..sim.loaded import FmuLoadError, load_fmu
 from .ssp import ANNOTATION_TYPE
 
 from importlib import resources as _resources
@@ -179,8 +179,8 @@ def _typed(where, var, value, from_text=False):
 def _check_model_parameters(where, md, values):
     """For our own FMUs, check the parameters with the model's own analysis before running
     (the FMU would refuse them at initialization anyway, with fmi2Error)."""
-    from .fmi.models import MODELS
-    from .laws.common import ParameterError
+    from ..fmu.models import MODELS
+    from ..core.problems import ParameterError
     model_class = MODELS.get(md.modelName)
     if model_class is None:
         return
@@ -216,7 +216,7 @@ def _check_not_driven(where, component, var, connections):
 
 
 def _check_times(where, step, start, stop, key):
-    from .cosim.master import MAX_STEPS, time_grid_problem
+    from ..sim.master import MAX_STEPS, time_grid_problem
     for name, value in (("step", step), ("start_time", start), ("stop_time", stop)):
         if not math.isfinite(value):
             raise ScenarioError(f"{where}: {key}: {name} must be finite, got {value!r}")

@@ -1,6 +1,6 @@
 """The closed loops of a scenario: one of our controller FMUs driving one of our plant FMUs.
 
-A loop is found from the FMUs' model names (:data:`dipole_fmu.fmi.models.MODELS`): a controller
+A loop is found from the FMUs' model names (:data:`dipole_fmu.fmu.models.MODELS`): a controller
 and a plant of the same ``system`` connected both ways.  It carries what the continuous-time
 reference, the summary and the figures need: gains and initial state (the scenario's values
 over the FMUs' defaults) and the recorded columns of its states, inputs and branch.
@@ -21,7 +21,7 @@ class Loop:
     controller, plant : str
         Component names.
     system : str
-        ``"unicycle"`` or ``"brockett"`` (a key of :data:`dipole_fmu.reference.SYSTEMS`).
+        ``"unicycle"`` or ``"brockett"`` (a key of :data:`dipole_fmu.analysis.reference.SYSTEMS`).
     gains : UnicycleGains or BrockettGains
     x0 : tuple of float
         Initial plant state.
@@ -51,7 +51,7 @@ def find_loops(scenario):
     -------
     list of Loop
     """
-    from .fmi.models import MODELS
+    from ..fmu.models import MODELS
 
     models = {c.name: MODELS.get(scenario.descriptions[c.name].modelName) for c in scenario.components}
     linked = {(c.src, c.dst) for c in scenario.connections}
@@ -87,7 +87,7 @@ class LoopReference:
 
 
 def loop_reference(loop, t):
-    """:func:`~dipole_fmu.reference.closed_loop_solution` of a loop at the times ``t``."""
+    """:func:`~dipole_fmu.analysis.reference.closed_loop_solution` of a loop at the times ``t``."""
     from .reference import closed_loop_solution, reference_inputs
 
     states, branches = closed_loop_solution(loop.system, loop.x0, loop.gains, t)

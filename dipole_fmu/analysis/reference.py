@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .laws import brockett, unicycle
-from .plants import brockett_rhs, unicycle_rhs
+from ..core import brockett, unicycle
+from ..core.plants import brockett_rhs, unicycle_rhs
 
 
 def _unicycle_events(g, branch, q0):

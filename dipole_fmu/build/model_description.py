@@ -11,7 +11,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from xml.dom.minidom import parseString
 
-from .interface import INPUT, LOCAL, OUTPUT, PARAMETER, UNITS
+from ..fmu.interface import INPUT, LOCAL, OUTPUT, PARAMETER, UNITS
 
 #: Capability flags set on the CoSimulation element (the models implement their own state hooks).
 COSIMULATION_FLAGS = {
@@ -88,7 +88,7 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None):
     xml_bytes : bytes
         modelDescription.xml as written by pythonfmu.
     model_class : type
-        The :class:`~dipole_fmu.fmi.models.FmuModel` subclass behind the FMU.
+        The :class:`~dipole_fmu.fmu.models.FmuModel` subclass behind the FMU.
     default_experiment : dict or None
         Attributes of a DefaultExperiment element (startTime, stopTime, stepSize).
 

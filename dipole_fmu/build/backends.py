@@ -36,15 +36,15 @@ from pathlib import Path
 from fmpy.validation import validate_fmu
 
 from .model_description import complete_model_description
-from .models import MODELS
+from ..fmu.models import MODELS
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 
 #: Library files bundled into every FMU (relative to the dipole_fmu package).
 CORE_FILES = (
-    "fields.py", "plants.py", "generated_formulas.py",
-    "laws/__init__.py", "laws/common.py", "laws/unicycle.py", "laws/brockett.py",
-    "fmi/__init__.py", "fmi/interface.py", "fmi/models.py", "fmi/slave.py",
+    "core/__init__.py", "core/fields.py", "core/plants.py", "core/generated_formulas.py", "core/problems.py",
+    "core/unicycle.py", "core/brockett.py",
+    "fmu/__init__.py", "fmu/interface.py", "fmu/models.py", "fmu/slave.py",
 )
 
 BUILD_INFO = "resources/dipole_fmu_build.json"
@@ -54,7 +54,7 @@ SHIM_INFO = "resources/dipole_shim.txt"
 
 @dataclass(frozen=True)
 class FmuSource:
-    """One FMU: its model (a key of :data:`~dipole_fmu.fmi.models.MODELS`) and a default
+    """One FMU: its model (a key of :data:`~dipole_fmu.fmu.models.MODELS`) and a default
     experiment for standalone runs."""
 
     model_name: str
@@ -231,7 +231,7 @@ def build_fmu(model_name, out_dir):
 
 
 #: The backends an FMU is built with: ``python`` (pythonfmu, the default) and ``native`` (C, no
-#: Python inside: :mod:`dipole_fmu.fmi.native`).
+#: Python inside: :mod:`dipole_fmu.build.native`).
 BACKENDS = ("python", "native")
 DEFAULT_BACKEND = "python"
 

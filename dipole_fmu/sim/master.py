@@ -6,7 +6,7 @@ initialization mode, parameters and start values, propagation of the initial out
 dependency order, exit initialization mode).
 
 * :class:`GaussSeidelMaster` steps the components one after another in the order of their
-  declared output dependencies (:func:`~dipole_fmu.cosim.system.stepping_order`); each
+  declared output dependencies (:func:`~dipole_fmu.sim.system.stepping_order`); each
   component's inputs are set from its sources' newest outputs just before it steps.  For a
   plant and a direct-feedthrough controller this is the zero-order hold with no delay:
   ``u_k = law(x_k)``, ``x_{k+1} = Phi(x_k, u_k, h)``.
@@ -29,7 +29,7 @@ from ctypes import c_uint
 
 from fmpy.fmi1 import FMICallException
 
-from ..fmi.instance import STATUS, FmuInstance
+from .instance import STATUS, FmuInstance
 from .system import SystemDefinitionError, stepping_order
 
 

@@ -1,8 +1,8 @@
 """Dipole and dipole-like vector fields (Panagou, Tanner, Kyriakopoulos, Section III and IV).
 
 Everything here is a plain function of the configuration; the control laws in
-:mod:`dipole_fmu.laws` build on :func:`point_dipole_field`.  The array forms (eq. 5, eq. 8 in
-N dimensions, flow lines as point sets) are in :mod:`dipole_fmu.field_arrays`.
+:mod:`dipole_fmu.core` laws build on :func:`point_dipole_field`.  The array forms (eq. 5, eq. 8 in
+N dimensions, flow lines as point sets) are in :mod:`dipole_fmu.analysis.field_arrays`.
 
 This module is bundled into the FMUs: standard library only.
 """

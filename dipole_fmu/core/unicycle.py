@@ -6,7 +6,7 @@ Notation (paper, Section IV.A), in the goal frame: ``r = hypot(x, y)``, ``phi = 
 Derivation, and where it departs from the printed equations
 -----------------------------------------------------------
 * Output.  We keep the printed ``h = 0.5 [3 sin(2 phi - theta) - sin(theta)]``.  With
-  ``a = (sin theta, -cos theta)`` and the field ``F`` of :func:`~dipole_fmu.fields.point_dipole_field`
+  ``a = (sin theta, -cos theta)`` and the field ``F`` of :func:`~dipole_fmu.core.fields.point_dipole_field`
   this is ``h = -a^T F`` (the text says ``+a^T F``; the sign does not matter for ``dh/dt = -k h``).
   Identities (tested): ``D = 2 <g1, F>`` with ``g1 = (cos theta, sin theta)``, and
   ``h^2 + D^2/4 = |F|^2 = 1 + 3 cos^2 phi``, in [1, 4].
@@ -67,8 +67,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
-from .. import generated_formulas
-from .common import Problem, finite, positive, raise_problems
+from . import generated_formulas
+from .problems import Problem, finite, positive, raise_problems
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
 REGULAR, BAND, TURN, AT_GOAL = 0, 1, 2, 3
@@ -151,7 +151,7 @@ def unicycle_gain_problems(g: UnicycleGains):
 
 
 def check_unicycle_gains(g: UnicycleGains):
-    """Raise :class:`~dipole_fmu.laws.common.ParameterError` naming each bad parameter."""
+    """Raise :class:`~dipole_fmu.core.problems.ParameterError` naming each bad parameter."""
     raise_problems("DipoleUnicycleController", unicycle_gain_problems(g))
 
 

@@ -207,7 +207,7 @@ class FmuInstance:
         """fmi2Terminate (if possible) and fmi2FreeInstance.
 
         The extracted files and the library stay for the next instance of the same FMU
-        (:mod:`dipole_fmu.fmi.loaded`).
+        (:mod:`dipole_fmu.sim.loaded`).
         """
         if self._freed:
             return

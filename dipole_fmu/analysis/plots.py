@@ -5,7 +5,7 @@
 * ``states.png``: the plant states over time (Fig. 4/7);
 * ``u2_branch.png``: the input u2 and the active branch of every controller (Fig. 5).
 
-With a reference (:class:`~dipole_fmu.loops.LoopReference`) the continuous-time closed loop is
+With a reference (:class:`~dipole_fmu.analysis.loops.LoopReference`) the continuous-time closed loop is
 drawn dashed in every panel, u2 included.  Axes are labelled with the FMUs' variable names,
 descriptions and units.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .laws import brockett, unicycle
+from ..core import brockett, unicycle
 
 BRANCH_NAMES = {"unicycle": unicycle.BRANCH_NAMES, "brockett": brockett.BRANCH_NAMES}
 _UNIT_TEXT = {"m2": "m²", "1/(m.s)": "1/(m·s)"}
@@ -65,8 +65,8 @@ def _against_reference(ax, scenario, t, values, reference, j, who):
 
 
 def _flow_lines(ax, goal, span):
-    from .fields import point_dipole_field
-    from .laws.unicycle import to_goal_frame
+    from ..core.fields import point_dipole_field
+    from ..core.unicycle import to_goal_frame
     gx, gy = np.meshgrid(np.linspace(goal[0] - span, goal[0] + span, 60),
                          np.linspace(goal[1] - span, goal[1] + span, 60))
     c, s = np.cos(goal[2]), np.sin(goal[2])

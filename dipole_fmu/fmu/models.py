@@ -1,8 +1,8 @@
 """The behaviour behind each FMU, in plain Python: variables, initialization, doStep, state.
 
-Each model wraps the math of :mod:`dipole_fmu.laws` and :mod:`dipole_fmu.plants` and declares
+Each model wraps the math of :mod:`dipole_fmu.core` (laws) and :mod:`dipole_fmu.core.plants` and declares
 its FMI variables once (:attr:`FmuModel.interface`).  The pythonfmu slaves in ``fmu_src/`` only
-forward FMI calls here (:mod:`dipole_fmu.fmi.slave`), and the build writes the
+forward FMI calls here (:mod:`dipole_fmu.fmu.slave`), and the build writes the
 modelDescription from the same declaration.
 
 Controllers are direct feedthrough: outputs are computed from the current inputs when read,
@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import math
 
-from ..laws import brockett, unicycle
-from ..laws.common import ParameterError, finite, raise_problems
-from ..plants import brockett_step, unicycle_step
+from ..core import brockett, unicycle
+from ..core.problems import ParameterError, finite, raise_problems
+from ..core.plants import brockett_step, unicycle_step
 from .interface import (DISCRETE, ERROR_REPORTING, FIXED, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, output,
                         parameter, real_input)
 
@@ -46,7 +46,7 @@ class FmuModel:
     description = ""
     interface = ()
     #: the closed-loop system a controller or plant belongs to (a key of
-    #: :data:`dipole_fmu.reference.SYSTEMS`): a controller and a plant of the same system form a loop
+    #: :data:`dipole_fmu.analysis.reference.SYSTEMS`): a controller and a plant of the same system form a loop
     system = ""
 
     def __init_subclass__(cls, **kwargs):
@@ -86,7 +86,7 @@ class FmuModel:
 
     def parameter_problems(self):
         """Problems with the current parameter values (a list of
-        :class:`~dipole_fmu.laws.common.Problem`, empty if they are valid)."""
+        :class:`~dipole_fmu.core.problems.Problem`, empty if they are valid)."""
         return []
 
     def check_parameters(self):
@@ -373,7 +373,7 @@ class _ControllerModel(FmuModel):
 
 
 class UnicycleControllerModel(_ControllerModel):
-    """Dipole law (12)/(13) for the unicycle, to a goal pose (see :mod:`dipole_fmu.laws.unicycle`)."""
+    """Dipole law (12)/(13) for the unicycle, to a goal pose (see :mod:`dipole_fmu.core.unicycle`)."""
 
     model_name = "DipoleUnicycleController"
     description = ("Dipole-like vector field controller for the unicycle (Panagou, Tanner, "
@@ -421,7 +421,7 @@ class UnicycleControllerModel(_ControllerModel):
 
 
 class BrockettControllerModel(_ControllerModel):
-    """Dipole law (17) for Brockett's integrator (see :mod:`dipole_fmu.laws.brockett`)."""
+    """Dipole law (17) for Brockett's integrator (see :mod:`dipole_fmu.core.brockett`)."""
 
     model_name = "DipoleBrockettController"
     description = ("Dipole-like vector field switching controller (17) for Brockett's "

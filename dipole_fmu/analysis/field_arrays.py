@@ -1,7 +1,7 @@
 """Dipole and dipole-like fields as numpy array functions (Section III): eq. (5), eq. (8) in N
 dimensions and flow lines (6) as point sets, for tests and figures.
 
-Not bundled into the FMUs (they use :mod:`dipole_fmu.fields`, standard library only).
+Not bundled into the FMUs (they use :mod:`dipole_fmu.core.fields`, standard library only).
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 A :class:`Variable` carries everything the FMI 2.0 modelDescription needs (causality,
 variability, unit, description, start, output dependencies); the FMU models in
-:mod:`dipole_fmu.fmi.models` list their variables this way, the slaves register them with
+:mod:`dipole_fmu.fmu.models` list their variables this way, the slaves register them with
 pythonfmu from the same list, and the build writes the XML from it.
 
 Bundled into the FMUs: standard library only.

@@ -42,8 +42,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
-from .. import generated_formulas
-from .common import Problem, positive, raise_problems
+from . import generated_formulas
+from .problems import Problem, positive, raise_problems
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
 REGULAR, PUSH_OFF = 0, 1
@@ -96,7 +96,7 @@ def brockett_gain_problems(g: BrockettGains):
 
 
 def check_brockett_gains(g: BrockettGains):
-    """Raise :class:`~dipole_fmu.laws.common.ParameterError` naming each bad gain."""
+    """Raise :class:`~dipole_fmu.core.problems.ParameterError` naming each bad gain."""
     raise_problems("DipoleBrockettController", brockett_gain_problems(g))
 
 
@@ -153,7 +153,7 @@ def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET, hold=False):
     """
     if not hold:
         branch = next_branch(branch, x1, x3, g.band)
-    # the formulas come from dipole_fmu.codegen (the native FMUs run the same graph in C); each
+    # the formulas come from dipole_fmu.build.codegen (the native FMUs run the same graph in C); each
     # product saturates at the largest double instead of overflowing, and so does each sum
     if branch == REGULAR:
         u1, u2, h = generated_formulas.brockett_regular(x1, x2, x3, g.k, g.k1)

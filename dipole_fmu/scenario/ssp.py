@@ -192,7 +192,7 @@ def export_ssp(scenario, target):
     xml = ET.tostring(root, "UTF-8", xml_declaration=True)
     target.parent.mkdir(parents=True, exist_ok=True)
     # written beside the target and renamed over it: a failure never leaves half an archive
-    from .cosim.results import replaced_atomically
+    from ..sim.results import replaced_atomically
     with replaced_atomically(target) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr(SSD, xml)
         for arcname, fmu in sources.items():
@@ -215,7 +215,7 @@ def _ssv_value(fmi_type, value):
 def _archive_name(fmu, sources, by_digest):
     """The archive member of an FMU: ``resources/<file name>``, shared by components that use the
     same file content, and made unique (``<stem>_<digest>``) for different FMUs with one name."""
-    from .fmi.loaded import file_digest
+    from ..sim.loaded import file_digest
     digest = file_digest(fmu)
     if digest in by_digest:
         return by_digest[digest]

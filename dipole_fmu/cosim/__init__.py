@@ -1,2 +1,0 @@
-"""Co-simulation: systems of FMU instances (:mod:`.system`), fixed-step masters (:mod:`.master`)
-and result files (:mod:`.results`)."""

@@ -1,0 +1,3 @@
+"""Scenarios: the TOML files (:mod:`.loader`) and SSP archives (:mod:`.ssp`)."""
+from .loader import (DEFAULT_SCENARIO, SCENARIO_DIR, Scenario, ScenarioError, StopCondition,  # noqa: F401
+                     find_scenario, load_scenario, resolve_fmu, scenario_from_dict)
