@@ -44,7 +44,8 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 CORE_FILES = (
     "core/__init__.py", "core/fields.py", "core/plants.py", "core/generated_formulas.py", "core/problems.py",
     "core/unicycle.py", "core/brockett.py",
-    "fmu/__init__.py", "fmu/interface.py", "fmu/models.py", "fmu/slave.py",
+    "fmu/__init__.py", "fmu/interface.py", "fmu/model.py", "fmu/controllers.py", "fmu/plants.py", "fmu/models.py",
+    "fmu/slave.py",
 )
 
 BUILD_INFO = "resources/dipole_fmu_build.json"

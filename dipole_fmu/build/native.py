@@ -74,8 +74,8 @@ def fmi_headers_dir():
 def _generator_files():
     """The Python the generated C comes from (part of the source digest)."""
     package = Path(__file__).resolve().parents[1]
-    return [package / rel for rel in ("build/codegen.py", "fmu/interface.py", "fmu/models.py", "build/native.py",
-                                      "build/model_description.py")]
+    return [package / rel for rel in ("build/codegen.py", "build/native.py", "build/model_description.py")] + sorted(
+        (package / "fmu").glob("*.py"))
 
 
 def native_source_digest(model_name):

@@ -1,0 +1,196 @@
+"""The controller models: the dipole laws (12)/(13) and (17) behind FMI, with the memory rule.
+
+Controllers are direct feedthrough: outputs are computed from the current inputs when read,
+so a getReal right after a setReal sees the new inputs.  Their only internal state is the
+latched branch of the switching law (and the unicycle's previous D), committed in doStep by the
+memory rule (README, "When the controller commits its branch").
+
+Bundled into the pythonfmu FMUs: relative imports and the standard library only.
+"""
+from __future__ import annotations
+
+from ..core import brockett, unicycle
+from .interface import DISCRETE, FIXED, INTEGER, PARAMETER, output, parameter, real_input
+from .model import FmuModel, is_finite_number
+
+
+class _ControllerModel(FmuModel):
+    """Shared part of the controllers: lazy evaluation of the law, latched branch."""
+
+    law = None
+    gains_class = None
+    state_inputs = ()
+    problems = None
+
+    @staticmethod
+    def memory(command):
+        """Keyword arguments the law takes from the previous evaluation (besides the branch)."""
+        return {}
+
+    def reset_internal(self):
+        self.branch = self.law_module.UNSET
+        self.previous = {}
+        self._gains = None
+        self._command = None
+        #: the last command whose outputs were read since the previous doStep (None: none was)
+        self._evaluated = None
+
+    def gains(self):
+        if self._gains is None:
+            self._gains = self.gains_class(**{n: self.values[n] for n in self.gain_names})
+        return self._gains
+
+    def parameter_problems(self):
+        return type(self).problems(self.gains())
+
+    def changed_parameters(self):
+        self._gains = None
+        self._command = None
+
+    def changed(self, name):
+        self._command = None
+        if self.variables[name].causality == PARAMETER:
+            self._gains = None
+
+    def command(self):
+        if self._command is None:
+            state = [self.values[n] for n in self.state_inputs]
+            self._command = type(self).law(*state, self.gains(), self.branch, **self.previous)
+        return self._command
+
+    def initialization_done(self):
+        # Outputs read in initialization mode are not committed: an importer may set the inputs
+        # only after it, and doStep must then decide on those.
+        self._evaluated = None
+
+    def evaluated(self):
+        """The command at the current inputs, remembered as the last one whose outputs were read."""
+        self._evaluated = self.command()
+        return self._evaluated
+
+    def outputs(self):
+        return self.evaluated()._asdict()
+
+    def get(self, name):
+        if name in self.values:
+            return self.values[name]
+        return getattr(self.evaluated(), name)
+
+    def advance(self, current_time, step_size):
+        # The memory rule (README, "When the controller commits its branch"): doStep commits the
+        # branch (and D) of the last output evaluation since the previous doStep, since those are
+        # the outputs the other components used over this step; if no output was read, that of
+        # the current inputs.  Under Gauss-Seidel the plant has already stepped when the
+        # controller steps, so its inputs hold x(k+1) while its outputs were used at x(k).
+        command = self._evaluated if self._evaluated is not None else self.command()
+        self.branch = command.branch
+        self.previous = self.memory(command)
+        self._evaluated = None
+        self._command = None
+
+    def internal_state(self):
+        evaluated = None if self._evaluated is None else list(self._evaluated)
+        return {"branch": self.branch, "previous": dict(self.previous), "evaluated": evaluated}
+
+    def internal_problems(self, internal):
+        branches = set(self.law_module.BRANCH_NAMES) | {self.law_module.UNSET}
+        branch = internal.get("branch") if isinstance(internal, dict) else None
+        if type(branch) is not int or branch not in branches:
+            return [f"no valid branch ({branch!r})"]
+        previous, evaluated = internal.get("previous", {}), internal.get("evaluated")
+        if not isinstance(previous, dict) or not all(is_finite_number(v) for v in previous.values()):
+            return ["invalid memory of the previous evaluation"]
+        if evaluated is not None and not (isinstance(evaluated, list) and len(evaluated) == len(self.command_type._fields)
+                                          and all(is_finite_number(v) for v in evaluated)
+                                          and type(evaluated[-1]) is int and evaluated[-1] in branches):
+            return ["invalid pending evaluation"]
+        return []
+
+    def restore_internal(self, state):
+        self.branch = state["branch"]
+        self.previous = dict(state.get("previous", {}))
+        self._gains = None
+        self._command = None
+        evaluated = state.get("evaluated")
+        self._evaluated = None if evaluated is None else self.command_type(*evaluated)
+
+
+class UnicycleControllerModel(_ControllerModel):
+    """Dipole law (12)/(13) for the unicycle, to a goal pose (see :mod:`dipole_fmu.core.unicycle`)."""
+
+    model_name = "DipoleUnicycleController"
+    description = ("Dipole-like vector field controller for the unicycle (Panagou, Tanner, "
+                   "Kyriakopoulos, eq. 12/13 corrected, u1 = tanh r), to a goal pose")
+    system = "unicycle"
+    law_module = unicycle
+    law = unicycle.unicycle_law
+    command_type = unicycle.UnicycleCommand
+
+    @staticmethod
+    def memory(command):
+        return {"previous_d": command.d}  # detects D changing sign between two samples
+    gains_class = unicycle.UnicycleGains
+    gain_names = unicycle.UNICYCLE_GAIN_NAMES
+    problems = unicycle.unicycle_gain_problems
+    state_inputs = ("x", "y", "theta")
+    defaults = unicycle.UnicycleGains()
+    interface = (
+        real_input("x", "Robot position x (world frame)", "m"),
+        real_input("y", "Robot position y (world frame)", "m"),
+        real_input("theta", "Robot heading (world frame)", "rad"),
+        parameter("k", "Decay rate of the output h (dh/dt = -k h)", "1/s", defaults.k),
+        parameter("epsilon", "Band |D| <= epsilon where the switching branch of (13) is used", None,
+                  defaults.epsilon),
+        parameter("epsilon_exit", "The band branch, once entered, is left when |D| > epsilon_exit",
+                  None, defaults.epsilon_exit),
+        parameter("x_goal", "Goal position x", "m", defaults.x_goal),
+        parameter("y_goal", "Goal position y", "m", defaults.y_goal),
+        parameter("theta_goal", "Goal heading", "rad", defaults.theta_goal),
+        parameter("heading_mode", "0: paper's law (arrives at theta_goal or theta_goal+pi); "
+                  "1: turn in place first, arrive at theta_goal", None, defaults.heading_mode, FIXED,
+                  INTEGER, 0, 1),
+        parameter("align_tol", "Heading tolerance that ends the turn-in-place phase", "rad",
+                  defaults.align_tol),
+        parameter("r_stop", "Distance to the goal within which the robot is stopped", "m",
+                  defaults.r_stop),
+        output("u1", "Forward speed u1 = tanh r", "m/s", state_inputs, gain_names),
+        output("u2", "Turn rate from (12) or the switching branch of (13)", "rad/s", state_inputs, gain_names),
+        output("h", "Output h = 0.5[3 sin(2phi - theta) - sin theta] in the goal frame", None, state_inputs,
+               gain_names),
+        output("d", "Denominator D = 3cos(2phi - theta) + cos theta of (12)", None, state_inputs, gain_names),
+        output("branch", "Active branch: 0 regular (12), 1 band (13), 2 turn in place, 3 at goal",
+               None, state_inputs, gain_names, DISCRETE, INTEGER, 0, 3),
+    )
+
+
+class BrockettControllerModel(_ControllerModel):
+    """Dipole law (17) for Brockett's integrator (see :mod:`dipole_fmu.core.brockett`)."""
+
+    model_name = "DipoleBrockettController"
+    description = ("Dipole-like vector field switching controller (17) for Brockett's "
+                   "nonholonomic integrator (Panagou, Tanner, Kyriakopoulos)")
+    system = "brockett"
+    law_module = brockett
+    law = brockett.brockett_law
+    command_type = brockett.BrockettCommand
+    gains_class = brockett.BrockettGains
+    gain_names = brockett.BROCKETT_GAIN_NAMES
+    problems = brockett.brockett_gain_problems
+    state_inputs = ("x1", "x2", "x3")
+    defaults = brockett.BrockettGains()
+    interface = (
+        real_input("x1", "State x1", "m"),
+        real_input("x2", "State x2", "m"),
+        real_input("x3", "State x3", "m2"),
+        parameter("k", "Decay rate of h = x1 x3; must exceed 2*k1", "1/s", defaults.k),
+        parameter("k1", "Decay rate of x1, u1 = -k1 x1", "1/s", defaults.k1),
+        parameter("k2", "Gain of the x1 = 0 branch, u2 = -k2 x2", "1/s", defaults.k2),
+        parameter("k3", "Gain of the x1 = 0 branch, u1 = -k3 x3", "1/(m.s)", defaults.k3),
+        parameter("band", "Half-width of the band around x1 = 0 (latched push-off branch)", "m",
+                  defaults.band),
+        output("u1", "Input u1 of (17a)", "m/s", state_inputs, gain_names),
+        output("u2", "Input u2 of (17b)", "m/s", state_inputs, gain_names),
+        output("h", "Output h = x1 x3", "m2", ("x1", "x3")),
+        output("branch", "Active branch: 0 regular (x1 != 0), 1 push-off (x1 = 0 band)", None, state_inputs,
+               gain_names, DISCRETE, INTEGER, 0, 1),
+    )
