@@ -41,7 +41,6 @@ def growth_per_run(runs, fmu_dir, out):
     from dipole_fmu.runner import run_scenario
     sc = _scenario(fmu_dir, 0.01)
     first = max(runs // 10, 1)
-    t0 = time.perf_counter()
     for i in range(runs):
         run_scenario(sc, out)
         if i == first - 1:

@@ -52,11 +52,12 @@ def _print_summary(summary, out):
 
 def _run(args):
     from .sim.system import SystemDefinitionError
+    from .build.backends import BuiltinFmus
     from .runner import run_scenario
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
 
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
-    scenario = load_scenario(path, args.fmu_dir, check_parameters=False,  # checked with the overrides
+    scenario = load_scenario(path, BuiltinFmus(args.fmu_dir), check_parameters=False,  # checked with the overrides
                              allow_external_fmus=args.allow_external_fmus,
                              simulation_defaults={"step": args.step, "stop_time": args.stop_time},
                              backend=args.backend)
@@ -87,10 +88,11 @@ def _run(args):
 
 
 def _export_ssp(args):
+    from .build.backends import BuiltinFmus
     from .scenario import find_scenario, load_scenario
     from .scenario.ssp import export_ssp
 
-    scenario = load_scenario(find_scenario(args.scenario), args.fmu_dir, backend=args.backend)
+    scenario = load_scenario(find_scenario(args.scenario), BuiltinFmus(args.fmu_dir), backend=args.backend)
     print(f"wrote {export_ssp(scenario, args.output)}")
     return 0
 
@@ -117,7 +119,7 @@ def make_parser():
     def backend_option(p, what):
         p.add_argument("--backend", choices=BACKENDS, default=None if what else "python",
                        help=what or "python: pythonfmu FMUs, embedding CPython (default); native: C, no Python "
-                                    f"inside (into <out>/native/)")
+                                    "inside (into <out>/native/)")
     sub = parser.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build the FMUs (validated with fmpy; needs a C compiler for the status shim)")
     b.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, help=f"output directory (default {DEFAULT_FMU_DIR})")

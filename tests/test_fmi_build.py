@@ -10,7 +10,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from dipole_fmu.build.backends import FMUS_BY_NAME, bundle_name, is_stale, script_module, source_digest
+from dipole_fmu.build.backends import FMUS_BY_NAME, is_stale
+from dipole_fmu.build.pythonfmu import bundle_name, script_module, source_digest
 from dipole_fmu.core.plants import brockett_step, unicycle_step
 
 NAMES = list(FMUS_BY_NAME)
@@ -172,7 +173,7 @@ def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu_dir, back
 
 def test_two_builds_of_one_fmu_from_different_sources_run_their_own_code(fmu, tmp_path, monkeypatch):
     # Python caches modules by name: the second build must not be served the first one's script
-    from dipole_fmu.build import backends as build
+    from dipole_fmu.build import pythonfmu as build
     from dipole_fmu.sim.instance import FmuInstance
     variant = tmp_path / "src"
     variant.mkdir()

@@ -9,7 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
 from fmpy import extract, simulate_fmu

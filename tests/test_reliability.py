@@ -404,8 +404,6 @@ def _state_bytes(f):
 
 @pytest.mark.parametrize("case", ["nan in a value", "garbage bytes", "another FMU's state", "nan in the plant"])
 def test_invalid_fmu_states_are_refused_with_fmi2_error(instance, case):
-    import json as _json
-    from fmpy.fmi2 import fmi2FMUstate  # noqa: F401
     p = instance("UnicyclePlant", "p")
     p.initialize()
     p.set(u1=0.5, u2=0.1)
@@ -457,7 +455,6 @@ def test_do_step_after_terminate_is_refused(instance):
 
 
 def test_a_restored_state_keeps_the_error_contract_and_the_parameter_checks(instance):
-    import json as _json
     p = instance("DipoleUnicycleController", "c")
     p.initialize()
     good = _state_bytes(p)

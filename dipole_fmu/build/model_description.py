@@ -9,7 +9,6 @@ ModelVariables and ModelStructure from :attr:`FmuModel.interface`.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from xml.dom.minidom import parseString
 
 from ..fmu.interface import INPUT, LOCAL, OUTPUT, PARAMETER, UNITS
 
@@ -98,10 +97,6 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None):
         The completed modelDescription.xml (UTF-8).
     """
     root = ET.fromstring(xml_bytes)
-    for el in root.iter():  # drop pythonfmu's indentation so that the output is pretty-printed once
-        if el.text is not None and not el.text.strip():
-            el.text = None
-        el.tail = None
     interface = model_class.interface
     old = root.find("ModelVariables")
     names = [(sv.get("name"), int(sv.get("valueReference"))) for sv in old]
@@ -129,4 +124,5 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None):
     for vr, var in enumerate(interface):
         variables.append(_scalar_variable(var, vr))
     root.append(_model_structure(interface))
-    return parseString(ET.tostring(root, "UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
+    ET.indent(root, "  ")
+    return ET.tostring(root, "UTF-8", xml_declaration=True) + b"\n"

@@ -36,6 +36,8 @@ from pathlib import Path
 from .. import __version__
 from ..fmu.interface import INPUT, INTEGER, LOCAL, OUTPUT, PARAMETER
 from ..fmu.models import MODELS
+from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, c_compiler, fmu_source_dir
+from .model_description import complete_model_description
 
 #: the C file of each model in fmu_src/native/ (compiled beside fmi2_cosim.c)
 MODEL_SOURCES = {
@@ -61,7 +63,6 @@ _CAUSALITY = {INPUT: "CAUSALITY_INPUT", OUTPUT: "CAUSALITY_OUTPUT", PARAMETER: "
 
 def native_source_dir():
     """``fmu_src/native`` (installed as ``dipole_fmu/fmu_src/native``)."""
-    from .backends import fmu_source_dir
     return fmu_source_dir() / "native"
 
 
@@ -140,8 +141,6 @@ def stage_sources(model_name, sources: Path, model_guid):
 
 def compile_binary(sources: Path, c_files, target: Path):
     """Compile the staged sources into the shared library ``target``."""
-    from .backends import BuildError, c_compiler
-
     cmd = [c_compiler(), *CFLAGS, "-I", str(sources), *(str(sources / f) for f in c_files), "-lm", "-o", str(target)]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
@@ -174,9 +173,6 @@ def _description_header(model_name, model_guid, c_files):
 def build_native_fmu(model_name, out_dir):
     """Build one native FMU into ``out_dir``; returns the path of ``<model_name>.fmu``."""
     from fmpy.validation import validate_fmu
-
-    from .backends import BUILD_INFO, FMUS_BY_NAME, BuildError
-    from .model_description import complete_model_description
 
     source = FMUS_BY_NAME[model_name]
     digest = native_source_digest(model_name)

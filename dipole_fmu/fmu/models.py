@@ -6,7 +6,6 @@ Bundled into the pythonfmu FMUs (their scripts name a class of this module).
 from __future__ import annotations
 
 from .controllers import BrockettControllerModel, UnicycleControllerModel
-from .model import FmuModel  # noqa: F401 (the base of every model, for importers)
 from .plants import BrockettPlantModel, FaultyUnicyclePlantModel, UnicyclePlantModel
 
 #: Model classes by FMU model name.

@@ -15,7 +15,6 @@ from pathlib import Path
 
 from ..sim.master import MASTERS
 from ..sim.system import Component, Connection
-from ..build.backends import BACKENDS, DEFAULT_BACKEND, FMUS_BY_NAME, build, fmu_path, is_stale
 from ..sim.loaded import FmuLoadError, load_fmu
 from .ssp import ANNOTATION_TYPE
 
@@ -89,7 +88,9 @@ class Scenario:
     stop: StopCondition = None
     descriptions: dict = field(default_factory=dict)
     #: the backend of the built-in FMUs (``simulation.backend``, or ``run --backend``)
-    backend: str = DEFAULT_BACKEND
+    backend: str = "python"
+    #: where the built-in FMUs came from (:func:`fmu_provider`), for checking overrides
+    fmus: object = None
 
     def component(self, name):
         return next(c for c in self.components if c.name == name)
@@ -118,7 +119,7 @@ class Scenario:
             items = changed.get(comp)
             where = (f"--set {' --set '.join(items)}" if items
                      else f"{self.path}: components.{comp}.parameters")
-            _check_model_parameters(where, self.descriptions[comp], values)
+            _check_model_parameters(where, self.fmus, self.descriptions[comp], values)
         out = dataclasses.replace(
             self, components=[Component(c.name, c.fmu, comps[c.name]) for c in self.components])
         if master is not None:
@@ -176,20 +177,23 @@ def _typed(where, var, value, from_text=False):
     return float(value)
 
 
-def _check_model_parameters(where, md, values):
+def _check_model_parameters(where, fmus, md, values):
     """For our own FMUs, check the parameters with the model's own analysis before running
     (the FMU would refuse them at initialization anyway, with fmi2Error)."""
-    from ..fmu.models import MODELS
-    from ..core.problems import ParameterError
-    model_class = MODELS.get(md.modelName)
-    if model_class is None:
-        return
-    model = model_class()
-    model.values.update(values)
-    try:
-        model.check_parameters()
-    except ParameterError as exc:
-        raise ScenarioError(f"{where}: {exc}") from None
+    problems = fmus.parameter_problems(md.modelName, values)
+    if problems:
+        raise ScenarioError(f"{where}: {md.modelName}: " + "; ".join(problems))
+
+
+def fmu_provider(fmus):
+    """The loader's source of built-in FMUs: ``fmus`` itself (an object with ``names``,
+    ``backends``, ``default_backend``, ``path(name, backend)`` and ``parameter_problems(model,
+    values)``, as :class:`dipole_fmu.build.backends.BuiltinFmus`), or for a folder the built-in FMUs
+    there. The loader builds nothing itself; the provider does, when asked for an FMU."""
+    if hasattr(fmus, "path"):
+        return fmus
+    from ..build.backends import BuiltinFmus
+    return BuiltinFmus(fmus)
 
 
 def _check_keys(where, table, allowed):
@@ -233,14 +237,12 @@ def _check_times(where, step, start, stop, key):
         raise ScenarioError(f"{where}: {key}: {problem}")
 
 
-def resolve_fmu(spec, scenario_path, fmu_dir, backend=DEFAULT_BACKEND):
-    """Path of a component's FMU: a built-in name (the FMU of ``backend``, built under ``fmu_dir``
-    if missing or stale) or a path relative to the scenario file."""
-    if spec in FMUS_BY_NAME:
-        path = fmu_path(fmu_dir, spec, backend)
-        if is_stale(spec, path, backend):
-            build(spec, fmu_dir, backend)
-        return path
+def resolve_fmu(spec, scenario_path, fmus, backend=None):
+    """Path of a component's FMU: a built-in name (the provider's FMU of ``backend``, see
+    :func:`fmu_provider`) or a path relative to the scenario file."""
+    fmus = fmu_provider(fmus)
+    if spec in fmus.names:
+        return fmus.path(spec, backend or fmus.default_backend)
     path = (Path(scenario_path).parent / spec).resolve()
     if not path.is_file():
         return None
@@ -277,7 +279,7 @@ def _read_scenario_text(path):
     return data.decode("utf-8-sig")
 
 
-def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=False, simulation_defaults=None,
+def load_scenario(path, fmus, check_parameters=True, allow_external_fmus=False, simulation_defaults=None,
                   backend=None):
     """Read and validate a scenario file: TOML, or an SSP archive (``.ssp``).
 
@@ -285,8 +287,9 @@ def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=Fals
     ----------
     path : path-like
         The TOML or SSP file.
-    fmu_dir : path-like
-        Where built-in FMUs are (built if missing or stale).
+    fmus : path-like or provider
+        Where the built-in FMUs come from (:func:`fmu_provider`): a folder (they are built there
+        when missing or stale) or a provider.
     check_parameters : bool
         Check the parameter values of our FMUs with their models' own analysis. Pass False when
         command-line overrides follow: :meth:`Scenario.with_overrides` checks them all, once.
@@ -311,7 +314,7 @@ def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=Fals
         except SspError as exc:
             raise ScenarioError(str(exc)) from None
         _fill(raw, simulation_defaults)
-        return scenario_from_dict(raw, path, fmu_dir, check_parameters, backend)
+        return scenario_from_dict(raw, path, fmus, check_parameters, backend)
     try:
         raw = tomllib.loads(_read_scenario_text(path))
     except FileNotFoundError:
@@ -329,7 +332,7 @@ def load_scenario(path, fmu_dir, check_parameters=True, allow_external_fmus=Fals
     except RecursionError:
         raise ScenarioError(f"{f}: invalid TOML: nested too deeply") from None
     _fill(raw, simulation_defaults)
-    return scenario_from_dict(raw, path, fmu_dir, check_parameters, backend)
+    return scenario_from_dict(raw, path, fmus, check_parameters, backend)
 
 
 def _fill(raw, simulation_defaults):
@@ -339,13 +342,13 @@ def _fill(raw, simulation_defaults):
         raw["simulation"] = {**{k: v for k, v in simulation_defaults.items() if v is not None}, **(sim or {})}
 
 
-def _backend(where, value):
-    if value not in BACKENDS:
-        raise ScenarioError(f"{where}: unknown backend {value!r}; choose from {', '.join(BACKENDS)}")
+def _backend(where, value, fmus):
+    if value not in fmus.backends:
+        raise ScenarioError(f"{where}: unknown backend {value!r}; choose from {', '.join(fmus.backends)}")
     return value
 
 
-def scenario_from_dict(raw, path, fmu_dir, check_parameters=True, backend=None):
+def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
     """Validate a scenario given as a dictionary (the TOML structure); errors name ``path``.
 
     ``backend`` (``"python"`` or ``"native"``) replaces the scenario's ``simulation.backend``
@@ -367,8 +370,9 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True, backend=None):
     start = _number(f"{f}: simulation.start_time", sim.get("start_time", 0.0))
     stop = _number(f"{f}: simulation.stop_time", sim["stop_time"])
     _check_times(f, step, start, stop, "simulation")
+    fmus = fmu_provider(fmus)
     if backend is None:
-        backend = _backend(f"{f}: simulation.backend", sim.get("backend", DEFAULT_BACKEND))
+        backend = _backend(f"{f}: simulation.backend", sim.get("backend", fmus.default_backend), fmus)
 
     comps_raw = raw.get("components")
     if not isinstance(comps_raw, dict) or not comps_raw:
@@ -383,10 +387,10 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True, backend=None):
         _check_keys(where, table, COMPONENT_KEYS)
         if "fmu" not in table or not isinstance(table["fmu"], str):
             raise ScenarioError(f"{where}.fmu: missing (a built-in FMU name or a path to an .fmu file)")
-        own = _backend(f"{where}.backend", table["backend"]) if "backend" in table else backend
-        fmu = resolve_fmu(table["fmu"], path, fmu_dir, own)
+        own = _backend(f"{where}.backend", table["backend"], fmus) if "backend" in table else backend
+        fmu = resolve_fmu(table["fmu"], path, fmus, own)
         if fmu is None:
-            raise ScenarioError(f"{where}.fmu: unknown FMU {table['fmu']!r}{_hint(table['fmu'], FMUS_BY_NAME)}"
+            raise ScenarioError(f"{where}.fmu: unknown FMU {table['fmu']!r}{_hint(table['fmu'], fmus.names)}"
                                 " (neither a built-in FMU nor an existing file)")
         try:
             md = load_fmu(fmu).model_description  # extracted and loaded once per process
@@ -402,7 +406,7 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True, backend=None):
             _check_settable(f"{where}.parameters.{var}", var, md_vars)
             values[var] = _typed(f"{where}.parameters.{var}", md_vars[var], value)
         if check_parameters:
-            _check_model_parameters(f"{where}.parameters", md, values)
+            _check_model_parameters(f"{where}.parameters", fmus, md, values)
         components.append(Component(name, fmu, values))
 
     def variable(where, ref):
@@ -496,4 +500,4 @@ def scenario_from_dict(raw, path, fmu_dir, check_parameters=True, backend=None):
     if not isinstance(description, str):
         raise ScenarioError(f"{f}: description: expected a string, got {description!r}")
     return Scenario(path, name, description, components, connections,
-                    master, step, start, stop, record, stop_cond, descriptions, backend)
+                    master, step, start, stop, record, stop_cond, descriptions, backend, fmus)

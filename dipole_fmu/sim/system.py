@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
 
 
@@ -87,12 +88,17 @@ def stepping_order(names, connections, descriptions):
             before[c.dst].add(c.src)
         elif c.dst_var in direct_inputs[c.dst]:
             raise SystemDefinitionError(f"algebraic loop: {c} feeds an output of {c.dst} back to itself")
-    order, done = [], set()
-    while len(order) < len(names):
-        ready = [n for n in names if n not in done and before[n] <= done]
-        if not ready:
-            loop = sorted(n for n in names if n not in done)
-            raise SystemDefinitionError("algebraic loop through direct feedthrough between: " + ", ".join(loop))
-        order.append(ready[0])
-        done.add(ready[0])
+    sorter = TopologicalSorter(before)
+    try:
+        sorter.prepare()
+    except CycleError as exc:
+        loop = sorted(set(exc.args[1]))
+        raise SystemDefinitionError("algebraic loop through direct feedthrough between: " + ", ".join(loop)) from None
+    order, ready = [], []
+    while sorter.is_active():  # of the components ready, the first declared steps first
+        ready += sorter.get_ready()
+        first = min(ready, key=names.index)
+        ready.remove(first)
+        order.append(first)
+        sorter.done(first)
     return order
