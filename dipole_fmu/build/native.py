@@ -39,17 +39,17 @@ from ..fmu.models import MODELS
 from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, c_compiler, fmu_source_dir
 from .model_description import complete_model_description
 
-#: the C file of each model in fmu_src/native/ (compiled beside fmi2_cosim.c)
+#: the C files of each model in fmu_src/native/ (compiled beside fmi2_cosim.c)
 MODEL_SOURCES = {
-    "DipoleUnicycleController": "unicycle_controller.c",
-    "DipoleBrockettController": "brockett_controller.c",
-    "UnicyclePlant": "plants.c",
-    "BrockettPlant": "plants.c",
-    "FaultyUnicyclePlant": "plants.c",
+    "DipoleUnicycleController": ("controller.c", "unicycle_controller.c"),
+    "DipoleBrockettController": ("controller.c", "brockett_controller.c"),
+    "UnicyclePlant": ("plants.c",),
+    "BrockettPlant": ("plants.c",),
+    "FaultyUnicyclePlant": ("plants.c",),
 }
 #: hand-written C shared by every native FMU
 COMMON_SOURCES = ("fmi2_cosim.c", "branch_logic.c")
-COMMON_HEADERS = ("model.h", "branch_logic.h")
+COMMON_HEADERS = ("model.h", "branch_logic.h", "controller.h")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 #: what every native binary is compiled with
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off", "-Wall", "-Wextra",
@@ -132,11 +132,11 @@ def stage_sources(model_name, sources: Path, model_guid):
                  "model_variables.c": model_variables_source(model_class)}
     for name, text in generated.items():
         (sources / name).write_text(text)
-    for name in (*COMMON_SOURCES, *COMMON_HEADERS, MODEL_SOURCES[model_name]):
+    for name in (*COMMON_SOURCES, *COMMON_HEADERS, *MODEL_SOURCES[model_name]):
         shutil.copy2(native_source_dir() / name, sources / name)
     for name in FMI_HEADERS:
         shutil.copy2(fmi_headers_dir() / name, sources / name)
-    return [*COMMON_SOURCES, MODEL_SOURCES[model_name], "formulas.c", "model_variables.c"]
+    return [*COMMON_SOURCES, *MODEL_SOURCES[model_name], "formulas.c", "model_variables.c"]
 
 
 def compile_binary(sources: Path, c_files, target: Path):

@@ -462,30 +462,17 @@ static fmi2Status no_status(fmi2Component component, const char *call) {
     return REFUSE(c, "%s: doStep is never asynchronous here, there is no pending status", call);
 }
 
-fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s, fmi2Status *value) {
-    (void)s; (void)value;
-    return no_status(component, "fmi2GetStatus");
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value) {
-    (void)s; (void)value;
-    return no_status(component, "fmi2GetRealStatus");
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s; (void)value;
-    return no_status(component, "fmi2GetIntegerStatus");
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s, fmi2Boolean *value) {
-    (void)s; (void)value;
-    return no_status(component, "fmi2GetBooleanStatus");
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s, fmi2String *value) {
-    (void)s; (void)value;
-    return no_status(component, "fmi2GetStringStatus");
-}
+#define NO_STATUS(name, type)                                                     \
+    fmi2Status name(fmi2Component component, const fmi2StatusKind s, type *value) { \
+        (void)s;                                                                    \
+        (void)value;                                                                \
+        return no_status(component, #name);                                         \
+    }
+NO_STATUS(fmi2GetStatus, fmi2Status)
+NO_STATUS(fmi2GetRealStatus, fmi2Real)
+NO_STATUS(fmi2GetIntegerStatus, fmi2Integer)
+NO_STATUS(fmi2GetBooleanStatus, fmi2Boolean)
+NO_STATUS(fmi2GetStringStatus, fmi2String)
 
 /* -- FMU state ------------------------------------------------------------------------------- */
 static void fill_stored(StoredState *st, const ModelState *s) {

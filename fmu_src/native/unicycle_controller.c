@@ -1,8 +1,8 @@
 /*
  * DipoleUnicycleController: the dipole law (12)/(13) for the unicycle, as
- * dipole_fmu.core.unicycle.unicycle_law and the memory rule of dipole_fmu.fmu.models
- * (README, "When the controller commits its branch"). The formulas are generated
- * (formulas.c, from dipole_fmu/build/codegen.py); the branch decision is branch_logic.c.
+ * dipole_fmu.core.unicycle.unicycle_law, and its parameter checks; the memory rule is
+ * controller.c's. The formulas are generated (formulas.c, from dipole_fmu/build/codegen.py); the
+ * branch decision is branch_logic.c.
  */
 #include <math.h>
 #include <stdio.h>
@@ -10,12 +10,7 @@
 
 #include "branch_logic.h"
 #include "formulas.h"
-#include "model.h"
-
-typedef struct {
-    double u1, u2, h, d;
-    int branch;
-} Command;
+#include "controller.h"
 
 static Command evaluate(const ModelState *s) {
     const fmi2Real *v = s->real;
@@ -28,29 +23,22 @@ static Command evaluate(const ModelState *s) {
     g.r_stop = v[VR_r_stop];
     g.heading_mode = s->integer[VR_heading_mode];
     unicycle_geometry(v[VR_x], v[VR_y], v[VR_theta], v[VR_x_goal], v[VR_y_goal], v[VR_theta_goal], geometry);
-    c.h = geometry[3];
-    c.d = geometry[4];
+    c.value[2] = geometry[3]; /* h */
+    c.value[3] = geometry[4]; /* D */
     c.branch = unicycle_decide_branch(s->internal.branch, geometry[0], geometry[4], geometry[5],
                                       s->internal.has_previous, s->internal.previous_d, &g);
     if (c.branch == UNICYCLE_REGULAR) {
-        c.u1 = geometry[6];
+        c.value[0] = geometry[6];
         unicycle_regular_u2(geometry[0], geometry[1], geometry[2], geometry[3], geometry[4], v[VR_k], u2);
-        c.u2 = u2[0];
+        c.value[1] = u2[0];
     } else if (c.branch == UNICYCLE_BAND || c.branch == UNICYCLE_TURN) {
-        c.u1 = c.branch == UNICYCLE_BAND ? geometry[6] : 0.0;
+        c.value[0] = c.branch == UNICYCLE_BAND ? geometry[6] : 0.0;
         unicycle_turn_u2(geometry[5], v[VR_k], u2);
-        c.u2 = u2[0];
+        c.value[1] = u2[0];
     } else {
-        c.u1 = c.u2 = 0.0;
+        c.value[0] = c.value[1] = 0.0;
     }
     return c;
-}
-
-void model_reset(ModelState *s) {
-    s->internal.branch = BRANCH_UNSET;
-    s->internal.has_previous = 0;
-    s->internal.has_pending = 0;
-    s->internal.fresh = 0;
 }
 
 void model_parameter_problems(const ModelState *s, Problems *p) {
@@ -79,64 +67,4 @@ void model_parameter_problems(const ModelState *s, Problems *p) {
         add_problem(p, BIT(VR_r_stop), "parameter r_stop = %s must be a finite number >= 0", format_real(a, v[VR_r_stop]));
 }
 
-void model_changed(ModelState *s, int vr) {
-    (void)vr;
-    s->internal.fresh = 0;
-}
-
-void model_outputs(ModelState *s, fmi2Real *real, fmi2Integer *integer) {
-    ModelInternal *in = &s->internal;
-    if (!(in->has_pending && in->fresh)) { /* else nothing was set since the last evaluation */
-        Command c = evaluate(s);
-        /* remembered: doStep commits the branch of the last outputs read (the memory rule) */
-        in->has_pending = in->fresh = 1;
-        in->pending[0] = c.u1;
-        in->pending[1] = c.u2;
-        in->pending[2] = c.h;
-        in->pending[3] = c.d;
-        in->pending_branch = c.branch;
-    }
-    real[VR_u1] = in->pending[0];
-    real[VR_u2] = in->pending[1];
-    real[VR_h] = in->pending[2];
-    real[VR_d] = in->pending[3];
-    integer[VR_branch] = in->pending_branch;
-}
-
-void model_before_step(const ModelState *s, double t, double h, StepResult *result) {
-    (void)s; (void)t; (void)h; (void)result;
-}
-
-void model_advance(ModelState *s, double t, double h, StepResult *result) {
-    (void)t; (void)h; (void)result;
-    if (s->internal.has_pending) {
-        s->internal.branch = s->internal.pending_branch;
-        s->internal.previous_d = s->internal.pending[3];
-    } else {
-        Command c = evaluate(s);
-        s->internal.branch = c.branch;
-        s->internal.previous_d = c.d;
-    }
-    s->internal.has_previous = 1;
-    s->internal.has_pending = s->internal.fresh = 0;
-}
-
-static int valid_branch(int branch) { return branch >= BRANCH_UNSET && branch <= UNICYCLE_AT_GOAL; }
-
-void model_internal_problems(const ModelState *s, char *message, size_t size) {
-    const ModelInternal *in = &s->internal;
-    int i;
-    message[0] = '\0';
-    if (!valid_branch(in->branch)) {
-        snprintf(message, size, "no valid branch (%d)", in->branch);
-    } else if ((in->has_previous & ~1) || (in->has_previous && !isfinite(in->previous_d))) {
-        snprintf(message, size, "invalid memory of the previous evaluation");
-    } else if (in->has_pending & ~1) {
-        snprintf(message, size, "invalid pending evaluation");
-    } else if (in->has_pending) {
-        for (i = 0; i < 4; i++)
-            if (!isfinite(in->pending[i])) break;
-        if (i < 4 || !valid_branch(in->pending_branch) || in->pending_branch == BRANCH_UNSET)
-            snprintf(message, size, "invalid pending evaluation");
-    }
-}
+const ControllerLaw controller_law = {evaluate, 4, {VR_u1, VR_u2, VR_h, VR_d}, UNICYCLE_AT_GOAL, 1};
