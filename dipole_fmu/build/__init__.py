@@ -1,0 +1,1 @@
+"""Build time: code generation, the pythonfmu and native builds, modelDescription writing."""

@@ -1,0 +1,59 @@
+"""What both builds share: the FMUs there are (:data:`FMUS`), the build record, the C compiler,
+and the one error a build raises."""
+from __future__ import annotations
+
+import shutil
+import sysconfig
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+#: the build record inside every FMU we build (model name, source digest, backend)
+BUILD_INFO = "resources/dipole_fmu_build.json"
+
+
+@dataclass(frozen=True)
+class FmuSource:
+    """One FMU: its model (a key of :data:`~dipole_fmu.fmu.models.MODELS`) and a default
+    experiment for standalone runs."""
+
+    model_name: str
+    default_experiment: dict
+    default: bool = True  # built by ``dipole-fmu build`` without --fmu
+
+
+_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}
+FMUS = (
+    FmuSource("DipoleUnicycleController", _EXPERIMENT),
+    FmuSource("UnicyclePlant", _EXPERIMENT),
+    FmuSource("DipoleBrockettController", _EXPERIMENT),
+    FmuSource("BrockettPlant", _EXPERIMENT),
+    FmuSource("FaultyUnicyclePlant", _EXPERIMENT, default=False),
+)
+#: the template of every FMU's pythonfmu script (``string.Template``)
+FMUS_BY_NAME = {f.model_name: f for f in FMUS}
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built or did not validate."""
+
+
+def fmu_source_dir():
+    """Directory of the FMU sources (``fmu_src/``, installed as ``dipole_fmu.fmu_src``)."""
+    return Path(str(resources.files("dipole_fmu.fmu_src")))
+
+
+def c_compiler():
+    """Path of the C compiler (Python's own ``CC``, else gcc or cc on PATH).
+
+    Raises
+    ------
+    BuildError
+        If there is none: the build needs one for the status shim.
+    """
+    cc = sysconfig.get_config_var("CC")
+    compiler = (shutil.which(cc.split()[0]) if cc else None) or shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        raise BuildError("no C compiler found (tried $CC of this Python, gcc and cc on PATH): the FMUs' "
+                         "status shim is compiled at build time; install one (Debian: apt-get install gcc)")
+    return compiler

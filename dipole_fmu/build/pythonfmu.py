@@ -1,0 +1,182 @@
+"""Build the pythonfmu FMUs, self-contained, with a complete modelDescription.
+
+For each FMU the build
+
+1. copies the library modules the FMU needs (:data:`CORE_FILES`) into a package with a
+   content-addressed name ``dipole_core_<hash>``, and writes the FMU's script from
+   ``fmu_src/fmu_script.py.template`` as a module ``<Model>_<hash>`` importing that package.  The FMU then runs where dipole_fmu is not
+   installed, and FMUs built from different sources never share cached modules in one
+   process (Python caches modules by name; FMUs built from the same sources share them
+   harmlessly);
+2. runs pythonfmu's ``FmuBuilder`` (which zips the script, the bundle and its binaries);
+3. rewrites modelDescription.xml with :func:`complete_model_description` (units,
+   descriptions, start values, ModelStructure with true dependencies, InitialUnknowns);
+4. replaces the linux64 binary by the status shim (``fmu_src/fmi2_status_shim.c``, compiled
+   here with the C compiler) that forwards to pythonfmu's binary and turns the problems the
+   model logs as errors into fmi2Error (a C compiler is a prerequisite: without one the build
+   stops with a one-line :class:`BuildError`, rather than ship an FMU with another error contract);
+5. validates the result with ``fmpy.validate_fmu`` and refuses to leave an invalid FMU.
+"""
+import hashlib
+import json
+import shutil
+import string
+import subprocess
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+from fmpy.validation import validate_fmu
+
+from ..fmu.models import MODELS
+from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, FmuSource, c_compiler, fmu_source_dir
+from .model_description import complete_model_description
+
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+
+#: Library files bundled into every FMU (relative to the dipole_fmu package).
+CORE_FILES = (
+    "core/__init__.py", "core/fields.py", "core/plants.py", "core/generated_formulas.py", "core/problems.py",
+    "core/unicycle.py", "core/brockett.py",
+    "fmu/__init__.py", "fmu/interface.py", "fmu/model.py", "fmu/controllers.py", "fmu/plants.py", "fmu/models.py",
+    "fmu/slave.py",
+)
+SHIM_SOURCE = "fmi2_status_shim.c"
+SHIM_INFO = "resources/dipole_shim.txt"
+SCRIPT_TEMPLATE = "fmu_script.py.template"
+
+
+def source_digest(source: FmuSource):
+    """Content hash of everything that goes into one FMU (library files, script template, shim)."""
+    h = hashlib.sha256()
+    for rel in CORE_FILES:
+        h.update(rel.encode() + b"\0" + (PACKAGE_ROOT / rel).read_bytes() + b"\0")
+    h.update(source.model_name.encode() + b"\0" + (fmu_source_dir() / SCRIPT_TEMPLATE).read_bytes())
+    h.update((fmu_source_dir() / SHIM_SOURCE).read_bytes())
+    return h.hexdigest()
+
+
+def compile_shim(target):
+    """Compile the status shim into ``target`` (a shared library)."""
+    import fmpy
+
+    compiler = c_compiler()
+    headers = Path(fmpy.__file__).parent / "c-code"
+    cmd = [compiler, "-shared", "-fPIC", "-O2", "-I", str(headers), str(fmu_source_dir() / SHIM_SOURCE),
+           "-ldl", "-o", str(target)]
+    result = subprocess.run(cmd, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise BuildError(f"compiling the status shim failed: {result.stderr.strip()}")
+    return True
+
+
+def bundle_name(digest):
+    """Package name of the bundled library for a source digest."""
+    return f"dipole_core_{digest[:12]}"
+
+
+def script_module(model_name, digest):
+    """Module name of an FMU's script: unique per source digest, since Python caches modules by
+    name and two builds of one FMU from different sources must not share one in a process."""
+    return f"{model_name}_{digest[:12]}"
+
+
+def _stage(source: FmuSource, digest, stage_dir: Path):
+    package = bundle_name(digest)
+    core = stage_dir / package
+    for rel in CORE_FILES:
+        target = core / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(PACKAGE_ROOT / rel, target)
+    (core / "__init__.py").write_text(
+        f'"""dipole_fmu library modules bundled into the FMU (source digest {digest[:12]})."""\n')
+    script = stage_dir / f"{script_module(source.model_name, digest)}.py"
+    template = string.Template((fmu_source_dir() / SCRIPT_TEMPLATE).read_text())
+    script.write_text(template.substitute(model_name=source.model_name, package=package,
+                                          model_class=MODELS[source.model_name].__name__))
+    return script, core
+
+
+def _rewrite_zip(fmu_path: Path, replacements):
+    tmp = fmu_path.with_suffix(".tmp")
+    with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename in replacements:
+                continue
+            zout.writestr(item, zin.read(item.filename))
+        for name, data in replacements.items():
+            zout.writestr(name, data)
+    tmp.replace(fmu_path)
+
+
+def _forget_modules(prefixes):
+    for name in list(sys.modules):
+        if any(name == p or name.startswith(p + ".") for p in prefixes):
+            del sys.modules[name]
+
+
+def build_fmu(model_name, out_dir):
+    """Build one FMU.
+
+    Parameters
+    ----------
+    model_name : str
+        One of :data:`FMUS_BY_NAME`.
+    out_dir : path-like
+        Destination directory (created if needed).
+
+    Returns
+    -------
+    pathlib.Path
+        Path of the ``<model_name>.fmu`` written.
+    """
+    from pythonfmu.builder import FmuBuilder
+
+    source = FMUS_BY_NAME[model_name]
+    model_class = MODELS[model_name]
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    digest = source_digest(source)
+    with tempfile.TemporaryDirectory(prefix="dipole_fmu_build_") as tmp:
+        stage = Path(tmp) / "stage"
+        stage.mkdir()
+        script, core = _stage(source, digest, stage)
+        target = Path(tmp) / f"{model_name}.fmu"
+        path_before = list(sys.path)
+        try:
+            FmuBuilder.build_FMU(script, dest=target, project_files=[core])
+        except Exception as exc:  # pythonfmu raises bare exceptions; name the FMU
+            raise BuildError(f"{model_name}: pythonfmu build failed: {exc}") from exc
+        finally:
+            sys.path[:] = path_before
+            _forget_modules([script.stem, bundle_name(digest)])
+        with zipfile.ZipFile(target) as z:
+            xml = z.read("modelDescription.xml")
+            linux = f"binaries/linux64/{model_name}.so"
+            pythonfmu_binary = z.read(linux)
+        replacements = {
+            "modelDescription.xml": complete_model_description(xml, model_class, source.default_experiment),
+        }
+        shim = Path(tmp) / "shim.so"
+        compile_shim(shim)
+        names = [v.name for v in model_class.interface]
+        replacements[linux] = shim.read_bytes()
+        replacements[f"binaries/linux64/{model_name}.pythonfmu.so"] = pythonfmu_binary
+        guid = ET.fromstring(replacements["modelDescription.xml"]).get("guid")
+        replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n{guid}\n"
+        info = {"model_name": model_name, "source_digest": digest, "backend": "python",
+                "bundle": bundle_name(digest), "status_shim": True}
+        replacements[BUILD_INFO] = json.dumps(info, indent=2)
+        _rewrite_zip(target, replacements)
+        problems = validate_fmu(str(target))
+        if problems:
+            raise BuildError(f"{model_name}: the built FMU does not validate: " + "; ".join(problems))
+        final = out_dir / f"{model_name}.fmu"
+        shutil.move(str(target), final)
+    return final
+
+
+#: The backends an FMU is built with: ``python`` (pythonfmu, the default) and ``native`` (C, no
+#: Python inside: :mod:`dipole_fmu.build.native`).
