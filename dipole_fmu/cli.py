@@ -19,8 +19,9 @@ class UsageError(Exception):
 def _build(args):
     from .build.backends import build_all
 
-    for path in build_all(args.out, args.fmu or None, args.backend):
-        print(f"built {path}")
+    if args.platforms and args.backend != "native":
+        raise UsageError("--platforms: only the native backend builds for other platforms (add --backend native)")
+    build_all(args.out, args.fmu or None, args.backend, args.platforms, report=print)
     return 0
 
 
@@ -113,6 +114,7 @@ def make_parser():
         prog="dipole-fmu",
         description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 FMUs.")
     from .build.backends import BACKENDS, FMUS_BY_NAME
+    from .build.platforms import PLATFORMS
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
 
@@ -126,6 +128,9 @@ def make_parser():
     b.add_argument("--fmu", action="append", metavar="NAME",
                    help="build only this FMU (repeatable): " + ", ".join(FMUS_BY_NAME))
     backend_option(b, None)
+    b.add_argument("--platforms", nargs="+", choices=list(PLATFORMS), metavar="PLATFORM",
+                   help="native: build for these platforms only (" + ", ".join(PLATFORMS) + "); default: every "
+                        "platform whose toolchain is here (the build says which it skipped and why)")
     b.set_defaults(func=_build)
     r = sub.add_parser("run", help="co-simulate a scenario (default: the paper's Fig. 3 unicycle run)")
     r.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")

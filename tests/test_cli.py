@@ -21,7 +21,8 @@ def test_build_native_writes_valid_fmus_into_native(tmp_path):
     r = _cli("build", "--backend", "native", "--out", str(tmp_path / "fmus"), "--fmu", "DipoleBrockettController")
     assert r.returncode == 0, r.stderr
     built = tmp_path / "fmus" / "native" / "DipoleBrockettController.fmu"
-    assert r.stdout == f"built {built}\n" and validate_fmu(str(built)) == []
+    assert r.stdout.splitlines()[0] == f"built {built}" and validate_fmu(str(built)) == []
+    assert all(line.startswith(("built ", "skipped DipoleBrockettController for ")) for line in r.stdout.splitlines())
 
 
 def test_unknown_fmu_is_one_line_and_exit_2(tmp_path):

@@ -33,18 +33,28 @@ def fmu_path(fmu_dir, model_name, backend=DEFAULT_BACKEND):
     return backend_dir(fmu_dir, backend) / f"{model_name}.fmu"
 
 
-def build(model_name, fmu_dir, backend=DEFAULT_BACKEND):
-    """Build one FMU of ``backend`` into its place under ``fmu_dir`` (:func:`fmu_path`)."""
+def build(model_name, fmu_dir, backend=DEFAULT_BACKEND, platforms=None, report=None):
+    """Build one FMU of ``backend`` into its place under ``fmu_dir`` (:func:`fmu_path`).
+
+    ``platforms`` (native only): the platforms to build (:mod:`.platforms`; default: every one whose
+    toolchain is here); ``report(line)`` hears what was built and skipped. Returns the FMUs written.
+    """
     if backend not in BACKENDS:
         raise BuildError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
     if backend == "native":
-        return build_native_fmu(model_name, backend_dir(fmu_dir, backend))
-    return build_fmu(model_name, fmu_dir)
+        return build_native_fmu(model_name, backend_dir(fmu_dir, backend), platforms, report)
+    if platforms is not None and list(platforms) != ["linux64"]:
+        raise BuildError("--platforms is for the native backend: the pythonfmu FMUs are built for linux64")
+    path = build_fmu(model_name, fmu_dir)
+    if report is not None:
+        report(f"built {path}")
+    return [path]
 
 
-def build_all(fmu_dir, names=None, backend=DEFAULT_BACKEND):
+def build_all(fmu_dir, names=None, backend=DEFAULT_BACKEND, platforms=None, report=None):
     """Build the default FMUs (or the named ones) of ``backend`` under ``fmu_dir``; returns their paths."""
-    return [build(name, fmu_dir, backend) for name in (names or [f.model_name for f in FMUS if f.default])]
+    names = names or [f.model_name for f in FMUS if f.default]
+    return [path for name in names for path in build(name, fmu_dir, backend, platforms, report)]
 
 
 def built_info(fmu_path):
@@ -88,8 +98,9 @@ class BuiltinFmus:
     def path(self, name, backend=DEFAULT_BACKEND):
         """The FMU file of built-in model ``name`` and ``backend``."""
         path = fmu_path(self.fmu_dir, name, backend)
-        if is_stale(name, path, backend):
-            build(name, self.fmu_dir, backend)
+        native = backend == "native"
+        if is_stale(name, path, backend) or (native and "linux64" not in built_info(path).get("platforms", [])):
+            build(name, self.fmu_dir, backend, ["linux64"] if native else None)  # what a run needs here
         return path
 
     @staticmethod

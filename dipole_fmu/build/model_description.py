@@ -79,7 +79,7 @@ def _model_structure(interface):
     return structure
 
 
-def complete_model_description(xml_bytes, model_class, default_experiment=None):
+def complete_model_description(xml_bytes, model_class, default_experiment=None, description=None):
     """Rewrite pythonfmu's modelDescription for ``model_class``.
 
     Parameters
@@ -90,6 +90,8 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None):
         The :class:`~dipole_fmu.fmu.models.FmuModel` subclass behind the FMU.
     default_experiment : dict or None
         Attributes of a DefaultExperiment element (startTime, stopTime, stepSize).
+    description : str or None
+        The FMU's description, if not the model's.
 
     Returns
     -------
@@ -104,7 +106,7 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None):
     if names != expected:
         raise ModelDescriptionError(
             f"{model_class.model_name}: pythonfmu registered {names}, the declaration is {expected}")
-    root.set("description", model_class.description)
+    root.set("description", description or model_class.description)
     cosim = root.find("CoSimulation")
     for key, value in COSIMULATION_FLAGS.items():
         cosim.set(key, value)

@@ -10,9 +10,10 @@ For each FMU the build
    (``fmi2_cosim.c``), the branch logic (``branch_logic.c``) and the model (:data:`MODEL_SOURCES`),
    and fmpy's FMI 2.0 headers, into the FMU's ``sources/`` (declared in ``<SourceFiles>``, so that
    a user on another platform can compile the FMU);
-3. compiles them into ``binaries/linux64/<model>.so`` with :data:`CFLAGS` (``-ffp-contract=off``,
-   no ``-ffast-math``: the doubles are those of the Python); the binary exports the FMI functions
-   only and links libc and libm only;
+3. compiles them for each platform (:mod:`.platforms`: linux64, win64, darwin64 and, as an FMU of
+   its own, aarch64-linux) with ``-ffp-contract=off`` and no ``-ffast-math`` (the doubles are
+   those of the Python); each binary exports the FMI functions only, and the linux64 one links
+   libc and libm only;
 4. writes the modelDescription from the same declaration (:mod:`.model_description`) and
    validates the FMU with ``fmpy.validate_fmu``.
 
@@ -26,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import subprocess
 import tempfile
 import uuid
 import xml.etree.ElementTree as ET
@@ -36,8 +36,9 @@ from pathlib import Path
 from .. import __version__
 from ..fmu.interface import INPUT, INTEGER, LOCAL, OUTPUT, PARAMETER
 from ..fmu.models import MODELS
-from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, c_compiler, fmu_source_dir
+from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, fmu_source_dir
 from .model_description import complete_model_description
+from .platforms import PLATFORMS
 
 #: the C files of each model in fmu_src/native/ (compiled beside fmi2_cosim.c)
 MODEL_SOURCES = {
@@ -51,10 +52,6 @@ MODEL_SOURCES = {
 COMMON_SOURCES = ("fmi2_cosim.c", "branch_logic.c")
 COMMON_HEADERS = ("model.h", "branch_logic.h", "controller.h")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-#: what every native binary is compiled with
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off", "-Wall", "-Wextra",
-          "-pedantic", "-Werror", "-Wl,-z,defs")
-PLATFORM = "linux64"
 GENERATION_TOOL = f"dipole-fmu {__version__} (native C)"
 
 _CAUSALITY = {INPUT: "CAUSALITY_INPUT", OUTPUT: "CAUSALITY_OUTPUT", PARAMETER: "CAUSALITY_PARAMETER",
@@ -139,15 +136,6 @@ def stage_sources(model_name, sources: Path, model_guid):
     return [*COMMON_SOURCES, *MODEL_SOURCES[model_name], "formulas.c", "model_variables.c"]
 
 
-def compile_binary(sources: Path, c_files, target: Path):
-    """Compile the staged sources into the shared library ``target``."""
-    cmd = [c_compiler(), *CFLAGS, "-I", str(sources), *(str(sources / f) for f in c_files), "-lm", "-o", str(target)]
-    result = subprocess.run(cmd, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError(f"compiling {target.name} failed: {result.stderr.strip()}")
-    return target
-
-
 def _description_header(model_name, model_guid, c_files):
     """The modelDescription's header: what pythonfmu writes for its FMUs, for the native binary."""
     root = ET.Element("fmiModelDescription", {
@@ -170,35 +158,94 @@ def _description_header(model_name, model_guid, c_files):
     return ET.tostring(root, "UTF-8")
 
 
-def build_native_fmu(model_name, out_dir):
-    """Build one native FMU into ``out_dir``; returns the path of ``<model_name>.fmu``."""
-    from fmpy.validation import validate_fmu
+def choose_platforms(platforms=None):
+    """The platforms to build and those skipped (name -> why).
 
-    source = FMUS_BY_NAME[model_name]
+    ``None``: every platform whose toolchain is here (linux64 must be); a list: exactly those, each
+    of which must be buildable (:class:`BuildError` naming what to install otherwise)."""
+    if platforms is None:
+        skipped = {name: p.missing() for name, p in PLATFORMS.items() if p.missing()}
+        if "linux64" in skipped:
+            raise BuildError(skipped["linux64"])
+        return [name for name in PLATFORMS if name not in skipped], skipped
+    for name in platforms:
+        if name not in PLATFORMS:
+            raise BuildError(f"unknown platform {name!r}; choose from {', '.join(PLATFORMS)}")
+        reason = PLATFORMS[name].missing()
+        if reason:
+            raise BuildError(f"platform {name} cannot be built here: {reason}")
+    return list(dict.fromkeys(platforms)), {}
+
+
+def build_native_fmu(model_name, out_dir, platforms=None, report=None):
+    """Build one native FMU into ``out_dir`` for ``platforms`` (:func:`choose_platforms`).
+
+    The linux64, win64 and darwin64 binaries go into ``out_dir/<model_name>.fmu``; an aarch64-linux
+    binary into its own FMU, ``out_dir/aarch64-linux/<model_name>.fmu`` (in its binaries/linux64).
+    Every binary is compiled in this call from the same staged sources; ``report(line)`` hears
+    what was built and what was skipped and why.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The FMUs written.
+    """
+    chosen, skipped = choose_platforms(platforms)
     digest = native_source_digest(model_name)
     model_guid = guid(digest)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
     with tempfile.TemporaryDirectory(prefix="dipole_fmu_native_") as tmp:
-        stage = Path(tmp) / "fmu"
-        c_files = stage_sources(model_name, stage / "sources", model_guid)
-        binary = stage / "binaries" / PLATFORM / f"{model_name}.so"
-        binary.parent.mkdir(parents=True)
-        compile_binary(stage / "sources", c_files, binary)
-        xml = complete_model_description(_description_header(model_name, model_guid, c_files), MODELS[model_name],
-                                         source.default_experiment)
-        (stage / "modelDescription.xml").write_bytes(xml)
-        info = {"model_name": model_name, "source_digest": digest, "backend": "native", "platforms": [PLATFORM]}
-        (stage / BUILD_INFO).parent.mkdir(parents=True)
-        (stage / BUILD_INFO).write_text(json.dumps(info, indent=2))
-        target = Path(tmp) / f"{model_name}.fmu"
-        with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
-            for path in sorted(stage.rglob("*")):
-                if path.is_file():
-                    z.write(path, path.relative_to(stage).as_posix())
-        problems = validate_fmu(str(target))
-        if problems:
-            raise BuildError(f"{model_name}: the built native FMU does not validate: " + "; ".join(problems))
-        final = out_dir / f"{model_name}.fmu"
-        shutil.move(str(target), final)
+        sources = Path(tmp) / "sources"
+        c_files = stage_sources(model_name, sources, model_guid)
+        binaries = {}
+        for name in chosen:
+            platform = PLATFORMS[name]
+            binaries[name] = platform.compile(sources, c_files, Path(tmp) / f"{name}{platform.suffix}",
+                                              f"{model_name}{platform.suffix}")
+        together = [n for n in chosen if not PLATFORMS[n].separate]
+        groups = ([(together, out_dir)] if together else []) + [
+            ([n], out_dir / n) for n in chosen if PLATFORMS[n].separate]
+        for names, folder in groups:
+            written.append(_package(model_name, model_guid, digest, sources, c_files,
+                                    {n: binaries[n] for n in names}, folder, Path(tmp)))
+    if report is not None:
+        for path in written:
+            report(f"built {path}")
+        for name, why in skipped.items():
+            report(f"skipped {model_name} for {name}: {why}")
+    return written
+
+
+def _package(model_name, model_guid, digest, sources, c_files, binaries, folder, tmp):
+    """One FMU: sources, the given binaries, modelDescription, build record; validated."""
+    from fmpy.validation import validate_fmu
+
+    description = MODELS[model_name].description
+    if "aarch64-linux" in binaries:
+        description += " (aarch64 Linux binary, in binaries/linux64)"
+    stage = tmp / f"fmu_{'_'.join(binaries)}"
+    shutil.copytree(sources, stage / "sources")
+    for name, binary in binaries.items():
+        platform = PLATFORMS[name]
+        target = stage / "binaries" / platform.folder / f"{model_name}{platform.suffix}"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(binary, target)
+    xml = complete_model_description(_description_header(model_name, model_guid, c_files), MODELS[model_name],
+                                     FMUS_BY_NAME[model_name].default_experiment, description)
+    (stage / "modelDescription.xml").write_bytes(xml)
+    info = {"model_name": model_name, "source_digest": digest, "backend": "native", "platforms": list(binaries)}
+    (stage / BUILD_INFO).parent.mkdir(parents=True)
+    (stage / BUILD_INFO).write_text(json.dumps(info, indent=2))
+    target = tmp / f"{model_name}_{'_'.join(binaries)}.fmu"
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
+        for path in sorted(stage.rglob("*")):
+            if path.is_file():
+                z.write(path, path.relative_to(stage).as_posix())
+    problems = validate_fmu(str(target))
+    if problems:
+        raise BuildError(f"{model_name}: the built native FMU does not validate: " + "; ".join(problems))
+    folder.mkdir(parents=True, exist_ok=True)
+    final = folder / f"{model_name}.fmu"
+    shutil.move(str(target), final)
     return final

@@ -57,7 +57,7 @@ def native_environment(base=None):
     return env
 
 
-def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1):
+def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1, platform="linux64"):
     """The C host's input text for a scenario.
 
     Parameters
@@ -73,11 +73,16 @@ def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1)
         Number of steps of ``scenario.step``.
     every : int
         Print every ``every``-th communication point (and the last).
+    platform : str
+        Whose binaries the host loads (:data:`dipole_fmu.build.platforms.PLATFORMS`; the host built
+        for that platform).
 
     Returns
     -------
     str
     """
+    from ..build.platforms import PLATFORMS
+    binary = PLATFORMS[platform]
     index = {name: i for i, name in enumerate(order)}
     variables = {n: {v.name: v for v in scenario.descriptions[n].modelVariables} for n in order}
 
@@ -88,7 +93,7 @@ def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1)
     lines = []
     for name in order:
         md = scenario.descriptions[name]
-        so = Path(unzip_dirs[name]) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+        so = Path(unzip_dirs[name]) / "binaries" / binary.folder / f"{md.coSimulation.modelIdentifier}{binary.suffix}"
         lines.append(f"fmu {name} {so} {(Path(unzip_dirs[name]) / 'resources').as_uri()} {md.guid}")
     for name in order:
         for var, value in scenario.component(name).start_values.items():

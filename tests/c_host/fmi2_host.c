@@ -17,7 +17,6 @@
  * step loop took ("loop_seconds <s>", for the benchmark).
  */
 #define _POSIX_C_SOURCE 199309L
-#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -26,12 +25,42 @@
 
 #include "fmi2Functions.h"
 
+/* the same host for every platform the native FMUs are built for (Windows: under wine here) */
+#ifdef _WIN32
+#include <windows.h>
+typedef HMODULE Library;
+static Library open_library(const char *path) { return LoadLibraryA(path); }
+static void *library_symbol(Library lib, const char *name) { return (void *)(size_t)GetProcAddress(lib, name); }
+static const char *library_error(void) {
+    static char buf[64];
+    snprintf(buf, sizeof buf, "Windows error %lu", (unsigned long)GetLastError());
+    return buf;
+}
+static double seconds_now(void) {
+    LARGE_INTEGER count, frequency;
+    QueryPerformanceCounter(&count);
+    QueryPerformanceFrequency(&frequency);
+    return (double)count.QuadPart / (double)frequency.QuadPart;
+}
+#else
+#include <dlfcn.h>
+typedef void *Library;
+static Library open_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *library_symbol(Library lib, const char *name) { return dlsym(lib, name); }
+static const char *library_error(void) { return dlerror(); }
+static double seconds_now(void) {
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
+}
+#endif
+
 #define MAX_FMUS 8
 #define MAX_ITEMS 256
 
 typedef struct {
     char name[128];
-    void *lib;
+    Library lib;
     fmi2Component c;
     fmi2InstantiateTYPE *instantiate;
     fmi2FreeInstanceTYPE *freeInstance;
@@ -72,8 +101,8 @@ static void die(const char *what, const char *who) {
 #define CHECK(call, what, who) do { if ((call) > fmi2Warning) die(what, who); } while (0)
 
 static void *sym(Fmu *f, const char *name) {
-    void *p = dlsym(f->lib, name);
-    if (!p) { fprintf(stderr, "fmi2_host: %s missing in %s: %s\n", name, f->name, dlerror()); exit(1); }
+    void *p = library_symbol(f->lib, name);
+    if (!p) { fprintf(stderr, "fmi2_host: %s missing in %s: %s\n", name, f->name, library_error()); exit(1); }
     return p;
 }
 
@@ -92,7 +121,7 @@ int main(void) {
     int nstart = 0, nlink = 0, nrec = 0;
     char kind[32], algorithm[32] = "";
     double h = 0.0; long nsteps = 0, every = 1;
-    struct timespec loop_start, loop_end;
+    double loop_start;
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
 
     while (scanf("%31s", kind) == 1) {
@@ -100,8 +129,8 @@ int main(void) {
             char so[4096], uri[4096], guid[256];
             Fmu *f = &fmus[nfmu];
             if (scanf("%127s %4095s %4095s %255s", f->name, so, uri, guid) != 4) die("parse", "fmu line");
-            f->lib = dlopen(so, RTLD_NOW | RTLD_LOCAL);
-            if (!f->lib) { fprintf(stderr, "fmi2_host: dlopen %s: %s\n", so, dlerror()); return 1; }
+            f->lib = open_library(so);
+            if (!f->lib) { fprintf(stderr, "fmi2_host: cannot load %s: %s\n", so, library_error()); return 1; }
             f->instantiate = sym(f, "fmi2Instantiate"); f->freeInstance = sym(f, "fmi2FreeInstance");
             f->setupExperiment = sym(f, "fmi2SetupExperiment");
             f->enterInit = sym(f, "fmi2EnterInitializationMode"); f->exitInit = sym(f, "fmi2ExitInitializationMode");
@@ -141,7 +170,7 @@ int main(void) {
     }
 
     int jacobi = !strcmp(algorithm, "jacobi");
-    clock_gettime(CLOCK_MONOTONIC, &loop_start);
+    loop_start = seconds_now();
     for (long k = 0; k <= nsteps; k++) {
         double t = k * h, v;
         if (k % every == 0 || k == nsteps) {
@@ -165,9 +194,7 @@ int main(void) {
             }
         }
     }
-    clock_gettime(CLOCK_MONOTONIC, &loop_end);
-    fprintf(stderr, "loop_seconds %.9f\n",
-            (double)(loop_end.tv_sec - loop_start.tv_sec) + 1e-9 * (double)(loop_end.tv_nsec - loop_start.tv_nsec));
+    fprintf(stderr, "loop_seconds %.9f\n", seconds_now() - loop_start);
     for (int i = 0; i < nfmu; i++) {
         fmus[i].terminate(fmus[i].c);
         fmus[i].freeInstance(fmus[i].c);
