@@ -62,7 +62,7 @@ def _run(args):
                              allow_external_fmus=args.allow_external_fmus,
                              simulation_defaults={"step": args.step, "stop_time": args.stop_time},
                              backend=args.backend)
-    scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or ())
+    scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or (), args.output_interval)
     out = args.out or Path("out") / scenario.name
     def figures(result):  # written while the output folder is still locked
         try:
@@ -137,6 +137,9 @@ def make_parser():
     r.add_argument("--master", choices=["gauss-seidel", "jacobi"], help="override the scenario's master")
     r.add_argument("--step", type=float, help="override the communication step (s)")
     r.add_argument("--stop-time", type=float, help="override the stop time (s)")
+    r.add_argument("--output-interval", type=float, metavar="S",
+                   help="record every n-th communication point (S a multiple of the step) and the last one; "
+                        "the summary still sees every step")
     r.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter or start value (repeatable)")
     r.add_argument("--out", type=Path, help="output directory (default out/<scenario name>)")

@@ -156,7 +156,7 @@ def _run_locked(scenario, out_dir, progress, reference):
     # beside new results (if the final summary cannot be written, or the process is killed)
     write_json(out_dir / "summary.json", {"scenario": scenario.name, "status": "running", "pid": os.getpid()})
     try:
-        writer = ResultWriter(out_dir / "results.csv", columns)
+        writer = ResultWriter(out_dir / "results.csv", columns, every=scenario.record_every)
         with stop_on_signals(master):
             status = master.run(writer)
         message = master.message
@@ -171,6 +171,10 @@ def _run_locked(scenario, out_dir, progress, reference):
                 status, message, error = RunStatus.FAILED, str(exc), error or exc
     stats = writer.stats if writer is not None else RunStatistics(columns)
     summary = summarize(scenario, stats, status, message, time.perf_counter() - start)
+    summary["loop_seconds"] = master.loop_seconds  # the step loop alone (from the first doStep)
+    summary["loop_steps_per_s"] = master.steps_done / master.loop_seconds if master.loop_seconds > 0 else None
+    if scenario.record_every > 1:
+        summary["output_interval"] = scenario.record_every * scenario.step
     if master.stop_requested is not None:
         summary["interrupted_by"] = master.stop_requested
     loops, references = find_loops(scenario), {}

@@ -170,3 +170,14 @@ def test_run_statistics_report_nan_extremes():
     extremes = stats.input_extremes()
     assert all(math.isnan(v) for v in extremes["c.u1"].values())
     assert extremes["c.u2"] == {"min": -2.0, "max": 3.0, "max_abs": 3.0} and stats.branch_switches() == {"c.branch": 1}
+
+
+@pytest.mark.parametrize("n,every,recorded", [(10, 3, [0, 3, 6, 9]), (11, 3, [0, 3, 6, 9, 10]), (5, 1, [0, 1, 2, 3, 4]),
+                                              (1, 4, [0]), (2, 4, [0, 1])])
+def test_decimation_records_every_nth_point_and_the_last_and_counts_all(n, every, recorded):
+    w = ResultWriter(None, ["x"], every=every)
+    for k in range(n):
+        w.row(0.5 * k, [float(k)])
+    w.close()
+    assert w.times == [0.5 * k for k in recorded] and [r[0] for r in w.rows] == [float(k) for k in recorded]
+    assert w.stats.rows == n and w.stats.last_time == 0.5 * (n - 1)  # the statistics saw every point

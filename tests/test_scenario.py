@@ -441,3 +441,29 @@ def test_integer_values_beyond_32_bits_are_refused(fmu_dir, tmp_path):
     path.write_text(FIG3.replace("heading_mode = 0", f"heading_mode = {2**32 + 1}"))
     with pytest.raises(ScenarioError, match="heading_mode is an Integer .32 bits."):
         load_scenario(path, fmu_dir)
+
+
+def test_output_interval_decimates_the_csv_and_the_summary_sees_every_step(fmu_dir, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(FIG3.replace("[output]\n", "[output]\ninterval = 0.05\n").replace("stop_time = 30.0", "stop_time = 1.0"))
+    r = _cli("run", str(path), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), "--backend", "native",
+             cwd=tmp_path)
+    assert r.returncode in (0, 3), r.stderr
+    rows = (tmp_path / "o" / "results.csv").read_text().splitlines()[1:]
+    times = [float(row.split(",")[0]) for row in rows]
+    assert times == pytest.approx([0.05 * k for k in range(21)], abs=1e-12) and len(times) == 21
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["steps"] == 1000 and summary["output_interval"] == pytest.approx(0.05)
+    assert summary["loop_steps_per_s"] > 0 and summary["loop_seconds"] <= summary["wall_time_s"]
+    # the command line's interval instead, and one that is no multiple of the step
+    r = _cli("run", str(path), "--out", str(tmp_path / "p"), "--fmu-dir", str(fmu_dir), "--backend", "native",
+             "--output-interval", "0.3", cwd=tmp_path)
+    times = [float(row.split(",")[0]) for row in (tmp_path / "p" / "results.csv").read_text().splitlines()[1:]]
+    assert times == pytest.approx([0.0, 0.3, 0.6, 0.9, 1.0], abs=1e-12)  # and always the last point
+    r = _cli("run", str(path), "--fmu-dir", str(fmu_dir), "--output-interval", "0.0015", cwd=tmp_path)
+    assert r.returncode == 2 and "--output-interval: the output interval 0.0015 is not a multiple of the step 0.001" \
+        in r.stderr and r.stderr.count("\n") == 1
+    bad = tmp_path / "bad.toml"
+    bad.write_text(FIG3.replace("[output]\n", "[output]\ninterval = -1.0\n"))
+    r = _cli("run", str(bad), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and "output.interval: the output interval -1.0 must be a finite number > 0" in r.stderr

@@ -91,11 +91,13 @@ class Scenario:
     backend: str = "python"
     #: where the built-in FMUs came from (:func:`fmu_provider`), for checking overrides
     fmus: object = None
+    #: record every n-th communication point (``output.interval`` / ``--output-interval``) and the last
+    record_every: int = 1
 
     def component(self, name):
         return next(c for c in self.components if c.name == name)
 
-    def with_overrides(self, master=None, step=None, stop_time=None, sets=()):
+    def with_overrides(self, master=None, step=None, stop_time=None, sets=(), output_interval=None):
         """A copy with command-line overrides applied and validated (``--set COMP.NAME=VALUE``)."""
         import dataclasses
         comps = {c.name: dict(c.start_values) for c in self.components}
@@ -128,6 +130,10 @@ class Scenario:
             out.master = master
         if step is not None:
             out.step = step
+            if output_interval is None and self.record_every > 1:  # the file's interval, at the new step
+                output_interval = self.record_every * self.step
+        if output_interval is not None:
+            out.record_every = record_every_for("--output-interval", output_interval, out.step)
         if stop_time is not None:
             out.stop_time = stop_time
         _check_times(str(self.path), out.step, out.start_time, out.stop_time, "--step/--stop-time")
@@ -194,6 +200,16 @@ def fmu_provider(fmus):
         return fmus
     from ..build.backends import BuiltinFmus
     return BuiltinFmus(fmus)
+
+
+def record_every_for(where, interval, step):
+    """How many steps an output interval is: a whole multiple of the step (to 1e-9), else refused."""
+    if not (math.isfinite(interval) and interval > 0):
+        raise ScenarioError(f"{where}: the output interval {interval!r} must be a finite number > 0")
+    n = round(interval / step)
+    if n < 1 or abs(n * step - interval) > 1e-9 * interval:
+        raise ScenarioError(f"{where}: the output interval {interval!r} is not a multiple of the step {step!r}")
+    return n
 
 
 def _check_keys(where, table, allowed):
@@ -450,7 +466,11 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
             _check_not_driven(f"{f}: components.{comp.name}.parameters.{var}", comp.name, var, connections)
 
     output = raw.get("output", {})
-    _check_keys(f"{f}: [output]", output, {"variables"})
+    _check_keys(f"{f}: [output]", output, {"variables", "interval"})
+    record_every = 1
+    if "interval" in output:
+        record_every = record_every_for(f"{f}: output.interval", _number(f"{f}: output.interval", output["interval"]),
+                                        step)
     refs = output.get("variables")
     if refs is None:  # default: every output of every component
         refs = [f"{n}.{v.name}" for n, md in descriptions.items() for v in md.modelVariables if v.causality == "output"]
@@ -500,4 +520,4 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
     if not isinstance(description, str):
         raise ScenarioError(f"{f}: description: expected a string, got {description!r}")
     return Scenario(path, name, description, components, connections,
-                    master, step, start, stop, record, stop_cond, descriptions, backend, fmus)
+                    master, step, start, stop, record, stop_cond, descriptions, backend, fmus, record_every)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections import defaultdict
 from ctypes import c_uint
 
@@ -166,6 +167,8 @@ class FixedStepMaster:
         self.last_time = None
         #: communication steps completed so far
         self.steps_done = 0
+        #: seconds of the step loop (from the first doStep to the end of the last step's recording)
+        self.loop_seconds = 0.0
         self._set_up = False
 
     # -- preparation ---------------------------------------------------------------------
@@ -303,7 +306,7 @@ class FixedStepMaster:
             rows recorded so far were handed to ``writer``.
         """
         times = self.times()
-        bar = None
+        bar = loop_start = None
         try:
             self.setup()
             self._initialize()
@@ -324,6 +327,7 @@ class FixedStepMaster:
             tail = times[-1] - times[-2]
             if abs(tail - h) <= 1e-9 * h:
                 tail = h  # the stop time is on the grid: every step is exactly h
+            loop_start = time.perf_counter()
             for k in range(len(times) - 1):
                 if self.stop_requested is not None:
                     self.status = RunStatus.INTERRUPTED
@@ -347,6 +351,8 @@ class FixedStepMaster:
             self.message = f"interrupted (KeyboardInterrupt) at t={self.last_time!r}"
             return self.status
         finally:
+            if loop_start is not None:
+                self.loop_seconds = time.perf_counter() - loop_start
             if bar is not None:
                 bar.update(self.steps_done - bar.n)  # the steps since the last update
                 bar.close()

@@ -91,10 +91,16 @@ class ResultWriter:
         only when there is no file.
     flush_every : int
         Rows per block written to the file.
+    every : int
+        Record every ``every``-th communication point (counted from the first) and always the last
+        one (at :meth:`close`); the statistics see every point.
     """
 
-    def __init__(self, path, columns, keep=None, flush_every=2000):
+    def __init__(self, path, columns, keep=None, flush_every=2000, every=1):
         self.columns = list(columns)
+        self.every = int(every)
+        self._seen = 0
+        self._unrecorded = None  # the last point seen, when it was not recorded
         self.path = None if path is None else Path(path)
         self.keep = path is None if keep is None else keep
         self.times, self.rows = [], []
@@ -110,8 +116,16 @@ class ResultWriter:
             self._write_block()
 
     def row(self, t, values):
-        """Append one communication point."""
+        """Append one communication point (recorded if it is an ``every``-th one)."""
         self.stats.add(t, values)
+        self._seen += 1
+        if (self._seen - 1) % self.every:
+            self._unrecorded = (t, values)
+            return
+        self._unrecorded = None
+        self._record(t, values)
+
+    def _record(self, t, values):
         if self.keep:
             self.times.append(t)
             self.rows.append(values)
@@ -143,7 +157,12 @@ class ResultWriter:
                                    "keeps the rows up to its last complete one") from None
 
     def close(self):
-        """Write what is buffered and close the CSV file (it ends on a complete row)."""
+        """Record the last point if decimation skipped it, write what is buffered and close the CSV
+        file (it ends on a complete row)."""
+        if self._unrecorded is not None:
+            last, self._unrecorded = self._unrecorded, None
+            if self._file is not None or self.keep:
+                self._record(*last)
         if self._file is not None:
             try:
                 self._write_block()
