@@ -181,3 +181,44 @@ def test_decimation_records_every_nth_point_and_the_last_and_counts_all(n, every
     w.close()
     assert w.times == [0.5 * k for k in recorded] and [r[0] for r in w.rows] == [float(k) for k in recorded]
     assert w.stats.rows == n and w.stats.last_time == 0.5 * (n - 1)  # the statistics saw every point
+
+
+@pytest.mark.parametrize("backend", ["native", "python"])
+@pytest.mark.parametrize("master", [GaussSeidelMaster, JacobiMaster])
+def test_compiled_loop_gives_the_python_loops_results_bit_for_bit(fmu_dir, backend, master):
+    from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
+    names = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")) if backend == "native" else ["fig3_unicycle",
+                                                                                               "two_robots"]
+    for name in names:
+        sc = load_scenario(find_scenario(name), fmu_dir, backend=backend)
+        runs = []
+        for compiled in (False, True):
+            w = ResultWriter(None, [f"{c}.{v}" for c, v in sc.record])
+            m = master(sc.components, sc.connections, sc.step, min(sc.stop_time, 5.0), sc.start_time, sc.record,
+                       compiled=compiled)
+            status = m.run(w)
+            runs.append((status, m.steps_done, w.times, w.rows, m.loop))
+        (s0, n0, t0, r0, l0), (s1, n1, t1, r1, l1) = runs
+        assert (l0, l1) == ("python", "compiled")
+        assert (s0, n0) == (s1, n1) and t0 == t1 and r0 == r1, name
+        assert [type(v) for v in r0[-1]] == [type(v) for v in r1[-1]]  # ints stay ints (the branch)
+
+
+def test_compiled_loop_reports_a_failure_like_the_python_loop(fmu_dir):
+    from dipole_fmu.build.backends import fmu_path
+    from dipole_fmu.sim.master import MasterError
+    said = []
+    for compiled in (False, True):
+        comps = [Component("controller", fmu_path(fmu_dir, "DipoleUnicycleController", "native"), {"k": 1.0}),
+                 Component("plant", fmu_path(fmu_dir, "FaultyUnicyclePlant", "native"),
+                           {"fail_time": 0.5, "fail_mode": 2})]
+        conns = [Connection("plant", v, "controller", v) for v in ("x", "y", "theta")]
+        conns += [Connection("controller", v, "plant", v) for v in ("u1", "u2")]
+        w = ResultWriter(None, ["plant.x"])
+        m = GaussSeidelMaster(comps, conns, 1e-3, 2.0, record=[("plant", "x")], compiled=compiled)
+        with pytest.raises(MasterError) as info:
+            m.run(w)
+        said.append((str(info.value), m.steps_done, w.times[-1], len(w.rows)))
+    assert said[0] == said[1]
+    assert said[0][0].startswith("plant at t=0.5: fmi2DoStep returned fmi2Discard: FaultyUnicyclePlant: "
+                                 "injected fault in doStep at t=0.5")

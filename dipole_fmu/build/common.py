@@ -2,11 +2,11 @@
 and the one error a build raises."""
 from __future__ import annotations
 
-import shutil
-import sysconfig
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+
+from ..compiler import find_c_compiler
 
 #: the build record inside every FMU we build (model name, source digest, backend)
 BUILD_INFO = "resources/dipole_fmu_build.json"
@@ -51,8 +51,7 @@ def c_compiler():
     BuildError
         If there is none: the build needs one for the status shim.
     """
-    cc = sysconfig.get_config_var("CC")
-    compiler = (shutil.which(cc.split()[0]) if cc else None) or shutil.which("gcc") or shutil.which("cc")
+    compiler = find_c_compiler()
     if compiler is None:
         raise BuildError("no C compiler found (tried $CC of this Python, gcc and cc on PATH): the FMUs' "
                          "status shim is compiled at build time; install one (Debian: apt-get install gcc)")

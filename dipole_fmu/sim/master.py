@@ -67,10 +67,10 @@ class _Exchange:
 class _Sampler:
     """One get of a group of recorded variables of one component and type."""
 
-    __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns")
+    __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns", "kind")
 
     def __init__(self, inst, items, kind):
-        self.name, self.component = inst.instance_name, inst.fmu.component
+        self.name, self.component, self.kind = inst.instance_name, inst.fmu.component, kind.name
         self.get, self.get_name = getattr(inst.fmu, kind.get), kind.get
         self.n = len(items)
         self.vr = (c_uint * self.n)(*[vr for _, vr in items])
@@ -137,12 +137,15 @@ class FixedStepMaster:
         recorded values (a list in the order of ``record``); True ends the run.
     progress : bool or None
         Show a progress bar (default: when stderr is a terminal and the run is long).
+    compiled : bool or None
+        Run the step loop compiled (:mod:`dipole_fmu.sim.compiled`; the same calls and results as
+        the Python loop); None: when it can be built here, else the Python loop.
     """
 
     algorithm = ""
 
     def __init__(self, components, connections, step, stop_time, start_time=0.0, record=(),
-                 stop_condition=None, progress=None):
+                 stop_condition=None, progress=None, compiled=None):
         if not (math.isfinite(step) and step > 0):
             raise SystemDefinitionError(f"step must be a finite number > 0, got {step!r}")
         if not (math.isfinite(start_time) and math.isfinite(stop_time) and stop_time > start_time):
@@ -158,6 +161,9 @@ class FixedStepMaster:
         self.record = list(record)
         self.stop_condition = stop_condition
         self.progress = progress
+        self.compiled = compiled
+        #: which loop ran: "compiled" or "python"
+        self.loop = None
         self.instances = {}
         #: set (to a reason) from a signal handler or another thread: the run stops after the
         #: current step with status INTERRUPTED, everything recorded so far kept
@@ -327,7 +333,16 @@ class FixedStepMaster:
             tail = times[-1] - times[-2]
             if abs(tail - h) <= 1e-9 * h:
                 tail = h  # the stop time is on the grid: every step is exactly h
+            lib = None
+            if self.compiled is not False:
+                from .compiled import native_loop
+                lib = native_loop()
+                if lib is None and self.compiled:
+                    raise SystemDefinitionError("the compiled loop cannot be built here (no C compiler)")
+            self.loop = "python" if lib is None else "compiled"
             loop_start = time.perf_counter()
+            if lib is not None:
+                return self._run_compiled(lib, times, writer, bar)
             for k in range(len(times) - 1):
                 if self.stop_requested is not None:
                     self.status = RunStatus.INTERRUPTED
@@ -357,6 +372,42 @@ class FixedStepMaster:
                 bar.update(self.steps_done - bar.n)  # the steps since the last update
                 bar.close()
             self.free()
+
+    #: steps per call of the compiled loop (interrupts and progress are looked at in between)
+    CHUNK = 2048
+
+    def _run_compiled(self, lib, times, writer, bar):
+        """The step loop of :meth:`run`, compiled: chunks of steps in C, rows handed to ``writer``."""
+        from .compiled import CompiledPlan
+        plan = CompiledPlan(self, times, self.CHUNK)
+        stop = self.stop_condition
+        n = len(times) - 1
+        k = 0
+        while k < n:
+            if self.stop_requested is not None:
+                self.status = RunStatus.INTERRUPTED
+                self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
+                return self.status
+            done, rows, failure = plan.run(lib, k, min(k + self.CHUNK, n))
+            for i, values in enumerate(rows):
+                t_next = times[k + i + 1]
+                self.steps_done = k + i + 1
+                writer.row(t_next, values)
+                self.last_time = t_next
+                if stop is not None and stop(t_next, values):  # (the C may have stepped beyond: not recorded)
+                    self.status = RunStatus.GOAL_REACHED
+                    return self.status
+            if bar is not None:
+                bar.update(k + done - bar.n)
+            if failure is not None:
+                call = plan.calls[failure.call] if failure.call >= 0 else "fmi2DoStep"
+                if failure.call >= 0 and any(s.get_name == call and s.name == plan.names[failure.component]
+                                             for s in self.samplers) and failure.t == times[k + done + 1]:
+                    self.steps_done = k + done + 1  # the step was done; its values could not be read
+                self._fail(plan.names[failure.component], failure.t, FMICallException(call, failure.status))
+            k += done
+        self.status = RunStatus.COMPLETED
+        return self.status
 
     def free(self):
         """Terminate and free every instance (none after fmi2Fatal); a later :meth:`run` starts

@@ -1,0 +1,162 @@
+"""The compiled step loop of the masters (``native_loop.c``), and the plan it runs.
+
+The C makes every FMI call of a chunk of steps (exchanges, doStep, the recorded gets) on the
+FMUs' own function pointers, in the order of the Python loop of
+:meth:`~dipole_fmu.sim.master.FixedStepMaster.run`, and returns the recorded rows; Python keeps
+everything around it (set-up, initialization, the rows' statistics and file, the stop test,
+errors, interrupts, progress). Both loops give the same results bit for bit (tested).
+
+Where it is compiled: at first use, with the machine's C compiler, into
+``$DIPOLE_FMU_CACHE`` (default ``~/.cache/dipole-fmu``) as ``native_loop-<hash of the source and
+flags>.so``: written to a temporary file and renamed into place, so processes that build it at the
+same time do not see a partial library. Without a C compiler (or with ``DIPOLE_FMU_PYTHON_LOOP=1``)
+the Python loop runs.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import tempfile
+from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_void_p
+from pathlib import Path
+
+from ..compiler import find_c_compiler
+
+SOURCE = Path(__file__).with_name("native_loop.c")
+FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror")
+
+
+class Exchange(Structure):
+    _fields_ = [("get", c_void_p), ("set", c_void_p), ("src", c_void_p), ("dst", c_void_p), ("src_vr", c_void_p),
+                ("dst_vr", c_void_p), ("n", c_size_t), ("buf", c_void_p), ("src_index", c_int),
+                ("dst_index", c_int), ("get_call", c_int), ("set_call", c_int)]
+
+
+class Sampler(Structure):
+    _fields_ = [("get", c_void_p), ("c", c_void_p), ("vr", c_void_p), ("n", c_size_t), ("buf", c_void_p),
+                ("is_real", c_int), ("columns", c_void_p), ("index", c_int), ("get_call", c_int)]
+
+
+class Stepper(Structure):
+    _fields_ = [("do_step", c_void_p), ("c", c_void_p), ("index", c_int)]
+
+
+class Plan(Structure):
+    _fields_ = [("jacobi", c_int), ("n_components", c_int), ("steppers", c_void_p), ("exchanges", c_void_p),
+                ("first", c_void_p), ("n_samplers", c_int), ("samplers", c_void_p), ("n_columns", c_int),
+                ("start", c_double), ("step", c_double), ("stop", c_double), ("tail", c_double), ("n", c_long)]
+
+
+class Failure(Structure):
+    _fields_ = [("status", c_int), ("component", c_int), ("call", c_int), ("t", c_double)]
+
+
+def cache_dir():
+    """Where the compiled loop is kept."""
+    return Path(os.environ.get("DIPOLE_FMU_CACHE") or Path.home() / ".cache" / "dipole-fmu")
+
+
+_LIBRARY = {}
+
+
+def native_loop():
+    """The compiled loop (a ctypes library), built on first use; None where it cannot be (no C
+    compiler, or ``DIPOLE_FMU_PYTHON_LOOP=1``): the masters then run their Python loop."""
+    if os.environ.get("DIPOLE_FMU_PYTHON_LOOP") == "1":
+        return None
+    if "lib" in _LIBRARY:
+        return _LIBRARY["lib"]
+    lib = None
+    compiler = find_c_compiler()
+    if compiler is not None:
+        source = SOURCE.read_bytes()
+        digest = hashlib.sha256(source + "\0".join(FLAGS).encode()).hexdigest()[:16]
+        path = cache_dir() / f"native_loop-{digest}.so"
+        if not path.is_file():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=".native_loop-", suffix=".so", dir=path.parent)
+            os.close(fd)
+            try:
+                built = subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", tmp], capture_output=True, text=True)
+                if built.returncode == 0:
+                    os.replace(tmp, path)  # atomic: a concurrent build renames the same bytes
+            finally:
+                if os.path.exists(tmp):
+                    os.remove(tmp)
+        if path.is_file():
+            lib = ctypes.CDLL(str(path))
+            lib.run_steps.argtypes = [POINTER(Plan), c_long, c_long, POINTER(c_double), POINTER(Failure)]
+            lib.run_steps.restype = c_long
+    _LIBRARY["lib"] = lib
+    return lib
+
+
+def function_address(fmu, name):
+    """The address of an FMU's FMI function (fmpy's ctypes pointer, not its checking wrapper)."""
+    return ctypes.cast(fmu._functions[name], c_void_p).value
+
+
+def _address(obj):
+    return ctypes.cast(obj, c_void_p).value
+
+
+class CompiledPlan:
+    """The C plan of a prepared master (its instances, exchanges and samplers), and the row buffer.
+
+    ``calls`` names the FMI calls by index, for the failure; ``integer_columns`` are the recorded
+    columns whose values are ints in the Python loop's rows.
+    """
+
+    def __init__(self, master, times, chunk):
+        order = master.order
+        index = {name: i for i, name in enumerate(order)}
+        self.names = list(order)
+        self.calls = []
+        exchanges = [e for name in order for e in master.exchanges_into[name]]
+        first = [0]
+        for name in order:
+            first.append(first[-1] + len(master.exchanges_into[name]))
+
+        def call(name):
+            if name not in self.calls:
+                self.calls.append(name)
+            return self.calls.index(name)
+        self.exchanges = (Exchange * max(len(exchanges), 1))(*[
+            Exchange(function_address(e.src.fmu, e.get_name), function_address(e.dst.fmu, e.set_name), e.src_c,
+                     e.dst_c, _address(e.src_vr), _address(e.dst_vr), e.n, _address(e.buf), index[e.src_name],
+                     index[e.dst_name], call(e.get_name), call(e.set_name)) for e in exchanges])
+        self.first = (c_int * len(first))(*first)
+        self.steppers = (Stepper * len(order))(*[
+            Stepper(function_address(master.instances[n].fmu, "fmi2DoStep"), master.instances[n].fmu.component,
+                    index[n]) for n in order])
+        self.columns = [(c_int * s.n)(*s.columns) for s in master.samplers]
+        self.samplers = (Sampler * max(len(master.samplers), 1))(*[
+            Sampler(function_address(master.instances[s.name].fmu, s.get_name), s.component, _address(s.vr), s.n,
+                    _address(s.buf), int(s.kind == "Real"), _address(cols), index[s.name], call(s.get_name))
+            for s, cols in zip(master.samplers, self.columns)])
+        self.integer_columns = [i for s in master.samplers if s.kind != "Real" for i in s.columns]
+        n_columns = len(master.record)
+        tail = times[-1] - times[-2]
+        if abs(tail - master.step) <= 1e-9 * master.step:
+            tail = master.step  # as the Python loop: the stop time is on the grid
+        self.plan = Plan(int(master.algorithm == "jacobi"), len(order), _address(self.steppers),
+                         _address(self.exchanges), _address(self.first), len(master.samplers), _address(self.samplers),
+                         n_columns, times.start, times.step, times.stop, tail, times.n)
+        self.n_columns = n_columns
+        self.chunk = chunk
+        self.rows = (c_double * max(chunk * n_columns, 1))()
+        self.failure = Failure()
+
+    def run(self, lib, k0, k1):
+        """Steps k0 .. k1 - 1: (steps done, rows as lists in the Python loop's types, failure or None)."""
+        done = lib.run_steps(ctypes.byref(self.plan), k0, k1, self.rows, ctypes.byref(self.failure))
+        n = self.n_columns
+        flat = self.rows[:done * n]
+        rows = [flat[i * n:(i + 1) * n] for i in range(done)]
+        if self.integer_columns:
+            for row in rows:
+                for i in self.integer_columns:
+                    row[i] = int(row[i])
+        return done, rows, (self.failure if self.failure.status else None)

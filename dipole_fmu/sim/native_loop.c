@@ -1,0 +1,123 @@
+/*
+ * The masters' step loop in C (dipole_fmu.sim.compiled): the same FMI calls, in the same order,
+ * as FixedStepMaster.run's Python loop, on the FMUs' own function pointers. Python prepares the
+ * plan (value references, buffers, function pointers), calls run_steps for a chunk of steps, and
+ * hands the rows it returns to the result writer; a status other than fmi2OK ends the chunk with
+ * the step, the component and the call, which Python turns into its usual MasterError.
+ *
+ * FMI 2.0 only: Exchange.get/set are fmi2Get<Type>/fmi2Set<Type> of one type (Real, Integer or
+ * Boolean, whose values are doubles or ints in the buffers), Stepper.do_step is fmi2DoStep. An
+ * FMI 3.0 component would take its own function types here (its doStep has other arguments).
+ */
+#include <stddef.h>
+
+typedef void *Component;
+typedef int (*GetValues)(Component, const unsigned int *, size_t, void *);
+typedef int (*SetValues)(Component, const unsigned int *, size_t, const void *);
+typedef int (*DoStep)(Component, double, double, int);
+
+typedef struct {
+    GetValues get;
+    SetValues set;
+    Component src, dst;
+    const unsigned int *src_vr, *dst_vr;
+    size_t n;
+    void *buf;
+    int src_index, dst_index; /* components, for the failure */
+    int get_call, set_call;   /* indices of the calls' names, for the failure */
+} Exchange;
+
+typedef struct {
+    GetValues get;
+    Component c;
+    const unsigned int *vr;
+    size_t n;
+    void *buf;
+    int is_real; /* else the values are ints (Integer, Enumeration, Boolean) */
+    const int *columns;
+    int index, get_call;
+} Sampler;
+
+typedef struct {
+    DoStep do_step;
+    Component c;
+    int index;
+} Stepper;
+
+typedef struct {
+    int jacobi;
+    int n_components;
+    const Stepper *steppers;  /* in stepping order */
+    const Exchange *exchanges; /* the exchanges into each component, in stepping order */
+    const int *first;          /* exchanges into steppers[i]: first[i] .. first[i + 1] - 1 */
+    int n_samplers;
+    const Sampler *samplers;
+    int n_columns;
+    double start, step, stop, tail;
+    long n; /* steps of the run */
+} Plan;
+
+typedef struct {
+    int status;    /* 0: no failure */
+    int component; /* index of the component */
+    int call;      /* index of the call's name (Python's list); -1: fmi2DoStep */
+    double t;
+} Failure;
+
+#define FAIL(st, comp, which, time)                                                                          \
+    do {                                                                                                     \
+        failure->status = (st);                                                                              \
+        failure->component = (comp);                                                                         \
+        failure->call = (which);                                                                             \
+        failure->t = (time);                                                                                 \
+        return done;                                                                                         \
+    } while (0)
+
+static double time_at(const Plan *p, long k) { return k == p->n ? p->stop : p->start + (double)k * p->step; }
+
+/* Steps k0 .. k1 - 1: row i of `rows` (n_columns doubles) gets the values at t_{k0 + i + 1}.
+   Returns the steps completed; on a failure, failure->status says which call of step k0 + done. */
+long run_steps(const Plan *p, long k0, long k1, double *rows, Failure *failure) {
+    long done = 0, k;
+    int i, j, status;
+    size_t v;
+    failure->status = 0;
+    for (k = k0; k < k1; k++, done++) {
+        double t = time_at(p, k), t_next = time_at(p, k + 1);
+        double h = k < p->n - 1 ? p->step : p->tail;
+        double *row = rows + (size_t)done * (size_t)p->n_columns;
+        if (p->jacobi) {
+            int n = p->first[p->n_components];
+            for (i = 0; i < n; i++) {
+                const Exchange *e = &p->exchanges[i];
+                if ((status = e->get(e->src, e->src_vr, e->n, e->buf))) FAIL(status, e->src_index, e->get_call, t);
+            }
+            for (i = 0; i < n; i++) {
+                const Exchange *e = &p->exchanges[i];
+                if ((status = e->set(e->dst, e->dst_vr, e->n, e->buf))) FAIL(status, e->dst_index, e->set_call, t);
+            }
+            for (i = 0; i < p->n_components; i++) {
+                const Stepper *s = &p->steppers[i];
+                if ((status = s->do_step(s->c, t, h, 1))) FAIL(status, s->index, -1, t);
+            }
+        } else {
+            for (i = 0; i < p->n_components; i++) {
+                const Stepper *s = &p->steppers[i];
+                for (j = p->first[i]; j < p->first[i + 1]; j++) {
+                    const Exchange *e = &p->exchanges[j];
+                    if ((status = e->get(e->src, e->src_vr, e->n, e->buf))) FAIL(status, e->src_index, e->get_call, t);
+                    if ((status = e->set(e->dst, e->dst_vr, e->n, e->buf))) FAIL(status, e->dst_index, e->set_call, t);
+                }
+                if ((status = s->do_step(s->c, t, h, 1))) FAIL(status, s->index, -1, t);
+            }
+        }
+        for (i = 0; i < p->n_samplers; i++) {
+            const Sampler *s = &p->samplers[i];
+            /* (the step itself was completed: Python counts it when the failing call is a sampler's) */
+            if ((status = s->get(s->c, s->vr, s->n, s->buf))) FAIL(status, s->index, s->get_call, t_next);
+            for (v = 0; v < s->n; v++)
+                row[s->columns[v]] = s->is_real ? ((const double *)s->buf)[v] : (double)((const int *)s->buf)[v];
+        }
+    }
+    return done;
+}
