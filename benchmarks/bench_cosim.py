@@ -6,7 +6,8 @@ measured in the same run (these machines are noisy: compare ratios, not absolute
 
     python benchmarks/bench_cosim.py [--steps 20000] [--repeat 3] [--out out/benchmark.json]
 
-Engines: ``ours-gs`` and ``ours-jacobi`` (dipole_fmu masters on fmpy), ``fmpy-loop`` (the peer:
+Engines: ``ours-gs`` and ``ours-jacobi`` (dipole_fmu masters on fmpy, with the compiled step loop;
+``ours-gs-pyloop`` with the Python loop), ``fmpy-loop`` (the peer:
 the Gauss-Seidel loop a user writes with plain fmpy, ``FMU2Slave.getReal/setReal/doStep``), ``ecos`` (in-process,
 and ``ecos-pinned`` under ``taskset -c 1``), ``container`` (fmu-manipulation-toolbox container
 FMU under fmpy), ``c-host`` (tests/c_host/fmi2_host.c). An engine name ending in ``-native`` runs
@@ -28,8 +29,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3
-ENGINES = ["ours-gs", "ours-jacobi", "fmpy-loop", "ecos", "ecos-pinned", "container", "c-host",
-           "ours-gs-native", "ours-jacobi-native", "fmpy-loop-native", "ecos-pinned-native", "c-host-native"]
+ENGINES = ["ours-gs", "ours-jacobi", "ours-gs-pyloop", "fmpy-loop", "ecos", "ecos-pinned", "container", "c-host",
+           "ours-gs-native", "ours-jacobi-native", "ours-gs-pyloop-native", "fmpy-loop-native", "ecos-pinned-native",
+           "c-host-native"]
 NATIVE = "-native"
 
 
@@ -51,15 +53,15 @@ def run_engine(engine, steps, fmu_dir, work):
     engine, backend = _backend(engine)
     sc = _scenario(fmu_dir, backend)
     T = steps * H
-    if engine in ("ours-gs", "ours-jacobi"):
+    if engine in ("ours-gs", "ours-jacobi", "ours-gs-pyloop"):
         from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster
         from dipole_fmu.sim.results import ResultWriter
-        cls = GaussSeidelMaster if engine == "ours-gs" else JacobiMaster
+        cls = JacobiMaster if engine == "ours-jacobi" else GaussSeidelMaster
         w = ResultWriter(None, ["x"] * len(sc.record))
-        m = cls(sc.components, sc.connections, H, T, record=sc.record, progress=False)
-        t0 = time.perf_counter()
-        m.run(w)  # includes instantiation and initialization (a few ms)
-        return time.perf_counter() - t0, w.rows[-1][0]
+        m = cls(sc.components, sc.connections, H, T, record=sc.record, progress=False,
+                compiled=engine != "ours-gs-pyloop")
+        m.run(w)
+        return m.loop_seconds, w.rows[-1][0]  # the step loop only (from the first doStep)
     if engine == "fmpy-loop":
         return _fmpy_loop(sc, steps)
     if engine in ("ecos", "ecos-pinned"):
