@@ -78,9 +78,11 @@ def _run_annotations(annotations, scenario):
                         _q("oms:Annotations"))
     ET.SubElement(ET.SubElement(oms, _q("oms:SimulationInformation")), _q("oms:FixedStepMaster"),
                   {"description": "oms-ma", "stepSize": _number(float(scenario.step)), "relativeTolerance": "0.0001"})
+    attrib = {"master": scenario.master, "step": _number(float(scenario.step)), "description": scenario.description}
+    if scenario.record_every > 1:
+        attrib["outputInterval"] = _number(float(scenario.record_every * scenario.step))
     run = ET.SubElement(ET.SubElement(annotations, _q("ssc:Annotation"), {"type": ANNOTATION_TYPE}), _q("dfmu:Run"),
-                        {"master": scenario.master, "step": _number(float(scenario.step)),
-                         "description": scenario.description})
+                        attrib)
     for comp, var in scenario.record:
         ET.SubElement(run, _q("dfmu:Output"), {"variable": f"{comp}.{var}"})
     stop = scenario.stop
@@ -108,6 +110,8 @@ def _read_run_annotation(run, where):
     outputs = [el.get("variable") for el in run.iterfind(_q("dfmu:Output"))]
     if outputs:
         raw["output"] = {"variables": outputs}
+    if run.get("outputInterval") is not None:
+        raw.setdefault("output", {})["interval"] = number(run, "outputInterval")
     stop = run.find(_q("dfmu:Stop"))
     if stop is not None:
         states = list(stop.iterfind(_q("dfmu:State")))
