@@ -222,3 +222,23 @@ def test_compiled_loop_reports_a_failure_like_the_python_loop(fmu_dir):
     assert said[0] == said[1]
     assert said[0][0].startswith("plant at t=0.5: fmi2DoStep returned fmi2Discard: FaultyUnicyclePlant: "
                                  "injected fault in doStep at t=0.5")
+
+
+@pytest.mark.parametrize("master,gets_per_step", [(GaussSeidelMaster, 4), (JacobiMaster, 3)])
+def test_no_get_that_the_recorded_row_already_holds(fmu_dir, master, gets_per_step):
+    # fig3 records the plant state and the controller's u1, u2, h, d, branch: 3 gets a step (the
+    # plant's Reals, the controller's Reals and its Integer); the plant's get of u1, u2 reuses the
+    # recorded ones (under Gauss-Seidel the controller reads the plant after it stepped: a get)
+    from dipole_fmu.scenario import find_scenario, load_scenario
+    sc = load_scenario(find_scenario("fig3_unicycle"), fmu_dir, backend="native")
+    m = master(sc.components, sc.connections, sc.step, 0.1, sc.start_time, sc.record, compiled=False)
+    gets = []
+    call = m._call
+
+    def counting(comp, t, fname, f, *args):
+        if fname.startswith("fmi2Get") and m.steps_done > 0:
+            gets.append(fname)
+        return call(comp, t, fname, f, *args)
+    m._call = counting
+    m.run(ResultWriter(None, [f"{c}.{v}" for c, v in sc.record]))
+    assert m.steps_done == 100 and len(gets) == gets_per_step * 99 + 3  # (the first step counts from its sample)

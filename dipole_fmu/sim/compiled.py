@@ -31,7 +31,8 @@ FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-
 class Exchange(Structure):
     _fields_ = [("get", c_void_p), ("set", c_void_p), ("src", c_void_p), ("dst", c_void_p), ("src_vr", c_void_p),
                 ("dst_vr", c_void_p), ("n", c_size_t), ("buf", c_void_p), ("src_index", c_int),
-                ("dst_index", c_int), ("get_call", c_int), ("set_call", c_int)]
+                ("dst_index", c_int), ("get_call", c_int), ("set_call", c_int), ("reuse", c_void_p),
+                ("is_real", c_int)]
 
 
 class Sampler(Structure):
@@ -46,7 +47,8 @@ class Stepper(Structure):
 class Plan(Structure):
     _fields_ = [("jacobi", c_int), ("n_components", c_int), ("steppers", c_void_p), ("exchanges", c_void_p),
                 ("first", c_void_p), ("n_samplers", c_int), ("samplers", c_void_p), ("n_columns", c_int),
-                ("start", c_double), ("step", c_double), ("stop", c_double), ("tail", c_double), ("n", c_long)]
+                ("start", c_double), ("step", c_double), ("stop", c_double), ("tail", c_double), ("n", c_long),
+                ("previous", c_void_p)]
 
 
 class Failure(Structure):
@@ -123,10 +125,13 @@ class CompiledPlan:
             if name not in self.calls:
                 self.calls.append(name)
             return self.calls.index(name)
+        self.reuse = [None if e.reuse is None else (c_int * e.n)(*e.reuse) for e in exchanges]
         self.exchanges = (Exchange * max(len(exchanges), 1))(*[
             Exchange(function_address(e.src.fmu, e.get_name), function_address(e.dst.fmu, e.set_name), e.src_c,
                      e.dst_c, _address(e.src_vr), _address(e.dst_vr), e.n, _address(e.buf), index[e.src_name],
-                     index[e.dst_name], call(e.get_name), call(e.set_name)) for e in exchanges])
+                     index[e.dst_name], call(e.get_name), call(e.set_name),
+                     None if reuse is None else _address(reuse), int(e.is_real))
+            for e, reuse in zip(exchanges, self.reuse)])
         self.first = (c_int * len(first))(*first)
         self.steppers = (Stepper * len(order))(*[
             Stepper(function_address(master.instances[n].fmu, "fmi2DoStep"), master.instances[n].fmu.component,
@@ -141,9 +146,11 @@ class CompiledPlan:
         tail = times[-1] - times[-2]
         if abs(tail - master.step) <= 1e-9 * master.step:
             tail = master.step  # as the Python loop: the stop time is on the grid
+        #: the row recorded at the first step of the next chunk (its exchanges may reuse it)
+        self.previous = (c_double * max(n_columns, 1))()
         self.plan = Plan(int(master.algorithm == "jacobi"), len(order), _address(self.steppers),
                          _address(self.exchanges), _address(self.first), len(master.samplers), _address(self.samplers),
-                         n_columns, times.start, times.step, times.stop, tail, times.n)
+                         n_columns, times.start, times.step, times.stop, tail, times.n, _address(self.previous))
         self.n_columns = n_columns
         self.chunk = chunk
         self.rows = (c_double * max(chunk * n_columns, 1))()

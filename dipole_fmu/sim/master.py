@@ -49,7 +49,7 @@ class _Exchange:
     """Copy a group of values from one component's outputs to another's inputs, one get and one set."""
 
     __slots__ = ("src", "dst", "get", "set", "src_c", "dst_c", "src_vr", "dst_vr", "n", "buf", "src_name",
-                 "dst_name", "get_name", "set_name")
+                 "dst_name", "get_name", "set_name", "reuse", "is_real")
 
     def __init__(self, src, dst, pairs, kind):
         self.src, self.dst = src, dst
@@ -62,6 +62,10 @@ class _Exchange:
         self.get, self.set = getattr(src.fmu, kind.get), getattr(dst.fmu, kind.set)
         self.get_name, self.set_name = kind.get, kind.set
         self.src_c, self.dst_c = src.fmu.component, dst.fmu.component
+        self.is_real = kind.name == "Real"
+        #: columns of the recorded row that hold the values this exchange gets, when the source has
+        #: not been set or stepped since they were recorded (the get is then not needed); else None
+        self.reuse = None
 
 
 class _Sampler:
@@ -164,6 +168,8 @@ class FixedStepMaster:
         self.compiled = compiled
         #: which loop ran: "compiled" or "python"
         self.loop = None
+        #: the row recorded at the current communication point (the step loop's exchanges reuse it)
+        self._recorded = None
         self.instances = {}
         #: set (to a reason) from a signal handler or another thread: the run stops after the
         #: current step with status INTERRUPTED, everything recorded so far kept
@@ -224,6 +230,17 @@ class FixedStepMaster:
             by_call.setdefault((comp, kind.get), (kind, []))[1].append((i, inst.vr(var)))
         for (comp, _), (kind, items) in by_call.items():
             self.samplers.append(_Sampler(self.instances[comp], items, kind))
+        # no FMI call that is not needed: an exchange whose values were all recorded at t_k, from a
+        # source not set or stepped since (every source under Jacobi, whose gets come first; under
+        # Gauss-Seidel a source that steps after the destination), takes them from the row
+        recorded = {(s.name, s.get_name, vr): column for s in self.samplers for column, vr in zip(s.columns, s.vr)}
+        position = {name: i for i, name in enumerate(self.order)}
+        for name in self.order:
+            for e in self.exchanges_into[name]:
+                columns = [recorded.get((e.src_name, e.get_name, vr)) for vr in e.src_vr]
+                untouched = self.algorithm == "jacobi" or position[e.src_name] > position[name]
+                if untouched and None not in columns:
+                    e.reuse = columns
 
     # -- FMI calls with error reporting ---------------------------------------------------
     def _fail(self, comp, t, exc):
@@ -244,7 +261,13 @@ class FixedStepMaster:
             self._fail(comp, t, FMICallException(fname, status))
 
     def _read(self, e, t):
-        """The exchange's get: the source's outputs into its buffer."""
+        """The exchange's get: the source's outputs into its buffer (or, in the step loop, the same
+        values from the row recorded at t, see :meth:`_prepare`)."""
+        if e.reuse is not None and self._recorded is not None:
+            row = self._recorded
+            for j, column in enumerate(e.reuse):
+                e.buf[j] = row[column]
+            return
         self._call(e.src_name, t, e.get_name, e.get, e.src_c, e.src_vr, e.n, e.buf)
 
     def _write(self, e, t):
@@ -313,6 +336,7 @@ class FixedStepMaster:
         """
         times = self.times()
         bar = loop_start = None
+        self._recorded = None  # initialization makes every get
         try:
             self.setup()
             self._initialize()
@@ -342,13 +366,14 @@ class FixedStepMaster:
             self.loop = "python" if lib is None else "compiled"
             loop_start = time.perf_counter()
             if lib is not None:
-                return self._run_compiled(lib, times, writer, bar)
+                return self._run_compiled(lib, times, writer, bar, values)
             for k in range(len(times) - 1):
                 if self.stop_requested is not None:
                     self.status = RunStatus.INTERRUPTED
                     self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
                     return self.status
                 t, t_next = times[k], times[k + 1]
+                self._recorded = values
                 self.step_once(t, h if k < last else tail)
                 self.steps_done = k + 1
                 values = self._sample(t_next)
@@ -366,6 +391,7 @@ class FixedStepMaster:
             self.message = f"interrupted (KeyboardInterrupt) at t={self.last_time!r}"
             return self.status
         finally:
+            self._recorded = None
             if loop_start is not None:
                 self.loop_seconds = time.perf_counter() - loop_start
             if bar is not None:
@@ -376,10 +402,12 @@ class FixedStepMaster:
     #: steps per call of the compiled loop (interrupts and progress are looked at in between)
     CHUNK = 2048
 
-    def _run_compiled(self, lib, times, writer, bar):
-        """The step loop of :meth:`run`, compiled: chunks of steps in C, rows handed to ``writer``."""
+    def _run_compiled(self, lib, times, writer, bar, values):
+        """The step loop of :meth:`run`, compiled: chunks of steps in C, rows handed to ``writer``
+        (``values``: the row recorded at the start)."""
         from .compiled import CompiledPlan
         plan = CompiledPlan(self, times, self.CHUNK)
+        plan.previous[:len(values)] = values
         stop = self.stop_condition
         n = len(times) - 1
         k = 0
@@ -389,6 +417,8 @@ class FixedStepMaster:
                 self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
                 return self.status
             done, rows, failure = plan.run(lib, k, min(k + self.CHUNK, n))
+            if rows:
+                plan.previous[:len(rows[-1])] = rows[-1]
             for i, values in enumerate(rows):
                 t_next = times[k + i + 1]
                 self.steps_done = k + i + 1

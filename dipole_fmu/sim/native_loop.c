@@ -25,6 +25,8 @@ typedef struct {
     void *buf;
     int src_index, dst_index; /* components, for the failure */
     int get_call, set_call;   /* indices of the calls' names, for the failure */
+    const int *reuse;         /* columns of the previous row holding the values (no get needed), or NULL */
+    int is_real;              /* else the buffer holds ints */
 } Exchange;
 
 typedef struct {
@@ -54,7 +56,8 @@ typedef struct {
     const Sampler *samplers;
     int n_columns;
     double start, step, stop, tail;
-    long n; /* steps of the run */
+    long n;                 /* steps of the run */
+    const double *previous; /* the row recorded at t_k0 (what the first step's exchanges may reuse) */
 } Plan;
 
 typedef struct {
@@ -75,6 +78,17 @@ typedef struct {
 
 static double time_at(const Plan *p, long k) { return k == p->n ? p->stop : p->start + (double)k * p->step; }
 
+/* the exchange's get, or the same values from the row recorded at t (see FixedStepMaster._prepare) */
+static int get_values(const Exchange *e, const double *recorded) {
+    size_t v;
+    if (!e->reuse) return e->get(e->src, e->src_vr, e->n, e->buf);
+    for (v = 0; v < e->n; v++) {
+        if (e->is_real) ((double *)e->buf)[v] = recorded[e->reuse[v]];
+        else ((int *)e->buf)[v] = (int)recorded[e->reuse[v]];
+    }
+    return 0;
+}
+
 /* Steps k0 .. k1 - 1: row i of `rows` (n_columns doubles) gets the values at t_{k0 + i + 1}.
    Returns the steps completed; on a failure, failure->status says which call of step k0 + done. */
 long run_steps(const Plan *p, long k0, long k1, double *rows, Failure *failure) {
@@ -86,11 +100,12 @@ long run_steps(const Plan *p, long k0, long k1, double *rows, Failure *failure) 
         double t = time_at(p, k), t_next = time_at(p, k + 1);
         double h = k < p->n - 1 ? p->step : p->tail;
         double *row = rows + (size_t)done * (size_t)p->n_columns;
+        const double *recorded = done ? row - p->n_columns : p->previous;
         if (p->jacobi) {
             int n = p->first[p->n_components];
             for (i = 0; i < n; i++) {
                 const Exchange *e = &p->exchanges[i];
-                if ((status = e->get(e->src, e->src_vr, e->n, e->buf))) FAIL(status, e->src_index, e->get_call, t);
+                if ((status = get_values(e, recorded))) FAIL(status, e->src_index, e->get_call, t);
             }
             for (i = 0; i < n; i++) {
                 const Exchange *e = &p->exchanges[i];
@@ -105,7 +120,7 @@ long run_steps(const Plan *p, long k0, long k1, double *rows, Failure *failure) 
                 const Stepper *s = &p->steppers[i];
                 for (j = p->first[i]; j < p->first[i + 1]; j++) {
                     const Exchange *e = &p->exchanges[j];
-                    if ((status = e->get(e->src, e->src_vr, e->n, e->buf))) FAIL(status, e->src_index, e->get_call, t);
+                    if ((status = get_values(e, recorded))) FAIL(status, e->src_index, e->get_call, t);
                     if ((status = e->set(e->dst, e->dst_vr, e->n, e->buf))) FAIL(status, e->dst_index, e->set_call, t);
                 }
                 if ((status = s->do_step(s->c, t, h, 1))) FAIL(status, s->index, -1, t);
