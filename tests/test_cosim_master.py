@@ -1,4 +1,5 @@
 """Masters: ordering, no delay for Gauss-Seidel, exactly one step of delay for Jacobi."""
+import json
 import math
 
 import numpy as np
@@ -242,3 +243,30 @@ def test_no_get_that_the_recorded_row_already_holds(fmu_dir, master, gets_per_st
     m._call = counting
     m.run(ResultWriter(None, [f"{c}.{v}" for c, v in sc.record]))
     assert m.steps_done == 100 and len(gets) == gets_per_step * 99 + 3  # (the first step counts from its sample)
+
+
+@pytest.mark.parametrize("every", [1, 3])
+def test_a_block_of_rows_is_written_and_counted_as_row_by_row(every, tmp_path):
+    # what the compiled loop hands over a chunk at a time must give the same file, rows and summary
+    rng = np.random.default_rng(20261214)
+    columns = ["c.u1", "c.u2", "c.branch", "p.x"]
+    n = 2000
+    values = rng.choice([0.0, -0.0, 1.5, -2.0, math.nan, 3.25, -7.0], size=(n, 4))
+    values[:, 2] = rng.integers(0, 3, size=n)
+    rows = [[float(a), float(b), int(c), float(d)] for a, b, c, d in values]
+    times = [0.01 * k for k in range(n)]
+    one, many = (ResultWriter(tmp_path / f"{name}.csv", columns, keep=True, every=every) for name in ("one", "many"))
+    for t, row in zip(times, rows):
+        one.row(t, row)
+    start = 0
+    for size in (1, 7, 500, 2, n):  # uneven chunks, the last one what remains
+        stop = min(start + size, n)
+        many.block(times[start:stop], np.array(values[start:stop], dtype=float), rows[start:stop])
+        start = stop
+    one.close(), many.close()
+    assert (tmp_path / "one.csv").read_text() == (tmp_path / "many.csv").read_text()
+    assert one.times == many.times and one.rows == many.rows
+    a, b = one.stats, many.stats
+    assert (a.rows, a.first_time, a.last_time, a.last, a.switches, a.nan) == \
+        (b.rows, b.first_time, b.last_time, b.last, b.switches, b.nan)
+    assert json.dumps(a.input_extremes()) == json.dumps(b.input_extremes())  # -0.0 and 0.0 told apart

@@ -22,6 +22,8 @@ import tempfile
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_void_p
 from pathlib import Path
 
+import numpy as np
+
 from ..compiler import find_c_compiler
 
 SOURCE = Path(__file__).with_name("native_loop.c")
@@ -157,13 +159,14 @@ class CompiledPlan:
         self.failure = Failure()
 
     def run(self, lib, k0, k1):
-        """Steps k0 .. k1 - 1: (steps done, rows as lists in the Python loop's types, failure or None)."""
+        """Steps k0 .. k1 - 1: (steps done, their rows as a float array and as lists in the Python loop's
+        types, the failure or None)."""
         done = lib.run_steps(ctypes.byref(self.plan), k0, k1, self.rows, ctypes.byref(self.failure))
         n = self.n_columns
-        flat = self.rows[:done * n]
-        rows = [flat[i * n:(i + 1) * n] for i in range(done)]
+        block = np.frombuffer(self.rows, dtype=np.float64, count=done * n).reshape(done, n).copy()
+        rows = block.tolist()
         if self.integer_columns:
             for row in rows:
                 for i in self.integer_columns:
                     row[i] = int(row[i])
-        return done, rows, (self.failure if self.failure.status else None)
+        return done, block, rows, (self.failure if self.failure.status else None)

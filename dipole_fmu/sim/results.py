@@ -60,6 +60,35 @@ class RunStatistics:
         self.rows += 1
         self.last_time, self.last = t, values  # the masters make a new row list for every point
 
+    def add_block(self, times, block, rows):
+        """Account for consecutive rows at once, as :meth:`add` row by row would: ``block`` is their
+        values as a float array (rows x columns), ``rows`` the same rows as lists (the last one is
+        kept). Extremes keep the first of equal values (0.0 and -0.0), as ``<`` does row by row."""
+        m = len(times)
+        if m == 0:
+            return
+        if self.rows == 0:
+            self.first_time = times[0]
+        for i in self._switch:
+            column = block[:, i]
+            self.switches[i] += int(np.count_nonzero(column[1:] != column[:-1]))
+            if self.rows and column[0] != self.last[i]:
+                self.switches[i] += 1
+        for i in self._extreme:
+            column = block[:, i]
+            finite = np.isnan(column)
+            if finite.any():
+                self.nan.add(i)
+                column = column[~finite]
+            if column.size:
+                low, high = column.min(), column.max()
+                if low < self.minimum[i]:
+                    self.minimum[i] = float(column[np.argmax(column == low)])
+                if high > self.maximum[i]:
+                    self.maximum[i] = float(column[np.argmax(column == high)])
+        self.rows += m
+        self.last_time, self.last = times[-1], rows[-1]
+
     def final(self):
         """The last row by column name (empty before the first row)."""
         return dict(zip(self.columns, self.last)) if self.last is not None else {}
@@ -124,6 +153,26 @@ class ResultWriter:
             return
         self._unrecorded = None
         self._record(t, values)
+
+    def block(self, times, block, rows):
+        """Append consecutive communication points at once (what :meth:`row` does for each):
+        ``block`` their values as a float array, ``rows`` the same as lists in the rows' types."""
+        self.stats.add_block(times, block, rows)
+        every, seen = self.every, self._seen
+        self._seen += len(times)
+        if every == 1:
+            if self.keep and self._file is None:
+                self.times.extend(times)
+                self.rows.extend(rows)
+                self._unrecorded = None
+                return
+            picked = range(len(times))
+        else:
+            picked = range((-seen) % every, len(times), every)
+        for i in picked:
+            self._record(times[i], rows[i])
+        last = len(times) - 1
+        self._unrecorded = None if (seen + last) % every == 0 else (times[last], rows[last])
 
     def _record(self, t, values):
         if self.keep:
