@@ -270,3 +270,15 @@ def test_a_block_of_rows_is_written_and_counted_as_row_by_row(every, tmp_path):
     assert (a.rows, a.first_time, a.last_time, a.last, a.switches, a.nan) == \
         (b.rows, b.first_time, b.last_time, b.last, b.switches, b.nan)
     assert json.dumps(a.input_extremes()) == json.dumps(b.input_extremes())  # -0.0 and 0.0 told apart
+
+
+def test_without_a_cache_to_write_the_python_loop_runs(fmu_dir, tmp_path, monkeypatch):
+    from dipole_fmu.scenario import find_scenario, load_scenario
+    from dipole_fmu.sim import compiled
+    blocked = tmp_path / "a_file"
+    blocked.write_text("not a folder")
+    monkeypatch.setenv("DIPOLE_FMU_CACHE", str(blocked / "cache"))
+    monkeypatch.setattr(compiled, "_LIBRARY", {})
+    sc = load_scenario(find_scenario("fig7_brockett"), fmu_dir, backend="native")
+    m = GaussSeidelMaster(sc.components, sc.connections, sc.step, 0.5, record=sc.record)
+    assert m.run(ResultWriter(None, ["x"] * len(sc.record))) == RunStatus.COMPLETED and m.loop == "python"

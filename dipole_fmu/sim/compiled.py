@@ -78,19 +78,22 @@ def native_loop():
         source = SOURCE.read_bytes()
         digest = hashlib.sha256(source + "\0".join(FLAGS).encode()).hexdigest()[:16]
         path = cache_dir() / f"native_loop-{digest}.so"
-        if not path.is_file():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=".native_loop-", suffix=".so", dir=path.parent)
-            os.close(fd)
-            try:
-                built = subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", tmp], capture_output=True, text=True)
-                if built.returncode == 0:
-                    os.replace(tmp, path)  # atomic: a concurrent build renames the same bytes
-            finally:
-                if os.path.exists(tmp):
-                    os.remove(tmp)
-        if path.is_file():
-            lib = ctypes.CDLL(str(path))
+        try:
+            if not path.is_file():
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(prefix=".native_loop-", suffix=".so", dir=path.parent)
+                os.close(fd)
+                try:
+                    built = subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", tmp], capture_output=True, text=True)
+                    if built.returncode == 0:
+                        os.replace(tmp, path)  # atomic: a concurrent build renames the same bytes
+                finally:
+                    if os.path.exists(tmp):
+                        os.remove(tmp)
+            lib = ctypes.CDLL(str(path)) if path.is_file() else None
+        except OSError:  # no cache to write (a read-only home...): the Python loop runs
+            lib = None
+        if lib is not None:
             lib.run_steps.argtypes = [POINTER(Plan), c_long, c_long, POINTER(c_double), POINTER(Failure)]
             lib.run_steps.restype = c_long
     _LIBRARY["lib"] = lib
