@@ -35,6 +35,21 @@ def summarize(scenario, stats, status, message, wall):
     return summary
 
 
+class GoalTest:
+    """The stop condition on a recorded row: ``test(t, values)``. ``prefilter`` tells the compiled
+    loop which columns hold the position (or the whole state), the goal and the tolerance, so that
+    it hands over only rows close enough to be worth the exact test (which stays this one)."""
+
+    def __init__(self, stop, columns):
+        self.stop, self.columns = stop, columns
+        pose = stop.heading_tolerance is not None
+        used = columns[:2] if pose else columns
+        self.prefilter = (used, stop.goal[:len(used)], stop.position_tolerance if pose else stop.tolerance)
+
+    def __call__(self, t, values):
+        return self.stop.reached([values[i] for i in self.columns])
+
+
 class OutputBusyError(RuntimeError):
     """Another run is writing into the same output folder."""
 
@@ -144,7 +159,7 @@ def _run_locked(scenario, out_dir, progress, reference):
     stop_fn = None
     if stop is not None:
         idx = [columns.index(s) for s in stop.state]
-        stop_fn = lambda t, values: stop.reached([values[i] for i in idx])  # noqa: E731
+        stop_fn = GoalTest(stop, idx)
     master = MASTERS[scenario.master](scenario.components, scenario.connections, scenario.step,
                                       scenario.stop_time, scenario.start_time, scenario.record, stop_fn,
                                       progress)

@@ -190,19 +190,27 @@ def test_compiled_loop_gives_the_python_loops_results_bit_for_bit(fmu_dir, backe
     from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
     names = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")) if backend == "native" else ["fig3_unicycle",
                                                                                                "two_robots"]
+    from dipole_fmu.runner import GoalTest
+    reached = []
     for name in names:
         sc = load_scenario(find_scenario(name), fmu_dir, backend=backend)
+        columns = [f"{c}.{v}" for c, v in sc.record]
+        goal = GoalTest(sc.stop, [columns.index(s) for s in sc.stop.state]) if sc.stop else None
         runs = []
         for compiled in (False, True):
-            w = ResultWriter(None, [f"{c}.{v}" for c, v in sc.record])
-            m = master(sc.components, sc.connections, sc.step, min(sc.stop_time, 5.0), sc.start_time, sc.record,
+            w = ResultWriter(None, columns)
+            stop_time = sc.stop_time if backend == "native" else min(sc.stop_time, 5.0)
+            m = master(sc.components, sc.connections, sc.step, stop_time, sc.start_time, sc.record, goal,
                        compiled=compiled)
             status = m.run(w)
             runs.append((status, m.steps_done, w.times, w.rows, m.loop))
+        reached.append(runs[0][0])
         (s0, n0, t0, r0, l0), (s1, n1, t1, r1, l1) = runs
         assert (l0, l1) == ("python", "compiled")
         assert (s0, n0) == (s1, n1) and t0 == t1 and r0 == r1, name
         assert [type(v) for v in r0[-1]] == [type(v) for v in r1[-1]]  # ints stay ints (the branch)
+    if backend == "native":  # the goal tests were exercised: runs that end at their goal
+        assert reached.count(RunStatus.GOAL_REACHED) >= 3, reached
 
 
 def test_compiled_loop_reports_a_failure_like_the_python_loop(fmu_dir):

@@ -50,11 +50,12 @@ class Plan(Structure):
     _fields_ = [("jacobi", c_int), ("n_components", c_int), ("steppers", c_void_p), ("exchanges", c_void_p),
                 ("first", c_void_p), ("n_samplers", c_int), ("samplers", c_void_p), ("n_columns", c_int),
                 ("start", c_double), ("step", c_double), ("stop", c_double), ("tail", c_double), ("n", c_long),
-                ("previous", c_void_p)]
+                ("previous", c_void_p), ("n_near", c_int), ("near_columns", c_void_p), ("near_goal", c_void_p),
+                ("near_tolerance2", c_double)]
 
 
 class Failure(Structure):
-    _fields_ = [("status", c_int), ("component", c_int), ("call", c_int), ("t", c_double)]
+    _fields_ = [("near", c_int), ("status", c_int), ("component", c_int), ("call", c_int), ("t", c_double)]
 
 
 def cache_dir():
@@ -153,17 +154,25 @@ class CompiledPlan:
             tail = master.step  # as the Python loop: the stop time is on the grid
         #: the row recorded at the first step of the next chunk (its exchanges may reuse it)
         self.previous = (c_double * max(n_columns, 1))()
+        # the stop pre-test: rows farther than the tolerance (with a margin far above rounding) are
+        # not handed to the exact test; without a prefilter every row is
+        near = getattr(master.stop_condition, "prefilter", None)
+        columns, goal, tolerance = near if near is not None else ((), (), 0.0)
+        self.near_columns, self.near_goal = (c_int * max(len(columns), 1))(*columns), (c_double * max(len(goal), 1))(*goal)
+        self.tests_every_row = master.stop_condition is not None and near is None
         self.plan = Plan(int(master.algorithm == "jacobi"), len(order), _address(self.steppers),
                          _address(self.exchanges), _address(self.first), len(master.samplers), _address(self.samplers),
-                         n_columns, times.start, times.step, times.stop, tail, times.n, _address(self.previous))
+                         n_columns, times.start, times.step, times.stop, tail, times.n, _address(self.previous),
+                         len(columns), _address(self.near_columns), _address(self.near_goal),
+                         (tolerance * (1 + 1e-6)) ** 2)
         self.n_columns = n_columns
         self.chunk = chunk
         self.rows = (c_double * max(chunk * n_columns, 1))()
         self.failure = Failure()
 
     def run(self, lib, k0, k1):
-        """Steps k0 .. k1 - 1: (steps done, their rows as a float array and as lists in the Python loop's
-        types, the failure or None)."""
+        """Steps k0 .. k1 - 1, or up to a row near the goal: (steps done, their rows as a float array
+        and as lists in the Python loop's types, the failure or None, whether the last row is near)."""
         done = lib.run_steps(ctypes.byref(self.plan), k0, k1, self.rows, ctypes.byref(self.failure))
         n = self.n_columns
         block = np.frombuffer(self.rows, dtype=np.float64, count=done * n).reshape(done, n).copy()
@@ -172,4 +181,4 @@ class CompiledPlan:
             for row in rows:
                 for i in self.integer_columns:
                     row[i] = int(row[i])
-        return done, block, rows, (self.failure if self.failure.status else None)
+        return done, block, rows, (self.failure if self.failure.status else None), bool(self.failure.near)

@@ -416,13 +416,16 @@ class FixedStepMaster:
                 self.status = RunStatus.INTERRUPTED
                 self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
                 return self.status
-            done, block, rows, failure = plan.run(lib, k, min(k + self.CHUNK, n))
+            done, block, rows, failure, near = plan.run(lib, k, min(k + self.CHUNK, n))
             if rows:
                 plan.previous[:len(rows[-1])] = rows[-1]
-            if stop is None and rows and hasattr(writer, "block"):  # the whole chunk at once
+            if not plan.tests_every_row and rows and hasattr(writer, "block"):  # the whole chunk at once
                 writer.block([times[k + i + 1] for i in range(done)], block, rows)
                 self.steps_done, self.last_time = k + done, times[k + done]
-            for i, values in enumerate(rows if stop is not None or not hasattr(writer, "block") else ()):
+                if near and stop(times[k + done], rows[-1]):  # no earlier row of the chunk was near
+                    self.status = RunStatus.GOAL_REACHED
+                    return self.status
+            for i, values in enumerate(rows if plan.tests_every_row or not hasattr(writer, "block") else ()):
                 t_next = times[k + i + 1]
                 self.steps_done = k + i + 1
                 writer.row(t_next, values)

@@ -58,9 +58,14 @@ typedef struct {
     double start, step, stop, tail;
     long n;                 /* steps of the run */
     const double *previous; /* the row recorded at t_k0 (what the first step's exchanges may reuse) */
+    int n_near;             /* the stop pre-test: columns, goal and squared tolerance (0 columns: none) */
+    const int *near_columns;
+    const double *near_goal;
+    double near_tolerance2;
 } Plan;
 
 typedef struct {
+    int near;      /* the last row returned may reach the goal: Python's exact test decides */
     int status;    /* 0: no failure */
     int component; /* index of the component */
     int call;      /* index of the call's name (Python's list); -1: fmi2DoStep */
@@ -96,6 +101,7 @@ long run_steps(const Plan *p, long k0, long k1, double *rows, Failure *failure) 
     int i, j, status;
     size_t v;
     failure->status = 0;
+    failure->near = 0;
     for (k = k0; k < k1; k++, done++) {
         double t = time_at(p, k), t_next = time_at(p, k + 1);
         double h = k < p->n - 1 ? p->step : p->tail;
@@ -132,6 +138,17 @@ long run_steps(const Plan *p, long k0, long k1, double *rows, Failure *failure) 
             if ((status = s->get(s->c, s->vr, s->n, s->buf))) FAIL(status, s->index, s->get_call, t_next);
             for (v = 0; v < s->n; v++)
                 row[s->columns[v]] = s->is_real ? ((const double *)s->buf)[v] : (double)((const int *)s->buf)[v];
+        }
+        if (p->n_near) { /* conservative: a row is handed over unless its distance is clearly too large */
+            double d2 = 0.0;
+            for (i = 0; i < p->n_near; i++) {
+                double d = row[p->near_columns[i]] - p->near_goal[i];
+                d2 += d * d;
+            }
+            if (!(d2 > p->near_tolerance2)) { /* NaN included */
+                failure->near = 1;
+                return done + 1;
+            }
         }
     }
     return done;
