@@ -109,6 +109,11 @@ class TimeGrid:
     def __len__(self):
         return self.n + 1
 
+    def points(self, k0, k1):
+        """``[t_k0, ..., t_(k1 - 1)]`` (a list: what a chunk of the step loop records)."""
+        start, step, n = self.start, self.step, self.n
+        return [self.stop if k == n else start + k * step for k in range(k0, k1)]
+
     def __getitem__(self, k):
         if k < 0:
             k += self.n + 1
@@ -420,7 +425,7 @@ class FixedStepMaster:
             if rows:
                 plan.previous[:len(rows[-1])] = rows[-1]
             if not plan.tests_every_row and rows and hasattr(writer, "block"):  # the whole chunk at once
-                writer.block([times[k + i + 1] for i in range(done)], block, rows)
+                writer.block(times.points(k + 1, k + done + 1), block, rows)
                 self.steps_done, self.last_time = k + done, times[k + done]
                 if near and stop(times[k + done], rows[-1]):  # no earlier row of the chunk was near
                     self.status = RunStatus.GOAL_REACHED
