@@ -37,8 +37,12 @@ def _print_summary(summary, out):
         reached = "reached" if goal["reached"] else "NOT reached"
         when = f" at t = {goal['time_to_tolerance']:.6g} s" if goal["time_to_tolerance"] is not None else ""
         print(f"  goal {reached}{when}: distance {goal['distance']:.3g}{heading}")
+    effort = summary.get("control_effort", {})
     for name, ext in summary["input_extremes"].items():
-        print(f"  {name}: min {ext['min']:.4g}, max {ext['max']:.4g}")
+        print(f"  {name}: min {ext['min']:.4g}, max {ext['max']:.4g}, integral of {name.split('.')[-1]}^2 dt "
+              f"{effort.get(name, float('nan')):.4g}")
+    for name, length in summary.get("path_length", {}).items():
+        print(f"  {name}: path length {length:.4g}")
     for name, n in summary["branch_switches"].items():
         print(f"  {name}: {n} switch{'' if n == 1 else 'es'}")
     reference = summary.get("reference", {})
@@ -62,7 +66,8 @@ def _run(args):
                              allow_external_fmus=args.allow_external_fmus,
                              simulation_defaults={"step": args.step, "stop_time": args.stop_time},
                              backend=args.backend)
-    scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or (), args.output_interval)
+    scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or (), args.output_interval,
+                                       args.format)
     out = args.out or Path("out") / scenario.name
     def figures(result):  # written while the output folder is still locked
         try:
@@ -140,6 +145,9 @@ def make_parser():
     r.add_argument("--output-interval", type=float, metavar="S",
                    help="record every n-th communication point (S a multiple of the step) and the last one; "
                         "the summary still sees every step")
+    r.add_argument("--format", choices=["csv", "parquet"],
+                   help="the result file: results.csv (default) or results.parquet (a folder of Parquet files, "
+                        "one per block of rows; read either back with dipole_fmu.read_results)")
     r.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter or start value (repeatable)")
     r.add_argument("--out", type=Path, help="output directory (default out/<scenario name>)")

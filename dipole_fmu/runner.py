@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import time
 from contextlib import contextmanager
@@ -11,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .sim.master import MASTERS, MasterError, RunStatus
-from .sim.results import ResultWriteError, ResultWriter, RunStatistics, read_results, write_json
+from .sim.results import RESULT_NAMES, ResultWriteError, ResultWriter, RunStatistics, read_results, write_json
 from .analysis.loops import deviation, find_loops, loop_reference
 
 
@@ -23,7 +24,8 @@ def summarize(scenario, stats, status, message, wall):
                "status": status, "message": message, "end_time": stats.last_time,
                "steps": max(stats.rows - 1, 0), "wall_time_s": wall, "final": final,
                "parameters": {c.name: dict(c.start_values) for c in scenario.components},
-               "input_extremes": stats.input_extremes(), "branch_switches": stats.branch_switches()}
+               "input_extremes": stats.input_extremes(), "control_effort": stats.control_effort(),
+               "path_length": stats.path_lengths(), "branch_switches": stats.branch_switches()}
     stop = scenario.stop
     if stop is not None and stats.rows:
         # the run ends at the first point that reaches the goal: if the last one does, that is it
@@ -124,7 +126,8 @@ def compare_with_references(loops, t, data):
 
 
 def run_scenario(scenario, out_dir, progress=None, reference=False, after=None):
-    """Co-simulate ``scenario`` and write ``results.csv`` and ``summary.json`` into ``out_dir``.
+    """Co-simulate ``scenario`` and write ``results.csv`` (or ``results.parquet``) and ``summary.json``
+    into ``out_dir``.
 
     Parameters
     ----------
@@ -153,8 +156,24 @@ def run_scenario(scenario, out_dir, progress=None, reference=False, after=None):
         return result
 
 
+#: rows read back for the figures and the reference (every n-th of a longer run, and the last)
+READ_BACK_ROWS = 200_000
+
+
+def path_columns(loops, columns):
+    """The position columns of each loop's plant, where recorded: ``{plant: [x, y]}`` for a
+    unicycle, the whole state for the Brockett integrator."""
+    paths = {}
+    for loop in loops:
+        position = loop.states[:2] if loop.system == "unicycle" else loop.states
+        if all(c in columns for c in position):
+            paths[loop.plant] = list(position)
+    return paths
+
+
 def _run_locked(scenario, out_dir, progress, reference):
     columns = [f"{c}.{v}" for c, v in scenario.record]
+    loops = find_loops(scenario)
     stop = scenario.stop
     stop_fn = None
     if stop is not None:
@@ -170,8 +189,16 @@ def _run_locked(scenario, out_dir, progress, reference):
     # before the old CSV is truncated: a summary that says a run is under way, never an old one
     # beside new results (if the final summary cannot be written, or the process is killed)
     write_json(out_dir / "summary.json", {"scenario": scenario.name, "status": "running", "pid": os.getpid()})
+    result_path = out_dir / RESULT_NAMES[scenario.output_format]
     try:
-        writer = ResultWriter(out_dir / "results.csv", columns, every=scenario.record_every)
+        for name in RESULT_NAMES.values():  # no result of an earlier run in the other format beside it
+            other = out_dir / name
+            if other != result_path and other.is_file():
+                other.unlink()
+            elif other != result_path and other.is_dir():
+                shutil.rmtree(other)
+        writer = ResultWriter(result_path, columns, every=scenario.record_every, format=scenario.output_format,
+                              paths=path_columns(loops, columns))
         with stop_on_signals(master):
             status = master.run(writer)
         message = master.message
@@ -193,10 +220,10 @@ def _run_locked(scenario, out_dir, progress, reference):
         summary["output_interval"] = scenario.record_every * scenario.step
     if master.stop_requested is not None:
         summary["interrupted_by"] = master.stop_requested
-    loops, references = find_loops(scenario), {}
+    references = {}
     t, data = np.empty(0), {}
     if stats.rows and not isinstance(error, ResultWriteError):
-        t, data, every = read_results(out_dir / "results.csv")  # at most READ_BACK_ROWS rows
+        t, data, every = read_results(result_path, READ_BACK_ROWS)
         if every > 1:
             summary["figures_every"] = every
     if reference and error is None:

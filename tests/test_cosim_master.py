@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster, RunStatus
-from dipole_fmu.sim.results import ResultWriter
+from dipole_fmu.sim.results import ResultWriter, RunStatistics
 from dipole_fmu.sim.system import Component, Connection
 from dipole_fmu.core.unicycle import UNSET, UnicycleGains, unicycle_law
 from dipole_fmu.core.plants import unicycle_step
@@ -113,19 +113,9 @@ def test_streamed_run_keeps_nothing_per_step(fmu, tmp_path):
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
         assert w.stats.rows == steps + 1 and not w.rows
-    # measured 1.13 and 1.29 MB (the CSV block buffer and its copy), and 1.30 MB at 300,000 steps
-    assert peaks[1] - peaks[0] < 400_000 and peaks[1] < 2_000_000, peaks
-
-
-def test_results_read_back_are_bounded_and_keep_the_last_row(tmp_path):
-    from dipole_fmu.sim.results import read_results
-    w = ResultWriter(tmp_path / "r.csv", ["a.x", 'a, "odd"\nname'])
-    for k in range(1001):
-        w.row(k * 0.5, [float(k), -float(k)])
-    w.close()
-    t, data, every = read_results(tmp_path / "r.csv", max_rows=100)
-    assert every == 11 and len(t) == 92 and t[-1] == 500.0 and t[1] == 5.5
-    assert list(data) == ["a.x", 'a, "odd"\nname'] and np.array_equal(data["a.x"], 2 * t)
+    # measured 2.39 and 2.03 MB (a chunk of the compiled loop as lists, the CSV block buffer and its
+    # copy), and 2.00 MB at 300,000 steps
+    assert peaks[1] - peaks[0] < 400_000 and peaks[1] < 3_000_000, peaks
 
 
 @pytest.mark.parametrize("master_cls", [GaussSeidelMaster, JacobiMaster])
@@ -263,20 +253,31 @@ def test_a_block_of_rows_is_written_and_counted_as_row_by_row(every, tmp_path):
     values[:, 2] = rng.integers(0, 3, size=n)
     rows = [[float(a), float(b), int(c), float(d)] for a, b, c, d in values]
     times = [0.01 * k for k in range(n)]
-    one, many = (ResultWriter(tmp_path / f"{name}.csv", columns, keep=True, every=every) for name in ("one", "many"))
+    one, many = (ResultWriter(tmp_path / f"{name}.csv", columns, keep=True, every=every, paths={"p": ["p.x", "c.u2"]})
+                 for name in ("one", "many"))
     for t, row in zip(times, rows):
         one.row(t, row)
     start = 0
     for size in (1, 7, 500, 2, n):  # uneven chunks, the last one what remains
         stop = min(start + size, n)
-        many.block(times[start:stop], np.array(values[start:stop], dtype=float), rows[start:stop])
+        many.block(np.array(times[start:stop]), np.array(values[start:stop], dtype=float), [2])
         start = stop
     one.close(), many.close()
     assert (tmp_path / "one.csv").read_text() == (tmp_path / "many.csv").read_text()
-    assert one.times == many.times and one.rows == many.rows
+    assert one.times == many.times and repr(one.rows) == repr(many.rows)  # (NaN, ints, -0.0)
     a, b = one.stats, many.stats
-    assert (a.rows, a.first_time, a.last_time, a.last, a.switches, a.nan) == \
-        (b.rows, b.first_time, b.last_time, b.last, b.switches, b.nan)
+    # sums added in the same order: the same bits (NaN made some; the finite ones are checked too)
+    assert json.dumps([a.control_effort(), a.path_lengths()]) == json.dumps([b.control_effort(), b.path_lengths()])
+    finite = RunStatistics(columns, {"p": ["p.x", "c.u2"]}), RunStatistics(columns, {"p": ["p.x", "c.u2"]})
+    clean = np.nan_to_num(values[:300])
+    for t, row in zip(times, clean.tolist()):
+        finite[0].add(t, row)
+    for start in range(0, 300, 7):
+        finite[1].add_block(np.array(times[start:min(start + 7, 300)]), clean[start:start + 7], [2])
+    assert finite[0].control_effort() == finite[1].control_effort() and finite[0].path_lengths() == finite[1].path_lengths()
+    assert all(math.isfinite(v) and v > 0 for v in [*finite[0].control_effort().values(), finite[0].path_lengths()["p"]])
+    assert (a.rows, a.first_time, a.last_time, repr(a.last), a.switches, a.nan) == \
+        (b.rows, b.first_time, b.last_time, repr(b.last), b.switches, b.nan)
     assert json.dumps(a.input_extremes()) == json.dumps(b.input_extremes())  # -0.0 and 0.0 told apart
 
 

@@ -93,11 +93,14 @@ class Scenario:
     fmus: object = None
     #: record every n-th communication point (``output.interval`` / ``--output-interval``) and the last
     record_every: int = 1
+    #: the result file's format (``output.format`` / ``--format``): ``"csv"`` or ``"parquet"``
+    output_format: str = "csv"
 
     def component(self, name):
         return next(c for c in self.components if c.name == name)
 
-    def with_overrides(self, master=None, step=None, stop_time=None, sets=(), output_interval=None):
+    def with_overrides(self, master=None, step=None, stop_time=None, sets=(), output_interval=None,
+                       output_format=None):
         """A copy with command-line overrides applied and validated (``--set COMP.NAME=VALUE``)."""
         import dataclasses
         comps = {c.name: dict(c.start_values) for c in self.components}
@@ -136,6 +139,8 @@ class Scenario:
             out.record_every = record_every_for("--output-interval", output_interval, out.step)
         if stop_time is not None:
             out.stop_time = stop_time
+        if output_format is not None:
+            out.output_format = output_format_for("--format", output_format)
         _check_times(str(self.path), out.step, out.start_time, out.stop_time, "--step/--stop-time")
         return out
 
@@ -200,6 +205,14 @@ def fmu_provider(fmus):
         return fmus
     from ..build.backends import BuiltinFmus
     return BuiltinFmus(fmus)
+
+
+def output_format_for(where, name):
+    """A result format by name (:data:`~dipole_fmu.sim.results.FORMATS`), else refused."""
+    from ..sim.results import FORMATS
+    if name not in FORMATS:
+        raise ScenarioError(f"{where}: unknown result format {name!r}; choose from {', '.join(FORMATS)}")
+    return name
 
 
 def record_every_for(where, interval, step):
@@ -466,7 +479,8 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
             _check_not_driven(f"{f}: components.{comp.name}.parameters.{var}", comp.name, var, connections)
 
     output = raw.get("output", {})
-    _check_keys(f"{f}: [output]", output, {"variables", "interval"})
+    _check_keys(f"{f}: [output]", output, {"variables", "interval", "format"})
+    output_format = output_format_for(f"{f}: output.format", output.get("format", "csv"))
     record_every = 1
     if "interval" in output:
         record_every = record_every_for(f"{f}: output.interval", _number(f"{f}: output.interval", output["interval"]),
@@ -520,4 +534,4 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
     if not isinstance(description, str):
         raise ScenarioError(f"{f}: description: expected a string, got {description!r}")
     return Scenario(path, name, description, components, connections,
-                    master, step, start, stop, record, stop_cond, descriptions, backend, fmus, record_every)
+                    master, step, start, stop, record, stop_cond, descriptions, backend, fmus, record_every, output_format)

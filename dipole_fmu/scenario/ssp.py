@@ -81,6 +81,8 @@ def _run_annotations(annotations, scenario):
     attrib = {"master": scenario.master, "step": _number(float(scenario.step)), "description": scenario.description}
     if scenario.record_every > 1:
         attrib["outputInterval"] = _number(float(scenario.record_every * scenario.step))
+    if scenario.output_format != "csv":
+        attrib["outputFormat"] = scenario.output_format
     run = ET.SubElement(ET.SubElement(annotations, _q("ssc:Annotation"), {"type": ANNOTATION_TYPE}), _q("dfmu:Run"),
                         attrib)
     for comp, var in scenario.record:
@@ -112,6 +114,8 @@ def _read_run_annotation(run, where):
         raw["output"] = {"variables": outputs}
     if run.get("outputInterval") is not None:
         raw.setdefault("output", {})["interval"] = number(run, "outputInterval")
+    if run.get("outputFormat") is not None:
+        raw.setdefault("output", {})["format"] = run.get("outputFormat")
     stop = run.find(_q("dfmu:Stop"))
     if stop is not None:
         states = list(stop.iterfind(_q("dfmu:State")))

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..compiler import find_c_compiler
+from .results import as_rows
 
 SOURCE = Path(__file__).with_name("native_loop.c")
 FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror")
@@ -95,7 +96,8 @@ def native_loop():
         except OSError:  # no cache to write (a read-only home...): the Python loop runs
             lib = None
         if lib is not None:
-            lib.run_steps.argtypes = [POINTER(Plan), c_long, c_long, POINTER(c_double), POINTER(Failure)]
+            lib.run_steps.argtypes = [POINTER(Plan), c_long, c_long, POINTER(c_double), POINTER(c_double),
+                                      POINTER(Failure)]
             lib.run_steps.restype = c_long
     _LIBRARY["lib"] = lib
     return lib
@@ -168,17 +170,20 @@ class CompiledPlan:
         self.n_columns = n_columns
         self.chunk = chunk
         self.rows = (c_double * max(chunk * n_columns, 1))()
+        self.times = (c_double * max(chunk, 1))()
+        self._rows = np.frombuffer(self.rows, dtype=np.float64)
+        self._times = np.frombuffer(self.times, dtype=np.float64)
         self.failure = Failure()
 
     def run(self, lib, k0, k1):
-        """Steps k0 .. k1 - 1, or up to a row near the goal: (steps done, their rows as a float array
-        and as lists in the Python loop's types, the failure or None, whether the last row is near)."""
-        done = lib.run_steps(ctypes.byref(self.plan), k0, k1, self.rows, ctypes.byref(self.failure))
+        """Steps k0 .. k1 - 1, or up to a row near the goal: (steps done, their times and rows as
+        float arrays (copies), the failure or None, whether the last row is near the goal)."""
+        done = lib.run_steps(ctypes.byref(self.plan), k0, k1, self.rows, self.times, ctypes.byref(self.failure))
         n = self.n_columns
-        block = np.frombuffer(self.rows, dtype=np.float64, count=done * n).reshape(done, n).copy()
-        rows = block.tolist()
-        if self.integer_columns:
-            for row in rows:
-                for i in self.integer_columns:
-                    row[i] = int(row[i])
-        return done, block, rows, (self.failure if self.failure.status else None), bool(self.failure.near)
+        block = self._rows[:done * n].reshape(done, n).copy()
+        return (done, self._times[:done].copy(), block, (self.failure if self.failure.status else None),
+                bool(self.failure.near))
+
+    def as_rows(self, block):
+        """A block's rows as lists in the Python loop's types (ints in the Integer columns)."""
+        return as_rows(block, self.integer_columns)

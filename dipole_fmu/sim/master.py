@@ -109,11 +109,6 @@ class TimeGrid:
     def __len__(self):
         return self.n + 1
 
-    def points(self, k0, k1):
-        """``[t_k0, ..., t_(k1 - 1)]`` (a list: what a chunk of the step loop records)."""
-        start, step, n = self.start, self.step, self.n
-        return [self.stop if k == n else start + k * step for k in range(k0, k1)]
-
     def __getitem__(self, k):
         if k < 0:
             k += self.n + 1
@@ -412,7 +407,9 @@ class FixedStepMaster:
         (``values``: the row recorded at the start)."""
         from .compiled import CompiledPlan
         plan = CompiledPlan(self, times, self.CHUNK)
-        plan.previous[:len(values)] = values
+        n_columns = len(values)
+        plan.previous[:n_columns] = values
+        blocks = hasattr(writer, "block")
         stop = self.stop_condition
         n = len(times) - 1
         k = 0
@@ -421,23 +418,24 @@ class FixedStepMaster:
                 self.status = RunStatus.INTERRUPTED
                 self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
                 return self.status
-            done, block, rows, failure, near = plan.run(lib, k, min(k + self.CHUNK, n))
-            if rows:
-                plan.previous[:len(rows[-1])] = rows[-1]
-            if not plan.tests_every_row and rows and hasattr(writer, "block"):  # the whole chunk at once
-                writer.block(times.points(k + 1, k + done + 1), block, rows)
+            done, chunk_times, block, failure, near = plan.run(lib, k, min(k + self.CHUNK, n))
+            if done:
+                plan.previous[:n_columns] = block[-1]
+            if done and not plan.tests_every_row and blocks:  # the whole chunk at once
+                writer.block(chunk_times, block, plan.integer_columns)
                 self.steps_done, self.last_time = k + done, times[k + done]
-                if near and stop(times[k + done], rows[-1]):  # no earlier row of the chunk was near
+                if near and stop(times[k + done], plan.as_rows(block[-1:])[0]):  # no earlier row of the chunk was near
                     self.status = RunStatus.GOAL_REACHED
                     return self.status
-            for i, values in enumerate(rows if plan.tests_every_row or not hasattr(writer, "block") else ()):
-                t_next = times[k + i + 1]
-                self.steps_done = k + i + 1
-                writer.row(t_next, values)
-                self.last_time = t_next
-                if stop is not None and stop(t_next, values):  # (the C may have stepped beyond: not recorded)
-                    self.status = RunStatus.GOAL_REACHED
-                    return self.status
+            elif done:
+                for i, values in enumerate(plan.as_rows(block)):
+                    t_next = times[k + i + 1]
+                    self.steps_done = k + i + 1
+                    writer.row(t_next, values)
+                    self.last_time = t_next
+                    if stop is not None and stop(t_next, values):  # (the C may have stepped beyond: not recorded)
+                        self.status = RunStatus.GOAL_REACHED
+                        return self.status
             if bar is not None:
                 bar.update(k + done - bar.n)
             if failure is not None:

@@ -94,9 +94,10 @@ static int get_values(const Exchange *e, const double *recorded) {
     return 0;
 }
 
-/* Steps k0 .. k1 - 1: row i of `rows` (n_columns doubles) gets the values at t_{k0 + i + 1}.
-   Returns the steps completed; on a failure, failure->status says which call of step k0 + done. */
-long run_steps(const Plan *p, long k0, long k1, double *rows, Failure *failure) {
+/* Steps k0 .. k1 - 1: row i of `rows` (n_columns doubles) gets the values at t_{k0 + i + 1}, and
+   times[i] that time. Returns the steps completed; on a failure, failure->status says which call of
+   step k0 + done. */
+long run_steps(const Plan *p, long k0, long k1, double *rows, double *times, Failure *failure) {
     long done = 0, k;
     int i, j, status;
     size_t v;
@@ -107,6 +108,7 @@ long run_steps(const Plan *p, long k0, long k1, double *rows, Failure *failure) 
         double h = k < p->n - 1 ? p->step : p->tail;
         double *row = rows + (size_t)done * (size_t)p->n_columns;
         const double *recorded = done ? row - p->n_columns : p->previous;
+        times[done] = t_next;
         if (p->jacobi) {
             int n = p->first[p->n_components];
             for (i = 0; i < n; i++) {

@@ -1,10 +1,11 @@
-"""Result files: a CSV streamed to disk as the run goes, the running statistics the summary
-needs, and reading the CSV back for figures.
+"""Result files: streamed to disk as the run goes (CSV or Parquet), the running statistics the
+summary needs, and reading a result back into arrays (:func:`read_results`).
 
-The CSV is written in whole rows (RFC 4180 quoting, by :mod:`csv`), in blocks; after every block
-the file ends on a complete row, so a failure, an interrupt or a full disk leaves a valid,
-truncated file.  Nothing per step is kept in memory (unless asked, for tests and small runs):
-peak memory does not depend on the length of the run.  The summary JSON is written atomically.
+Both formats are written in blocks, each complete on disk before the next: a CSV in whole rows
+(after every block the file ends on a complete row), Parquet as a folder of complete files, one a
+block. A failure, an interrupt, a full disk or a kill leaves everything up to the last block
+readable.  Nothing per step is kept in memory (unless asked, for tests and small runs): peak
+memory does not depend on the length of the run.  The summary JSON is written atomically.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import os
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -25,11 +27,45 @@ class ResultWriteError(RuntimeError):
     and the time reached.  The command line exits with its own status (4) for it."""
 
 
-class RunStatistics:
-    """What the summary needs, accumulated row by row: count, first and last row, the extremes
-    of the input columns (``*.u1``, ``*.u2``) and the number of changes of the branch columns."""
+#: result formats, by the name ``[output] format`` and ``--format`` take
+FORMATS = ("csv", "parquet")
+#: the result file's name in a run's folder, by format
+RESULT_NAMES = {"csv": "results.csv", "parquet": "results.parquet"}
 
-    def __init__(self, columns):
+
+def as_rows(block, integer_columns):
+    """Rows of a float array as lists, ints in ``integer_columns`` (the rows' types in the Python loop)."""
+    rows = block.tolist()
+    if integer_columns:
+        for row in rows:
+            for i in integer_columns:
+                row[i] = int(row[i])
+    return rows
+
+
+def _running_sum(total, terms):
+    """``total + terms[0] + terms[1] + ...`` added left to right (as row by row does: the same bits
+    whatever the chunks)."""
+    if len(terms) == 0:
+        return total
+    return float(np.cumsum(np.concatenate(([total], terms)))[-1])
+
+
+class RunStatistics:
+    """What the summary needs, accumulated row by row or a block of rows at a time (the same
+    numbers either way): count, first and last row, the extremes of the input columns (``*.u1``,
+    ``*.u2``), their control effort ``integral u^2 dt`` (the recorded value held over each step,
+    as the zero-order hold does), the number of changes of the branch columns and path lengths
+    (the sum of the Euclidean distances between consecutive rows of a group of columns).
+
+    Parameters
+    ----------
+    columns : list of str
+    paths : dict or None
+        ``{name: [column, ...]}``: the position columns of each path (for a unicycle ``x``, ``y``).
+    """
+
+    def __init__(self, columns, paths=None):
         self.columns = list(columns)
         self.rows = 0
         self.first_time = self.last_time = None
@@ -40,15 +76,28 @@ class RunStatistics:
         self.maximum = {i: -math.inf for i in self._extreme}
         self.nan = set()  # input columns that held a NaN: their extremes are NaN
         self.switches = {i: 0 for i in self._switch}
+        self.effort = {i: 0.0 for i in self._extreme}
+        self.paths = {name: [self.columns.index(c) for c in cols] for name, cols in (paths or {}).items()}
+        self.length = {name: 0.0 for name in self.paths}
 
     def add(self, t, values):
         """Account for one recorded row."""
         if self.rows == 0:
             self.first_time = t
         else:
+            last = self.last
             for i in self._switch:
-                if values[i] != self.last[i]:
+                if values[i] != last[i]:
                     self.switches[i] += 1
+            dt = t - self.last_time
+            for i in self._extreme:
+                self.effort[i] += (last[i] * last[i]) * dt
+            for name, cols in self.paths.items():
+                d2 = 0.0
+                for i in cols:
+                    d = values[i] - last[i]
+                    d2 += d * d
+                self.length[name] += math.sqrt(d2)
         for i in self._extreme:
             v = values[i]
             if v < self.minimum[i]:
@@ -60,34 +109,47 @@ class RunStatistics:
         self.rows += 1
         self.last_time, self.last = t, values  # the masters make a new row list for every point
 
-    def add_block(self, times, block, rows):
-        """Account for consecutive rows at once, as :meth:`add` row by row would: ``block`` is their
-        values as a float array (rows x columns), ``rows`` the same rows as lists (the last one is
-        kept). Extremes keep the first of equal values (0.0 and -0.0), as ``<`` does row by row."""
+    def add_block(self, times, block, integer_columns=()):
+        """Account for consecutive rows at once, as :meth:`add` row by row would: ``times`` and
+        ``block`` (rows x columns) float arrays, ``integer_columns`` the columns whose values are
+        ints in the rows. Extremes keep the first of equal values (0.0 and -0.0), as ``<`` does row
+        by row; sums are added in the same order."""
         m = len(times)
         if m == 0:
             return
+        times = np.asarray(times, dtype=float)
         if self.rows == 0:
-            self.first_time = times[0]
+            self.first_time = float(times[0])
+            previous, t_before = block[:-1], times
+        else:
+            previous = np.vstack((np.asarray(self.last, dtype=float), block[:-1]))
+            t_before = np.concatenate(([self.last_time], times))
+        dt = np.diff(t_before)
+        moved = block if self.rows else block[1:]
         for i in self._switch:
-            column = block[:, i]
-            self.switches[i] += int(np.count_nonzero(column[1:] != column[:-1]))
-            if self.rows and column[0] != self.last[i]:
-                self.switches[i] += 1
+            self.switches[i] += int(np.count_nonzero(moved[:, i] != previous[:, i]))
         for i in self._extreme:
+            held = previous[:, i]
+            self.effort[i] = _running_sum(self.effort[i], (held * held) * dt)
             column = block[:, i]
-            finite = np.isnan(column)
-            if finite.any():
+            nan = np.isnan(column)
+            if nan.any():
                 self.nan.add(i)
-                column = column[~finite]
+                column = column[~nan]
             if column.size:
                 low, high = column.min(), column.max()
                 if low < self.minimum[i]:
                     self.minimum[i] = float(column[np.argmax(column == low)])
                 if high > self.maximum[i]:
                     self.maximum[i] = float(column[np.argmax(column == high)])
+        for name, cols in self.paths.items():
+            d2 = np.zeros(len(moved))
+            for i in cols:
+                d = moved[:, i] - previous[:, i]
+                d2 = d2 + d * d
+            self.length[name] = _running_sum(self.length[name], np.sqrt(d2))
         self.rows += m
-        self.last_time, self.last = times[-1], rows[-1]
+        self.last_time, self.last = float(times[-1]), as_rows(block[-1:], integer_columns)[0]
 
     def final(self):
         """The last row by column name (empty before the first row)."""
@@ -101,90 +163,78 @@ class RunStatistics:
             out[self.columns[i]] = {"min": low, "max": high, "max_abs": max(abs(low), abs(high))}
         return out
 
+    def control_effort(self):
+        """``{column: integral of value^2 dt}`` of the input columns, up to the last row."""
+        return {self.columns[i]: self.effort[i] for i in self._extreme}
+
+    def path_lengths(self):
+        """``{name: length}`` of the paths."""
+        return dict(self.length)
+
     def branch_switches(self):
         """``{column: number of changes}`` of the branch columns."""
         return {self.columns[i]: self.switches[i] for i in self._switch}
 
 
-class ResultWriter:
-    """Write ``time`` and the recorded variables to CSV, row by row, and keep the statistics.
+class _Memory:
+    """The recorded rows kept in memory: blocks as arrays, materialized as lists when asked."""
 
-    Parameters
-    ----------
-    path : path-like or None
-        CSV file; None writes no file.
-    columns : list of str
-        Column names after ``time`` (``component.variable``).
-    keep : bool or None
-        Also keep every row in memory (:attr:`times`, :attr:`rows`, :meth:`arrays`); default:
-        only when there is no file.
-    flush_every : int
-        Rows per block written to the file.
-    every : int
-        Record every ``every``-th communication point (counted from the first) and always the last
-        one (at :meth:`close`); the statistics see every point.
-    """
+    def __init__(self):
+        self.segments = []  # (times, rows) lists, or (times, block, integer columns) arrays
+        self._lists = ([], [])
 
-    def __init__(self, path, columns, keep=None, flush_every=2000, every=1):
-        self.columns = list(columns)
-        self.every = int(every)
-        self._seen = 0
-        self._unrecorded = None  # the last point seen, when it was not recorded
-        self.path = None if path is None else Path(path)
-        self.keep = path is None if keep is None else keep
-        self.times, self.rows = [], []
-        self.stats = RunStatistics(self.columns)
-        self._flush_every = flush_every
+    def rows(self, times, rows):
+        self.segments.append((times, rows))
+
+    def block(self, times, block, integer_columns):
+        self.segments.append((times, block, integer_columns))
+
+    def lists(self):
+        times, rows = self._lists
+        for segment in self.segments:
+            if len(segment) == 2:
+                times.extend(segment[0])
+                rows.extend(segment[1])
+            else:
+                times.extend(np.asarray(segment[0], dtype=float).tolist())
+                rows.extend(as_rows(segment[1], segment[2]))
+        self.segments = []
+        return self._lists
+
+    def flush(self):
+        pass
+
+    def close(self):
+        pass
+
+
+class _CsvFile:
+    """``time`` and the columns as CSV, in whole rows (RFC 4180 quoting, by :mod:`csv`), values as
+    Python's ``repr`` (they read back to the same doubles), written in blocks: after every block the
+    file ends on a complete row."""
+
+    def __init__(self, path, columns, flush_every):
+        self.path = Path(path)
+        self.flush_every = flush_every or 2000
         self._pending = 0
         self._buffer = io.StringIO()
         self._csv = csv.writer(self._buffer, lineterminator="\n")
-        self._file = None
-        if self.path is not None:
-            self._file = open(self.path, "w", newline="", encoding="utf-8")
-            self._csv.writerow(["time"] + self.columns)
-            self._write_block()
+        self._csv.writerow(["time"] + list(columns))
+        self._file = open(self.path, "w", newline="", encoding="utf-8")
+        self.flush()
 
-    def row(self, t, values):
-        """Append one communication point (recorded if it is an ``every``-th one)."""
-        self.stats.add(t, values)
-        self._seen += 1
-        if (self._seen - 1) % self.every:
-            self._unrecorded = (t, values)
-            return
-        self._unrecorded = None
-        self._record(t, values)
+    def rows(self, times, rows):
+        writerow = self._csv.writerow
+        for t, values in zip(times, rows):
+            writerow([repr(t)] + [repr(v) for v in values])
+        self._pending += len(rows)
+        if self._pending >= self.flush_every:
+            self.flush()
 
-    def block(self, times, block, rows):
-        """Append consecutive communication points at once (what :meth:`row` does for each):
-        ``block`` their values as a float array, ``rows`` the same as lists in the rows' types."""
-        self.stats.add_block(times, block, rows)
-        every, seen = self.every, self._seen
-        self._seen += len(times)
-        if every == 1:
-            if self.keep and self._file is None:
-                self.times.extend(times)
-                self.rows.extend(rows)
-                self._unrecorded = None
-                return
-            picked = range(len(times))
-        else:
-            picked = range((-seen) % every, len(times), every)
-        for i in picked:
-            self._record(times[i], rows[i])
-        last = len(times) - 1
-        self._unrecorded = None if (seen + last) % every == 0 else (times[last], rows[last])
+    def block(self, times, block, integer_columns):
+        self.rows(np.asarray(times, dtype=float).tolist(), as_rows(block, integer_columns))
 
-    def _record(self, t, values):
-        if self.keep:
-            self.times.append(t)
-            self.rows.append(values)
-        if self._file is not None:
-            self._csv.writerow([repr(t)] + [repr(v) for v in values])
-            self._pending += 1
-            if self._pending >= self._flush_every:
-                self._write_block()
-
-    def _write_block(self):
+    def flush(self):
         """Write the buffered rows; on failure, cut the file back to its last whole row."""
         text = self._buffer.getvalue()
         self._buffer.seek(0)
@@ -194,66 +244,303 @@ class ResultWriter:
         try:
             self._file.write(text)
             self._file.flush()
-        except OSError as exc:
+        except OSError:
             try:
                 self._file.truncate(good)
                 self._file.close()
             except OSError:
                 pass
             self._file = None
-            when = f" after t = {self.stats.last_time!r}" if self.stats.last_time is not None else ""
-            raise ResultWriteError(f"{self.path}: cannot write{when}: {exc.strerror or exc}; the file "
-                                   "keeps the rows up to its last complete one") from None
+            raise
 
     def close(self):
-        """Record the last point if decimation skipped it, write what is buffered and close the CSV
-        file (it ends on a complete row)."""
-        if self._unrecorded is not None:
-            last, self._unrecorded = self._unrecorded, None
-            if self._file is not None or self.keep:
-                self._record(*last)
         if self._file is not None:
             try:
-                self._write_block()
+                self.flush()
             finally:
                 if self._file is not None:
                     self._file.close()
                     self._file = None
 
+
+class _ParquetParts:
+    """``time`` and the columns as a Parquet dataset: a folder of complete Parquet files
+    (``part-000000.parquet``, ...), one per block of rows, each written beside and renamed into
+    place, so that a run that is killed leaves every block written before readable (a single file
+    would be unreadable without its footer). ``time`` and Real columns are float64, Integer and
+    Boolean columns int64."""
+
+    def __init__(self, path, columns, flush_every):
+        import pyarrow  # noqa: F401  (a missing pyarrow is said before the run, not at its first block)
+        self.path = Path(path)
+        self.columns = list(columns)
+        self.flush_every = flush_every or 65536
+        self.integer_columns = None  # known from the first rows
+        self._pending, self._count, self._part = [], 0, 0
+        if self.path.is_dir():
+            for old in self.path.glob("part-*.parquet"):
+                old.unlink()
+        elif self.path.exists():
+            self.path.unlink()
+        self.path.mkdir(parents=True, exist_ok=True)
+
+    def rows(self, times, rows):
+        if not rows:
+            return
+        if self.integer_columns is None:
+            self.integer_columns = [i for i, v in enumerate(rows[0]) if isinstance(v, int)]
+        self._add(np.asarray(times, dtype=float), np.array(rows, dtype=float).reshape(len(rows), len(self.columns)))
+
+    def block(self, times, block, integer_columns):
+        if self.integer_columns is None:
+            self.integer_columns = list(integer_columns)
+        self._add(np.asarray(times, dtype=float), block)
+
+    def _add(self, times, block):
+        self._pending.append((times, block))
+        self._count += len(times)
+        if self._count >= self.flush_every:
+            self.flush()
+
+    def flush(self):
+        if not self._count:
+            return
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        times = np.concatenate([t for t, _ in self._pending])
+        block = np.concatenate([b for _, b in self._pending])
+        self._pending, self._count = [], 0
+        integer = set(self.integer_columns or ())
+        arrays = [pa.array(times)] + [pa.array(block[:, i].astype(np.int64) if i in integer else block[:, i])
+                                      for i in range(len(self.columns))]
+        table = pa.Table.from_arrays(arrays, names=["time"] + self.columns)
+        name = self.path / f"part-{self._part:06d}.parquet"
+        with replaced_atomically(name) as f:
+            pq.write_table(table, f)
+        self._part += 1
+
+    def close(self):
+        self.flush()
+
+
+class ResultWriter:
+    """Record ``time`` and the recorded variables, row by row or a block at a time: streamed to a
+    file (CSV or Parquet) and/or kept in memory, with the run's statistics.
+
+    Parameters
+    ----------
+    path : path-like or None
+        The result file (CSV) or folder (Parquet); None writes no file.
+    columns : list of str
+        Column names after ``time`` (``component.variable``).
+    keep : bool or None
+        Also keep every recorded row in memory (:attr:`times`, :attr:`rows`, :meth:`arrays`);
+        default: only when there is no file.
+    flush_every : int or None
+        Rows per block written to the file (default 2000 for CSV, 65536 for Parquet).
+    every : int
+        Record every ``every``-th communication point (counted from the first) and always the last
+        one (at :meth:`close`); the statistics see every point.
+    format : str or None
+        ``"csv"`` or ``"parquet"``; default: ``"parquet"`` when ``path`` ends in ``.parquet``.
+    paths : dict or None
+        Position columns of the paths whose lengths the statistics measure (:class:`RunStatistics`).
+    """
+
+    def __init__(self, path, columns, keep=None, flush_every=None, every=1, format=None, paths=None):
+        self.columns = list(columns)
+        self.every = int(every)
+        self._seen = 0
+        self._unrecorded = None  # the last point seen, when it was not recorded
+        self.path = None if path is None else Path(path)
+        if format is None:
+            format = "parquet" if self.path is not None and self.path.suffix == ".parquet" else "csv"
+        if format not in FORMATS:
+            raise ValueError(f"result format {format!r} is not one of {', '.join(FORMATS)}")
+        self.format = format
+        self.keep = path is None if keep is None else keep
+        self.stats = RunStatistics(self.columns, paths)
+        self._memory = _Memory() if self.keep else None
+        self._file = None
+        if self.path is not None:
+            try:
+                sink = _ParquetParts if format == "parquet" else _CsvFile
+                self._file = sink(self.path, self.columns, flush_every)
+            except OSError as exc:
+                raise ResultWriteError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+        self._sinks = [s for s in (self._memory, self._file) if s is not None]
+
+    @property
+    def times(self):
+        """The recorded times kept in memory (``keep``), a list."""
+        return self._memory.lists()[0] if self._memory is not None else []
+
+    @property
+    def rows(self):
+        """The recorded rows kept in memory (``keep``), lists in the rows' types."""
+        return self._memory.lists()[1] if self._memory is not None else []
+
+    def row(self, t, values):
+        """Append one communication point (recorded if it is an ``every``-th one)."""
+        self.stats.add(t, values)
+        self._seen += 1
+        if (self._seen - 1) % self.every:
+            self._unrecorded = ([t], [values])
+            return
+        self._unrecorded = None
+        self._to_sinks("rows", [t], [values])
+
+    def block(self, times, block, integer_columns=()):
+        """Append consecutive communication points at once (what :meth:`row` does for each):
+        ``times`` and ``block`` (rows x columns) float arrays, ``integer_columns`` the columns whose
+        values are ints (Integer, Boolean)."""
+        self.stats.add_block(times, block, integer_columns)
+        every, seen = self.every, self._seen
+        self._seen += len(times)
+        if every == 1:
+            self._to_sinks("block", times, block, integer_columns)
+            self._unrecorded = None
+            return
+        first = (-seen) % every
+        self._to_sinks("block", times[first::every], block[first::every], integer_columns)
+        last = len(times) - 1
+        self._unrecorded = None if (seen + last) % every == 0 else \
+            ([float(times[last])], as_rows(block[last:], integer_columns))
+
+    def _to_sinks(self, kind, *args):
+        if len(args[0]) == 0:
+            return
+        for sink in self._sinks:
+            self._guard(getattr(sink, kind), *args)
+
+    def _guard(self, write, *args):
+        try:
+            write(*args)
+        except OSError as exc:
+            self._file_failed(exc)
+
+    def _file_failed(self, exc):
+        self._sinks = [s for s in self._sinks if s is not self._file]
+        self._file = None
+        when = f" after t = {self.stats.last_time!r}" if self.stats.last_time is not None else ""
+        raise ResultWriteError(f"{self.path}: cannot write{when}: {exc.strerror or exc}; the file "
+                               "keeps the rows up to its last complete block") from None
+
+    def close(self):
+        """Record the last point if decimation skipped it, write what is buffered and close the file
+        (a CSV ends on a complete row; a Parquet folder holds complete files only)."""
+        if self._unrecorded is not None:
+            last, self._unrecorded = self._unrecorded, None
+            self._to_sinks("rows", *last)
+        if self._file is not None:
+            sink = self._file
+            self._sinks = [s for s in self._sinks if s is not sink]
+            self._file = None
+            try:
+                sink.close()
+            except OSError as exc:
+                self._file = sink
+                self._file_failed(exc)
+
     def arrays(self):
         """``(t, data)`` of the rows kept in memory (``keep=True``)."""
         if not self.keep:
             raise ValueError("the rows were streamed to the file, not kept: read_results(path)")
-        t = np.array(self.times)
-        data = np.array(self.rows, dtype=float).reshape(len(self.rows), len(self.columns))
+        times, rows = self._memory.lists()
+        t = np.array(times, dtype=float)
+        data = np.array(rows, dtype=float).reshape(len(rows), len(self.columns))
         return t, {c: data[:, i] for i, c in enumerate(self.columns)}
 
 
-def read_results(path, max_rows=200_000):
-    """Read a result CSV back, every n-th row so that at most ``max_rows`` (and the last) come back.
+class Results(NamedTuple):
+    """A result read back (:func:`read_results`)."""
 
-    Memory is bounded by ``max_rows``, whatever the length of the run.
+    time: np.ndarray
+    columns: dict
+    """``{column: array}`` in the file's order."""
+    every: int
+    """The decimation of the reading: every n-th row was read (1: all)."""
+
+
+def read_results(path, max_rows=None):
+    """Read a result back into arrays: a CSV file or a Parquet folder (or file) written by
+    :class:`ResultWriter`, or what a killed run left of one (a CSV's incomplete last line and a
+    Parquet part not yet renamed into place are left out).
+
+    Parameters
+    ----------
+    path : path-like
+    max_rows : int or None
+        Read every n-th row so that at most ``max_rows`` (and the last) come back; memory is then
+        bounded whatever the length of the run. None: every row.
 
     Returns
     -------
-    (numpy.ndarray, dict, int)
-        Times, columns by name, and the decimation n (1: every row).
+    Results
+        ``(time, columns, every)``: times, columns by name (Integer columns as ints in Parquet,
+        floats in CSV), the decimation n.
     """
+    path = Path(path)
+    if path.is_dir() or path.suffix == ".parquet":
+        return _read_parquet(path, max_rows)
+    return _read_csv(path, max_rows)
+
+
+def _picked(total, max_rows):
+    """The decimation and the row numbers kept of ``total`` rows (every n-th and the last)."""
+    every = 1 if max_rows is None else max(1, math.ceil(total / max_rows))
+    keep = np.arange(0, total, every)
+    if total and keep[-1] != total - 1:
+        keep = np.append(keep, total - 1)
+    return every, keep
+
+
+def _read_parquet(path, max_rows):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    files = sorted(path.glob("part-*.parquet")) if path.is_dir() else [path]
+    metas = [pq.ParquetFile(f) for f in files]
+    total = sum(m.metadata.num_rows for m in metas)
+    every, keep = _picked(total, max_rows)
+    tables, offset = [], 0
+    for f in metas:
+        n = f.metadata.num_rows
+        local = keep[(keep >= offset) & (keep < offset + n)] - offset
+        table = f.read()
+        tables.append(table if len(local) == n else table.take(pa.array(local)))
+        offset += n
+    if not tables:
+        raise ValueError(f"{path}: no result file in it (part-*.parquet)")
+    table = pa.concat_tables(tables)
+    names = table.column_names
+    arrays = [c.to_numpy() for c in table.columns]
+    return Results(arrays[0].astype(float), dict(zip(names[1:], arrays[1:])), every)
+
+
+def _read_csv(path, max_rows):
     with open(path, newline="", encoding="utf-8") as f:
         header = next(csv.reader(f))
-        total = sum(1 for _ in f)
-    every = max(1, math.ceil(total / max_rows))
-    keep = range(0, total, every)
-    table = np.empty((len(keep) + (1 if total and (total - 1) % every else 0), len(header)))
+        total = 0
+        complete = True
+        for line in f:
+            total += 1
+            complete = line.endswith("\n")
+        if not complete:  # a killed writer's partial last line
+            total -= 1
+    every, keep = _picked(total, max_rows)
+    table = np.empty((len(keep), len(header)))
+    wanted = set(keep.tolist()) if every > 1 else None
     with open(path, newline="", encoding="utf-8") as f:
         reader = csv.reader(f)
         next(reader)
         i = 0
         for k, row in enumerate(reader):
-            if k % every == 0 or k == total - 1:
+            if k >= total:
+                break
+            if wanted is None or k in wanted:
                 table[i] = [float(v) for v in row]
                 i += 1
-    return table[:, 0], {c: table[:, j + 1] for j, c in enumerate(header[1:])}, every
+    return Results(table[:, 0], {c: table[:, j + 1] for j, c in enumerate(header[1:])}, every)
 
 
 def write_json(path, summary):
