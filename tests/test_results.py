@@ -43,6 +43,9 @@ def test_csv_and_parquet_hold_the_same_run(fmu_dir, tmp_path, backend):
     for name in csv.columns:  # the same doubles; the branch an integer column in Parquet
         assert np.array_equal(csv.columns[name], parquet.columns[name]), name
     assert parquet.columns["controller.branch"].dtype.kind == "i" and parquet.columns["plant.x"].dtype == np.float64
+    import pyarrow.parquet as pq  # the folder is one dataset to other readers too
+    assert np.array_equal(pq.read_table(tmp_path / "parquet" / "results.parquet").column("plant.x").to_numpy(),
+                          csv.columns["plant.x"])
     keys = ("final", "input_extremes", "control_effort", "path_length", "branch_switches", "steps", "end_time")
     assert {k: s_csv[k] for k in keys} == {k: s_parquet[k] for k in keys}
 
@@ -122,11 +125,13 @@ def test_a_killed_run_leaves_every_block_written_readable(fmu_dir, tmp_path, fmt
     proc.wait(timeout=60)
     killed = read_results(result)
     n = len(killed.time)
-    assert n >= 2 * 65536 if fmt == "parquet" else n > 50_000
-    if fmt == "parquet":  # whole parts only (a block of the compiled loop is 2048 rows, a part >= 65536)
+    assert n > 50_000
+    if fmt == "parquet":  # whole parts only (a block of the compiled loop is 2048 rows)
         import pyarrow.parquet as pq
+        from dipole_fmu.sim.results import _ParquetParts
+        part = _ParquetParts.PART_VALUES // (len(killed.columns) + 1)
         sizes = [pq.ParquetFile(p).metadata.num_rows for p in sorted(result.glob("part-*.parquet"))]
-        assert sum(sizes) == n and all(65536 <= s <= 65536 + 2048 for s in sizes), sizes
+        assert sum(sizes) == n and all(part <= s <= part + 2048 for s in sizes), sizes
     assert killed.time[-1] < 50000.0
     assert _cli("run", short, "--out", tmp_path / "whole", "--format", fmt, "--backend", "native", "--fmu-dir",
                 fmu_dir, cwd=tmp_path).returncode == 0

@@ -467,3 +467,22 @@ def test_output_interval_decimates_the_csv_and_the_summary_sees_every_step(fmu_d
     bad.write_text(FIG3.replace("[output]\n", "[output]\ninterval = -1.0\n"))
     r = _cli("run", str(bad), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 2 and "output.interval: the output interval -1.0 must be a finite number > 0" in r.stderr
+
+
+def test_output_format_from_the_file_and_a_bad_one_named(fmu_dir, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(FIG3.replace("[output]\n", '[output]\nformat = "parquet"\n').replace("stop_time = 30.0",
+                                                                                       "stop_time = 0.5"))
+    r = _cli("run", str(path), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), "--backend", "native",
+             cwd=tmp_path)
+    assert r.returncode in (0, 3), r.stderr
+    assert (tmp_path / "o" / "results.parquet" / "part-000000.parquet").is_file()
+    assert not (tmp_path / "o" / "results.csv").exists()
+    r = _cli("run", str(path), "--out", str(tmp_path / "c"), "--fmu-dir", str(fmu_dir), "--backend", "native",
+             "--format", "csv", cwd=tmp_path)  # the command line's format wins
+    assert r.returncode in (0, 3) and (tmp_path / "c" / "results.csv").is_file()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(FIG3.replace("[output]\n", '[output]\nformat = "hdf5"\n'))
+    r = _cli("run", str(bad), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "output.format: unknown result format 'hdf5'; choose from csv, parquet" in r.stderr

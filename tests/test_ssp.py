@@ -194,13 +194,13 @@ def test_file_uri_sources_are_outside_the_archive(fig3_ssp, fmu_dir, tmp_path):
     assert load_scenario(ssp, fmu_dir, allow_external_fmus=True).component("plant").fmu == fmu_dir / "UnicyclePlant.fmu"
 
 
-def test_the_output_interval_and_the_native_backend_travel_in_the_archive(fmu_dir, tmp_path):
+def test_the_output_interval_format_and_the_native_backend_travel_in_the_archive(fmu_dir, tmp_path):
     import dataclasses
     scenario = load_scenario(find_scenario("fig7_brockett"), fmu_dir, backend="native")
-    scenario = dataclasses.replace(scenario, record_every=50)
+    scenario = dataclasses.replace(scenario, record_every=50, output_format="parquet")
     ssp = export_ssp(scenario, tmp_path / "system.ssp")
     back = load_scenario(ssp, fmu_dir)
-    assert back.record_every == 50 and back.step == scenario.step
+    assert back.record_every == 50 and back.step == scenario.step and back.output_format == "parquet"
     with zipfile.ZipFile(ssp) as z:  # the native FMUs themselves are in it
         fmus = [n for n in z.namelist() if n.endswith(".fmu")]
         assert fmus and all(b"(native C)" in zipfile.ZipFile(z.open(n)).read("modelDescription.xml") for n in fmus)

@@ -66,6 +66,8 @@ class ModelSlave(Fmi2Slave):
         self.description = self.model_class.description
         self.model = self.model_class(log=lambda message, status=0: self.log(message, Fmi2Status(status)))
         register_interface(self, self.model)
+        #: the names of the Real and Integer variables by value reference (the calls' fast path)
+        self._names = {kind: {vr: v.name for vr, v in self.vars.items() if type(v) is kind} for kind in (Real, Integer)}
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.model.setup_experiment()
@@ -120,11 +122,22 @@ class ModelSlave(Fmi2Slave):
         except (KeyError, TypeError):
             self._refused(vrs, kind, call)
 
+    # Real and Integer go to the model by name (pythonfmu's own get/set look up and type-check a
+    # variable object per value); an unknown reference or one of another type is refused as above
+    def _get_model(self, vrs, kind, convert):
+        names, get = self._names[kind], self.model.get
+        return [convert(get(names[vr])) for vr in vrs]
+
+    def _set_model(self, vrs, values, kind):
+        names, set_ = self._names[kind], self.model.set
+        for vr, value in zip(vrs, values):  # up to a bad reference, as pythonfmu's own set
+            set_(names[vr], value)
+
     def get_real(self, vrs):
-        return self._get(super().get_real, vrs, Real, "fmi2GetReal", 0.0)
+        return self._get(lambda v: self._get_model(v, Real, float), vrs, Real, "fmi2GetReal", 0.0)
 
     def get_integer(self, vrs):
-        return self._get(super().get_integer, vrs, Integer, "fmi2GetInteger", 0)
+        return self._get(lambda v: self._get_model(v, Integer, int), vrs, Integer, "fmi2GetInteger", 0)
 
     def get_boolean(self, vrs):
         return self._get(super().get_boolean, vrs, Boolean, "fmi2GetBoolean", False)
@@ -133,10 +146,10 @@ class ModelSlave(Fmi2Slave):
         return self._get(super().get_string, vrs, String, "fmi2GetString", "")
 
     def set_real(self, vrs, values):
-        self._set(super().set_real, vrs, values, Real, "fmi2SetReal")
+        self._set(lambda v, x: self._set_model(v, x, Real), vrs, values, Real, "fmi2SetReal")
 
     def set_integer(self, vrs, values):
-        self._set(super().set_integer, vrs, values, Integer, "fmi2SetInteger")
+        self._set(lambda v, x: self._set_model(v, x, Integer), vrs, values, Integer, "fmi2SetInteger")
 
     def set_boolean(self, vrs, values):
         self._set(super().set_boolean, vrs, values, Boolean, "fmi2SetBoolean")

@@ -33,6 +33,23 @@ def load_ecospy():
     return ecospy
 
 
+def ecos_simulation(scenario, step, ssp_path=None):
+    """An ecos simulation of ``scenario`` (its structure API, or ``ssp_path``) and the arguments of
+    its ``init``."""
+    ecospy = load_ecospy()
+    if ssp_path is not None:
+        return ecospy.EcosSimulation(ssp_path=os.fspath(ssp_path), step_size=step), {}
+    structure = ecospy.EcosSimulationStructure()
+    for comp in scenario.components:
+        structure.add_model(comp.name, os.fspath(comp.fmu))
+    for c in scenario.connections:
+        structure.make_real_connection(f"{c.src}::{c.src_var}", f"{c.dst}::{c.dst_var}")
+    params = {f"{c.name}::{k}": (int(v) if isinstance(v, int) else float(v))
+              for c in scenario.components for k, v in c.start_values.items()}
+    structure.add_parameter_set("init", params)
+    return ecospy.EcosSimulation(structure=structure, step_size=step), {"parameter_set": "init"}
+
+
 def run_ecos(step, stop_time, record, scenario, ssp_path=None):
     """Run a system in ecos and sample variables after every step.
 
@@ -54,23 +71,9 @@ def run_ecos(step, stop_time, record, scenario, ssp_path=None):
         ecos samples after its exchange of the step: a direct-feedthrough output already
         reflects the new inputs (our Jacobi master records before the next exchange).
     """
-    ecospy = load_ecospy()
     integers = {(c, v) for c, v in record
                 if next(x for x in scenario.descriptions[c].modelVariables if x.name == v).type == "Integer"}
-    if ssp_path is None:
-        structure = ecospy.EcosSimulationStructure()
-        for comp in scenario.components:
-            structure.add_model(comp.name, os.fspath(comp.fmu))
-        for c in scenario.connections:
-            structure.make_real_connection(f"{c.src}::{c.src_var}", f"{c.dst}::{c.dst_var}")
-        params = {f"{c.name}::{k}": (int(v) if isinstance(v, int) else float(v))
-                  for c in scenario.components for k, v in c.start_values.items()}
-        structure.add_parameter_set("init", params)
-        sim = ecospy.EcosSimulation(structure=structure, step_size=step)
-        init_args = {"parameter_set": "init"}
-    else:
-        sim = ecospy.EcosSimulation(ssp_path=os.fspath(ssp_path), step_size=step)
-        init_args = {}
+    sim, init_args = ecos_simulation(scenario, step, ssp_path)
     ids = [(f"{c}::{v}", (c, v) in integers) for c, v in record]
 
     def sample():

@@ -9,6 +9,23 @@ from __future__ import annotations
 import numpy as np
 
 
+def libcosim_execution(ssp_path, step):
+    """A libcosim execution of an SSP archive with a last-value observer: ``(execution, observer,
+    {component: slave index}, {component: {variable: value reference}})``."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_ssp_file(str(ssp_path), step_size=round(step * 1e9))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {s.name.decode(): s.index for s in execution.slave_infos()}
+    references = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
+                  for name, i in index.items()}
+    return execution, observer, index, references
+
+
 def run_libcosim_ssp(ssp_path, step, n_steps, record):
     """Run an SSP archive for ``n_steps`` steps of ``step`` and sample Real variables.
 
@@ -26,17 +43,7 @@ def run_libcosim_ssp(ssp_path, step, n_steps, record):
     numpy.ndarray, shape (n_steps, len(record))
         The values after each step, at ``t0 + h, t0 + 2h, ...``.
     """
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-
-    log_output_level(CosimLogLevel.WARNING)
-    execution = CosimExecution.from_ssp_file(str(ssp_path), step_size=round(step * 1e9))
-    observer = CosimObserver.create_last_value()
-    execution.add_observer(observer)
-    index = {s.name.decode(): s.index for s in execution.slave_infos()}
-    references = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
-                  for name, i in index.items()}
+    execution, observer, index, references = libcosim_execution(ssp_path, step)
     groups = {}
     for column, (comp, var) in enumerate(record):
         groups.setdefault(comp, []).append((column, references[comp][var]))

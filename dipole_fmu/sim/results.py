@@ -270,11 +270,14 @@ class _ParquetParts:
     would be unreadable without its footer). ``time`` and Real columns are float64, Integer and
     Boolean columns int64."""
 
+    #: values (rows x columns) per part by default: 8 MB of doubles, whatever the system's size
+    PART_VALUES = 1 << 20
+
     def __init__(self, path, columns, flush_every):
         import pyarrow  # noqa: F401  (a missing pyarrow is said before the run, not at its first block)
         self.path = Path(path)
         self.columns = list(columns)
-        self.flush_every = flush_every or 65536
+        self.flush_every = flush_every or max(1024, self.PART_VALUES // (len(self.columns) + 1))
         self.integer_columns = None  # known from the first rows
         self._pending, self._count, self._part = [], 0, 0
         if self.path.is_dir():
@@ -315,8 +318,8 @@ class _ParquetParts:
                                       for i in range(len(self.columns))]
         table = pa.Table.from_arrays(arrays, names=["time"] + self.columns)
         name = self.path / f"part-{self._part:06d}.parquet"
-        with replaced_atomically(name) as f:
-            pq.write_table(table, f)
+        with replaced_atomically(name) as f:  # dictionaries only where values repeat (8x faster on doubles)
+            pq.write_table(table, f, use_dictionary=[self.columns[i] for i in sorted(integer)])
         self._part += 1
 
     def close(self):
@@ -337,7 +340,8 @@ class ResultWriter:
         Also keep every recorded row in memory (:attr:`times`, :attr:`rows`, :meth:`arrays`);
         default: only when there is no file.
     flush_every : int or None
-        Rows per block written to the file (default 2000 for CSV, 65536 for Parquet).
+        Rows per block written to the file (default 2000 for CSV; for Parquet about 2^20 values a
+        part, 174,762 rows of 5 columns).
     every : int
         Record every ``every``-th communication point (counted from the first) and always the last
         one (at :meth:`close`); the statistics see every point.
