@@ -223,24 +223,42 @@ def test_compiled_loop_reports_a_failure_like_the_python_loop(fmu_dir):
                                  "injected fault in doStep at t=0.5")
 
 
-@pytest.mark.parametrize("master,gets_per_step", [(GaussSeidelMaster, 4), (JacobiMaster, 3)])
-def test_no_get_that_the_recorded_row_already_holds(fmu_dir, master, gets_per_step):
-    # fig3 records the plant state and the controller's u1, u2, h, d, branch: 3 gets a step (the
-    # plant's Reals, the controller's Reals and its Integer); the plant's get of u1, u2 reuses the
-    # recorded ones (under Gauss-Seidel the controller reads the plant after it stepped: a get)
+@pytest.mark.parametrize("master,gets_per_step,recording_gets", [(GaussSeidelMaster, 3, 2), (JacobiMaster, 3, 3)])
+def test_no_get_that_the_recorded_row_already_holds(fmu_dir, master, gets_per_step, recording_gets):
+    # fig3 records the plant state and the controller's u1, u2, h, d, branch: 3 gets (the plant's
+    # Reals, the controller's Reals and its Integer) and the exchanges' 2 (u1, u2; x, y, theta) would
+    # be 5 a step. Under Jacobi both exchanges take the row recorded at t_k. Under Gauss-Seidel the
+    # plant steps first on the u1, u2 recorded at t_k, the controller then gets the plant's state
+    # after its step, and the recording at t_k+1 takes that state from the exchange
     from dipole_fmu.scenario import find_scenario, load_scenario
     sc = load_scenario(find_scenario("fig3_unicycle"), fmu_dir, backend="native")
-    m = master(sc.components, sc.connections, sc.step, 0.1, sc.start_time, sc.record, compiled=False)
-    gets = []
-    call = m._call
+    runs = []
+    for reuse in (True, False):
+        for compiled in (False, True):
+            m = master(sc.components, sc.connections, sc.step, 0.1, sc.start_time, sc.record, compiled=compiled)
+            gets = []
+            call = m._call
 
-    def counting(comp, t, fname, f, *args):
-        if fname.startswith("fmi2Get") and m.steps_done > 0:
-            gets.append(fname)
-        return call(comp, t, fname, f, *args)
-    m._call = counting
-    m.run(ResultWriter(None, [f"{c}.{v}" for c, v in sc.record]))
-    assert m.steps_done == 100 and len(gets) == gets_per_step * 99 + 3  # (the first step counts from its sample)
+            def counting(comp, t, fname, f, *args):
+                if fname.startswith("fmi2Get") and m.steps_done > 0:
+                    gets.append(fname)
+                return call(comp, t, fname, f, *args)
+            m._call = counting
+            m.setup()
+            if not reuse:  # every get made: the values recorded must be the same
+                for e in m.all_exchanges:
+                    e.reuse = None
+                for sampler in m.samplers:
+                    sampler.copy = None
+            w = ResultWriter(None, [f"{c}.{v}" for c, v in sc.record])
+            m.run(w)
+            runs.append((w.times, repr(w.rows)))
+            if reuse and not compiled:
+                # (counted from the first step's recording)
+                assert m.steps_done == 100 and len(gets) == gets_per_step * 99 + recording_gets
+            if not reuse and not compiled:
+                assert len(gets) == 5 * 99 + 3
+    assert all(run == runs[0] for run in runs)
 
 
 @pytest.mark.parametrize("every", [1, 3])

@@ -122,11 +122,12 @@ class FmuModel:
         """Set an input or a parameter; refuses non-finite values, fixed parameters after
         initialization and tunable values outside the valid range (the old value stays)."""
         var = self.variables[name]
-        if var.causality == OUTPUT:
+        causality = var.causality
+        if causality == OUTPUT:
             return self.refuse(f"{self.model_name}: output {name} cannot be set")
-        if self.terminated:
+        if self.mode == TERMINATED:
             return self.refuse(f"{self.model_name}: {name} cannot be set after fmi2Terminate")
-        if self.initialized and var.causality == PARAMETER and var.variability == FIXED:
+        if causality == PARAMETER and var.variability == FIXED and self.initialized:
             return self.refuse(f"{self.model_name}: parameter {name} is fixed and cannot be set after initialization")
         if var.type == REAL and not math.isfinite(value):
             kind = "input" if var.causality == INPUT else var.causality
@@ -135,7 +136,7 @@ class FmuModel:
         old = self.values[name]
         self.values[name] = int(value) if var.type == INTEGER else float(value)
         self.changed(name)
-        if self.initialized and var.causality == PARAMETER:
+        if causality == PARAMETER and self.initialized:
             # A value that is wrong by itself is refused at once; a combination (k <= 2 k1) may be
             # completed by the next value of the same call, so it is checked at the next doStep.
             own = [p for p in self.parameter_problems() if p.names == (name,)]

@@ -27,7 +27,7 @@ class _PlantModel(FmuModel):
         self.state = [self.values[p] for p in self.initial_parameters]
 
     def changed(self, name):
-        if not self.initialized and name in self.initial_parameters:
+        if name in self.initial_parameters and not self.initialized:
             self.state[self.initial_parameters.index(name)] = self.values[name]
 
     def parameter_problems(self):

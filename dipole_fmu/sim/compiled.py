@@ -40,7 +40,7 @@ class Exchange(Structure):
 
 class Sampler(Structure):
     _fields_ = [("get", c_void_p), ("c", c_void_p), ("vr", c_void_p), ("n", c_size_t), ("buf", c_void_p),
-                ("is_real", c_int), ("columns", c_void_p), ("index", c_int), ("get_call", c_int)]
+                ("is_real", c_int), ("columns", c_void_p), ("index", c_int), ("get_call", c_int), ("copy", c_void_p)]
 
 
 class Stepper(Structure):
@@ -145,10 +145,14 @@ class CompiledPlan:
             Stepper(function_address(master.instances[n].fmu, "fmi2DoStep"), master.instances[n].fmu.component,
                     index[n]) for n in order])
         self.columns = [(c_int * s.n)(*s.columns) for s in master.samplers]
+        self.copies = [None if s.copy is None else
+                       (c_void_p * s.n)(*[_address(e.buf) + j * ctypes.sizeof(e.buf._type_) for e, j in s.copy])
+                       for s in master.samplers]
         self.samplers = (Sampler * max(len(master.samplers), 1))(*[
             Sampler(function_address(master.instances[s.name].fmu, s.get_name), s.component, _address(s.vr), s.n,
-                    _address(s.buf), int(s.kind == "Real"), _address(cols), index[s.name], call(s.get_name))
-            for s, cols in zip(master.samplers, self.columns)])
+                    _address(s.buf), int(s.kind == "Real"), _address(cols), index[s.name], call(s.get_name),
+                    None if copy is None else _address(copy))
+            for s, cols, copy in zip(master.samplers, self.columns, self.copies)])
         self.integer_columns = [i for s in master.samplers if s.kind != "Real" for i in s.columns]
         n_columns = len(master.record)
         tail = times[-1] - times[-2]

@@ -71,7 +71,7 @@ class _Exchange:
 class _Sampler:
     """One get of a group of recorded variables of one component and type."""
 
-    __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns", "kind")
+    __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns", "kind", "copy")
 
     def __init__(self, inst, items, kind):
         self.name, self.component, self.kind = inst.instance_name, inst.fmu.component, kind.name
@@ -80,6 +80,9 @@ class _Sampler:
         self.vr = (c_uint * self.n)(*[vr for _, vr in items])
         self.buf = (kind.ctype * self.n)()  # Boolean values are recorded as 0 and 1
         self.columns = [column for column, _ in items]  # positions in the recorded row
+        #: in the step loop, (exchange, index) holding each value already, got after the component's
+        #: step and untouched since (the get is then not needed); else None
+        self.copy = None
 
 
 #: Longest run accepted (communication steps); a longer one is almost surely a unit mistake.
@@ -241,6 +244,15 @@ class FixedStepMaster:
                 untouched = self.algorithm == "jacobi" or position[e.src_name] > position[name]
                 if untouched and None not in columns:
                     e.reuse = columns
+        # ... and a recording at t_k+1 takes the values an exchange got from a component after its
+        # step to t_k+1 when nothing touched it since (Gauss-Seidel: it steps before the destination)
+        if self.algorithm == "gauss-seidel":
+            got = {(e.src_name, e.get_name, vr): (e, j) for name in self.order for e in self.exchanges_into[name]
+                   if e.reuse is None and position[e.src_name] < position[name] for j, vr in enumerate(e.src_vr)}
+            for s in self.samplers:
+                sources = [got.get((s.name, s.get_name, vr)) for vr in s.vr]
+                if None not in sources:
+                    s.copy = sources
 
     # -- FMI calls with error reporting ---------------------------------------------------
     def _fail(self, comp, t, exc):
@@ -298,10 +310,15 @@ class FixedStepMaster:
             self._call(name, t0, "fmi2ExitInitializationMode", fmu.exitInitializationMode)
         self._propagate(t0)
 
-    def _sample(self, t):
+    def _sample(self, t, in_loop=False):
+        """The recorded row at t (in the step loop, after a step: values exchanges got may be reused)."""
         row = [0.0] * len(self.record)
         call = self._call
         for s in self.samplers:
+            if in_loop and s.copy is not None:
+                for (e, j), i in zip(s.copy, s.columns):
+                    row[i] = e.buf[j]
+                continue
             call(s.name, t, s.get_name, s.get, s.component, s.vr, s.n, s.buf)
             for j, i in enumerate(s.columns):
                 row[i] = s.buf[j]
@@ -376,7 +393,7 @@ class FixedStepMaster:
                 self._recorded = values
                 self.step_once(t, h if k < last else tail)
                 self.steps_done = k + 1
-                values = self._sample(t_next)
+                values = self._sample(t_next, in_loop=True)
                 writer.row(t_next, values)
                 self.last_time = t_next
                 if bar is not None and k % 1000 == 999:

@@ -38,6 +38,7 @@ typedef struct {
     int is_real; /* else the values are ints (Integer, Enumeration, Boolean) */
     const int *columns;
     int index, get_call;
+    const void *const *copy; /* where an exchange of this step got each value already (no get needed), or NULL */
 } Sampler;
 
 typedef struct {
@@ -136,6 +137,11 @@ long run_steps(const Plan *p, long k0, long k1, double *rows, double *times, Fai
         }
         for (i = 0; i < p->n_samplers; i++) {
             const Sampler *s = &p->samplers[i];
+            if (s->copy) {
+                for (v = 0; v < s->n; v++)
+                    row[s->columns[v]] = s->is_real ? *(const double *)s->copy[v] : (double)*(const int *)s->copy[v];
+                continue;
+            }
             /* (the step itself was completed: Python counts it when the failing call is a sampler's) */
             if ((status = s->get(s->c, s->vr, s->n, s->buf))) FAIL(status, s->index, s->get_call, t_next);
             for (v = 0; v < s->n; v++)
