@@ -34,7 +34,6 @@ import datetime
 import json
 import os
 import platform
-import resource
 import shutil
 import subprocess
 import sys
@@ -43,6 +42,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_memory import peak_rss_mb  # noqa: E402
 H = 1e-3
 ENGINES = ["ours-gs", "ours-jacobi", "ours-gs-pyloop", "fmpy-loop", "ecos", "ecos-pinned", "libcosim",
            "libcosim-pinned", "container", "c-host",
@@ -381,8 +382,7 @@ def main(argv=None):
     sys.path.insert(0, str(ROOT))
     if args.child == "scaling":
         seconds, rows = run_scaling(args.steps, args.pairs, args.fmu_dir, args.work)
-        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(json.dumps({"seconds": seconds, "rows": rows, "peak_rss_mb": rss}))
+        print(json.dumps({"seconds": seconds, "rows": rows, "peak_rss_mb": peak_rss_mb()}))
         sys.stdout.flush()
         os._exit(0)
     if args.child:
@@ -394,8 +394,7 @@ def main(argv=None):
                 print(f"ecos not usable: {exc}", file=sys.stderr)
                 return 1
         seconds, x = run_engine(args.child, args.steps, args.fmu_dir, args.work)
-        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(json.dumps({"seconds": seconds, "peak_rss_mb": rss, "final_x": x}))
+        print(json.dumps({"seconds": seconds, "peak_rss_mb": peak_rss_mb(), "final_x": x}))
         sys.stdout.flush()
         os._exit(0)
     from dipole_fmu.scenario import load_scenario, find_scenario

@@ -13,7 +13,6 @@ import argparse
 import dataclasses
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -23,10 +22,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def rss_kb():
-    """Current resident set size of this process (kB)."""
+def rss_kb(field="VmRSS"):
+    """Resident set size of this process (kB): current (``VmRSS``) or peak (``VmHWM``)."""
     with open("/proc/self/status") as f:
-        return next(int(line.split()[1]) for line in f if line.startswith("VmRSS"))
+        return next(int(line.split()[1]) for line in f if line.startswith(field))
+
+
+def peak_rss_mb():
+    """Peak RSS of this process's own image (MB). Not ``ru_maxrss``: Linux carries the parent's
+    peak at the fork over exec into it, so a child of a large parent reported the parent's."""
+    return rss_kb("VmHWM") / 1024
 
 
 def _scenario(fmu_dir, stop_time, step=1e-3):
@@ -53,7 +58,7 @@ def peak_of_run(steps, fmu_dir, out):
     """Peak RSS (MB) of one run of ``steps`` steps, measured in this (child) process."""
     from dipole_fmu.runner import run_scenario
     run_scenario(_scenario(fmu_dir, steps * 1e-3), out)
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return peak_rss_mb()
 
 
 def main(argv=None):

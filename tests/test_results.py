@@ -126,12 +126,13 @@ def test_a_killed_run_leaves_every_block_written_readable(fmu_dir, tmp_path, fmt
     killed = read_results(result)
     n = len(killed.time)
     assert n > 50_000
-    if fmt == "parquet":  # whole parts only (a block of the compiled loop is 2048 rows)
+    if fmt == "parquet":  # whole parts only (each at least its size, and less than one more chunk)
         import pyarrow.parquet as pq
+        from dipole_fmu.sim.master import FixedStepMaster
         from dipole_fmu.sim.results import _ParquetParts
         part = _ParquetParts.PART_VALUES // (len(killed.columns) + 1)
         sizes = [pq.ParquetFile(p).metadata.num_rows for p in sorted(result.glob("part-*.parquet"))]
-        assert sum(sizes) == n and all(part <= s <= part + 2048 for s in sizes), sizes
+        assert sum(sizes) == n and all(part <= s <= part + FixedStepMaster.MAX_CHUNK for s in sizes), sizes
     assert killed.time[-1] < 50000.0
     assert _cli("run", short, "--out", tmp_path / "whole", "--format", fmt, "--backend", "native", "--fmu-dir",
                 fmu_dir, cwd=tmp_path).returncode == 0

@@ -416,15 +416,20 @@ class FixedStepMaster:
                 bar.close()
             self.free()
 
-    #: steps per call of the compiled loop (interrupts and progress are looked at in between)
-    CHUNK = 2048
+    #: the compiled loop comes back to Python about this often (interrupts, progress, the rows
+    #: handed over): a chunk's steps follow the measured speed, from FIRST_CHUNK steps, within
+    #: MIN_CHUNK and CHUNK_VALUES recorded values (the row buffer) or MAX_CHUNK steps
+    CHUNK_SECONDS = 0.01
+    FIRST_CHUNK, MIN_CHUNK, MAX_CHUNK, CHUNK_VALUES = 1024, 256, 65536, 1 << 17
 
     def _run_compiled(self, lib, times, writer, bar, values):
         """The step loop of :meth:`run`, compiled: chunks of steps in C, rows handed to ``writer``
         (``values``: the row recorded at the start)."""
         from .compiled import CompiledPlan
-        plan = CompiledPlan(self, times, self.CHUNK)
         n_columns = len(values)
+        largest = max(self.MIN_CHUNK, min(self.MAX_CHUNK, self.CHUNK_VALUES // max(n_columns, 1)))
+        chunk = min(self.FIRST_CHUNK, largest)
+        plan = CompiledPlan(self, times, largest)
         plan.previous[:n_columns] = values
         blocks = hasattr(writer, "block")
         stop = self.stop_condition
@@ -435,7 +440,12 @@ class FixedStepMaster:
                 self.status = RunStatus.INTERRUPTED
                 self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
                 return self.status
-            done, chunk_times, block, failure, near = plan.run(lib, k, min(k + self.CHUNK, n))
+            asked = min(k + chunk, n) - k
+            started = time.perf_counter()
+            done, chunk_times, block, failure, near = plan.run(lib, k, k + asked)
+            elapsed = time.perf_counter() - started
+            if done == asked and elapsed > 0:
+                chunk = int(min(max(done * self.CHUNK_SECONDS / elapsed, self.MIN_CHUNK), largest))
             if done:
                 plan.previous[:n_columns] = block[-1]
             if done and not plan.tests_every_row and blocks:  # the whole chunk at once

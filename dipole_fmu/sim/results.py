@@ -232,7 +232,10 @@ class _CsvFile:
             self.flush()
 
     def block(self, times, block, integer_columns):
-        self.rows(np.asarray(times, dtype=float).tolist(), as_rows(block, integer_columns))
+        times = np.asarray(times, dtype=float)
+        for start in range(0, len(times), self.flush_every):  # as text a slice at a time (bounded memory)
+            stop = start + self.flush_every
+            self.rows(times[start:stop].tolist(), as_rows(block[start:stop], integer_columns))
 
     def flush(self):
         """Write the buffered rows; on failure, cut the file back to its last whole row."""
