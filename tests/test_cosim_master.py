@@ -113,8 +113,8 @@ def test_streamed_run_keeps_nothing_per_step(fmu, tmp_path):
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
         assert w.stats.rows == steps + 1 and not w.rows
-    # measured 3.06 and 2.63 MB (a chunk of the compiled loop, at most 2^17 values, as arrays and a
-    # slice of it as lists, the CSV block buffer and its copy), and 2.64 MB at 300,000 steps
+    # measured 1.99 and 1.53 MB (a chunk of the compiled loop, at most 2^14 values, as arrays and a
+    # slice of it as lists, the CSV block buffer and its copy), and 1.53 MB at 300,000 steps
     assert peaks[1] - peaks[0] < 400_000 and peaks[1] < 3_000_000, peaks
 
 
