@@ -244,7 +244,8 @@ static const char *TYPE_NAMES[] = {"Real", "Integer"};
 /* 1 if vr names a variable of the type `want` ("Real", "Integer", "Boolean", "String"), else refused */
 static int check_reference(Instance *c, const char *call, fmi2ValueReference vr, const char *want) {
     const char *what = vr < N_VARIABLES ? TYPE_NAMES[model_variables[vr].type] : "no variable";
-    if (vr < N_VARIABLES && strcmp(what, want) == 0) return 1;
+    /* Real, Integer, Boolean and String differ in their first letter (no strcmp on every value) */
+    if (vr < N_VARIABLES && what[0] == want[0]) return 1;
     if (vr < N_VARIABLES)
         log_message(c, fmi2Error, "%s: value reference %u is %s (%s), not %s", call, (unsigned)vr, what,
                     model_variables[vr].name, want);
