@@ -93,6 +93,51 @@ def _run(args):
     return 0
 
 
+def _sweep(args):
+    from .build.backends import BuiltinFmus
+    from .compiler import find_c_compiler
+    from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
+    from .sweep.execute import run_sweep, scenario_axes
+    from .sweep.points import sweep_points
+
+    # the fastest backend that can be built here (the native FMUs need a C compiler)
+    backend = args.backend or ("native" if find_c_compiler() else "python")
+    path = find_scenario(args.scenario or DEFAULT_SCENARIO)
+    scenario = load_scenario(path, BuiltinFmus(args.fmu_dir), check_parameters=False,
+                             allow_external_fmus=args.allow_external_fmus,
+                             simulation_defaults={"step": args.step, "stop_time": args.stop_time}, backend=backend)
+    scenario = scenario.with_overrides(None, args.step, args.stop_time, args.set or ())
+    axes = scenario_axes(scenario, args.grid or [])
+    points = sweep_points(axes, args.samples, args.seed)
+    out = args.out or Path("out") / f"sweep_{scenario.name}"
+    for axis in axes:
+        if axis.periodic:
+            print(f"{axis.name}: a full turn, {axis.count} values without repeating its end")
+    where = f"scheduler {args.scheduler}" if args.scheduler else f"{args.workers or os.cpu_count()} local workers"
+    print(f"sweep of {scenario.name}: {len(points)} points on {where}, backend {backend}, into {out}")
+
+    def figures(table, summary):
+        try:
+            from .analysis.sweep_plots import plot_sweep
+            plot_sweep(out, scenario, axes, table)
+        except Exception as exc:  # the table and summary are on disk; say why figures are missing
+            print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
+    summary = run_sweep(scenario, axes, points, out, workers=args.workers, scheduler=args.scheduler,
+                        batch_size=args.batch_size, retries=args.retries, timeout=args.timeout,
+                        samples=args.samples, seed=args.seed, csv=args.csv, after=figures)
+    fraction = summary["fraction_converged"]
+    print(f"{summary['done']} of {summary['points']} points in {summary['wall_time_s']:.1f} s: "
+          + ", ".join(f"{n} {s}" for s, n in summary["statuses"].items())
+          + (f"; {fraction:.1%} converged" if fraction is not None else ""))
+    print(f"  results in {out}")
+    if summary.get("interrupted_by"):
+        import signal
+        print(f"dipole-fmu: interrupted by {summary['interrupted_by']}; the points done are in {out} "
+              "(run the same command again to resume)", file=sys.stderr)
+        return 128 + int(getattr(signal, summary["interrupted_by"]))
+    return 0
+
+
 def _export_ssp(args):
     from .build.backends import BuiltinFmus
     from .scenario import find_scenario, load_scenario
@@ -161,6 +206,36 @@ def make_parser():
     backend_option(r, "the backend of the built-in FMUs, instead of the scenario's simulation.backend "
                       "(python: pythonfmu; native: C, no Python inside)")
     r.set_defaults(func=_run)
+    w = sub.add_parser("sweep", help="co-simulate a scenario over a grid or a sample of parameter and start values "
+                                     "(Dask; results in Parquet, resumable)")
+    w.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")
+    w.add_argument("--grid", action="append", metavar="COMPONENT.NAME=START:STOP:COUNT",
+                   help="an axis (repeatable): COUNT values from START to STOP inclusive; over a full turn of an "
+                        "angle (unit rad, STOP - START = 2 pi to 1e-4) the end is not repeated")
+    w.add_argument("--samples", type=int, metavar="N", help="N points drawn uniformly within the grid's ranges "
+                                                              "instead of the grid")
+    w.add_argument("--seed", type=int, default=0, help="the seed of --samples (default 0)")
+    w.add_argument("--workers", type=int, metavar="N", help="local Dask worker processes (default: one a core)")
+    w.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler (tcp://host:port, or its --scheduler-file) instead of local workers")
+    w.add_argument("--out", type=Path, help="output directory (default out/sweep_<scenario name>); the same "
+                                            "command into the same folder resumes")
+    w.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE",
+                   help="a value for every point (repeatable)")
+    w.add_argument("--step", type=float, help="override the communication step (s)")
+    w.add_argument("--stop-time", type=float, help="override the stop time (s): each point's longest run")
+    w.add_argument("--timeout", type=float, default=60.0, metavar="S", help="a point's wall-time limit (default 60 s)")
+    w.add_argument("--batch-size", type=int, metavar="N", help="points a Dask task (default: up to 64, at least "
+                                                                 "4 tasks a worker)")
+    w.add_argument("--retries", type=int, default=2, help="times a task is sent again after its worker died "
+                                                          "(default 2)")
+    w.add_argument("--csv", action="store_true", help="also write points.csv")
+    w.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
+                   help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
+    w.add_argument("--allow-external-fmus", action="store_true",
+                   help="allow a scenario to name FMU files outside its folder")
+    backend_option(w, "the backend of the built-in FMUs (default: native where a C compiler is, else python)")
+    w.set_defaults(func=_sweep)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)")
     e.add_argument("scenario", help="scenario TOML file, or the name of a shipped one")
     e.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
@@ -182,13 +257,15 @@ def _failure(args):
     from .runner import OutputBusyError
     from .scenario import ScenarioError
     from .scenario.ssp import SspError
+    from .sweep.points import SweepError
 
     try:
         unknown = [n for n in getattr(args, "fmu", None) or () if n not in FMUS_BY_NAME]
         if unknown:
             raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
         return args.func(args), None
-    except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError, SspError) as exc:
+    except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError, SspError,
+            SweepError) as exc:
         return 2, f"error: {exc}"
     except MasterError as exc:
         return 1, f"run failed: {exc} (results up to the failure are on disk)"

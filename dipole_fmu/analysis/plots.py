@@ -32,7 +32,7 @@ def short(text, limit=MAX_LABEL):
     return text if len(text) <= limit else text[:limit - 1] + "…"
 
 
-def _plt():
+def pyplot():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -64,11 +64,12 @@ def _against_reference(ax, scenario, t, values, reference, j, who):
         ax.plot(t, reference, f"C{2 * j + 1}--", lw=1, label=short(f"{who}continuous reference"))
 
 
-def _flow_lines(ax, goal, span):
+def flow_lines(ax, goal, span, extent=None):
+    """The dipole flow lines of a goal pose, grey, over ``goal +- span`` (or ``extent`` = x0, x1, y0, y1)."""
     from ..core.fields import point_dipole_field
     from ..core.unicycle import to_goal_frame
-    gx, gy = np.meshgrid(np.linspace(goal[0] - span, goal[0] + span, 60),
-                         np.linspace(goal[1] - span, goal[1] + span, 60))
+    x0, x1, y0, y1 = extent or (goal[0] - span, goal[0] + span, goal[1] - span, goal[1] + span)
+    gx, gy = np.meshgrid(np.linspace(x0, x1, 60), np.linspace(y0, y1, 60))
     c, s = np.cos(goal[2]), np.sin(goal[2])
     u, v = np.empty_like(gx), np.empty_like(gy)
     for idx in np.ndindex(gx.shape):
@@ -79,7 +80,7 @@ def _flow_lines(ax, goal, span):
 
 def path_figure(scenario, loops, t, data, references):
     """One panel per loop: the path (in the plane with flow lines, or in 3-D state space)."""
-    plt = _plt()
+    plt = pyplot()
     n = len(loops)
     fig = plt.figure(figsize=(6 * min(n, 2), 5 * ((n + 1) // 2)))
     for i, loop in enumerate(loops):
@@ -91,7 +92,7 @@ def path_figure(scenario, loops, t, data, references):
             x, y = states[0], states[1]
             goal = loop.goal
             span = max(np.max(np.abs(x - goal[0])), np.max(np.abs(y - goal[1])), 0.5) * 1.2
-            _flow_lines(ax, goal, span)
+            flow_lines(ax, goal, span)
             ax.plot(x, y, "C0", lw=2, label=label)
             if ref is not None:
                 ax.plot(ref.states[:, 0], ref.states[:, 1], "C3--", lw=1, label="continuous reference")
@@ -121,7 +122,7 @@ def _grid(loops, rows, height):
     for loop in loops:
         systems.setdefault(loop.system, []).append(loop)
     groups = list(systems.values())
-    fig, axes = _plt().subplots(rows, len(groups), figsize=(7 * len(groups), height), squeeze=False)
+    fig, axes = pyplot().subplots(rows, len(groups), figsize=(7 * len(groups), height), squeeze=False)
     return fig, axes, groups
 
 
@@ -193,7 +194,7 @@ def make_figures(scenario, loops, t, data, references=None):
 
 def plot_run(out_dir, scenario, loops, t, data, references=None):
     """Write the figures of :func:`make_figures` as PNG files; returns their paths."""
-    plt = _plt()
+    plt = pyplot()
     paths = []
     for name, fig in make_figures(scenario, loops, t, data, references).items():
         paths.append(Path(out_dir) / name)

@@ -1,0 +1,73 @@
+"""Figures of a sweep: the convergence map over the initial positions.
+
+``convergence_map.png``: for a sweep over a plant's ``x0`` and ``y0``, one panel per value of the
+other axes (the initial heading, typically): each point at its initial position, coloured by its
+time to goal, a red cross where it did not converge; the dipole flow lines of the goal behind.
+A sample (``--samples``) has no repeated headings: its points share one panel.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .loops import find_loops
+from .plots import flow_lines, pyplot, short
+
+#: panels of a map at most (more values of the other axes: one panel with every point)
+MAX_PANELS = 16
+
+
+def plot_sweep(out_dir, scenario, axes, table):
+    """Write the convergence map of a sweep (a pyarrow Table of its rows); returns the path, or None
+    when the sweep does not vary a plant's initial position."""
+    names = [a.name for a in axes]
+    plant = next((n[:-3] for n in names if n.endswith(".x0") and n[:-3] + ".y0" in names), None)
+    if plant is None or table is None or table.num_rows == 0:
+        return None
+    rows = table.to_pydict()
+    x, y = np.array(rows[f"{plant}.x0"]), np.array(rows[f"{plant}.y0"])
+    converged = np.array([bool(c) for c in rows["converged"]])
+    ttg = np.array([math.nan if v is None else v for v in rows["time_to_goal"]], dtype=float)
+    others = [n for n in names if n not in (f"{plant}.x0", f"{plant}.y0")]
+    keys = list(zip(*(rows[n] for n in others))) if others else [()] * len(x)
+    groups = sorted(set(keys))
+    if len(groups) > MAX_PANELS:
+        groups, keys = [()], [()] * len(x)
+    loop = next((lp for lp in find_loops(scenario) if lp.plant == plant), None)
+    goal = loop.goal if loop is not None and loop.system == "unicycle" else None
+    plt = pyplot()
+    n = len(groups)
+    cols = min(4, n)
+    fig, axs = plt.subplots(math.ceil(n / cols), cols, figsize=(4.2 * cols, 4.0 * math.ceil(n / cols)), squeeze=False)
+    finite = ttg[np.isfinite(ttg)]
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    pad = 0.05 * max(x.max() - x.min(), y.max() - y.min(), 1e-9)
+    extent = (x.min() - pad, x.max() + pad, y.min() - pad, y.max() + pad)
+    scatter = None
+    for ax, group in zip(axs.flat, groups):
+        mine = np.array([k == group for k in keys])
+        if goal is not None:
+            flow_lines(ax, goal, 0.0, extent)
+        ok, bad = mine & converged, mine & ~converged
+        scatter = ax.scatter(x[ok], y[ok], c=ttg[ok], cmap="viridis", vmin=vmin, vmax=vmax, s=14, zorder=3)
+        ax.scatter(x[bad], y[bad], marker="x", color="tab:red", s=16, linewidths=1, zorder=4,
+                   label="not converged" if bad.any() else None)
+        if goal is not None:
+            ax.plot(goal[0], goal[1], marker="*", color="k", ms=10, zorder=5)
+        title = ", ".join(f"{n.split('.', 1)[1]} = {v:.3g}" for n, v in zip(others, group)) or "every point"
+        ax.set_title(short(f"{title}: {int(ok.sum())}/{int(mine.sum())} converged"), fontsize=9)
+        ax.set_xlim(extent[:2]), ax.set_ylim(extent[2:])
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"{plant}.x0"), ax.set_ylabel(f"{plant}.y0")
+    for ax in list(axs.flat)[n:]:
+        ax.set_visible(False)
+    if scatter is not None:
+        fig.colorbar(scatter, ax=axs, shrink=0.8, label="time to goal (s)")
+    fig.suptitle(short(f"{scenario.name}: convergence from {len(x)} initial poses ({scenario.backend} FMUs, "
+                       f"h = {scenario.step:g} s, stop at {scenario.stop_time:g} s)"))
+    path = Path(out_dir) / "convergence_map.png"
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -1,0 +1,143 @@
+"""A sweep's points run where they are sent (a Dask worker, or this process): one co-simulation a
+point, its outcome as one row.
+
+What a worker gets once (:class:`SweepSpec`, scattered to every worker) is the resolved scenario
+and the bytes of its FMUs; the FMUs are written once per worker process into a cache keyed by
+their SHA-256, and loaded once per process (:mod:`dipole_fmu.sim.loaded`), whatever the number of
+points. A point's own problem (a value the model refuses, an FMU error, its time limit) is its
+row's ``status`` and ``message``; it never stops the batch.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from ..analysis.loops import find_loops
+from ..runner import GoalTest, path_columns, summarize
+from ..scenario.loader import ScenarioError
+from ..sim.master import MASTERS, MasterError, RunStatus
+from ..sim.results import ResultWriter
+from ..sim.system import Component, SystemDefinitionError
+
+#: the row's columns after the overridden values, in order
+OUTCOME_COLUMNS = ("status", "converged", "time_to_goal", "distance", "heading_error", "path_length",
+                   "max_abs_u1", "max_abs_u2", "effort_u2", "branch_switches", "steps", "wall_time_s", "message")
+#: a point's time limit, in seconds of wall time (``--timeout``)
+DEFAULT_TIMEOUT = 60.0
+
+
+@dataclasses.dataclass
+class SweepSpec:
+    """What every worker needs: the scenario, its FMU files' bytes by SHA-256 and which component
+    uses which (the workers write them into their own cache, so they need no shared folder)."""
+
+    scenario: object
+    fmus: dict
+    digests: dict
+    timeout: float = DEFAULT_TIMEOUT
+
+    @classmethod
+    def of(cls, scenario, timeout=DEFAULT_TIMEOUT):
+        fmus, digests = {}, {}
+        for comp in scenario.components:
+            data = Path(comp.fmu).read_bytes()
+            digests[comp.name] = digest = hashlib.sha256(data).hexdigest()
+            fmus[digest] = data
+        return cls(scenario, fmus, digests, timeout)
+
+
+_LOCAL = {}  # per process: the spec's FMU digests -> the scenario with local FMU paths
+
+
+def fmu_cache():
+    """Where a worker keeps the FMUs of the sweeps it runs (by SHA-256)."""
+    from ..sim.compiled import cache_dir
+    return cache_dir() / "sweep-fmus"
+
+
+def local_scenario(spec):
+    """The spec's scenario with its FMUs in this process's cache (written once per process)."""
+    key = tuple(sorted(spec.digests.items()))
+    scenario = _LOCAL.get(key)
+    if scenario is not None:
+        return scenario
+    folder = fmu_cache()
+    folder.mkdir(parents=True, exist_ok=True)
+    for digest, data in spec.fmus.items():
+        path = folder / f"{digest}.fmu"
+        if not path.is_file():
+            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".fmu")
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)  # atomic: another worker process may write the same bytes
+    components = [Component(c.name, folder / f"{spec.digests[c.name]}.fmu", c.start_values)
+                  for c in spec.scenario.components]
+    _LOCAL[key] = scenario = dataclasses.replace(spec.scenario, components=components)
+    return scenario
+
+
+def _number(value):
+    return None if value is None else float(value)
+
+
+def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
+    """One co-simulation of ``scenario`` with ``values`` (``{"component.name": value}``) set; its
+    outcome as a dict of :data:`OUTCOME_COLUMNS`. Never raises for the point's own problems."""
+    started = time.perf_counter()
+    row = dict.fromkeys(OUTCOME_COLUMNS)
+    try:
+        sc = scenario.with_overrides(sets=[f"{k}={v!r}" for k, v in values.items()])
+    except ScenarioError as exc:
+        row.update(status="refused", converged=False, message=str(exc), wall_time_s=time.perf_counter() - started)
+        return row
+    columns = [f"{c}.{v}" for c, v in sc.record]
+    loops = find_loops(sc)
+    stop = GoalTest(sc.stop, [columns.index(s) for s in sc.stop.state]) if sc.stop is not None else None
+    writer = ResultWriter(None, columns, keep=False, paths=path_columns(loops, columns))
+    master = MASTERS[sc.master](sc.components, sc.connections, sc.step, sc.stop_time, sc.start_time, sc.record,
+                                stop, progress=False)
+    timer = threading.Timer(timeout, lambda: setattr(master, "stop_requested", "timeout"))
+    timer.daemon = True
+    message = ""
+    timer.start()
+    try:
+        status = master.run(writer)
+        message = master.message
+    except (MasterError, SystemDefinitionError) as exc:
+        status, message = RunStatus.FAILED, str(exc)
+    finally:
+        timer.cancel()
+        master.free()
+    if status == RunStatus.INTERRUPTED and master.stop_requested == "timeout":
+        status, message = "timeout", f"the point's time limit of {timeout:g} s was reached at t = {master.last_time!r}"
+    summary = summarize(sc, writer.stats, status, message, time.perf_counter() - started)
+    goal = summary.get("goal") or {}
+    row.update(status=status, message=message, steps=summary["steps"], wall_time_s=summary["wall_time_s"],
+               converged=bool(goal.get("reached")) if goal else None,
+               time_to_goal=_number(goal.get("time_to_tolerance")), distance=_number(goal.get("distance")),
+               heading_error=_number(goal.get("heading_error")))
+    if loops:
+        loop = loops[0]
+        extremes = summary["input_extremes"]
+        row.update(path_length=summary["path_length"].get(loop.plant),
+                   max_abs_u1=extremes.get(loop.column("u1"), {}).get("max_abs"),
+                   max_abs_u2=extremes.get(loop.column("u2"), {}).get("max_abs"),
+                   effort_u2=summary["control_effort"].get(loop.column("u2")),
+                   branch_switches=summary["branch_switches"].get(loop.column("branch")))
+    for key in ("path_length", "max_abs_u1", "max_abs_u2", "effort_u2"):
+        if row[key] is not None and not math.isfinite(row[key]):
+            row[key] = float(row[key])
+    return row
+
+
+def run_batch(spec, points):
+    """Run ``points`` (a list of ``(point id, {name: value})``) on this worker: a list of ``(point id,
+    row)``."""
+    scenario = local_scenario(spec)
+    return [(pid, run_point(scenario, values, spec.timeout)) for pid, values in points]
