@@ -111,15 +111,16 @@ class FaultyUnicyclePlantModel(UnicyclePlantModel):
 
     For testing masters and importers: ``fail_mode = 1`` logs a warning (the status shim returns
     fmi2Warning) and steps on, ``2`` returns fmi2Discard (with a logged message), ``4`` raises,
-    which pythonfmu turns into fmi2Fatal.
+    which pythonfmu turns into fmi2Fatal, ``5`` aborts the process (an FMU that takes its host down:
+    what a sweep's worker must survive).
     """
 
     model_name = "FaultyUnicyclePlant"
     description = "Unicycle kinematics (9) that fails on purpose at fail_time (fault injection for tests)"
     interface = UnicyclePlantModel.interface + (
         parameter("fail_time", "Time at which doStep fails", "s", 1.0, FIXED),
-        parameter("fail_mode", "1: doStep warns (fmi2Warning); 2: returns fmi2Discard; 4: raises (fmi2Fatal)",
-                  None, 2, FIXED, INTEGER, 1, 4),
+        parameter("fail_mode", "1: doStep warns (fmi2Warning); 2: returns fmi2Discard; 4: raises (fmi2Fatal); "
+                  "5: aborts the process", None, 2, FIXED, INTEGER, 1, 5),
     )
 
     def do_step(self, current_time, step_size):
@@ -128,6 +129,9 @@ class FaultyUnicyclePlantModel(UnicyclePlantModel):
             mode = self.values["fail_mode"]
             if mode == 4:
                 raise RuntimeError(message)
+            if mode == 5:
+                import os
+                os.abort()
             self.log(message, mode)
             if mode == 1:
                 return super().do_step(current_time, step_size)

@@ -148,7 +148,13 @@ def dask_client(workers=None, scheduler=None, retries=2):
     """A Dask client: on an existing scheduler (``ADDRESS`` or a scheduler file), else on a
     LocalCluster of ``workers`` single-threaded worker processes."""
     import dask
+    import logging
     from distributed import Client, LocalCluster
+    # Dask logs a dying worker with tracebacks (the nanny's and the comms'); the sweep records the
+    # points it cost ("worker lost") and says how many: its own logging stays quiet
+    for name in list(logging.root.manager.loggerDict):
+        if name.split(".")[0] in ("distributed", "asyncio", "tornado"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     if scheduler is not None:
         kwargs = {"scheduler_file": scheduler} if Path(scheduler).is_file() else {"address": scheduler}
         try:
@@ -160,8 +166,11 @@ def dask_client(workers=None, scheduler=None, retries=2):
         finally:
             client.close()
         return
+    # a worker holds only the task it runs (saturation 1): when a point takes its process down, no
+    # other task on that worker is counted as involved in the death
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")  # the worker processes' logging too
     with dask.config.set({"distributed.scheduler.allowed-failures": retries, "distributed.worker.daemon": False,
-                          "distributed.logging.distributed": "error"}):
+                          "distributed.scheduler.worker-saturation": 1.0}):
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                                dashboard_address=None)
         client = Client(cluster)
@@ -170,6 +179,10 @@ def dask_client(workers=None, scheduler=None, retries=2):
         finally:
             client.close()
             cluster.close()
+
+
+def _spec(spec):
+    return spec
 
 
 def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, batch_size=None, retries=2,
@@ -212,16 +225,19 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
         if show:
             from tqdm import tqdm
             bar = tqdm(total=len(points), initial=len(done), unit="point", file=sys.stderr, mininterval=0.5)
-        spec_future = client.scatter(spec, broadcast=True, hash=False)
         token = _digest(json.dumps(sweep_identity(scenario, axes, samples, seed, spec), sort_keys=True))[:12]
+        # the spec as a task, not scattered data: a worker that dies with it does not lose it (the
+        # scheduler computes it again); the workers get it once from each other
+        spec_future = client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}")
 
         def submit(batch):
+            attempt = tries.get(tuple(batch), 0)
             future = client.submit(run_batch, spec_future, [(pid, points[pid]) for pid in batch], retries=retries,
-                                   pure=False, key=f"dipole-sweep-{token}-{batch[0]}-{batch[-1]}-{len(batch)}")
+                                   pure=False, key=f"dipole-sweep-{token}-{batch[0]}-{batch[-1]}-{len(batch)}-{attempt}")
             sent[future.key] = batch
             return future
         from distributed import KilledWorker
-        sent = {}
+        sent, tries = {}, {}
         queue = as_completed([submit(b) for b in batches])
         for future in queue:
             if stop:
@@ -229,6 +245,10 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
             batch = sent.pop(future.key)
             if future.status == "finished":
                 rows = future.result()
+            elif future.status == "cancelled" and tries.get(tuple(batch), 0) < retries:
+                tries[tuple(batch)] = tries.get(tuple(batch), 0) + 1  # Dask gave up on it: send it again
+                queue.add(submit(batch))
+                continue
             elif len(batch) > 1:  # the batch failed: its points one by one, so that only the bad one fails
                 for pid in batch:
                     queue.add(submit([pid]))

@@ -7,6 +7,7 @@
  */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 
 #include "formulas.h"
 #include "model.h"
@@ -64,10 +65,11 @@ void model_before_step(const ModelState *s, double t, double h, StepResult *resu
 #ifdef VR_fail_mode
     /* FaultyUnicyclePlant: fail in the doStep that reaches fail_time; fail_mode 1 warns and steps
        on, 2 returns fmi2Discard, 4 fmi2Fatal (pythonfmu turns the Python model's exception into
-       fmi2Fatal); any other mode fmi2Error */
+       fmi2Fatal), 5 aborts the process (as the Python model); any other mode fmi2Error */
     char tt[32];
     int mode = s->integer[VR_fail_mode];
     if ((s->mode == MODE_STEP || s->mode == MODE_TERMINATED) && t + h > s->real[VR_fail_time] * (1 + 1e-12)) {
+        if (mode == 5) abort();
         result->status = mode == 1 ? fmi2Warning : mode == 2 ? fmi2Discard : mode == 4 ? fmi2Fatal : fmi2Error;
         snprintf(result->message, sizeof result->message, "injected fault in doStep at t=%s", format_real(tt, t));
     }

@@ -1,0 +1,218 @@
+"""Sweeps (dipole_fmu.sweep): the points, one point's row, and sweeps on Dask: a real scheduler and
+workers as separate processes, a worker killed mid-sweep, a point that crashes its worker, resuming."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
+from dipole_fmu.sweep.points import Axis, SweepError, parse_axis, sweep_points
+from dipole_fmu.sweep.run import OUTCOME_COLUMNS, SweepSpec, local_scenario, run_point
+
+GRID = ["--grid", "plant.x0=-2:2:7", "--grid", "plant.y0=-1.5:1.5:4", "--grid", "plant.theta0=-3.14159:3.14159:3"]
+
+
+def _cli(*args, cwd, **kwargs):
+    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, **kwargs)
+
+
+def test_a_grid_is_inclusive_and_a_full_turn_does_not_repeat_its_end():
+    units = {"plant.theta0": "rad", "plant.x0": "m", "controller.k": None}
+    x = parse_axis("plant.x0=-2:2:5", units.get)
+    assert x.values() == [-2.0, -1.0, 0.0, 1.0, 2.0] and not x.periodic
+    theta = parse_axis("plant.theta0=-3.14159:3.14159:16", units.get)
+    values = theta.values()
+    assert theta.periodic and len(values) == 16 and values[0] == -3.14159
+    assert values[-1] == pytest.approx(3.14159 - 2 * 3.14159 / 16) and max(values) < 3.14159
+    half = parse_axis("plant.theta0=0:3.14159:3", units.get)  # half a turn: both ends are headings of their own
+    assert not half.periodic and half.values() == [0.0, 3.14159 / 2, 3.14159]
+    points = sweep_points([x, theta])
+    assert len(points) == 80 and points[1] == {"plant.x0": -2.0, "plant.theta0": values[1]}  # the last axis fastest
+
+
+def test_samples_are_uniform_within_the_ranges_and_reproducible():
+    axes = [Axis("plant.x0", -2.0, 2.0, 41), Axis("controller.k", 0.5, 3.0, 2)]
+    a, b = sweep_points(axes, samples=2000, seed=7), sweep_points(axes, samples=2000, seed=7)
+    assert a == b and a != sweep_points(axes, samples=2000, seed=8)
+    k = np.array([p["controller.k"] for p in a])
+    assert k.min() >= 0.5 and k.max() < 3.0 and abs(k.mean() - 1.75) < 0.05
+
+
+@pytest.mark.parametrize("text,said", [("plant.x0=-2:2", "expected COMPONENT.NAME=START:STOP:COUNT"),
+                                       ("plant.x0=a:2:3", "START and STOP must be numbers"),
+                                       ("plant.x0=-2:2:0", "COUNT must be at least 1"),
+                                       ("plant.x0=-2:2:2.5", "COUNT must be a whole number"),
+                                       ("plant.x0=1:1:3", "START equals STOP")])
+def test_bad_axes_are_refused_naming_the_option(text, said):
+    with pytest.raises(SweepError, match=said):
+        parse_axis(text)
+
+
+def test_command_line_refusals_are_one_line(fmu_dir, tmp_path):
+    for grid, said in ((["plant.x=-1:1:3"], "--grid plant.x: x is an output"),
+                       (["plant.u1=-1:1:3"], "is an input driven by the connection"),
+                       (["robot.x0=-1:1:3"], "unknown component 'robot'"),
+                       (["plant.x0=-1:1:3", "plant.x0=0:1:2"], "plant.x0 is swept twice")):
+        r = _cli("sweep", "fig3_unicycle", *[a for g in grid for a in ("--grid", g)], "--out", tmp_path / "o",
+                 "--fmu-dir", fmu_dir, cwd=tmp_path)
+        assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+@pytest.fixture(scope="module")
+def fig3(fmu_dir):
+    from dipole_fmu.build.backends import BuiltinFmus
+    sc = load_scenario(find_scenario("fig3_unicycle"), BuiltinFmus(fmu_dir), backend="native")
+    return sc.with_overrides(stop_time=10.0)
+
+
+def one_by_one(fig3, points):
+    """The rows of the points run one at a time in this process."""
+    scenario = local_scenario(SweepSpec.of(fig3))
+    return [run_point(scenario, values) for values in points]
+
+
+def _same_rows(table, expected):
+    rows = table.to_pylist()
+    assert [r["id"] for r in rows] == list(range(len(expected)))
+    for row, want in zip(rows, expected):
+        for column in OUTCOME_COLUMNS:
+            if column != "wall_time_s":
+                assert row[column] == want[column] or (row[column] != row[column] and want[column] != want[column]), \
+                    (row["id"], column, row[column], want[column])
+
+
+def test_a_point_row_has_what_the_summary_has(fig3):
+    row = one_by_one(fig3, [{"plant.x0": -2.0, "plant.y0": 0.5, "plant.theta0": 0.0}])[0]
+    assert row["status"] == "goal reached" and row["converged"] and 8 < row["time_to_goal"] < 9
+    assert row["distance"] < 1e-3 and row["path_length"] > 2.0 and 0 < row["max_abs_u1"] <= 1.0
+    assert row["effort_u2"] > 0 and row["branch_switches"] == 0 and row["steps"] == round(row["time_to_goal"] / 1e-3)
+    refused = one_by_one(fig3, [{"controller.k": -1.0}])[0]
+    assert refused["status"] == "refused" and "parameter k = -1.0 must be a finite number > 0" in refused["message"]
+
+
+def _start_cluster(tmp_path, workers=2):
+    """A Dask scheduler and ``workers`` single-threaded workers, each its own process."""
+    file = tmp_path / "scheduler.json"
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen(dask + ["--scheduler-file", str(file), "--port", "0", "--no-dashboard"], **quiet)
+    deadline = time.time() + 60
+    while not file.is_file() and time.time() < deadline:
+        time.sleep(0.1)
+    procs = [scheduler] + [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                             str(file), "--nthreads", "1", "--nworkers", "1", "--no-nanny",
+                                             "--no-dashboard"], **quiet) for _ in range(workers)]
+    from distributed import Client
+    with Client(scheduler_file=str(file), timeout="60s") as client:
+        client.wait_for_workers(workers, timeout=60)
+    return file, procs
+
+
+def _stop(procs):
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+        p.wait(timeout=30)
+
+
+def test_a_sweep_on_a_scheduler_and_two_workers_equals_the_points_one_by_one(fig3, fmu_dir, tmp_path):
+    import pyarrow.parquet as pq
+    file, procs = _start_cluster(tmp_path)
+    try:
+        r = _cli("sweep", "fig3_unicycle", *GRID, "--stop-time", 10, "--backend", "native", "--scheduler", file,
+                 "--out", tmp_path / "s", "--fmu-dir", fmu_dir, "--batch-size", 5, cwd=tmp_path)
+    finally:
+        _stop(procs)
+    assert r.returncode == 0, r.stderr
+    table = pq.read_table(tmp_path / "s" / "points.parquet")
+    points = sweep_points([parse_axis(g, {"plant.theta0": "rad"}.get) for g in GRID[1::2]])
+    assert len(points) == 84 and table.column("plant.theta0").to_pylist()[:3] == [p["plant.theta0"] for p in points[:3]]
+    _same_rows(table, one_by_one(fig3, points))
+    summary = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert summary["done"] == 84 and summary["backend"] == "native" and summary["workers"] == 2
+    assert 0 < summary["fraction_converged"] < 1 and "84 of 84 points" in r.stdout
+
+
+def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(fig3, fmu_dir, tmp_path):
+    import pyarrow.parquet as pq
+    file, procs = _start_cluster(tmp_path)
+    out = tmp_path / "s"
+    grid = ["--grid", "plant.x0=-2:2:15", "--grid", "plant.y0=-2:2:15"]  # 225 points, some 30,000 steps long
+    try:
+        sweep = subprocess.Popen([sys.executable, "-m", "dipole_fmu.cli", "sweep", "fig3_unicycle", *grid, "--backend",
+                                  "native", "--scheduler", str(file), "--out", str(out), "--fmu-dir", str(fmu_dir),
+                                  "--batch-size", "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                 cwd=tmp_path)
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list((out / "points").glob("part-*"))) < 5:
+            time.sleep(0.05)
+        at_kill = len(list((out / "points").glob("part-*")))
+        procs[1].kill()  # a worker, mid-sweep, with a batch in hand
+        stdout, stderr = sweep.communicate(timeout=300)
+    finally:
+        _stop(procs)
+    assert sweep.returncode == 0, stderr
+    assert 5 <= at_kill < 60  # the kill came mid-sweep (75 batches of 3)
+    rows = pq.read_table(out / "points.parquet").to_pylist()
+    assert [r["id"] for r in rows] == list(range(225))
+    assert {r["status"] for r in rows} <= {"goal reached", "completed"}
+    parts = [pq.read_table(p).column("id").to_pylist() for p in sorted((out / "points").glob("part-*"))]
+    assert sorted(i for part in parts for i in part) == list(range(225))  # each point in one part only
+
+
+def _crash_scenario(tmp_path):
+    text = (SCENARIO_DIR / "fig3_unicycle.toml").read_text().replace('fmu = "UnicyclePlant"', 'fmu = "FaultyUnicyclePlant"')
+    text = text.replace("parameters = { x0 = 0.1, y0 = 0.5, theta0 = -1.5707963267948966 }",
+                        "parameters = { x0 = 0.1, y0 = 0.5, theta0 = -1.5707963267948966, fail_mode = 5 }")
+    path = tmp_path / "crash.toml"
+    path.write_text(text.replace("stop_time = 30.0", "stop_time = 2.0"))
+    return path
+
+
+def test_a_point_that_crashes_its_worker_fails_alone(fmu_dir, tmp_path):
+    # fail_mode 5 aborts the worker's process in the doStep that reaches fail_time: points with
+    # fail_time < 2 (the stop time) crash, the others run; a batch holding both keeps the others
+    r = _cli("sweep", _crash_scenario(tmp_path), "--grid", "plant.fail_time=0.5:4.5:9", "--backend", "native",
+             "--workers", 2, "--retries", 1, "--batch-size", 4, "--out", tmp_path / "s", "--fmu-dir", fmu_dir,
+             "--timeout", 30, cwd=tmp_path, timeout=600)
+    assert r.returncode == 0, r.stderr
+    import pyarrow.parquet as pq
+    rows = pq.read_table(tmp_path / "s" / "points.parquet").to_pylist()
+    assert [r["id"] for r in rows] == list(range(9))
+    for row in rows:
+        crashes = row["plant.fail_time"] < 2.0
+        assert (row["status"] == "worker lost") == crashes, row
+        if crashes:
+            assert "KilledWorker" in row["message"]
+        else:
+            assert row["status"] == "completed" and row["steps"] == 2000
+
+
+def test_an_interrupted_sweep_resumes_where_it_stopped(fig3, fmu_dir, tmp_path):
+    import pyarrow.parquet as pq
+    out = tmp_path / "s"
+    args = [sys.executable, "-m", "dipole_fmu.cli", "sweep", "fig3_unicycle", *GRID, "--stop-time", "10", "--backend",
+            "native", "--workers", "1", "--out", str(out), "--fmu-dir", str(fmu_dir), "--batch-size", "2"]
+    sweep = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "points").glob("part-*"))) < 3:
+        time.sleep(0.02)
+    sweep.send_signal(signal.SIGINT)
+    stdout, stderr = sweep.communicate(timeout=120)
+    assert sweep.returncode == 130 and "interrupted by SIGINT" in stderr and "Traceback" not in stderr, stderr
+    first = pq.read_table(out / "points.parquet").column("id").to_pylist()
+    assert 3 <= len(first) < 84
+    r = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    points = sweep_points([parse_axis(g, {"plant.theta0": "rad"}.get) for g in GRID[1::2]])
+    _same_rows(pq.read_table(out / "points.parquet"), one_by_one(fig3, points))
+    # the same folder with another grid, or other FMUs, is refused
+    r = subprocess.run(args[:6] + ["plant.x0=-2:2:8"] + args[7:], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and "holds another sweep (its grid changed)" in r.stderr
