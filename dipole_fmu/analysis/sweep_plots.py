@@ -19,7 +19,7 @@ from .plots import flow_lines, pyplot, short
 MAX_PANELS = 16
 
 
-def plot_sweep(out_dir, scenario, axes, table):
+def plot_sweep(out_dir, scenario, axes, table, dpi=100, name="convergence_map.png"):
     """Write the convergence map of a sweep (a pyarrow Table of its rows); returns the path, or None
     when the sweep does not vary a plant's initial position."""
     names = [a.name for a in axes]
@@ -46,13 +46,14 @@ def plot_sweep(out_dir, scenario, axes, table):
     pad = 0.05 * max(x.max() - x.min(), y.max() - y.min(), 1e-9)
     extent = (x.min() - pad, x.max() + pad, y.min() - pad, y.max() + pad)
     scatter = None
+    size = float(np.clip(6000.0 / max(len(x) / n, 1), 2.0, 14.0))  # the flow lines still show on a dense grid
     for ax, group in zip(axs.flat, groups):
         mine = np.array([k == group for k in keys])
         if goal is not None:
             flow_lines(ax, goal, 0.0, extent)
         ok, bad = mine & converged, mine & ~converged
-        scatter = ax.scatter(x[ok], y[ok], c=ttg[ok], cmap="viridis", vmin=vmin, vmax=vmax, s=14, zorder=3)
-        ax.scatter(x[bad], y[bad], marker="x", color="tab:red", s=16, linewidths=1, zorder=4,
+        scatter = ax.scatter(x[ok], y[ok], c=ttg[ok], cmap="viridis", vmin=vmin, vmax=vmax, s=size, zorder=3)
+        ax.scatter(x[bad], y[bad], marker="x", color="tab:red", s=size * 1.2, linewidths=1, zorder=4,
                    label="not converged" if bad.any() else None)
         if goal is not None:
             ax.plot(goal[0], goal[1], marker="*", color="k", ms=10, zorder=5)
@@ -67,7 +68,7 @@ def plot_sweep(out_dir, scenario, axes, table):
         fig.colorbar(scatter, ax=axs, shrink=0.8, label="time to goal (s)")
     fig.suptitle(short(f"{scenario.name}: convergence from {len(x)} initial poses ({scenario.backend} FMUs, "
                        f"h = {scenario.step:g} s, stop at {scenario.stop_time:g} s)"))
-    path = Path(out_dir) / "convergence_map.png"
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    path = Path(out_dir) / name
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return path
