@@ -126,7 +126,39 @@ def _unicycle():
     )
 
 
-FORMULAS = (_unicycle_step(), _brockett_step(), *_brockett_laws(), _dipole_field(), *_unicycle())
+def _wrapped(symbol, angle):
+    """``angle`` wrapped to [-pi, pi) with floor (the same in C and Python), as ``symbol``."""
+    shifted = sp.Symbol(f"{symbol.name}_shifted", real=True)
+    return ((shifted, angle + PI), (symbol, shifted - TWO_PI * sp.floor(shifted / TWO_PI) - PI))
+
+
+def _polar():
+    """The classical polar-coordinates law of Aicardi, Casalino, Bicchi and Balestrino (1995), its
+    forward speed saturated: see :mod:`dipole_fmu.core.polar` for the derivation."""
+    x, y, theta, xg, yg, thg = sp.symbols("x y theta x_goal y_goal theta_goal", real=True)
+    gamma, k, h, u_max = sp.symbols("gamma k h u_max", real=True)
+    xr, yr, th, e, bearing, alpha, u = sp.symbols("xr yr th e bearing alpha u", real=True)
+    zero = sp.UnevaluatedExpr(sp.Float(0.0))
+    c, s = sp.cos(thg), sp.sin(thg)
+    frame = ((xr, sp.Add(c * (x - xg) + s * (y - yg), zero, evaluate=False)),
+             (yr, sp.Add(-s * (x - xg) + c * (y - yg), zero, evaluate=False)),
+             (th, theta - thg))
+    # e: distance to the goal; bearing: direction of the goal seen from the robot (Aicardi's theta);
+    # alpha = bearing - heading; both wrapped to [-pi, pi)
+    geometry = frame + ((e, sp.sqrt(xr ** 2 + yr ** 2)),) + _wrapped(bearing, sp.atan2(-yr, -xr)) \
+        + _wrapped(alpha, bearing - th)
+    free = gamma * e * sp.cos(alpha)  # the unsaturated forward speed
+    saturated = sp.Abs(free) > u_max
+    u1 = sp.Piecewise((sp.Min(u_max, sp.Max(-u_max, free)), saturated), (free, True))
+    speed_over_e = sp.Piecewise((u1 / e, saturated), (gamma * sp.cos(alpha), True))  # e > 0 where saturated
+    sinc = sp.Piecewise((1 - alpha ** 2 / 6, sp.Abs(alpha) < sp.Float("1e-4")), (sp.sin(alpha) / alpha, True))
+    return (Formula("polar_law", "Aicardi et al. (1995) with |u1| <= u_max: (e, bearing, alpha, u1, u2) "
+                    "in the goal frame.", (x, y, theta, xg, yg, thg, gamma, k, h, u_max),
+                    (e, bearing, alpha, u, k * alpha + speed_over_e * sinc * (alpha + h * bearing)),
+                    geometry + ((u, u1),)),)
+
+
+FORMULAS = (_unicycle_step(), _brockett_step(), *_brockett_laws(), _dipole_field(), *_unicycle(), *_polar())
 
 
 class _Printing:

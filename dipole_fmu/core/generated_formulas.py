@@ -68,3 +68,20 @@ def unicycle_regular_u2(r, phi, th, h, d, k):
 def unicycle_turn_u2(misalignment, k):
     """The lower branch of (13) and the turn in place: u2 = k (theta_d - theta)."""
     return (k*misalignment,)
+
+
+def polar_law(x, y, theta, x_goal, y_goal, theta_goal, gamma, k, h, u_max):
+    """Aicardi et al. (1995) with |u1| <= u_max: (e, bearing, alpha, u1, u2) in the goal frame."""
+    xr = ((x - x_goal)*math.cos(theta_goal) + (y - y_goal)*math.sin(theta_goal)) + 0.0
+    yr = (-(x - x_goal)*math.sin(theta_goal) + (y - y_goal)*math.cos(theta_goal)) + 0.0
+    th = theta - theta_goal
+    e = math.sqrt((xr*xr) + (yr*yr))
+    bearing_shifted = math.atan2(-yr, -xr) + 3.141592653589793
+    bearing = bearing_shifted - 6.283185307179586*math.floor(0.15915494309189535*bearing_shifted) - 3.141592653589793
+    alpha_shifted = bearing - th + 3.141592653589793
+    alpha = alpha_shifted - 6.283185307179586*math.floor(0.15915494309189535*alpha_shifted) - 3.141592653589793
+    u = ((min(u_max, max(-u_max, e*gamma*math.cos(alpha)))) if (u_max < abs(e*gamma*math.cos(alpha))) else (e*gamma*math.cos(alpha)))
+    t_0 = gamma*math.cos(alpha)
+    t_1 = e*t_0
+    t_2 = (u_max < abs(t_1))
+    return (e, bearing, alpha, u, alpha*k + (alpha + bearing*h)*((((min(u_max, max(t_1, -u_max))) if t_2 else (t_1))/e) if t_2 else (t_0))*((1 - 1/6*(alpha*alpha)) if (abs(alpha) < 0.0001) else (math.sin(alpha)/alpha)),)

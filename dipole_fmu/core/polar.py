@@ -1,0 +1,107 @@
+"""The classical baseline: the polar-coordinates law of Aicardi, Casalino, Bicchi and Balestrino
+(1995, "Closed loop steering of unicycle-like vehicles via Lyapunov techniques"), its forward
+speed saturated at the dipole law's bound.
+
+Derivation
+----------
+In the goal frame (origin at the goal, x axis along the goal heading) a unicycle at ``(x, y)``
+with heading ``phi`` is described by ``e = |(x, y)|``, the direction of the goal seen from the
+robot ``theta = atan2(-y, -x)`` (the *bearing*) and ``alpha = theta - phi``. With
+``dx/dt = u cos phi``, ``dy/dt = u sin phi``, ``dphi/dt = omega`` (9):
+
+    de/dt = -u cos alpha,   dtheta/dt = u sin(alpha) / e,   dalpha/dt = u sin(alpha) / e - omega.
+
+With ``V = (lambda e^2 + alpha^2 + h theta^2) / 2`` (lambda, h > 0):
+
+    dV/dt = -lambda e u cos alpha + alpha (u sin(alpha)/e - omega) + h theta u sin(alpha)/e,
+
+and the choice ``omega = k alpha + (u / e) (sin(alpha) / alpha) (alpha + h theta)`` leaves
+
+    dV/dt = -lambda e u cos(alpha) - k alpha^2,
+
+which is <= 0 for *any* forward speed with the sign of ``cos alpha``. Aicardi et al. take
+``u = gamma e cos alpha`` (then ``u / e = gamma cos alpha`` and the law is smooth at e = 0); we
+saturate it, ``u1 = sat(gamma e cos alpha, u_max)`` with ``u_max = 1``, the dipole law's bound
+``0 <= tanh r <= 1``, and keep the same omega with the saturated u1: dV/dt stays
+``-lambda e |u1 cos alpha| - k alpha^2``, so the Lyapunov argument holds unchanged (tested:
+the derivative along the closed loop equals this expression, and V decreases along sampled runs).
+``sin(alpha)/alpha`` is its series near 0. The robot converges to the goal pose, heading included
+(e, alpha, theta -> 0; Aicardi et al.'s Barbalat argument); it may drive backwards (u1 < 0 where
+``cos alpha < 0``), which the dipole law never does.
+
+Gains: ``gamma = 3, h = 1, k = 6`` (as we read Aicardi et al.'s simulations; the original is not
+in this project's reference material, so they are stated, not quoted). Within ``e <= r_stop`` the
+controller outputs (0, 0) (branch ``AT_GOAL``, as the dipole law).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+from . import generated_formulas
+from .problems import Problem, finite, positive, raise_problems
+
+REGULAR, SATURATED, AT_GOAL = 0, 1, 3
+BRANCH_NAMES = {REGULAR: "regular", SATURATED: "speed saturated", AT_GOAL: "at goal (stopped)"}
+
+
+@dataclass
+class PolarGains:
+    """Parameters of the polar-coordinates law (gamma, h, k of Aicardi et al.; u_max the speed bound)."""
+
+    gamma: float = 3.0
+    k: float = 6.0
+    h: float = 1.0
+    u_max: float = 1.0
+    x_goal: float = 0.0
+    y_goal: float = 0.0
+    theta_goal: float = 0.0
+    r_stop: float = 1e-9
+
+
+POLAR_GAIN_NAMES = tuple(f.name for f in fields(PolarGains))
+
+
+def polar_gain_problems(g: PolarGains):
+    """Readable problems with a parameter set (an empty list if it is valid)."""
+    problems = positive("gamma", g.gamma) + positive("k", g.k) + positive("h", g.h) + positive("u_max", g.u_max)
+    for name in ("x_goal", "y_goal", "theta_goal"):
+        problems += finite(name, getattr(g, name))
+    if not (math.isfinite(g.r_stop) and g.r_stop >= 0.0):
+        problems.append(Problem(("r_stop",), f"parameter r_stop = {g.r_stop!r} must be a finite number >= 0"))
+    return problems
+
+
+def check_polar_gains(g: PolarGains):
+    """Raise :class:`~dipole_fmu.core.problems.ParameterError` naming each bad parameter."""
+    raise_problems("PolarUnicycleController", polar_gain_problems(g))
+
+
+class PolarCommand(NamedTuple):
+    """The law's outputs at a pose."""
+
+    u1: float
+    u2: float
+    branch: int
+
+
+def polar_state(x, y, theta, g: PolarGains):
+    """``(e, bearing, alpha)`` of a world-frame pose (the law's coordinates)."""
+    e, bearing, alpha, _, _ = generated_formulas.polar_law(x, y, theta, g.x_goal, g.y_goal, g.theta_goal,
+                                                          g.gamma, g.k, g.h, g.u_max)
+    return e, bearing, alpha
+
+
+def polar_law(x, y, theta, g: PolarGains):
+    """The saturated polar law at a world-frame pose (see the module)."""
+    e, bearing, alpha, u1, u2 = generated_formulas.polar_law(x, y, theta, g.x_goal, g.y_goal, g.theta_goal,
+                                                            g.gamma, g.k, g.h, g.u_max)
+    if e <= g.r_stop:
+        return PolarCommand(0.0, 0.0, AT_GOAL)
+    return PolarCommand(u1, u2, SATURATED if abs(g.gamma * e * math.cos(alpha)) > g.u_max else REGULAR)
+
+
+def lyapunov(e, bearing, alpha, h, lam=1.0):
+    """``V = (lam e^2 + alpha^2 + h bearing^2) / 2``."""
+    return 0.5 * (lam * e * e + alpha * alpha + h * bearing * bearing)
