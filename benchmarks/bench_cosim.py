@@ -270,7 +270,7 @@ def pairs_system(fmu_dir, pairs):
 def run_scaling(steps, pairs, fmu_dir, work):
     """One scaling run in this process: (step loop seconds, rows written)."""
     from dipole_fmu.sim.master import GaussSeidelMaster
-    from dipole_fmu.sim.results import ResultWriter, read_results
+    from dipole_fmu.sim.results import ResultWriter
     comps, conns, record = pairs_system(fmu_dir, pairs)
     path = Path(work) / "results.parquet"
     w = ResultWriter(path, [f"{c}.{v}" for c, v in record], format="parquet")

@@ -1,7 +1,6 @@
 """Result files (dipole_fmu.sim.results): CSV and Parquet written in blocks, read back by one call,
 what a killed run leaves, and the run's statistics against the recorded trajectory."""
 import json
-import math
 import signal
 import subprocess
 import sys

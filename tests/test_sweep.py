@@ -1,8 +1,6 @@
 """Sweeps (dipole_fmu.sweep): the points, one point's row, and sweeps on Dask: a real scheduler and
 workers as separate processes, a worker killed mid-sweep, a point that crashes its worker, resuming."""
 import json
-import math
-import os
 import signal
 import subprocess
 import sys

@@ -40,7 +40,7 @@ from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 from . import generated_formulas
-from .problems import Problem, finite, positive, raise_problems
+from .problems import finite, non_negative, positive, raise_problems
 
 REGULAR, SATURATED, AT_GOAL = 0, 1, 3
 BRANCH_NAMES = {REGULAR: "regular", SATURATED: "speed saturated", AT_GOAL: "at goal (stopped)"}
@@ -68,8 +68,7 @@ def polar_gain_problems(g: PolarGains):
     problems = positive("gamma", g.gamma) + positive("k", g.k) + positive("h", g.h) + positive("u_max", g.u_max)
     for name in ("x_goal", "y_goal", "theta_goal"):
         problems += finite(name, getattr(g, name))
-    if not (math.isfinite(g.r_stop) and g.r_stop >= 0.0):
-        problems.append(Problem(("r_stop",), f"parameter r_stop = {g.r_stop!r} must be a finite number >= 0"))
+    problems += non_negative("r_stop", g.r_stop)
     return problems
 
 

@@ -39,6 +39,13 @@ def positive(name, value):
     return []
 
 
+def non_negative(name, value):
+    """A list with one problem if ``value`` is not a finite number >= 0, else an empty list."""
+    if not (math.isfinite(value) and value >= 0.0):
+        return [Problem((name,), f"parameter {name} = {value!r} must be a finite number >= 0")]
+    return []
+
+
 def finite(name, value):
     """A list with one problem if ``value`` is not finite, else an empty list."""
     if not math.isfinite(value):

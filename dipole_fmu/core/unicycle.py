@@ -68,7 +68,7 @@ from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 from . import generated_formulas
-from .problems import Problem, finite, positive, raise_problems
+from .problems import Problem, finite, non_negative, positive, raise_problems
 
 #: Branch numbers, as exported by the controller FMU's ``branch`` output.
 REGULAR, BAND, TURN, AT_GOAL = 0, 1, 2, 3
@@ -145,8 +145,7 @@ def unicycle_gain_problems(g: UnicycleGains):
                                 "(paper) or 1 (exact heading)"))
     if not (0.0 < g.align_tol < math.pi / 2):
         problems.append(Problem(("align_tol",), f"parameter align_tol = {g.align_tol!r} must be in (0, pi/2)"))
-    if not (math.isfinite(g.r_stop) and g.r_stop >= 0.0):
-        problems.append(Problem(("r_stop",), f"parameter r_stop = {g.r_stop!r} must be a finite number >= 0"))
+    problems += non_negative("r_stop", g.r_stop)
     return problems
 
 
