@@ -163,12 +163,39 @@ def test_native_and_pythonfmu_give_the_same_trajectory(fmu_dir, scenario_name, m
     assert np.array_equal(py, native), np.max(np.abs(py - native))
 
 
+def test_the_polar_controller_fmus_run_the_library_law_bit_for_bit(fmu_dir, tmp_path):
+    # the classical baseline on both backends against x_{k+1} = step(x_k, polar_law(x_k)) in Python
+    from dipole_fmu.core.plants import unicycle_step
+    from dipole_fmu.core.polar import PolarGains, polar_law
+    text = (SCENARIO_DIR / "fig3_unicycle.toml").read_text().split("[output]")[0]
+    text = text.replace('fmu = "DipoleUnicycleController"', 'fmu = "PolarUnicycleController"').replace(
+        "parameters = { k = 1.0, epsilon = 1e-3, heading_mode = 0 }", "parameters = { x_goal = 0.5, theta_goal = 1.0 }")
+    path = tmp_path / "polar.toml"
+    path.write_text(text.replace("stop_time = 30.0", "stop_time = 5.0"))
+    g = PolarGains(x_goal=0.5, theta_goal=1.0)
+    x, y, th = 0.1, 0.5, -1.5707963267948966
+    expected = [(x, y, th)]
+    for _ in range(5000):
+        u1, u2, _ = polar_law(x, y, th, g)
+        x, y, th = unicycle_step(x, y, th, u1, u2, 1e-3)
+        expected.append((x, y, th))
+    for backend in ("python", "native"):
+        scenario = load_scenario(path, fmu_dir, backend=backend)
+        record = [("plant", "x"), ("plant", "y"), ("plant", "theta")]
+        writer = ResultWriter(None, ["x", "y", "theta"])
+        MASTERS["gauss-seidel"](scenario.components, scenario.connections, scenario.step, scenario.stop_time,
+                                record=record).run(writer)
+        assert np.array_equal(np.array(writer.rows), np.array(expected)), backend
+    assert math.hypot(x - 0.5, y) < 1e-3 and abs(math.remainder(th - 1.0, 2 * math.pi)) < 1e-2  # the goal pose
+
+
 @pytest.fixture(scope="module")
 def input_files(tmp_path_factory):
     """An input file per FMU for the standalone checkers: smooth inputs over 0.5 s."""
     folder = tmp_path_factory.mktemp("inputs")
     files = {}
     columns = {"DipoleUnicycleController": ("x", "y", "theta"), "DipoleBrockettController": ("x1", "x2", "x3"),
+               "PolarUnicycleController": ("x", "y", "theta"),
                "UnicyclePlant": ("u1", "u2"), "BrockettPlant": ("u1", "u2"), "FaultyUnicyclePlant": ("u1", "u2")}
     for name, names in columns.items():
         rows = ["time," + ",".join(names)]

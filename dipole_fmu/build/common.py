@@ -29,6 +29,7 @@ FMUS = (
     FmuSource("DipoleBrockettController", _EXPERIMENT),
     FmuSource("BrockettPlant", _EXPERIMENT),
     FmuSource("FaultyUnicyclePlant", _EXPERIMENT, default=False),
+    FmuSource("PolarUnicycleController", _EXPERIMENT),
 )
 #: the template of every FMU's pythonfmu script (``string.Template``)
 FMUS_BY_NAME = {f.model_name: f for f in FMUS}

@@ -44,6 +44,7 @@ from .platforms import PLATFORMS
 MODEL_SOURCES = {
     "DipoleUnicycleController": ("controller.c", "unicycle_controller.c"),
     "DipoleBrockettController": ("controller.c", "brockett_controller.c"),
+    "PolarUnicycleController": ("controller.c", "polar_controller.c"),
     "UnicyclePlant": ("plants.c",),
     "BrockettPlant": ("plants.c",),
     "FaultyUnicyclePlant": ("plants.c",),

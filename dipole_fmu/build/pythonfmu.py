@@ -39,7 +39,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 #: Library files bundled into every FMU (relative to the dipole_fmu package).
 CORE_FILES = (
     "core/__init__.py", "core/fields.py", "core/plants.py", "core/generated_formulas.py", "core/problems.py",
-    "core/unicycle.py", "core/brockett.py",
+    "core/unicycle.py", "core/brockett.py", "core/polar.py",
     "fmu/__init__.py", "fmu/interface.py", "fmu/model.py", "fmu/controllers.py", "fmu/plants.py", "fmu/models.py",
     "fmu/slave.py",
 )

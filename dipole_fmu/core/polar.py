@@ -42,7 +42,9 @@ from typing import NamedTuple
 from . import generated_formulas
 from .problems import finite, non_negative, positive, raise_problems
 
-REGULAR, SATURATED, AT_GOAL = 0, 1, 3
+REGULAR, SATURATED, AT_GOAL = 0, 1, 2
+#: no branch decided yet (the law has no memory: the controller model's shared latch stays unused)
+UNSET = -1
 BRANCH_NAMES = {REGULAR: "regular", SATURATED: "speed saturated", AT_GOAL: "at goal (stopped)"}
 
 
@@ -92,8 +94,9 @@ def polar_state(x, y, theta, g: PolarGains):
     return e, bearing, alpha
 
 
-def polar_law(x, y, theta, g: PolarGains):
-    """The saturated polar law at a world-frame pose (see the module)."""
+def polar_law(x, y, theta, g: PolarGains, branch=UNSET):
+    """The saturated polar law at a world-frame pose (see the module); memoryless (``branch``, the
+    previous one, is not used)."""
     e, bearing, alpha, u1, u2 = generated_formulas.polar_law(x, y, theta, g.x_goal, g.y_goal, g.theta_goal,
                                                             g.gamma, g.k, g.h, g.u_max)
     if e <= g.r_stop:

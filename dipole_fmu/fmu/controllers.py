@@ -9,7 +9,7 @@ Bundled into the pythonfmu FMUs: relative imports and the standard library only.
 """
 from __future__ import annotations
 
-from ..core import brockett, unicycle
+from ..core import brockett, polar, unicycle
 from .interface import DISCRETE, FIXED, INTEGER, PARAMETER, output, parameter, real_input
 from .model import FmuModel, is_finite_number
 
@@ -193,4 +193,40 @@ class BrockettControllerModel(_ControllerModel):
         output("h", "Output h = x1 x3", "m2", ("x1", "x3")),
         output("branch", "Active branch: 0 regular (x1 != 0), 1 push-off (x1 = 0 band)", None, state_inputs,
                gain_names, DISCRETE, INTEGER, 0, 1),
+    )
+
+
+class PolarUnicycleControllerModel(_ControllerModel):
+    """The classical baseline: Aicardi et al.'s polar-coordinates law, speed saturated (see
+    :mod:`dipole_fmu.core.polar`); the same inputs as the dipole unicycle controller."""
+
+    model_name = "PolarUnicycleController"
+    description = ("Polar-coordinates Lyapunov controller for the unicycle (Aicardi, Casalino, Bicchi, "
+                   "Balestrino 1995), forward speed saturated at u_max, to a goal pose")
+    system = "unicycle"
+    law_module = polar
+    law = polar.polar_law
+    command_type = polar.PolarCommand
+    gains_class = polar.PolarGains
+    gain_names = polar.POLAR_GAIN_NAMES
+    problems = polar.polar_gain_problems
+    state_inputs = ("x", "y", "theta")
+    defaults = polar.PolarGains()
+    interface = (
+        real_input("x", "Robot position x (world frame)", "m"),
+        real_input("y", "Robot position y (world frame)", "m"),
+        real_input("theta", "Robot heading (world frame)", "rad"),
+        parameter("gamma", "Speed gain: u1 = gamma e cos(alpha) (saturated)", "1/s", defaults.gamma),
+        parameter("k", "Turn gain on alpha", "1/s", defaults.k),
+        parameter("h", "Weight of the bearing in the Lyapunov function", None, defaults.h),
+        parameter("u_max", "Bound of the forward speed magnitude", "m/s", defaults.u_max),
+        parameter("x_goal", "Goal position x", "m", defaults.x_goal),
+        parameter("y_goal", "Goal position y", "m", defaults.y_goal),
+        parameter("theta_goal", "Goal heading", "rad", defaults.theta_goal),
+        parameter("r_stop", "Distance to the goal within which the robot is stopped", "m", defaults.r_stop),
+        output("u1", "Forward speed sat(gamma e cos(alpha), u_max)", "m/s", state_inputs, gain_names),
+        output("u2", "Turn rate k alpha + (u1/e)(sin(alpha)/alpha)(alpha + h bearing)", "rad/s", state_inputs,
+               gain_names),
+        output("branch", "0 regular, 1 speed saturated, 2 at goal", None, state_inputs, gain_names, DISCRETE,
+               INTEGER, 0, 2),
     )
