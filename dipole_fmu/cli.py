@@ -103,38 +103,58 @@ def _sweep(args):
     # the fastest backend that can be built here (the native FMUs need a C compiler)
     backend = args.backend or ("native" if find_c_compiler() else "python")
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
-    scenario = load_scenario(path, BuiltinFmus(args.fmu_dir), check_parameters=False,
-                             allow_external_fmus=args.allow_external_fmus,
-                             simulation_defaults={"step": args.step, "stop_time": args.stop_time}, backend=backend)
-    scenario = scenario.with_overrides(None, args.step, args.stop_time, args.set or ())
-    axes = scenario_axes(scenario, args.grid or [])
-    points = sweep_points(axes, args.samples, args.seed)
-    out = args.out or Path("out") / f"sweep_{scenario.name}"
-    for axis in axes:
-        if axis.periodic:
-            print(f"{axis.name}: a full turn, {axis.count} values without repeating its end")
-    where = f"scheduler {args.scheduler}" if args.scheduler else f"{args.workers or os.cpu_count()} local workers"
-    print(f"sweep of {scenario.name}: {len(points)} points on {where}, backend {backend}, into {out}")
+    fmus = BuiltinFmus(args.fmu_dir)
+    if args.versus:
+        from .sweep.versus import versus_scenarios
+        runs = versus_scenarios(path, fmus, backend, args.step, args.stop_time, args.set or (),
+                                [g.partition("=")[0] for g in args.grid or []])
+    else:
+        scenario = load_scenario(path, fmus, check_parameters=False, allow_external_fmus=args.allow_external_fmus,
+                                 simulation_defaults={"step": args.step, "stop_time": args.stop_time}, backend=backend)
+        runs = {None: (None, scenario.with_overrides(None, args.step, args.stop_time, args.set or ()))}
+    first = next(iter(runs.values()))[1]
+    out = args.out or Path("out") / f"sweep_{first.name if not args.versus else path.stem + '_versus_polar'}"
+    tables = {}
+    for rule, (folder, scenario) in runs.items():
+        axes = scenario_axes(scenario, args.grid or [])
+        points = sweep_points(axes, args.samples, args.seed)
+        where = out / folder if folder else out
+        if rule is None or rule == next(iter(runs)):
+            for axis in axes:
+                if axis.periodic:
+                    print(f"{axis.name}: a full turn, {axis.count} values without repeating its end")
+        label = f" ({rule})" if rule else ""
+        host = f"scheduler {args.scheduler}" if args.scheduler else f"{args.workers or os.cpu_count()} local workers"
+        print(f"sweep of {scenario.name}{label}: {len(points)} points on {host}, backend {backend}, into {where}")
 
-    def figures(table, summary):
-        try:
-            from .analysis.sweep_plots import plot_sweep
-            plot_sweep(out, scenario, axes, table)
-        except Exception as exc:  # the table and summary are on disk; say why figures are missing
-            print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
-    summary = run_sweep(scenario, axes, points, out, workers=args.workers, scheduler=args.scheduler,
-                        batch_size=args.batch_size, retries=args.retries, timeout=args.timeout,
-                        samples=args.samples, seed=args.seed, csv=args.csv, after=figures)
-    fraction = summary["fraction_converged"]
-    print(f"{summary['done']} of {summary['points']} points in {summary['wall_time_s']:.1f} s: "
-          + ", ".join(f"{n} {s}" for s, n in summary["statuses"].items())
-          + (f"; {fraction:.1%} converged" if fraction is not None else ""))
-    print(f"  results in {out}")
-    if summary.get("interrupted_by"):
-        import signal
-        print(f"dipole-fmu: interrupted by {summary['interrupted_by']}; the points done are in {out} "
-              "(run the same command again to resume)", file=sys.stderr)
-        return 128 + int(getattr(signal, summary["interrupted_by"]))
+        def figures(table, summary, scenario=scenario, axes=axes, where=where):
+            try:
+                from .analysis.sweep_plots import plot_sweep
+                plot_sweep(where, scenario, axes, table)
+            except Exception as exc:  # the table and summary are on disk; say why figures are missing
+                print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
+            tables[rule] = table
+        summary = run_sweep(scenario, axes, points, where, workers=args.workers, scheduler=args.scheduler,
+                            batch_size=args.batch_size, retries=args.retries, timeout=args.timeout,
+                            samples=args.samples, seed=args.seed, csv=args.csv, after=figures)
+        fraction = summary["fraction_converged"]
+        print(f"{summary['done']} of {summary['points']} points in {summary['wall_time_s']:.1f} s: "
+              + ", ".join(f"{n} {s}" for s, n in summary["statuses"].items())
+              + (f"; {fraction:.1%} converged" if fraction is not None else ""))
+        print(f"  results in {where}")
+        if summary.get("interrupted_by"):
+            import signal
+            print(f"dipole-fmu: interrupted by {summary['interrupted_by']}; the points done are in {out} "
+                  "(run the same command again to resume)", file=sys.stderr)
+            return 128 + int(getattr(signal, summary["interrupted_by"]))
+    if args.versus:
+        from .sweep.versus import compare, plot_comparison, write_comparison
+        rows = compare(tables)
+        write_comparison(out, rows)
+        heading = next((a.name for a in axes if a.name.endswith(".theta0")), None)
+        plot_comparison(out, tables, heading)
+        print((out / "versus.md").read_text(), end="")
+        print(f"  comparison in {out / 'versus.md'}, {out / 'versus.csv'}, {out / 'versus.png'}")
     return 0
 
 
@@ -230,6 +250,9 @@ def make_parser():
     w.add_argument("--retries", type=int, default=2, help="times a task is sent again after its worker died "
                                                           "(default 2)")
     w.add_argument("--csv", action="store_true", help="also write points.csv")
+    w.add_argument("--versus", choices=["polar"],
+                   help="also run the classical polar-coordinates law (Aicardi et al. 1995) over the same points "
+                        "and write a side-by-side comparison (the same exact-heading rule for both)")
     w.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                    help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
     w.add_argument("--allow-external-fmus", action="store_true",

@@ -214,3 +214,37 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(fig3, fmu_dir, tmp_path):
     # the same folder with another grid, or other FMUs, is refused
     r = subprocess.run(args[:6] + ["plant.x0=-2:2:8"] + args[7:], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 2 and "holds another sweep (its grid changed)" in r.stderr
+
+
+def test_versus_polar_runs_both_laws_over_the_same_points_by_the_same_rule(fmu_dir, tmp_path):
+    import csv
+
+    import pyarrow.parquet as pq
+    from dipole_fmu.build.backends import BuiltinFmus
+    from dipole_fmu.sweep.versus import versus_scenarios
+    runs = versus_scenarios(find_scenario("fig3_unicycle"), BuiltinFmus(fmu_dir), "native", stop_time=20.0,
+                            grid=["plant.x0"])
+    (_, exact), (_, polar), (_, paper) = runs.values()
+    assert exact.descriptions["controller"].modelName == paper.descriptions["controller"].modelName \
+        == "DipoleUnicycleController" and polar.descriptions["controller"].modelName == "PolarUnicycleController"
+    assert exact.component("controller").start_values["heading_mode"] == 1 and not exact.stop.accept_opposite_heading
+    assert not polar.stop.accept_opposite_heading and paper.stop.accept_opposite_heading
+    assert paper.component("controller").start_values["heading_mode"] == 0 and polar.backend == exact.backend
+    assert ("controller", "h") not in polar.record and ("controller", "u2") in polar.record
+    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--grid", "plant.theta0=-3.14159:3.14159:2",
+             "--stop-time", 20, "--versus", "polar", "--backend", "native", "--workers", 1, "--out", tmp_path / "v",
+             "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    tables = {f: pq.read_table(tmp_path / "v" / f / "points.parquet") for f in ("dipole_exact", "polar_exact", "dipole_paper")}
+    values = [t.column("plant.x0").to_pylist() for t in tables.values()]
+    assert all(v == values[0] for v in values) and len(values[0]) == 6  # the same points for every law
+    rows = {row["rule"]: row for row in csv.DictReader(open(tmp_path / "v" / "versus.csv"))}
+    assert list(rows) == ["dipole, exact heading", "polar (Aicardi et al.), exact heading", "dipole, paper's heading rule"]
+    for rule, table in zip(rows, tables.values()):
+        converged = [c for c in table.column("converged").to_pylist() if c]
+        assert float(rows[rule]["fraction_converged"]) == pytest.approx(len(converged) / 6)
+        assert float(rows[rule]["max_abs_u1"]) <= 1.0  # both laws within the same speed bound
+    assert (tmp_path / "v" / "versus.png").is_file() and "| polar (Aicardi et al.), exact heading |" in r.stdout
+    r = _cli("sweep", "fig3_unicycle", "--grid", "controller.k=1:2:2", "--versus", "polar", "--out", tmp_path / "w",
+             "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 2 and "the controller's own values are not compared" in r.stderr

@@ -1,0 +1,138 @@
+"""``sweep --versus polar``: the dipole law against the classical polar-coordinates law
+(:mod:`dipole_fmu.core.polar`) over the same points, on the same backend, judged by the same rule.
+
+How the comparison is made fair:
+
+* the same points, plant, step, stop time and backend for every law;
+* the classical law's gains are Aicardi et al.'s (``PolarGains`` defaults) and its forward speed is
+  saturated at the dipole law's bound, ``|u1| <= 1``;
+* the same acceptance rule, the **exact goal heading** (the stop condition's position and heading
+  tolerances, the opposite heading not accepted), with the dipole law in its exact-heading mode
+  (``heading_mode = 1``); the paper's own rule (the dipole law in its paper mode, the goal heading
+  or its opposite accepted) is reported beside it, separately.
+
+The scenario must be a TOML file with one ``DipoleUnicycleController`` and a pose goal; the swept
+values and ``--set`` may not be that controller's (they would mean different things to the two laws).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ..scenario.loader import scenario_from_dict
+from .points import SweepError
+
+#: the rules compared: name -> (folder, controller model, heading_mode, opposite heading accepted)
+RULES = {
+    "dipole, exact heading": ("dipole_exact", "DipoleUnicycleController", 1, False),
+    "polar (Aicardi et al.), exact heading": ("polar_exact", "PolarUnicycleController", None, False),
+    "dipole, paper's heading rule": ("dipole_paper", "DipoleUnicycleController", 0, True),
+}
+_GOAL = ("x_goal", "y_goal", "theta_goal")
+_KEPT_OUTPUTS = ("u1", "u2", "branch")
+
+
+def versus_scenarios(path, fmus, backend, step=None, stop_time=None, sets=(), grid=()):
+    """The scenario of each rule (:data:`RULES`), from the TOML file at ``path``."""
+    path = Path(path)
+    if path.suffix != ".toml":
+        raise SweepError(f"--versus: {path}: needs a TOML scenario (an SSP is not rewritten)")
+    raw = tomllib.loads(path.read_text())
+    controllers = [n for n, c in raw.get("components", {}).items() if c.get("fmu") == "DipoleUnicycleController"]
+    if len(controllers) != 1:
+        raise SweepError(f"--versus: {path}: needs exactly one DipoleUnicycleController, found {len(controllers)}")
+    ctrl = controllers[0]
+    stop = raw.get("stop", {})
+    if "heading_tolerance" not in stop:
+        raise SweepError(f"--versus: {path}: [stop] needs a pose goal (position_tolerance and heading_tolerance)")
+    for name in list(grid) + [s.partition("=")[0] for s in sets]:
+        if name.startswith(f"{ctrl}."):
+            raise SweepError(f"--versus: {name}: the controller's own values are not compared (they mean other "
+                             "things to the two laws); sweep or set the plant's")
+    out = {}
+    for rule, (folder, model, heading_mode, opposite) in RULES.items():
+        r = copy.deepcopy(raw)
+        comp = r["components"][ctrl]
+        params = dict(comp.get("parameters", {}))
+        if model == "DipoleUnicycleController":
+            params["heading_mode"] = heading_mode
+        else:
+            params = {k: v for k, v in params.items() if k in _GOAL}
+            comp.clear()
+            comp["fmu"] = model
+            variables = r.get("output", {}).get("variables")
+            if variables is not None:
+                r["output"]["variables"] = [v for v in variables if not v.startswith(f"{ctrl}.")
+                                            or v.split(".", 1)[1] in _KEPT_OUTPUTS]
+        comp["parameters"] = params
+        r["stop"]["accept_opposite_heading"] = opposite
+        r["name"] = f"{r.get('name', path.stem)}_{folder}"
+        scenario = scenario_from_dict(r, path, fmus, check_parameters=False, backend=backend)
+        out[rule] = (folder, scenario.with_overrides(None, step, stop_time, sets))
+    return out
+
+
+def _median(values):
+    return float(np.median(values)) if len(values) else None
+
+
+def compare(tables):
+    """One row a rule: ``{rule: {metric: value}}`` from each rule's table of points."""
+    rows = {}
+    for rule, table in tables.items():
+        d = table.to_pydict()
+        ok = [i for i, c in enumerate(d["converged"]) if c]
+        ttg = [d["time_to_goal"][i] for i in ok]
+        finite = lambda col: [v for v in d[col] if v is not None and math.isfinite(v)]  # noqa: E731
+        rows[rule] = {
+            "points": len(d["id"]), "fraction_converged": len(ok) / len(d["id"]) if d["id"] else None,
+            "median_time_to_goal_s": _median(ttg), "worst_time_to_goal_s": max(ttg) if ttg else None,
+            "median_path_length_m": _median([d["path_length"][i] for i in ok]),
+            "median_effort_u2": _median([d["effort_u2"][i] for i in ok]),
+            "max_abs_u1": max(finite("max_abs_u1"), default=None), "max_abs_u2": max(finite("max_abs_u2"), default=None),
+            "median_peak_u2": _median(finite("max_abs_u2")),
+        }
+    return rows
+
+
+def write_comparison(out_dir, rows):
+    """``versus.csv`` and ``versus.md`` (one row a rule)."""
+    import csv
+    names = list(next(iter(rows.values())))
+    with open(Path(out_dir) / "versus.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["rule"] + names)
+        for rule, row in rows.items():
+            w.writerow([rule] + [row[n] for n in names])
+    fmt = lambda v: "" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))  # noqa: E731
+    lines = ["| rule | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    lines += [f"| {rule} | " + " | ".join(fmt(row[n]) for n in names) + " |" for rule, row in rows.items()]
+    (Path(out_dir) / "versus.md").write_text("\n".join(lines) + "\n")
+
+
+def plot_comparison(out_dir, tables, heading_axis=None):
+    """``versus.png``: the fraction converged by initial heading, and the distribution of the time
+    to goal, one line a rule."""
+    from ..analysis.plots import pyplot
+    plt = pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    for rule, table in tables.items():
+        d = table.to_pydict()
+        conv = np.array([bool(c) for c in d["converged"]])
+        if heading_axis in d:
+            heads = np.array(d[heading_axis])
+            values = np.unique(heads)
+            a.plot(values, [conv[heads == v].mean() for v in values], marker="o", label=rule)
+        ttg = np.sort([t for t, c in zip(d["time_to_goal"], conv) if c])
+        b.plot(ttg, np.arange(1, len(ttg) + 1) / max(len(conv), 1), label=rule)
+    a.set_xlabel(heading_axis or "(no heading axis)"), a.set_ylabel("fraction converged"), a.set_ylim(0, 1.02)
+    b.set_xlabel("time to goal (s)"), b.set_ylabel("fraction of points converged by then"), b.set_ylim(0, 1.02)
+    a.legend(fontsize=8), a.grid(True, alpha=0.3), b.grid(True, alpha=0.3)
+    path = Path(out_dir) / "versus.png"
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return path
