@@ -248,3 +248,28 @@ def test_versus_polar_runs_both_laws_over_the_same_points_by_the_same_rule(fmu_d
     r = _cli("sweep", "fig3_unicycle", "--grid", "controller.k=1:2:2", "--versus", "polar", "--out", tmp_path / "w",
              "--fmu-dir", fmu_dir, cwd=tmp_path)
     assert r.returncode == 2 and "the controller's own values are not compared" in r.stderr
+
+
+def test_an_fmu_error_and_a_time_limit_are_a_points_status_not_the_sweeps(fmu_dir, tmp_path):
+    import pyarrow.parquet as pq
+    crash = _crash_scenario(tmp_path)
+    discard = tmp_path / "discard.toml"
+    discard.write_text(crash.read_text().replace("fail_mode = 5", "fail_mode = 2"))
+    r = _cli("sweep", discard, "--grid", "plant.fail_time=0.5:4.5:5", "--backend", "native", "--workers", 1,
+             "--out", tmp_path / "d", "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = pq.read_table(tmp_path / "d" / "points.parquet").to_pylist()
+    assert [row["status"] for row in rows] == ["failed", "failed", "completed", "completed", "completed"]
+    assert "fmi2DoStep returned fmi2Discard" in rows[0]["message"] and "t=0.5" in rows[0]["message"]
+    # a time limit far below a point's run (on the +x axis facing away: it never converges): status
+    # "timeout", the sweep goes on
+    away = ["--set", "plant.y0=0", "--set", "plant.theta0=0"]
+    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=1:2:2", *away, "--stop-time", 10000, "--timeout", 0.2,
+             "--backend", "python", "--workers", 1, "--out", tmp_path / "t", "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = pq.read_table(tmp_path / "t" / "points.parquet").to_pylist()
+    assert {row["status"] for row in rows} == {"timeout"} and "time limit of 0.2 s" in rows[0]["message"]
+    # the same folder with other FMUs (the other backend) is refused, naming what changed
+    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=1:2:2", *away, "--stop-time", 10000, "--timeout", 0.2,
+             "--backend", "native", "--workers", 1, "--out", tmp_path / "t", "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 2 and "its fmus, backend changed" in r.stderr
