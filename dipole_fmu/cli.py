@@ -192,6 +192,11 @@ def make_parser():
         p.add_argument("--backend", choices=BACKENDS, default=None if what else "python",
                        help=what or "python: pythonfmu FMUs, embedding CPython (default); native: C, no Python "
                                     "inside (into <out>/native/)")
+    def fmu_options(p):
+        p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
+                       help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
+        p.add_argument("--allow-external-fmus", action="store_true",
+                       help="for an SSP: also load FMUs that it names outside the archive (their native code runs)")
     sub = parser.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build the FMUs (validated with fmpy; needs a C compiler for the status shim)")
     b.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, help=f"output directory (default {DEFAULT_FMU_DIR})")
@@ -219,10 +224,7 @@ def make_parser():
     r.add_argument("--reference", action="store_true",
                    help="integrate the continuous-time closed loop (solve_ivp), overlay it on the figures "
                         "and add the largest deviation from it to the summary")
-    r.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
-                   help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
-    r.add_argument("--allow-external-fmus", action="store_true",
-                   help="for an SSP: also load FMUs that it names outside the archive (their native code runs)")
+    fmu_options(r)
     backend_option(r, "the backend of the built-in FMUs, instead of the scenario's simulation.backend "
                       "(python: pythonfmu; native: C, no Python inside)")
     r.set_defaults(func=_run)
@@ -253,10 +255,7 @@ def make_parser():
     w.add_argument("--versus", choices=["polar"],
                    help="also run the classical polar-coordinates law (Aicardi et al. 1995) over the same points "
                         "and write a side-by-side comparison (the same exact-heading rule for both)")
-    w.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
-                   help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
-    w.add_argument("--allow-external-fmus", action="store_true",
-                   help="allow a scenario to name FMU files outside its folder")
+    fmu_options(w)
     backend_option(w, "the backend of the built-in FMUs (default: native where a C compiler is, else python)")
     w.set_defaults(func=_sweep)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)")

@@ -14,6 +14,12 @@ from .interface import DISCRETE, FIXED, INTEGER, PARAMETER, output, parameter, r
 from .model import FmuModel, is_finite_number
 
 
+#: the inputs of a unicycle controller: the plant's pose
+UNICYCLE_INPUTS = (real_input("x", "Robot position x (world frame)", "m"),
+                   real_input("y", "Robot position y (world frame)", "m"),
+                   real_input("theta", "Robot heading (world frame)", "rad"))
+
+
 class _ControllerModel(FmuModel):
     """Shared part of the controllers: lazy evaluation of the law, latched branch."""
 
@@ -135,9 +141,7 @@ class UnicycleControllerModel(_ControllerModel):
     state_inputs = ("x", "y", "theta")
     defaults = unicycle.UnicycleGains()
     interface = (
-        real_input("x", "Robot position x (world frame)", "m"),
-        real_input("y", "Robot position y (world frame)", "m"),
-        real_input("theta", "Robot heading (world frame)", "rad"),
+        *UNICYCLE_INPUTS,
         parameter("k", "Decay rate of the output h (dh/dt = -k h)", "1/s", defaults.k),
         parameter("epsilon", "Band |D| <= epsilon where the switching branch of (13) is used", None,
                   defaults.epsilon),
@@ -213,9 +217,7 @@ class PolarUnicycleControllerModel(_ControllerModel):
     state_inputs = ("x", "y", "theta")
     defaults = polar.PolarGains()
     interface = (
-        real_input("x", "Robot position x (world frame)", "m"),
-        real_input("y", "Robot position y (world frame)", "m"),
-        real_input("theta", "Robot heading (world frame)", "rad"),
+        *UNICYCLE_INPUTS,
         parameter("gamma", "Speed gain: u1 = gamma e cos(alpha) (saturated)", "1/s", defaults.gamma),
         parameter("k", "Turn gain on alpha", "1/s", defaults.k),
         parameter("h", "Weight of the bearing in the Lyapunov function", None, defaults.h),
