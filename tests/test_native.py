@@ -114,10 +114,12 @@ def _random_gains(rng, model):
         if rng.random() < 0.3:
             gains["heading_mode"] = rng.choice([0, 1, 2, -1])
         return gains
+    if model == "PolarUnicycleController":
+        return {n: value() for n in ("gamma", "k", "h", "u_max", "x_goal", "theta_goal", "r_stop") if rng.random() < 0.5}
     return {n: value() for n in ("k", "k1", "k2", "k3", "band") if rng.random() < 0.6}
 
 
-@pytest.mark.parametrize("model", ["DipoleUnicycleController", "DipoleBrockettController"])
+@pytest.mark.parametrize("model", ["DipoleUnicycleController", "DipoleBrockettController", "PolarUnicycleController"])
 def test_parameter_checks_refuse_the_same_values_with_the_same_message(fmu, native_fmu, model):
     # the parameter checks exist once in each language: both must take the same decisions
     rng = random.Random(20261214)

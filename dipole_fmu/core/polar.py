@@ -29,8 +29,9 @@ the derivative along the closed loop equals this expression, and V decreases alo
 (e, alpha, theta -> 0; Aicardi et al.'s Barbalat argument); it may drive backwards (u1 < 0 where
 ``cos alpha < 0``), which the dipole law never does.
 
-Gains: ``gamma = 3, h = 1, k = 6`` (as we read Aicardi et al.'s simulations; the original is not
-in this project's reference material, so they are stated, not quoted). Within ``e <= r_stop`` the
+Gains: ``gamma = 3, h = 1, k = 6``, the values commonly quoted from Aicardi et al.'s simulations;
+the paper itself is not in this project's reference material, so they are stated here, not
+checked against it. Within ``e <= r_stop`` the
 controller outputs (0, 0) (branch ``AT_GOAL``, as the dipole law).
 """
 from __future__ import annotations
