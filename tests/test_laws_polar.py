@@ -69,3 +69,15 @@ def test_the_sampled_loop_reaches_the_goal_pose_from_everywhere():
 def test_bad_gains_are_named(name, value):
     problems = polar_gain_problems(PolarGains(**{name: value}))
     assert len(problems) == 1 and problems[0].names == (name,) and f"parameter {name} = " in problems[0]
+
+
+def test_a_polar_loop_says_it_has_no_continuous_reference(fmu_dir, tmp_path):
+    from dipole_fmu.runner import run_scenario
+    from dipole_fmu.scenario import SCENARIO_DIR, load_scenario
+    text = (SCENARIO_DIR / "fig3_unicycle.toml").read_text().split("[output]")[0].replace(
+        'fmu = "DipoleUnicycleController"', 'fmu = "PolarUnicycleController"').replace(
+        "parameters = { k = 1.0, epsilon = 1e-3, heading_mode = 0 }", "parameters = {}")
+    path = tmp_path / "polar.toml"
+    path.write_text(text.replace("stop_time = 30.0", "stop_time = 1.0"))
+    result = run_scenario(load_scenario(path, fmu_dir, backend="native"), tmp_path / "o", reference=True)
+    assert "no continuous reference for controller (PolarGains)" in result.summary["reference"]["error"]

@@ -88,8 +88,13 @@ class LoopReference:
 
 def loop_reference(loop, t):
     """:func:`~dipole_fmu.analysis.reference.closed_loop_solution` of a loop at the times ``t``."""
+    from ..core.brockett import BrockettGains
+    from ..core.unicycle import UnicycleGains
     from .reference import closed_loop_solution, reference_inputs
 
+    if not isinstance(loop.gains, (UnicycleGains, BrockettGains)):
+        raise ValueError(f"no continuous reference for {loop.controller} ({type(loop.gains).__name__}): the reference "
+                         "integrates the dipole laws (12)/(13) and (17) only")
     states, branches = closed_loop_solution(loop.system, loop.x0, loop.gains, t)
     return LoopReference(states, reference_inputs(loop.system, states, branches, loop.gains), branches)
 
