@@ -113,7 +113,6 @@ def write_part(folder, axes, points, rows):
 def read_parts(folder):
     """Every row written so far, one per point id (the last file wins): a pyarrow Table or None."""
     import pyarrow as pa
-    import pyarrow.compute as pc
     import pyarrow.parquet as pq
     files = sorted(Path(folder).glob("part-*.parquet")) if Path(folder).is_dir() else []
     if not files:
@@ -121,8 +120,7 @@ def read_parts(folder):
     table = pa.concat_tables([pq.read_table(f) for f in files])
     ids = table.column("id").to_pylist()
     last = {pid: i for i, pid in enumerate(ids)}
-    table = table.take(pa.array(sorted(last.values(), key=lambda i: ids[i])))
-    return table.sort_by("id") if pc.min(table.column("id")) is not None else table
+    return table.take(pa.array(sorted(last.values(), key=lambda i: ids[i])))  # by point id
 
 
 @contextmanager
@@ -208,7 +206,8 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
     from distributed import as_completed
     out_dir = Path(out_dir)
     spec = SweepSpec.of(scenario, timeout)
-    check_identity(out_dir / "sweep.json", sweep_identity(scenario, axes, samples, seed, spec))
+    identity = sweep_identity(scenario, axes, samples, seed, spec)
+    check_identity(out_dir / "sweep.json", identity)
     parts = out_dir / "points"
     parts.mkdir(parents=True, exist_ok=True)
     done_table = read_parts(parts)
@@ -225,7 +224,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
         if show:
             from tqdm import tqdm
             bar = tqdm(total=len(points), initial=len(done), unit="point", file=sys.stderr, mininterval=0.5)
-        token = _digest(json.dumps(sweep_identity(scenario, axes, samples, seed, spec), sort_keys=True))[:12]
+        token = _digest(json.dumps(identity, sort_keys=True))[:12]
         # the spec as a task, not scattered data: a worker that dies with it does not lose it (the
         # scheduler computes it again); the workers get it once from each other
         spec_future = client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}")
@@ -234,7 +233,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
             attempt = tries.get(tuple(batch), 0)
             future = client.submit(run_batch, spec_future, [(pid, points[pid]) for pid in batch], retries=retries,
                                    pure=False, key=f"dipole-sweep-{token}-{batch[0]}-{batch[-1]}-{len(batch)}-{attempt}")
-            sent[future.key] = batch
+            sent[future.key] = future, batch
             return future
         from distributed import KilledWorker
         sent, tries = {}, {}
@@ -242,7 +241,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
         for future in queue:
             if stop:
                 break
-            batch = sent.pop(future.key)
+            _, batch = sent.pop(future.key)
             if future.status == "finished":
                 rows = future.result()
             elif future.status == "cancelled" and tries.get(tuple(batch), 0) < retries:
@@ -262,7 +261,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
             if bar is not None:
                 bar.update(len(rows))
         if stop:
-            client.cancel([f for f in queue.futures] if hasattr(queue, "futures") else [])
+            client.cancel([f for f, _ in sent.values()])  # the batches not finished
     if bar is not None:
         bar.close()
     table = read_parts(parts)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import math
 import os
 import tempfile
 import threading
@@ -130,9 +129,6 @@ def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
                    max_abs_u2=extremes.get(loop.column("u2"), {}).get("max_abs"),
                    effort_u2=summary["control_effort"].get(loop.column("u2")),
                    branch_switches=summary["branch_switches"].get(loop.column("branch")))
-    for key in ("path_length", "max_abs_u1", "max_abs_u2", "effort_u2"):
-        if row[key] is not None and not math.isfinite(row[key]):
-            row[key] = float(row[key])
     return row
 
 
