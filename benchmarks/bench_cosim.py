@@ -18,7 +18,7 @@ Engines: ``ours-gs`` and ``ours-jacobi`` (dipole_fmu masters on fmpy, with the c
 ``ours-gs-pyloop`` with the Python loop), ``fmpy-loop`` (the peer: the Gauss-Seidel loop a user
 writes with plain fmpy, ``FMU2Slave.getReal/setReal/doStep``), ``ecos`` and ``libcosim`` (engines
 that hand work to threads: in-process, and ``-pinned`` under ``taskset -c 1``), ``container``
-(fmu-manipulation-toolbox container FMU under fmpy), ``c-host`` (tests/c_host/fmi2_host.c). An
+(fmu-manipulation-toolbox container FMU under fmpy), ``c-host`` (tests/c_host/fmi_host.c). An
 engine name ending in ``-native`` runs the same loop on the native FMUs (the C host then with an
 empty environment). Engines that are not installed are reported as skipped with the reason.
 
@@ -176,7 +176,7 @@ def _c_host(steps, fmu_dir, work, backend):
         return {"skipped": "no C compiler"}
     exe = Path(work) / "fmi2_host"
     subprocess.run([gcc, "-O2", "-I", str(Path(fmpy.__file__).parent / "c-code"),
-                    str(ROOT / "tests" / "c_host" / "fmi2_host.c"), "-ldl", "-o", str(exe)], check=True)
+                    str(ROOT / "tests" / "c_host" / "fmi_host.c"), "-ldl", "-o", str(exe)], check=True)
     sc = _scenario(fmu_dir, backend)
     dirs = {c.name: extract(str(c.fmu)) for c in sc.components}
     order = stepping_order([c.name for c in sc.components], sc.connections, sc.descriptions)
@@ -225,7 +225,7 @@ LABELS = {
     "ecos": "ecos `step(N)`, unpinned (records nothing)", "ecos-pinned": "ecos `step(N)`, `taskset -c 1`",
     "libcosim": "libcosim `step(N)`, unpinned (Jacobi; records nothing)",
     "libcosim-pinned": "libcosim `step(N)`, `taskset -c 1`",
-    "container": "fmucontainer container FMU under fmpy", "c-host": "C host (`tests/c_host/fmi2_host.c`)",
+    "container": "fmucontainer container FMU under fmpy", "c-host": "C host (`tests/c_host/fmi_host.c`)",
 }
 
 

@@ -19,9 +19,15 @@ class UsageError(Exception):
 def _build(args):
     from .build.backends import build_all
 
+    from .build.platforms import PLATFORMS_BY_FMI
+
     if args.platforms and args.backend != "native":
         raise UsageError("--platforms: only the native backend builds for other platforms (add --backend native)")
-    build_all(args.out, args.fmu or None, args.backend, args.platforms, report=print)
+    known = PLATFORMS_BY_FMI[args.fmi]
+    for name in args.platforms or ():
+        if name not in known:
+            raise UsageError(f"--platforms: {name} is no FMI {args.fmi}.0 platform; choose from {', '.join(known)}")
+    build_all(args.out, args.fmu or None, args.backend, args.platforms, report=print, fmi=args.fmi)
     return 0
 
 
@@ -65,7 +71,7 @@ def _run(args):
     scenario = load_scenario(path, BuiltinFmus(args.fmu_dir), check_parameters=False,  # checked with the overrides
                              allow_external_fmus=args.allow_external_fmus,
                              simulation_defaults={"step": args.step, "stop_time": args.stop_time},
-                             backend=args.backend)
+                             backend=args.backend, fmi=args.fmi)
     scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or (), args.output_interval,
                                        args.format)
     out = args.out or Path("out") / scenario.name
@@ -106,11 +112,14 @@ def _sweep(args):
     fmus = BuiltinFmus(args.fmu_dir)
     if args.versus:
         from .sweep.versus import versus_scenarios
+        if args.fmi is not None:
+            raise UsageError("--versus compares the FMI 2.0 FMUs (leave out --fmi)")
         runs = versus_scenarios(path, fmus, backend, args.step, args.stop_time, args.set or (),
                                 [g.partition("=")[0] for g in args.grid or []])
     else:
         scenario = load_scenario(path, fmus, check_parameters=False, allow_external_fmus=args.allow_external_fmus,
-                                 simulation_defaults={"step": args.step, "stop_time": args.stop_time}, backend=backend)
+                                 simulation_defaults={"step": args.step, "stop_time": args.stop_time}, backend=backend,
+                                 fmi=args.fmi)
         runs = {None: (None, scenario.with_overrides(None, args.step, args.stop_time, args.set or ()))}
     first = next(iter(runs.values()))[1]
     out = args.out or Path("out") / f"sweep_{first.name if not args.versus else path.stem + '_versus_polar'}"
@@ -163,7 +172,8 @@ def _export_ssp(args):
     from .scenario import find_scenario, load_scenario
     from .scenario.ssp import export_ssp
 
-    scenario = load_scenario(find_scenario(args.scenario), BuiltinFmus(args.fmu_dir), backend=args.backend)
+    scenario = load_scenario(find_scenario(args.scenario), BuiltinFmus(args.fmu_dir), backend=args.backend,
+                             fmi=args.fmi)
     print(f"wrote {export_ssp(scenario, args.output)}")
     return 0
 
@@ -182,9 +192,9 @@ def make_parser():
 
     parser = argparse.ArgumentParser(
         prog="dipole-fmu",
-        description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 FMUs.")
+        description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 and 3.0 FMUs.")
     from .build.backends import BACKENDS, FMUS_BY_NAME
-    from .build.platforms import PLATFORMS
+    from .build.platforms import FMI3_PLATFORMS, PLATFORMS
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
 
@@ -192,6 +202,11 @@ def make_parser():
         p.add_argument("--backend", choices=BACKENDS, default=None if what else "python",
                        help=what or "python: pythonfmu FMUs, embedding CPython (default); native: C, no Python "
                                     "inside (into <out>/native/)")
+    def fmi_option(p, default):
+        p.add_argument("--fmi", type=int, choices=[2, 3], default=default,
+                       help="the FMI version of the built-in FMUs: 2 or 3 (FMI 3.0 FMUs go into <fmu dir>/fmi3/)"
+                            + ("" if default else "; default: the scenario's simulation.fmi, else 2"))
+
     def fmu_options(p):
         p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                        help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
@@ -203,9 +218,12 @@ def make_parser():
     b.add_argument("--fmu", action="append", metavar="NAME",
                    help="build only this FMU (repeatable): " + ", ".join(FMUS_BY_NAME))
     backend_option(b, None)
-    b.add_argument("--platforms", nargs="+", choices=list(PLATFORMS), metavar="PLATFORM",
-                   help="native: build for these platforms only (" + ", ".join(PLATFORMS) + "); default: every "
-                        "platform whose toolchain is here (the build says which it skipped and why)")
+    fmi_option(b, 2)
+    b.add_argument("--platforms", nargs="+", choices=list(dict.fromkeys([*PLATFORMS, *FMI3_PLATFORMS])),
+                   metavar="PLATFORM",
+                   help="native: build for these platforms only (FMI 2.0: " + ", ".join(PLATFORMS) + "; FMI 3.0: "
+                        + ", ".join(FMI3_PLATFORMS) + "); default: every platform whose toolchain is here (the "
+                        "build says which it skipped and why)")
     b.set_defaults(func=_build)
     r = sub.add_parser("run", help="co-simulate a scenario (default: the paper's Fig. 3 unicycle run)")
     r.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")
@@ -227,6 +245,7 @@ def make_parser():
     fmu_options(r)
     backend_option(r, "the backend of the built-in FMUs, instead of the scenario's simulation.backend "
                       "(python: pythonfmu; native: C, no Python inside)")
+    fmi_option(r, None)
     r.set_defaults(func=_run)
     w = sub.add_parser("sweep", help="co-simulate a scenario over a grid or a sample of parameter and start values "
                                      "(Dask; results in Parquet, resumable)")
@@ -257,12 +276,14 @@ def make_parser():
                         "and write a side-by-side comparison (the same exact-heading rule for both)")
     fmu_options(w)
     backend_option(w, "the backend of the built-in FMUs (default: native where a C compiler is, else python)")
+    fmi_option(w, None)
     w.set_defaults(func=_sweep)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)")
     e.add_argument("scenario", help="scenario TOML file, or the name of a shipped one")
     e.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
     e.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help="where built-in FMUs are built")
     backend_option(e, "the backend of the FMUs put into the archive, instead of the scenario's")
+    fmi_option(e, None)
     e.set_defaults(func=_export_ssp)
     n = sub.add_parser("native-env", help="print the environment a non-Python FMI host needs for our FMUs")
     n.set_defaults(func=_native_env)

@@ -53,9 +53,9 @@ def compile_c(target, sources, *flags, libs=()):
 
 @pytest.fixture(scope="session")
 def c_host(tmp_path_factory):
-    """The project's C test host (tests/c_host/fmi2_host.c), compiled."""
+    """The project's C test host (tests/c_host/fmi_host.c), compiled."""
     import fmpy
-    return compile_c(tmp_path_factory.mktemp("c_host") / "fmi2_host", [Path(__file__).parent / "c_host" / "fmi2_host.c"],
+    return compile_c(tmp_path_factory.mktemp("c_host") / "fmi2_host", [Path(__file__).parent / "c_host" / "fmi_host.c"],
                      "-O2", "-Wall", "-I", Path(fmpy.__file__).parent / "c-code", libs=["-ldl"])
 
 
@@ -84,6 +84,21 @@ def native_fmu(fmu_dir):
 def fmu_of_each_backend(request, fmu_dir):
     """Path of a built FMU by model name, once per backend (a test using it runs for each)."""
     return lambda name: fmu_path(fmu_dir, name, request.param)
+
+
+@pytest.fixture(scope="session")
+def fmi3_dir(fmu_dir):
+    """``fmu_dir`` with the FMI 3.0 FMUs of both backends built too (under ``fmi3/``)."""
+    for backend in BACKENDS:
+        build_all(fmu_dir, list(FMUS_BY_NAME), backend, fmi=3)
+    return fmu_dir
+
+
+@pytest.fixture(scope="module", params=[(b, v) for v in (2, 3) for b in BACKENDS], ids=lambda p: f"{p[0]}-fmi{p[1]}")
+def fmu_of_each_kind(request, fmi3_dir):
+    """Path of a built FMU by model name, once per backend and FMI version."""
+    backend, fmi = request.param
+    return lambda name: fmu_path(fmi3_dir, name, backend, fmi)
 
 
 #: The offline build kit of the third-party FMI tools (read-only, beside the repository).
@@ -133,36 +148,42 @@ def close_figures():
         sys.modules["matplotlib.pyplot"].close("all")
 
 
-@pytest.fixture(scope="session")
-def feedthrough_fmu(tmp_path_factory):
-    """The Reference-FMUs' Feedthrough model (every FMI type as input, output and parameter) as an
-    FMI 2.0 co-simulation FMU, compiled from the kit's Reference-FMUs sources: a third-party FMU."""
+def reference_fmu(tmp_path_factory, model, fmi=2):
+    """A model of the Reference-FMUs as an FMI 2.0 or 3.0 co-simulation FMU, compiled from the kit's
+    Reference-FMUs sources: a third-party FMU (skipped, or failed in CI, without the kit)."""
     import tarfile
     import zipfile
     archive = next(FMI_CHECKERS_KIT.glob("Reference-FMUs-*.tar.gz"), None)
     if archive is None:
         reason = f"no Reference-FMUs sources in {FMI_CHECKERS_KIT}"
         pytest.fail(reason) if os.environ.get("DIPOLE_REQUIRE_FMI_TOOLS") else pytest.skip(reason)
-    work = tmp_path_factory.mktemp("feedthrough")
+    work = tmp_path_factory.mktemp(f"{model.lower()}{fmi}")
     with tarfile.open(archive) as tar:
         top = tar.getnames()[0].split("/")[0]
-        wanted = [m for m in tar.getmembers() if m.name.split("/")[1:2] in (["include"], ["src"], ["Feedthrough"])]
+        wanted = [m for m in tar.getmembers() if m.name.split("/")[1:2] in (["include"], ["src"], [model])]
         tar.extractall(work, members=wanted, filter="data")
     src = work / top
-    (work / "all.c").write_text('#define FMI_VERSION 2\n#include "fmi2Functions.c"\n#include "model.c"\n'
+    (work / "all.c").write_text(f'#define FMI_VERSION {fmi}\n#include "fmi{fmi}Functions.c"\n#include "model.c"\n'
                                 '#include "cosimulation.c"\n')
-    library = compile_c(work / "Feedthrough.so", [work / "all.c"], "-shared", "-fPIC", "-O2", "-DDISABLE_PREFIX",
-                        "-I", src / "include", "-I", src / "src", "-I", src / "Feedthrough")
-    fmu = work / "Feedthrough.fmu"
+    library = compile_c(work / f"{model}.so", [work / "all.c"], "-shared", "-fPIC", "-O2", "-DDISABLE_PREFIX",
+                        "-I", src / "include", "-I", src / "src", "-I", src / model)
+    fmu = work / f"{model}.fmu"
     with zipfile.ZipFile(fmu, "w") as z:
-        z.write(src / "Feedthrough" / "FMI2.xml", "modelDescription.xml")
-        z.write(library, "binaries/linux64/Feedthrough.so")
+        z.write(src / model / f"FMI{fmi}.xml", "modelDescription.xml")
+        z.write(library, f"binaries/{'linux64' if fmi == 2 else 'x86_64-linux'}/{model}.so")
     return fmu
+
+
+@pytest.fixture(scope="session")
+def feedthrough_fmu(tmp_path_factory):
+    """The Reference-FMUs' Feedthrough model (every FMI type as input, output and parameter) as an
+    FMI 2.0 co-simulation FMU: a third-party FMU."""
+    return reference_fmu(tmp_path_factory, "Feedthrough", 2)
 
 
 def _native_state_type(n_variables):
     """The serialized state of a native FMU with ``n_variables`` variables, as ctypes: the layout of
-    StoredState in fmu_src/native/fmi2_cosim.c and ModelState in model.h (the size is checked)."""
+    StoredState in fmu_src/native/instance.c and ModelState in model.h (the size is checked)."""
     import ctypes as c
 
     class Internal(c.Structure):
@@ -172,7 +193,7 @@ def _native_state_type(n_variables):
 
     class Model(c.Structure):
         _fields_ = [("real", c.c_double * n_variables), ("integer", c.c_int * n_variables), ("mode", c.c_int),
-                    ("parameters_unchecked", c.c_int), ("internal", Internal)]
+                    ("parameters_unchecked", c.c_int), ("time", c.c_double), ("internal", Internal)]
 
     class Stored(c.Structure):
         _fields_ = [("magic", c.c_char * 8), ("guid", c.c_char * 48), ("s", Model)]
@@ -184,7 +205,7 @@ def edited_state(instance, raw, values=(), branch=None, plant=None):
     branch or the plant state replaced: how a test makes a state that must be refused."""
     import json
     values = dict(values)
-    if raw.startswith(b"DIPOLEF2"):  # native: the C struct
+    if raw.startswith(b"DIPOLEST"):  # native: the C struct
         md = {v.name: v for v in instance.model_description.modelVariables}
         stored = _native_state_type(len(md)).from_buffer_copy(raw)
         assert len(raw) == len(bytes(stored))

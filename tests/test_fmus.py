@@ -1,4 +1,4 @@
-"""The FMUs through fmpy's FMU2Slave: equal to the library, exact plants, isolation, state."""
+"""The FMUs through fmpy's FMU2Slave and FMU3Slave: equal to the library, exact plants, isolation, state."""
 import math
 
 import pytest
@@ -15,9 +15,9 @@ BROCKETT_POINTS = [(1.0, 1.0, 1.0), (0.0, 1.0, 1.0), (-0.3, 0.2, 0.0), (1e-9, -1
 
 
 @pytest.fixture(scope="module")
-def fmu(fmu_of_each_backend):
-    """Every test here runs on the pythonfmu and on the native FMU of each model."""
-    return fmu_of_each_backend
+def fmu(fmu_of_each_kind):
+    """Every test here runs on the pythonfmu and on the native FMU of each model, FMI 2.0 and 3.0."""
+    return fmu_of_each_kind
 
 
 @pytest.fixture
@@ -154,19 +154,19 @@ def test_get_set_fmu_state_round_trips_the_plant_exactly(instance, name, inputs,
     p.set(**inputs)
     p.doStep(0.0, 0.3)
     saved_out = p.get(*outs)
-    state = p.fmu.getFMUstate()
-    blob = p.fmu.serializeFMUstate(state)
+    state = p.get_state()
+    blob = p.serialize_state(state)
     p.doStep(0.3, 0.4)
     after = p.get(*outs)
-    p.fmu.setFMUstate(state)
+    p.set_state(state)
     assert p.get(*outs) == saved_out
     p.doStep(0.3, 0.4)
     assert p.get(*outs) == after  # bit for bit
-    restored = p.fmu.deSerializeFMUstate(blob)
-    p.fmu.setFMUstate(restored)
+    restored = p.deserialize_state(blob)
+    p.set_state(restored)
     assert p.get(*outs) == saved_out
-    p.fmu.freeFMUstate(state)
-    p.fmu.freeFMUstate(restored)
+    p.free_state(state)
+    p.free_state(restored)
 
 
 @pytest.mark.parametrize("name,params,word", [
@@ -225,11 +225,11 @@ def test_outputs_read_in_initialization_are_not_committed(instance):
     # an importer reads outputs during initialization (inputs at their start values 0), sets the
     # inputs only after it and steps without reading: doStep decides on those inputs
     c = instance("DipoleUnicycleController")
-    c.fmu.setupExperiment(startTime=0.0)
-    c.fmu.enterInitializationMode()
+    for call, _, args in c.initialization_calls(0.0, None):
+        c.call(call, *args)
     c.set(x_goal=1.0, y_goal=1.0)
     c.get("u1", "u2", "d")  # at (0, 0, 0): D = 4 in the goal frame
-    c.fmu.exitInitializationMode()
+    c.call(f"{c.prefix}ExitInitializationMode")
     c.set(x=2.0, y=1.0, theta=math.pi)  # D = -4 here: a committed D = 4 would fake a sign change
     c.doStep(0.0, 1e-3)
     g = UnicycleGains(x_goal=1.0, y_goal=1.0)
@@ -256,9 +256,9 @@ def test_state_round_trip_keeps_the_read_not_yet_committed(instance):
     c.set(x=BAND_POSE[0], y=BAND_POSE[1], theta=BAND_POSE[2])
     c.get("branch")
     c.set(x=NEAR_BAND_POSE[0], y=NEAR_BAND_POSE[1], theta=NEAR_BAND_POSE[2])
-    state = c.fmu.serializeFMUstate(c.fmu.getFMUstate())
+    state = c.serialize_state(c.get_state())
     c.fmu.reset()
     c.initialize()
-    c.fmu.setFMUstate(c.fmu.deSerializeFMUstate(state))
+    c.set_state(c.deserialize_state(state))
     c.doStep(0.0, 1e-3)
     assert c.get("branch") == [1]

@@ -1,7 +1,7 @@
 """Cross-checks in third-party FMI importers, against our own masters at the same step.
 
 ecos (C++ engine, Jacobi), fmu-manipulation-toolbox container FMUs run with fmpy, and a
-native C host (tests/c_host/fmi2_host.c). Each is compared point by point with our master.
+native C host (tests/c_host/fmi_host.c). Each is compared point by point with our master.
 """
 import math
 import shutil

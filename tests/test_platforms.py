@@ -1,5 +1,7 @@
 """The native FMUs' other platforms: win64 (run under wine), aarch64 Linux (run under qemu-user) and
-darwin64 (built and inspected, not run here), from the same sources as linux64."""
+darwin64 (built and inspected, not run here), from the same sources as linux64; and the FMI 3.0
+platform tuples x86_64-windows and aarch64-linux, run the same way by the same host compiled for
+FMI 3.0."""
 import os
 import shutil
 import subprocess
@@ -18,7 +20,7 @@ from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 from test_native import FMI2_FUNCTIONS, NAMES
 
 SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
-HOST = Path(__file__).parent / "c_host" / "fmi2_host.c"
+HOST = Path(__file__).parent / "c_host" / "fmi_host.c"
 WINE = shutil.which("wine") or shutil.which("wine64") or ("/usr/lib/wine/wine64" if Path("/usr/lib/wine/wine64").is_file()
                                                          else None)
 QEMU = shutil.which("qemu-aarch64-static") or shutil.which("qemu-aarch64")
@@ -122,36 +124,46 @@ def test_aarch64_binary_is_an_aarch64_elf_needing_libc_and_libm(native_fmu, name
     assert needed == {"libc.so.6", "libm.so.6"}
 
 
-@pytest.fixture(scope="session")
-def hosts(tmp_path_factory):
-    """The project's C test host for each platform that can run here, and how to run it."""
+def _compile_hosts(folder, fmi):
+    """The project's C test host of FMI version ``fmi`` for each platform that can run here, and how
+    to run it, by the platform's name in that version."""
     import fmpy
-    folder = tmp_path_factory.mktemp("hosts")
-    include = ["-I", Path(fmpy.__file__).parent / "c-code"]
-    made = {"linux64": [str(compile_c(folder / "fmi2_host", [HOST], "-O2", "-Wall", *include, libs=["-ldl"]))]}
+    include = ["-I", Path(fmpy.__file__).parent / "c-code", f"-DFMI_VERSION={fmi}"]
+    names = {"host": "linux64", "win": "win64", "arm": "aarch64-linux"} if fmi == 2 else {
+        "host": "x86_64-linux", "win": "x86_64-windows", "arm": "aarch64-linux"}
+    made = {names["host"]: [str(compile_c(folder / f"fmi{fmi}_host", [HOST], "-O2", "-Wall", *include,
+                                          libs=["-ldl"]))]}
     if PLATFORMS["win64"].missing() is None and WINE:
-        exe = folder / "fmi2_host.exe"
+        exe = folder / f"fmi{fmi}_host.exe"
         subprocess.run(["x86_64-w64-mingw32-gcc", "-O2", "-Wall", "-static", *map(str, include), str(HOST), "-o",
                         str(exe)], check=True, capture_output=True)
-        made["win64"] = [WINE, str(exe)]
+        made[names["win"]] = [WINE, str(exe)]
     if PLATFORMS["aarch64-linux"].missing() is None and QEMU and Path(AARCH64_SYSROOT).is_dir():
-        exe = folder / "fmi2_host_aarch64"
+        exe = folder / f"fmi{fmi}_host_aarch64"
         subprocess.run(["aarch64-linux-gnu-gcc", "-O2", "-Wall", *map(str, include), str(HOST), "-ldl", "-o",
                         str(exe)], check=True, capture_output=True)
-        made["aarch64-linux"] = [QEMU, "-L", AARCH64_SYSROOT, str(exe)]
+        made[names["arm"]] = [QEMU, "-L", AARCH64_SYSROOT, str(exe)]
     return made
 
 
-def _host_run(hosts, platform, scenario, master, env):
+@pytest.fixture(scope="session")
+def hosts(tmp_path_factory):
+    """The project's C test host for each platform that can run here (FMI 2.0 and 3.0)."""
+    folder = tmp_path_factory.mktemp("hosts")
+    return {**_compile_hosts(folder, 2), **{("fmi3", k): v for k, v in _compile_hosts(folder, 3).items()}}
+
+
+def _host_run(hosts, platform, scenario, master, env, fmi=2):
     from dipole_fmu.interop.native_host import system_description
     from dipole_fmu.sim.system import stepping_order
-    separate = PLATFORMS[platform].separate
+    separate = fmi == 2 and PLATFORMS[platform].separate
     dirs = {c.name: extract(str(c.fmu.parent / platform / c.fmu.name if separate else c.fmu))
             for c in scenario.components}
     order = stepping_order([c.name for c in scenario.components], scenario.connections, scenario.descriptions)
     n = round((scenario.stop_time - scenario.start_time) / scenario.step)
     text = system_description(scenario, order, dirs, master, n, platform=platform)
-    r = subprocess.run(hosts[platform], input=text, capture_output=True, text=True, env=env, timeout=600)
+    r = subprocess.run(hosts[platform if fmi == 2 else ("fmi3", platform)], input=text, capture_output=True,
+                       text=True, env=env, timeout=600)
     for d in dirs.values():
         shutil.rmtree(d, ignore_errors=True)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -182,3 +194,24 @@ def test_closed_loop_on_another_platform_matches_linux64(fmu_dir, hosts, wine_en
     # wine's libm is not glibc's (measured up to 3.7e-15 on the unicycle scenarios, 0 on Brockett's);
     # aarch64's glibc gives the same doubles (measured 0)
     assert np.max(np.abs(there - here)) <= 1e-12
+
+
+@pytest.mark.parametrize("platform", ["x86_64-windows", "aarch64-linux"])
+@pytest.mark.parametrize("master", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("scenario_name", SHIPPED)
+def test_fmi3_closed_loop_on_another_platform_matches_x86_64_linux(fmi3_dir, hosts, wine_env, platform, master,
+                                                                    scenario_name):
+    _require("win64" if platform == "x86_64-windows" else platform)
+    if ("fmi3", platform) not in hosts:
+        _require(platform, runner=False, why="no wine or qemu-user here (Debian: apt-get install wine64 "
+                                             "qemu-user-static)")
+    scenario = load_scenario(find_scenario(scenario_name), fmi3_dir, backend="native", fmi=3)
+    here = _host_run(hosts, "x86_64-linux", scenario, master, {}, fmi=3)
+    there = _host_run(hosts, platform, scenario, master, wine_env if platform == "x86_64-windows" else {}, fmi=3)
+    two = _host_run(hosts, "linux64", load_scenario(find_scenario(scenario_name), fmi3_dir, backend="native"),
+                    master, {})
+    assert np.array_equal(here, two)  # the FMI 3.0 binary here runs the FMI 2.0 one's trajectory, bit for bit
+    assert there.shape == here.shape and np.array_equal(there[:, 0], here[:, 0])
+    branches = [1 + i for i, (c, v) in enumerate(scenario.record) if v == "branch"]
+    assert np.array_equal(there[:, branches], here[:, branches])
+    assert np.max(np.abs(there - here)) <= 1e-12  # (as for FMI 2.0: wine's libm is not glibc's)

@@ -467,7 +467,7 @@ def test_a_restored_state_keeps_the_error_contract_and_the_parameter_checks(inst
         with pytest.raises(FMICallException) as info:
             p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(edited_state(p, good, values)))
         assert info.value.status == 3 and "fmi2SetFMUstate refused" in p.messages[-1][2], values
-    native = good.startswith(b"DIPOLEF2")
+    native = good.startswith(b"DIPOLEST")
     for branch in ((7, -2) if native else (True, 1.0)):
         with pytest.raises(FMICallException):
             p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(edited_state(p, good, branch=branch)))

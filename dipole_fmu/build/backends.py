@@ -1,9 +1,12 @@
 """The two backends of every FMU, and where their builds go.
 
 ``python`` (pythonfmu, the default: :mod:`.pythonfmu`) and ``native`` (C, no Python inside:
-:mod:`.native`). :func:`build` makes one FMU of either, :func:`is_stale` tells whether a built one
-still matches its sources, and :class:`BuiltinFmus` gives the built-in FMUs under a folder,
-building them on first use.
+:mod:`.native`), each for FMI 2.0 (the default) and FMI 3.0. :func:`build` makes one FMU of
+either, :func:`is_stale` tells whether a built one still matches its sources, and
+:class:`BuiltinFmus` gives the built-in FMUs under a folder, building them on first use.
+
+Where they go under an FMU folder ``D``: ``D/<model>.fmu`` (pythonfmu), ``D/native/<model>.fmu``,
+and for FMI 3.0 the same under ``D/fmi3/``.
 """
 from __future__ import annotations
 
@@ -13,48 +16,61 @@ from pathlib import Path
 
 from .common import BUILD_INFO, FMUS, FMUS_BY_NAME, BuildError
 
-__all__ = ["BACKENDS", "DEFAULT_BACKEND", "BuildError", "BuiltinFmus", "FMUS", "FMUS_BY_NAME", "backend_dir", "build",
-           "build_all", "built_digest", "built_info", "current_digest", "fmu_path", "is_stale"]
-from .native import build_native_fmu, native_source_digest
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "FMI_VERSIONS", "BuildError", "BuiltinFmus", "FMUS", "FMUS_BY_NAME",
+           "backend_dir", "build", "build_all", "built_digest", "built_info", "current_digest", "fmu_path", "is_stale"]
+from .native import FMI_VERSIONS, build_native_fmu, native_source_digest
+from .platforms import HOST_PLATFORM
 from .pythonfmu import build_fmu, source_digest
 
 BACKENDS = ("python", "native")
 DEFAULT_BACKEND = "python"
 
 
-def backend_dir(fmu_dir, backend=DEFAULT_BACKEND):
-    """Where the FMUs of a backend are under an FMU folder: the folder itself for pythonfmu, its
-    ``native/`` subfolder for the native FMUs (a model has one name in both backends)."""
-    return Path(fmu_dir) if backend == "python" else Path(fmu_dir) / backend
+def check_fmi_version(fmi):
+    """``fmi`` as an int (2 or 3); a :class:`BuildError` for another."""
+    if fmi not in FMI_VERSIONS and str(fmi) not in ("2", "3", "2.0", "3.0"):
+        raise BuildError(f"unknown FMI version {fmi!r}; choose from 2, 3")
+    return int(float(fmi))
 
 
-def fmu_path(fmu_dir, model_name, backend=DEFAULT_BACKEND):
-    """Path of a built-in FMU of a backend under ``fmu_dir``."""
-    return backend_dir(fmu_dir, backend) / f"{model_name}.fmu"
+def backend_dir(fmu_dir, backend=DEFAULT_BACKEND, fmi=2):
+    """Where the FMUs of a backend and FMI version are under an FMU folder: the folder itself for
+    pythonfmu, its ``native/`` subfolder for the native FMUs (a model has one name in both
+    backends); FMI 3.0 FMUs the same under ``fmi3/``."""
+    root = Path(fmu_dir) if check_fmi_version(fmi) == 2 else Path(fmu_dir) / "fmi3"
+    return root if backend == "python" else root / backend
 
 
-def build(model_name, fmu_dir, backend=DEFAULT_BACKEND, platforms=None, report=None):
-    """Build one FMU of ``backend`` into its place under ``fmu_dir`` (:func:`fmu_path`).
+def fmu_path(fmu_dir, model_name, backend=DEFAULT_BACKEND, fmi=2):
+    """Path of a built-in FMU of a backend and FMI version under ``fmu_dir``."""
+    return backend_dir(fmu_dir, backend, fmi) / f"{model_name}.fmu"
+
+
+def build(model_name, fmu_dir, backend=DEFAULT_BACKEND, platforms=None, report=None, fmi=2):
+    """Build one FMU of ``backend`` and FMI version ``fmi`` (2 or 3) into its place under
+    ``fmu_dir`` (:func:`fmu_path`).
 
     ``platforms`` (native only): the platforms to build (:mod:`.platforms`; default: every one whose
     toolchain is here); ``report(line)`` hears what was built and skipped. Returns the FMUs written.
     """
     if backend not in BACKENDS:
         raise BuildError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    fmi = check_fmi_version(fmi)
     if backend == "native":
-        return build_native_fmu(model_name, backend_dir(fmu_dir, backend), platforms, report)
-    if platforms is not None and list(platforms) != ["linux64"]:
-        raise BuildError("--platforms is for the native backend: the pythonfmu FMUs are built for linux64")
-    path = build_fmu(model_name, fmu_dir)
+        return build_native_fmu(model_name, backend_dir(fmu_dir, backend, fmi), platforms, report, fmi)
+    if platforms is not None and list(platforms) != [HOST_PLATFORM[fmi]]:
+        raise BuildError(f"--platforms is for the native backend: the pythonfmu FMUs are built for {HOST_PLATFORM[fmi]}")
+    path = build_fmu(model_name, backend_dir(fmu_dir, backend, fmi), fmi)
     if report is not None:
         report(f"built {path}")
     return [path]
 
 
-def build_all(fmu_dir, names=None, backend=DEFAULT_BACKEND, platforms=None, report=None):
-    """Build the default FMUs (or the named ones) of ``backend`` under ``fmu_dir``; returns their paths."""
+def build_all(fmu_dir, names=None, backend=DEFAULT_BACKEND, platforms=None, report=None, fmi=2):
+    """Build the default FMUs (or the named ones) of ``backend`` and FMI version ``fmi`` under
+    ``fmu_dir``; returns their paths."""
     names = names or [f.model_name for f in FMUS if f.default]
-    return [path for name in names for path in build(name, fmu_dir, backend, platforms, report)]
+    return [path for name in names for path in build(name, fmu_dir, backend, platforms, report, fmi)]
 
 
 def built_info(fmu_path):
@@ -71,16 +87,16 @@ def built_digest(fmu_path):
     return (built_info(fmu_path) or {}).get("source_digest")
 
 
-def current_digest(model_name, backend=DEFAULT_BACKEND):
-    """The source digest an FMU of ``backend`` built now would record."""
+def current_digest(model_name, backend=DEFAULT_BACKEND, fmi=2):
+    """The source digest an FMU of ``backend`` and FMI version ``fmi`` built now would record."""
     if backend == "native":
-        return native_source_digest(model_name)
-    return source_digest(FMUS_BY_NAME[model_name])
+        return native_source_digest(model_name, fmi)
+    return source_digest(FMUS_BY_NAME[model_name], fmi)
 
 
-def is_stale(model_name, fmu_path, backend=DEFAULT_BACKEND):
+def is_stale(model_name, fmu_path, backend=DEFAULT_BACKEND, fmi=2):
     """True if ``fmu_path`` is missing or was built from other sources than the current ones."""
-    return built_digest(fmu_path) != current_digest(model_name, backend)
+    return built_digest(fmu_path) != current_digest(model_name, backend, fmi)
 
 
 class BuiltinFmus:
@@ -91,16 +107,17 @@ class BuiltinFmus:
     names = tuple(FMUS_BY_NAME)
     backends = BACKENDS
     default_backend = DEFAULT_BACKEND
+    fmi_versions = FMI_VERSIONS
 
     def __init__(self, fmu_dir):
         self.fmu_dir = Path(fmu_dir)
 
-    def path(self, name, backend=DEFAULT_BACKEND):
-        """The FMU file of built-in model ``name`` and ``backend``."""
-        path = fmu_path(self.fmu_dir, name, backend)
-        native = backend == "native"
-        if is_stale(name, path, backend) or (native and "linux64" not in built_info(path).get("platforms", [])):
-            build(name, self.fmu_dir, backend, ["linux64"] if native else None)  # what a run needs here
+    def path(self, name, backend=DEFAULT_BACKEND, fmi=2):
+        """The FMU file of built-in model ``name``, ``backend`` and FMI version ``fmi``."""
+        path = fmu_path(self.fmu_dir, name, backend, fmi)
+        native, host = backend == "native", HOST_PLATFORM[check_fmi_version(fmi)]
+        if is_stale(name, path, backend, fmi) or (native and host not in built_info(path).get("platforms", [])):
+            build(name, self.fmu_dir, backend, [host] if native else None, fmi=fmi)  # what a run needs here
         return path
 
     @staticmethod

@@ -1,10 +1,21 @@
-"""Completion of pythonfmu's modelDescription.xml from a model's variable declaration.
+"""The modelDescription.xml of an FMU, FMI 2.0 or 3.0, from a model's variable declaration.
 
 pythonfmu writes no units, no InitialUnknowns and outputs without ``dependencies`` (which
 FMI reads as "depends on every input": false algebraic loops for other masters); fmpy's
-validator rejects such FMUs.  :func:`complete_model_description` keeps pythonfmu's header
-(GUID, CoSimulation flags, log categories) and its value references, and rewrites
-ModelVariables and ModelStructure from :attr:`FmuModel.interface`.
+validator rejects such FMUs.  :func:`complete_model_description` keeps a header (pythonfmu's, or
+the native build's: GUID or instantiation token, CoSimulation flags, log categories) and its
+value references, and rewrites ModelVariables and ModelStructure from
+:attr:`FmuModel.interface`, in the form of the header's FMI version:
+
+========================= ============================== ======================================
+                          FMI 2.0                        FMI 3.0
+========================= ============================== ======================================
+a variable                ``<ScalarVariable><Real/>``    ``<Float64/>`` (Integer: ``<Int32/>``)
+state flags               ``canGetAndSetFMUstate``       ``canGetAndSetFMUState``
+output dependencies       indices (1-based) of variables value references
+ModelStructure            Outputs/Unknown,               Output, InitialUnknown
+                          InitialUnknowns/Unknown
+========================= ============================== ======================================
 """
 from __future__ import annotations
 
@@ -12,13 +23,21 @@ import xml.etree.ElementTree as ET
 
 from ..fmu.interface import INPUT, LOCAL, OUTPUT, PARAMETER, UNITS
 
-#: Capability flags set on the CoSimulation element (the models implement their own state hooks).
+#: Capability flags set on the CoSimulation element (the models implement their own state hooks),
+#: by FMI version
 COSIMULATION_FLAGS = {
-    "canHandleVariableCommunicationStepSize": "true",
-    "canGetAndSetFMUstate": "true",
-    "canSerializeFMUstate": "true",
-    "canBeInstantiatedOnlyOncePerProcess": "false",
+    "2.0": {"canHandleVariableCommunicationStepSize": "true", "canGetAndSetFMUstate": "true",
+            "canSerializeFMUstate": "true", "canBeInstantiatedOnlyOncePerProcess": "false"},
+    "3.0": {"canHandleVariableCommunicationStepSize": "true", "canGetAndSetFMUState": "true",
+            "canSerializeFMUState": "true", "canBeInstantiatedOnlyOncePerProcess": "false",
+            "hasEventMode": "false", "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false"},
 }
+#: FMI 3.0's independent variable, after the model's (its value reference is their count): no
+#: value to get or set, the communication points are the time
+TIME_VARIABLE = lambda vr: {"name": "time", "valueReference": str(vr), "causality": "independent",  # noqa: E731
+                            "variability": "continuous", "description": "Simulation time", "unit": "s"}
+#: the element of a variable type in FMI 3.0
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32"}
 
 
 class ModelDescriptionError(RuntimeError):
@@ -29,14 +48,17 @@ def _number(value):
     return repr(float(value)) if isinstance(value, float) else str(int(value))
 
 
-def _scalar_variable(var, vr):
+def _variable_attributes(var, vr):
     attrib = {"name": var.name, "valueReference": str(vr), "description": var.description,
               "causality": var.causality, "variability": var.variability}
     if var.causality == OUTPUT:
         attrib["initial"] = "calculated"
     elif var.causality in (PARAMETER, LOCAL):
         attrib["initial"] = "exact"
-    sv = ET.Element("ScalarVariable", attrib)
+    return attrib
+
+
+def _value_attributes(var):
     type_attrib = {}
     if var.start is not None:
         type_attrib["start"] = _number(var.start)
@@ -46,36 +68,64 @@ def _scalar_variable(var, vr):
         type_attrib["min"] = _number(var.min)
     if var.max is not None:
         type_attrib["max"] = _number(var.max)
-    ET.SubElement(sv, var.type, type_attrib)
+    return type_attrib
+
+
+def _scalar_variable(var, vr):
+    """FMI 2.0: ``<ScalarVariable ...><Real .../></ScalarVariable>``."""
+    sv = ET.Element("ScalarVariable", _variable_attributes(var, vr))
+    ET.SubElement(sv, var.type, _value_attributes(var))
     return sv
 
 
-def _unit_definitions(interface):
+def _fmi3_variable(var, vr):
+    """FMI 3.0: ``<Float64 .../>`` or ``<Int32 .../>``, the value attributes on the one element."""
+    return ET.Element(FMI3_TYPES[var.type], {**_variable_attributes(var, vr), **_value_attributes(var)})
+
+
+def _unit_definitions(interface, extra=()):
     units = ET.Element("UnitDefinitions")
-    for name in sorted({v.unit for v in interface if v.unit is not None}):
+    for name in sorted({v.unit for v in interface if v.unit is not None} | set(extra)):
         unit = ET.SubElement(units, "Unit", {"name": name})
         ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
     return units
 
 
-def _model_structure(interface):
-    index = {v.name: i + 1 for i, v in enumerate(interface)}
-    structure = ET.Element("ModelStructure")
-    outputs = ET.SubElement(structure, "Outputs")
-    initial = ET.SubElement(structure, "InitialUnknowns")
+def _dependencies(interface, fmi_version):
+    """(output, its dependencies, its initial dependencies) of every output, each a variable's
+    number: its index (1-based) in FMI 2.0, its value reference in FMI 3.0."""
+    index = {v.name: i for i, v in enumerate(interface)}
+    number = (lambda name: index[name] + 1) if fmi_version == "2.0" else index.__getitem__
+    found = []
     for var in interface:
         if var.causality != OUTPUT:
             continue
         for name in var.depends + var.initial_depends:
             expected = INPUT if name in var.depends else PARAMETER
-            if name not in index or interface[index[name] - 1].causality != expected:
+            if name not in index or interface[index[name]].causality != expected:
                 raise ModelDescriptionError(f"output {var.name} depends on {name}, which is not an {expected}")
-        deps = sorted(index[n] for n in var.depends)
-        ET.SubElement(outputs, "Unknown", {"index": str(index[var.name]),
-                                           "dependencies": " ".join(map(str, deps))})
-        init_deps = sorted({index[n] for n in var.depends + var.initial_depends})
-        ET.SubElement(initial, "Unknown", {"index": str(index[var.name]),
-                                           "dependencies": " ".join(map(str, init_deps))})
+        found.append((number(var.name), sorted(number(n) for n in var.depends),
+                      sorted({number(n) for n in var.depends + var.initial_depends})))
+    return found
+
+
+def _numbers(values):
+    return " ".join(map(str, values))
+
+
+def _model_structure(interface, fmi_version="2.0"):
+    structure = ET.Element("ModelStructure")
+    dependencies = _dependencies(interface, fmi_version)
+    if fmi_version == "3.0":  # Output elements, then InitialUnknown elements
+        for tag, which in (("Output", 1), ("InitialUnknown", 2)):
+            for item in dependencies:
+                ET.SubElement(structure, tag, {"valueReference": str(item[0]), "dependencies": _numbers(item[which])})
+        return structure
+    outputs = ET.SubElement(structure, "Outputs")
+    initial = ET.SubElement(structure, "InitialUnknowns")
+    for output, deps, init_deps in dependencies:
+        ET.SubElement(outputs, "Unknown", {"index": str(output), "dependencies": _numbers(deps)})
+        ET.SubElement(initial, "Unknown", {"index": str(output), "dependencies": _numbers(init_deps)})
     return structure
 
 
@@ -85,7 +135,8 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None, 
     Parameters
     ----------
     xml_bytes : bytes
-        modelDescription.xml as written by pythonfmu.
+        modelDescription.xml as written by pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0), or the
+        native build's header; its ``fmiVersion`` chooses the form.
     model_class : type
         The :class:`~dipole_fmu.fmu.models.FmuModel` subclass behind the FMU.
     default_experiment : dict or None
@@ -99,32 +150,38 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None, 
         The completed modelDescription.xml (UTF-8).
     """
     root = ET.fromstring(xml_bytes)
+    fmi_version = root.get("fmiVersion")
+    if fmi_version not in COSIMULATION_FLAGS:
+        raise ModelDescriptionError(f"{model_class.model_name}: fmiVersion {fmi_version!r} is neither 2.0 nor 3.0")
     interface = model_class.interface
     old = root.find("ModelVariables")
-    names = [(sv.get("name"), int(sv.get("valueReference"))) for sv in old]
+    names = [(sv.get("name"), int(sv.get("valueReference"))) for sv in old
+             if fmi_version == "2.0" or sv.get("causality") != "independent"]
     expected = [(v.name, i) for i, v in enumerate(interface)]
     if names != expected:
         raise ModelDescriptionError(
             f"{model_class.model_name}: pythonfmu registered {names}, the declaration is {expected}")
     root.set("description", description or model_class.description)
     cosim = root.find("CoSimulation")
-    for key, value in COSIMULATION_FLAGS.items():
+    for key, value in COSIMULATION_FLAGS[fmi_version].items():
         cosim.set(key, value)
     for tag in ("UnitDefinitions", "DefaultExperiment", "ModelVariables", "ModelStructure"):
         for el in root.findall(tag):
             root.remove(el)
-    # FMI 2.0 element order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories,
+    # element order (both versions): CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories,
     # DefaultExperiment, VendorAnnotations, ModelVariables, ModelStructure.
     position = list(root).index(cosim) + 1
-    root.insert(position, _unit_definitions(interface))
+    root.insert(position, _unit_definitions(interface, ("s",) if fmi_version == "3.0" else ()))
     if default_experiment:
         log_categories = root.find("LogCategories")
         after = list(root).index(log_categories) + 1 if log_categories is not None else position + 1
         root.insert(after, ET.Element("DefaultExperiment",
                                       {k: _number(v) for k, v in default_experiment.items()}))
     variables = ET.SubElement(root, "ModelVariables")
+    if fmi_version == "3.0":  # FMI 3.0 asks for exactly one independent variable
+        variables.append(ET.Element("Float64", TIME_VARIABLE(len(interface))))
     for vr, var in enumerate(interface):
-        variables.append(_scalar_variable(var, vr))
-    root.append(_model_structure(interface))
+        variables.append(_scalar_variable(var, vr) if fmi_version == "2.0" else _fmi3_variable(var, vr))
+    root.append(_model_structure(interface, fmi_version))
     ET.indent(root, "  ")
     return ET.tostring(root, "UTF-8", xml_declaration=True) + b"\n"

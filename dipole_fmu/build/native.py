@@ -6,21 +6,23 @@ For each FMU the build
    sympy graph the library's Python is printed from), and ``model_config.h`` and
    ``model_variables.c`` from the model's variable declaration (:attr:`FmuModel.interface`), so
    that value references, types, causality and start values are those of the pythonfmu FMU;
-2. copies the hand-written C of ``fmu_src/native/`` beside them: the FMI 2.0 layer
-   (``fmi2_cosim.c``), the branch logic (``branch_logic.c``) and the model (:data:`MODEL_SOURCES`),
-   and fmpy's FMI 2.0 headers, into the FMU's ``sources/`` (declared in ``<SourceFiles>``, so that
-   a user on another platform can compile the FMU);
-3. compiles them for each platform (:mod:`.platforms`: linux64, win64, darwin64 and, as an FMU of
-   its own, aarch64-linux) with ``-ffp-contract=off`` and no ``-ffast-math`` (the doubles are
-   those of the Python); each binary exports the FMI functions only, and the linux64 one links
-   libc and libm only;
+2. copies the hand-written C of ``fmu_src/native/`` beside them: the co-simulation layer
+   (``instance.c``, the same for both FMI versions) under the thin layer of the FMI version
+   (``fmi2_cosim.c`` or ``fmi3_cosim.c``), the branch logic (``branch_logic.c``) and the model
+   (:data:`MODEL_SOURCES`), and fmpy's headers of that version, into the FMU's ``sources/``
+   (declared in ``<SourceFiles>`` for FMI 2.0, in ``sources/buildDescription.xml`` for FMI 3.0, so
+   that a user on another platform can compile the FMU);
+3. compiles them for each platform (:mod:`.platforms`: FMI 2.0's linux64, win64, darwin64 and, as
+   an FMU of its own, aarch64-linux; FMI 3.0's five platform tuples in one FMU) with
+   ``-ffp-contract=off`` and no ``-ffast-math`` (the doubles are those of the Python); each binary
+   exports the FMI functions only, and the Linux ones link libc and libm only;
 4. writes the modelDescription from the same declaration (:mod:`.model_description`) and
    validates the FMU with ``fmpy.validate_fmu``.
 
 A model has the same name in both backends (modelName, modelIdentifier and file name): they are
 one model, whose results agree (tested), so one reference result per model name serves both.
 The backend is told by the ``generationTool`` and the folder: ``dipole-fmu build --backend
-native`` writes ``out/fmus/native/<model>.fmu``.
+native`` writes ``out/fmus/native/<model>.fmu``, with ``--fmi 3`` ``out/fmus/fmi3/native/<model>.fmu``.
 """
 from __future__ import annotations
 
@@ -38,9 +40,9 @@ from ..fmu.interface import INPUT, INTEGER, LOCAL, OUTPUT, PARAMETER
 from ..fmu.models import MODELS
 from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, fmu_source_dir
 from .model_description import complete_model_description
-from .platforms import PLATFORMS
+from .platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
 
-#: the C files of each model in fmu_src/native/ (compiled beside fmi2_cosim.c)
+#: the C files of each model in fmu_src/native/ (compiled beside the FMI layer)
 MODEL_SOURCES = {
     "DipoleUnicycleController": ("controller.c", "unicycle_controller.c"),
     "DipoleBrockettController": ("controller.c", "brockett_controller.c"),
@@ -49,10 +51,13 @@ MODEL_SOURCES = {
     "BrockettPlant": ("plants.c",),
     "FaultyUnicyclePlant": ("plants.c",),
 }
-#: hand-written C shared by every native FMU
-COMMON_SOURCES = ("fmi2_cosim.c", "branch_logic.c")
-COMMON_HEADERS = ("model.h", "branch_logic.h", "controller.h")
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: hand-written C shared by every native FMU, and the FMI layer and fmpy's headers of each version
+COMMON_SOURCES = ("instance.c", "branch_logic.c")
+COMMON_HEADERS = ("model.h", "instance.h", "branch_logic.h", "controller.h")
+FMI_LAYER = {2: "fmi2_cosim.c", 3: "fmi3_cosim.c"}
+FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+               3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+FMI_VERSIONS = tuple(FMI_LAYER)
 GENERATION_TOOL = f"dipole-fmu {__version__} (native C)"
 
 _CAUSALITY = {INPUT: "CAUSALITY_INPUT", OUTPUT: "CAUSALITY_OUTPUT", PARAMETER: "CAUSALITY_PARAMETER",
@@ -65,7 +70,7 @@ def native_source_dir():
 
 
 def fmi_headers_dir():
-    """fmpy's copy of the FMI 2.0 headers."""
+    """fmpy's copy of the FMI 2.0 and 3.0 headers."""
     import fmpy
     return Path(fmpy.__file__).parent / "c-code"
 
@@ -77,11 +82,11 @@ def _generator_files():
         (package / "fmu").glob("*.py"))
 
 
-def native_source_digest(model_name):
-    """Content hash of everything that goes into one native FMU."""
-    h = hashlib.sha256(model_name.encode() + b"\0" + GENERATION_TOOL.encode() + b"\0")
+def native_source_digest(model_name, fmi=2):
+    """Content hash of everything that goes into one native FMU of FMI version ``fmi``."""
+    h = hashlib.sha256(model_name.encode() + b"\0" + GENERATION_TOOL.encode() + b"\0" + str(fmi).encode() + b"\0")
     files = sorted(native_source_dir().glob("*.[ch]")) + _generator_files()
-    files += [fmi_headers_dir() / n for n in FMI_HEADERS]
+    files += [fmi_headers_dir() / n for n in FMI_HEADERS[fmi]]
     for path in files:
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()
@@ -119,8 +124,21 @@ def model_variables_source(model_class):
                       '#include "model.h"', "", "const VariableInfo model_variables[N_VARIABLES] = {", *rows, "};", ""])
 
 
-def stage_sources(model_name, sources: Path, model_guid):
-    """Write every source of one native FMU into ``sources``; returns the C files to compile."""
+def build_description(model_name, c_files):
+    """FMI 3.0's ``sources/buildDescription.xml``: the C files of one build configuration."""
+    root = ET.Element("fmiBuildDescription", {"fmiVersion": "3.0"})
+    config = ET.SubElement(root, "BuildConfiguration", {"modelIdentifier": model_name})
+    files = ET.SubElement(config, "SourceFileSet", {"language": "C99"})
+    for name in c_files:
+        ET.SubElement(files, "SourceFile", {"name": name})
+    ET.SubElement(files, "IncludeDirectory", {"name": "."})
+    ET.indent(root, "  ")
+    return ET.tostring(root, "UTF-8", xml_declaration=True) + b"\n"
+
+
+def stage_sources(model_name, sources: Path, model_guid, fmi=2):
+    """Write every source of one native FMU of FMI version ``fmi`` into ``sources``; returns the C
+    files to compile."""
     from . import codegen
 
     sources.mkdir(parents=True, exist_ok=True)
@@ -130,15 +148,33 @@ def stage_sources(model_name, sources: Path, model_guid):
                  "model_variables.c": model_variables_source(model_class)}
     for name, text in generated.items():
         (sources / name).write_text(text)
-    for name in (*COMMON_SOURCES, *COMMON_HEADERS, *MODEL_SOURCES[model_name]):
+    for name in (FMI_LAYER[fmi], *COMMON_SOURCES, *COMMON_HEADERS, *MODEL_SOURCES[model_name]):
         shutil.copy2(native_source_dir() / name, sources / name)
-    for name in FMI_HEADERS:
+    for name in FMI_HEADERS[fmi]:
         shutil.copy2(fmi_headers_dir() / name, sources / name)
-    return [*COMMON_SOURCES, *MODEL_SOURCES[model_name], "formulas.c", "model_variables.c"]
+    c_files = [FMI_LAYER[fmi], *COMMON_SOURCES, *MODEL_SOURCES[model_name], "formulas.c", "model_variables.c"]
+    if fmi == 3:
+        (sources / "buildDescription.xml").write_bytes(build_description(model_name, c_files))
+    return c_files
 
 
-def _description_header(model_name, model_guid, c_files):
-    """The modelDescription's header: what pythonfmu writes for its FMUs, for the native binary."""
+def _description_header(model_name, model_guid, c_files, fmi=2):
+    """The modelDescription's header: what pythonfmu writes for its FMUs, for the native binary
+    (FMI 3.0: its instantiation token, no SourceFiles)."""
+    if fmi == 3:
+        root = ET.Element("fmiModelDescription", {
+            "fmiVersion": "3.0", "modelName": model_name, "instantiationToken": model_guid,
+            "generationTool": GENERATION_TOOL, "variableNamingConvention": "structured"})
+        ET.SubElement(root, "CoSimulation", {"modelIdentifier": model_name, "needsExecutionTool": "false"})
+        categories = ET.SubElement(root, "LogCategories")
+        for status in ("Warning", "Discard", "Error", "Fatal"):
+            ET.SubElement(categories, "Category", {"name": f"logStatus{status}",
+                                                   "description": f"Log messages with fmi3{status} status."})
+        ET.SubElement(categories, "Category", {"name": "logAll", "description": "Log all messages."})
+        variables = ET.SubElement(root, "ModelVariables")
+        for vr, var in enumerate(MODELS[model_name].interface):
+            ET.SubElement(variables, "Float64", {"name": var.name, "valueReference": str(vr)})
+        return ET.tostring(root, "UTF-8")
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": model_name, "guid": model_guid, "generationTool": GENERATION_TOOL,
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
@@ -159,30 +195,33 @@ def _description_header(model_name, model_guid, c_files):
     return ET.tostring(root, "UTF-8")
 
 
-def choose_platforms(platforms=None):
-    """The platforms to build and those skipped (name -> why).
+def choose_platforms(platforms=None, fmi=2):
+    """The platforms of FMI version ``fmi`` to build and those skipped (name -> why).
 
-    ``None``: every platform whose toolchain is here (linux64 must be); a list: exactly those, each
-    of which must be buildable (:class:`BuildError` naming what to install otherwise)."""
+    ``None``: every platform whose toolchain is here (this machine's must be); a list: exactly
+    those, each of which must be buildable (:class:`BuildError` naming what to install otherwise)."""
+    known = PLATFORMS_BY_FMI[fmi]
     if platforms is None:
-        skipped = {name: p.missing() for name, p in PLATFORMS.items() if p.missing()}
-        if "linux64" in skipped:
-            raise BuildError(skipped["linux64"])
-        return [name for name in PLATFORMS if name not in skipped], skipped
+        skipped = {name: p.missing() for name, p in known.items() if p.missing()}
+        if HOST_PLATFORM[fmi] in skipped:
+            raise BuildError(skipped[HOST_PLATFORM[fmi]])
+        return [name for name in known if name not in skipped], skipped
     for name in platforms:
-        if name not in PLATFORMS:
-            raise BuildError(f"unknown platform {name!r}; choose from {', '.join(PLATFORMS)}")
-        reason = PLATFORMS[name].missing()
+        if name not in known:
+            raise BuildError(f"unknown FMI {fmi}.0 platform {name!r}; choose from {', '.join(known)}")
+        reason = known[name].missing()
         if reason:
             raise BuildError(f"platform {name} cannot be built here: {reason}")
     return list(dict.fromkeys(platforms)), {}
 
 
-def build_native_fmu(model_name, out_dir, platforms=None, report=None):
-    """Build one native FMU into ``out_dir`` for ``platforms`` (:func:`choose_platforms`).
+def build_native_fmu(model_name, out_dir, platforms=None, report=None, fmi=2):
+    """Build one native FMU of FMI version ``fmi`` (2 or 3) into ``out_dir`` for ``platforms``
+    (:func:`choose_platforms`).
 
-    The linux64, win64 and darwin64 binaries go into ``out_dir/<model_name>.fmu``; an aarch64-linux
-    binary into its own FMU, ``out_dir/aarch64-linux/<model_name>.fmu`` (in its binaries/linux64).
+    FMI 2.0: the linux64, win64 and darwin64 binaries go into ``out_dir/<model_name>.fmu``; an
+    aarch64-linux binary into its own FMU, ``out_dir/aarch64-linux/<model_name>.fmu`` (in its
+    binaries/linux64). FMI 3.0: every platform tuple into ``out_dir/<model_name>.fmu``.
     Every binary is compiled in this call from the same staged sources; ``report(line)`` hears
     what was built and what was skipped and why.
 
@@ -191,25 +230,26 @@ def build_native_fmu(model_name, out_dir, platforms=None, report=None):
     list of pathlib.Path
         The FMUs written.
     """
-    chosen, skipped = choose_platforms(platforms)
-    digest = native_source_digest(model_name)
+    chosen, skipped = choose_platforms(platforms, fmi)
+    known = PLATFORMS_BY_FMI[fmi]
+    digest = native_source_digest(model_name, fmi)
     model_guid = guid(digest)
     out_dir = Path(out_dir)
     written = []
     with tempfile.TemporaryDirectory(prefix="dipole_fmu_native_") as tmp:
         sources = Path(tmp) / "sources"
-        c_files = stage_sources(model_name, sources, model_guid)
+        c_files = stage_sources(model_name, sources, model_guid, fmi)
         binaries = {}
         for name in chosen:
-            platform = PLATFORMS[name]
+            platform = known[name]
             binaries[name] = platform.compile(sources, c_files, Path(tmp) / f"{name}{platform.suffix}",
                                               f"{model_name}{platform.suffix}")
-        together = [n for n in chosen if not PLATFORMS[n].separate]
+        together = [n for n in chosen if not known[n].separate]
         groups = ([(together, out_dir)] if together else []) + [
-            ([n], out_dir / n) for n in chosen if PLATFORMS[n].separate]
+            ([n], out_dir / n) for n in chosen if known[n].separate]
         for names, folder in groups:
             written.append(_package(model_name, model_guid, digest, sources, c_files,
-                                    {n: binaries[n] for n in names}, folder, Path(tmp)))
+                                    {n: binaries[n] for n in names}, folder, Path(tmp), fmi))
     if report is not None:
         for path in written:
             report(f"built {path}")
@@ -218,24 +258,25 @@ def build_native_fmu(model_name, out_dir, platforms=None, report=None):
     return written
 
 
-def _package(model_name, model_guid, digest, sources, c_files, binaries, folder, tmp):
+def _package(model_name, model_guid, digest, sources, c_files, binaries, folder, tmp, fmi=2):
     """One FMU: sources, the given binaries, modelDescription, build record; validated."""
     from fmpy.validation import validate_fmu
 
     description = MODELS[model_name].description
-    if "aarch64-linux" in binaries:
+    if fmi == 2 and "aarch64-linux" in binaries:
         description += " (aarch64 Linux binary, in binaries/linux64)"
     stage = tmp / f"fmu_{'_'.join(binaries)}"
     shutil.copytree(sources, stage / "sources")
     for name, binary in binaries.items():
-        platform = PLATFORMS[name]
+        platform = PLATFORMS_BY_FMI[fmi][name]
         target = stage / "binaries" / platform.folder / f"{model_name}{platform.suffix}"
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(binary, target)
-    xml = complete_model_description(_description_header(model_name, model_guid, c_files), MODELS[model_name],
+    xml = complete_model_description(_description_header(model_name, model_guid, c_files, fmi), MODELS[model_name],
                                      FMUS_BY_NAME[model_name].default_experiment, description)
     (stage / "modelDescription.xml").write_bytes(xml)
-    info = {"model_name": model_name, "source_digest": digest, "backend": "native", "platforms": list(binaries)}
+    info = {"model_name": model_name, "source_digest": digest, "backend": "native", "fmi_version": f"{fmi}.0",
+            "platforms": list(binaries)}
     (stage / BUILD_INFO).parent.mkdir(parents=True)
     (stage / BUILD_INFO).write_text(json.dumps(info, indent=2))
     target = tmp / f"{model_name}_{'_'.join(binaries)}.fmu"

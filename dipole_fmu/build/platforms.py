@@ -1,5 +1,7 @@
 """The platforms a native FMU is compiled for, and their toolchains.
 
+FMI 2.0 (:data:`PLATFORMS`):
+
 =============== ========================= ======================================================
 platform        binary                    toolchain (how to install it)
 =============== ========================= ======================================================
@@ -14,6 +16,11 @@ aarch64-linux   binaries/linux64/M.so     aarch64-linux-gnu-gcc (Debian gcc-aarc
                 in a separate FMU         FMI 2.0 names no folder for ARM and fmpy on aarch64
                                           loads binaries/linux64
 =============== ========================= ======================================================
+
+FMI 3.0 (:data:`FMI3_PLATFORMS`) names a folder for each platform tuple, so one FMU holds them all,
+each binary for one architecture (no universal Mach-O): ``x86_64-linux``, ``x86_64-windows``,
+``x86_64-darwin``, ``aarch64-darwin`` and ``aarch64-linux``, with the toolchains of the FMI 2.0
+platforms above (zig alone for the two darwin tuples).
 
 Every binary is compiled from the same staged sources with the same floating-point flags
 (``-ffp-contract=off``, no ``-ffast-math``).
@@ -83,17 +90,20 @@ class Platform:
     def compiler(self):
         return {"win64": "x86_64-w64-mingw32-gcc", "aarch64-linux": "aarch64-linux-gnu-gcc"}.get(self.name)
 
-    def compile(self, sources: Path, c_files, target: Path, target_name):
+    def compile(self, sources: Path, c_files, target: Path, target_name, arch=None):
         """Compile the staged ``sources`` into the shared library ``target``, whose name in the FMU is
-        ``target_name`` (a Mach-O library carries its own name)."""
+        ``target_name`` (a Mach-O library carries its own name); ``arch`` (darwin64 only): one
+        architecture, ``x86_64`` or ``aarch64``, instead of the universal library of both."""
         inputs = ["-I", str(sources), *(str(sources / f) for f in c_files)]
-        if self.name == "darwin64":  # one Mach-O per architecture, merged
+        if self.name == "darwin64":  # one Mach-O per architecture, merged unless one is asked for
             thin = []
-            for arch in ("x86_64", "aarch64"):
-                out = target.with_suffix(f".{arch}.dylib")
-                _run([zig(), "cc", "-target", f"{arch}-macos", *COMMON_FLAGS, "-fPIC", "-shared", "-fvisibility=hidden",
+            for one in (arch,) if arch else ("x86_64", "aarch64"):
+                out = target if arch else target.with_suffix(f".{one}.dylib")
+                _run([zig(), "cc", "-target", f"{one}-macos", *COMMON_FLAGS, "-fPIC", "-shared", "-fvisibility=hidden",
                       f"-Wl,-install_name,@rpath/{target_name}", *inputs, "-o", str(out)], target)
                 thin.append(str(out))
+            if arch:
+                return target
             _run([llvm_lipo(), "-create", *thin, "-output", str(target)], target)
             for out in thin:
                 os.remove(out)
@@ -119,3 +129,43 @@ PLATFORMS = {p.name: p for p in (
     Platform("darwin64", "darwin64", ".dylib", "pip install ziglang; Debian: apt-get install llvm"),
     Platform("aarch64-linux", "linux64", ".so", "Debian: apt-get install gcc-aarch64-linux-gnu", separate=True),
 )}
+
+
+@dataclass(frozen=True)
+class Fmi3Platform:
+    """One FMI 3.0 platform tuple (its binary goes into ``binaries/<name>/``), compiled with the
+    toolchain of an FMI 2.0 platform (``arch``: the one architecture of a darwin tuple)."""
+
+    name: str
+    toolchain: str  # a key of PLATFORMS
+    arch: str = None
+    separate = False  # every tuple has its own folder in the one FMU
+
+    @property
+    def folder(self):
+        return self.name
+
+    @property
+    def suffix(self):
+        return PLATFORMS[self.toolchain].suffix
+
+    def missing(self):
+        """Why this platform cannot be built here (None: it can)."""
+        if self.arch:  # a thin Mach-O: zig alone
+            return None if zig() else "no zig (pip install ziglang)"
+        return PLATFORMS[self.toolchain].missing()
+
+    def compile(self, sources: Path, c_files, target: Path, target_name):
+        return PLATFORMS[self.toolchain].compile(sources, c_files, target, target_name, self.arch)
+
+
+FMI3_PLATFORMS = {p.name: p for p in (
+    Fmi3Platform("x86_64-linux", "linux64"),
+    Fmi3Platform("x86_64-windows", "win64"),
+    Fmi3Platform("x86_64-darwin", "darwin64", "x86_64"),
+    Fmi3Platform("aarch64-darwin", "darwin64", "aarch64"),
+    Fmi3Platform("aarch64-linux", "aarch64-linux"),
+)}
+#: the platforms of each FMI version (2 or 3), and the one of this machine (x86_64 Linux)
+PLATFORMS_BY_FMI = {2: PLATFORMS, 3: FMI3_PLATFORMS}
+HOST_PLATFORM = {2: "linux64", 3: "x86_64-linux"}

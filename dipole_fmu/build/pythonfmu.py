@@ -1,20 +1,24 @@
-"""Build the pythonfmu FMUs, self-contained, with a complete modelDescription.
+"""Build the pythonfmu FMUs (FMI 2.0, with pythonfmu) and the pythonfmu3 FMUs (FMI 3.0, with
+pythonfmu3, its fork), self-contained, with a complete modelDescription.
 
 For each FMU the build
 
 1. copies the library modules the FMU needs (:data:`CORE_FILES`) into a package with a
    content-addressed name ``dipole_core_<hash>``, and writes the FMU's script from
-   ``fmu_src/fmu_script.py.template`` as a module ``<Model>_<hash>`` importing that package.  The FMU then runs where dipole_fmu is not
+   ``fmu_src/fmu_script.py.template`` (FMI 3.0: ``fmu_script3.py.template``) as a module
+   ``<Model>_<hash>`` importing that package.  The FMU then runs where dipole_fmu is not
    installed, and FMUs built from different sources never share cached modules in one
    process (Python caches modules by name; FMUs built from the same sources share them
    harmlessly);
-2. runs pythonfmu's ``FmuBuilder`` (which zips the script, the bundle and its binaries);
+2. runs pythonfmu's (or pythonfmu3's) ``FmuBuilder`` (which zips the script, the bundle and its
+   binaries);
 3. rewrites modelDescription.xml with :func:`complete_model_description` (units,
    descriptions, start values, ModelStructure with true dependencies, InitialUnknowns);
-4. replaces the linux64 binary by the status shim (``fmu_src/fmi2_status_shim.c``, compiled
-   here with the C compiler) that forwards to pythonfmu's binary and turns the problems the
-   model logs as errors into fmi2Error (a C compiler is a prerequisite: without one the build
-   stops with a one-line :class:`BuildError`, rather than ship an FMU with another error contract);
+4. replaces the linux64 (FMI 3.0: x86_64-linux) binary by the status shim
+   (``fmu_src/fmi2_status_shim.c``, ``fmi3_status_shim.c``, compiled here with the C compiler)
+   that forwards to pythonfmu's binary and turns the problems the model logs as errors into
+   fmi2Error or fmi3Error (a C compiler is a prerequisite: without one the build stops with a
+   one-line :class:`BuildError`, rather than ship an FMU with another error contract);
 5. validates the result with ``fmpy.validate_fmu`` and refuses to leave an invalid FMU.
 """
 import hashlib
@@ -26,6 +30,7 @@ import sys
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 from fmpy.validation import validate_fmu
@@ -41,30 +46,50 @@ CORE_FILES = (
     "core/__init__.py", "core/fields.py", "core/plants.py", "core/generated_formulas.py", "core/problems.py",
     "core/unicycle.py", "core/brockett.py", "core/polar.py",
     "fmu/__init__.py", "fmu/interface.py", "fmu/model.py", "fmu/controllers.py", "fmu/plants.py", "fmu/models.py",
-    "fmu/slave.py",
+    "fmu/forwarding.py", "fmu/slave.py", "fmu/slave3.py",
 )
-SHIM_SOURCE = "fmi2_status_shim.c"
 SHIM_INFO = "resources/dipole_shim.txt"
-SCRIPT_TEMPLATE = "fmu_script.py.template"
 
 
-def source_digest(source: FmuSource):
-    """Content hash of everything that goes into one FMU (library files, script template, shim)."""
-    h = hashlib.sha256()
+@dataclass(frozen=True)
+class PythonFmiVersion:
+    """What differs between the FMI 2.0 build (pythonfmu) and the FMI 3.0 one (pythonfmu3)."""
+
+    builder: str  # the module of FmuBuilder
+    template: str  # the FMU script's template in fmu_src/
+    shim: str  # the status shim's source in fmu_src/
+    platform: str  # the binaries/ folder of this machine
+    token: str  # the modelDescription attribute the shim checks at instantiation
+
+
+VERSIONS = {
+    2: PythonFmiVersion("pythonfmu.builder", "fmu_script.py.template", "fmi2_status_shim.c", "linux64", "guid"),
+    3: PythonFmiVersion("pythonfmu3.builder", "fmu_script3.py.template", "fmi3_status_shim.c", "x86_64-linux",
+                        "instantiationToken"),
+}
+SHIM_SOURCE = VERSIONS[2].shim
+SCRIPT_TEMPLATE = VERSIONS[2].template
+
+
+def source_digest(source: FmuSource, fmi=2):
+    """Content hash of everything that goes into one FMU of FMI version ``fmi`` (library files,
+    script template, shim)."""
+    version = VERSIONS[fmi]
+    h = hashlib.sha256(b"" if fmi == 2 else b"fmi3\0")
     for rel in CORE_FILES:
         h.update(rel.encode() + b"\0" + (PACKAGE_ROOT / rel).read_bytes() + b"\0")
-    h.update(source.model_name.encode() + b"\0" + (fmu_source_dir() / SCRIPT_TEMPLATE).read_bytes())
-    h.update((fmu_source_dir() / SHIM_SOURCE).read_bytes())
+    h.update(source.model_name.encode() + b"\0" + (fmu_source_dir() / version.template).read_bytes())
+    h.update((fmu_source_dir() / version.shim).read_bytes())
     return h.hexdigest()
 
 
-def compile_shim(target):
-    """Compile the status shim into ``target`` (a shared library)."""
+def compile_shim(target, fmi=2):
+    """Compile the status shim of FMI version ``fmi`` into ``target`` (a shared library)."""
     import fmpy
 
     compiler = c_compiler()
     headers = Path(fmpy.__file__).parent / "c-code"
-    cmd = [compiler, "-shared", "-fPIC", "-O2", "-I", str(headers), str(fmu_source_dir() / SHIM_SOURCE),
+    cmd = [compiler, "-shared", "-fPIC", "-O2", "-I", str(headers), str(fmu_source_dir() / VERSIONS[fmi].shim),
            "-ldl", "-o", str(target)]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
@@ -83,7 +108,7 @@ def script_module(model_name, digest):
     return f"{model_name}_{digest[:12]}"
 
 
-def _stage(source: FmuSource, digest, stage_dir: Path):
+def _stage(source: FmuSource, digest, stage_dir: Path, template=SCRIPT_TEMPLATE):
     package = bundle_name(digest)
     core = stage_dir / package
     for rel in CORE_FILES:
@@ -93,7 +118,7 @@ def _stage(source: FmuSource, digest, stage_dir: Path):
     (core / "__init__.py").write_text(
         f'"""dipole_fmu library modules bundled into the FMU (source digest {digest[:12]})."""\n')
     script = stage_dir / f"{script_module(source.model_name, digest)}.py"
-    template = string.Template((fmu_source_dir() / SCRIPT_TEMPLATE).read_text())
+    template = string.Template((fmu_source_dir() / template).read_text())
     script.write_text(template.substitute(model_name=source.model_name, package=package,
                                           model_class=MODELS[source.model_name].__name__))
     return script, core
@@ -117,8 +142,8 @@ def _forget_modules(prefixes):
             del sys.modules[name]
 
 
-def build_fmu(model_name, out_dir):
-    """Build one FMU.
+def build_fmu(model_name, out_dir, fmi=2):
+    """Build one FMU of FMI version ``fmi`` (2: pythonfmu, 3: pythonfmu3).
 
     Parameters
     ----------
@@ -126,47 +151,59 @@ def build_fmu(model_name, out_dir):
         One of :data:`FMUS_BY_NAME`.
     out_dir : path-like
         Destination directory (created if needed).
+    fmi : int
+        2 or 3.
 
     Returns
     -------
     pathlib.Path
         Path of the ``<model_name>.fmu`` written.
     """
-    from pythonfmu.builder import FmuBuilder
+    import importlib
 
+    version = VERSIONS[fmi]
     source = FMUS_BY_NAME[model_name]
     model_class = MODELS[model_name]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    digest = source_digest(source)
+    digest = source_digest(source, fmi)
+    try:
+        builder = importlib.import_module(version.builder).FmuBuilder
+    except ImportError:
+        raise BuildError(f"{model_name}: FMI {fmi}.0 FMUs of the python backend are built with "
+                         f"{version.builder.split('.')[0]}, which is not installed (pip install "
+                         f"{version.builder.split('.')[0]})") from None
     with tempfile.TemporaryDirectory(prefix="dipole_fmu_build_") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
-        script, core = _stage(source, digest, stage)
+        script, core = _stage(source, digest, stage, version.template)
         target = Path(tmp) / f"{model_name}.fmu"
         path_before = list(sys.path)
         try:
-            FmuBuilder.build_FMU(script, dest=target, project_files=[core])
+            # (pythonfmu writes the file it is given, pythonfmu3 <model>.fmu into the folder it is given)
+            built = builder.build_FMU(script, dest=target if fmi == 2 else Path(tmp) / "built", project_files=[core])
         except Exception as exc:  # pythonfmu raises bare exceptions; name the FMU
-            raise BuildError(f"{model_name}: pythonfmu build failed: {exc}") from exc
+            raise BuildError(f"{model_name}: {version.builder.split('.')[0]} build failed: {exc}") from exc
         finally:
             sys.path[:] = path_before
             _forget_modules([script.stem, bundle_name(digest)])
+        if fmi == 3:
+            shutil.move(str(built), target)
         with zipfile.ZipFile(target) as z:
             xml = z.read("modelDescription.xml")
-            linux = f"binaries/linux64/{model_name}.so"
+            linux = f"binaries/{version.platform}/{model_name}.so"
             pythonfmu_binary = z.read(linux)
         replacements = {
             "modelDescription.xml": complete_model_description(xml, model_class, source.default_experiment),
         }
         shim = Path(tmp) / "shim.so"
-        compile_shim(shim)
+        compile_shim(shim, fmi)
         names = [v.name for v in model_class.interface]
         replacements[linux] = shim.read_bytes()
-        replacements[f"binaries/linux64/{model_name}.pythonfmu.so"] = pythonfmu_binary
-        guid = ET.fromstring(replacements["modelDescription.xml"]).get("guid")
-        replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n{guid}\n"
-        info = {"model_name": model_name, "source_digest": digest, "backend": "python",
+        replacements[f"binaries/{version.platform}/{model_name}.pythonfmu.so"] = pythonfmu_binary
+        token = ET.fromstring(replacements["modelDescription.xml"]).get(version.token)
+        replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n{token}\n" + (f"{len(names)}\n" if fmi == 3 else "")
+        info = {"model_name": model_name, "source_digest": digest, "backend": "python", "fmi_version": f"{fmi}.0",
                 "bundle": bundle_name(digest), "status_shim": True}
         replacements[BUILD_INFO] = json.dumps(info, indent=2)
         _rewrite_zip(target, replacements)

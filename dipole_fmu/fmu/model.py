@@ -20,6 +20,8 @@ ERROR = 3
 #: ``Mode`` of fmu_src/native/model.h, with the same names in messages
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED = range(4)
 MODE_NAMES = ("instantiated", "initialization mode", "step mode", "terminated")
+#: the call that restores a state, as each FMI version spells it (in messages)
+SET_STATE_CALL = {"fmi2": "fmi2SetFMUstate", "fmi3": "fmi3SetFMUState"}
 
 
 def is_finite_number(value):
@@ -46,9 +48,11 @@ class FmuModel:
         if "interface" in cls.__dict__ and ERROR_REPORTING not in cls.interface:
             cls.interface = cls.interface + (ERROR_REPORTING,)
 
-    def __init__(self, log=None):
+    def __init__(self, log=None, fmi="fmi2"):
         #: ``log(message, status)`` of the pythonfmu slave (messages reach the host's FMI logger)
         self.log = log or (lambda message, status=None: None)
+        #: the FMI version's prefix of the call names in messages: ``"fmi2"`` or ``"fmi3"``
+        self.fmi = fmi
         self.variables = {v.name: v for v in self.interface}
         self.values = {v.name: v.start for v in self.interface if v.causality != OUTPUT}
         #: the FMI mode: INSTANTIATED, INITIALIZATION, STEP or TERMINATED
@@ -67,10 +71,11 @@ class FmuModel:
         return self.mode == TERMINATED
 
     def in_mode(self, call, *modes):
-        """True if the FMU is in one of ``modes``; else the call is refused (fmi2Error) naming it."""
+        """True if the FMU is in one of ``modes``; else the call (``call``: its name without the
+        version's prefix) is refused (an error) naming it."""
         if self.mode in modes:
             return True
-        return self.refuse(f"{self.model_name}: {call}: not allowed in {MODE_NAMES[self.mode]}")
+        return self.refuse(f"{self.model_name}: {self.fmi}{call}: not allowed in {MODE_NAMES[self.mode]}")
 
     # -- hooks -------------------------------------------------------------------------
     def reset_internal(self):
@@ -126,7 +131,7 @@ class FmuModel:
         if causality == OUTPUT:
             return self.refuse(f"{self.model_name}: output {name} cannot be set")
         if self.mode == TERMINATED:
-            return self.refuse(f"{self.model_name}: {name} cannot be set after fmi2Terminate")
+            return self.refuse(f"{self.model_name}: {name} cannot be set after {self.fmi}Terminate")
         if causality == PARAMETER and var.variability == FIXED and self.initialized:
             return self.refuse(f"{self.model_name}: parameter {name} is fixed and cannot be set after initialization")
         if var.type == REAL and not math.isfinite(value):
@@ -149,18 +154,18 @@ class FmuModel:
 
     def setup_experiment(self):
         """fmi2SetupExperiment: allowed only before initialization mode."""
-        return self.in_mode("fmi2SetupExperiment", INSTANTIATED)
+        return self.in_mode("SetupExperiment", INSTANTIATED)
 
     def enter_initialization_mode(self):
-        """fmi2EnterInitializationMode."""
-        if self.in_mode("fmi2EnterInitializationMode", INSTANTIATED):
+        """fmi2EnterInitializationMode or fmi3EnterInitializationMode."""
+        if self.in_mode("EnterInitializationMode", INSTANTIATED):
             self.mode = INITIALIZATION
             return True
         return False
 
     def exit_initialization_mode(self):
         """Check the parameters (the message names the bad ones) and leave initialization."""
-        if not self.in_mode("fmi2ExitInitializationMode", INITIALIZATION):
+        if not self.in_mode("ExitInitializationMode", INITIALIZATION):
             return False
         problems = self.parameter_problems()
         if problems:
@@ -178,7 +183,7 @@ class FmuModel:
         initialization, or while tunable parameters set since the last step form an invalid
         combination (the values stay, so that the host can correct them)."""
         if self.terminated:
-            self.refuse(f"{self.model_name}: doStep at t={current_time!r} after fmi2Terminate")
+            self.refuse(f"{self.model_name}: doStep at t={current_time!r} after {self.fmi}Terminate")
             return True
         if not self.initialized:
             self.refuse(f"{self.model_name}: doStep at t={current_time!r} before a successful initialization")
@@ -199,7 +204,7 @@ class FmuModel:
     def terminate(self):
         """fmi2Terminate (from initialization or step mode): no doStep and no set is accepted
         afterwards (until fmi2Reset)."""
-        if self.in_mode("fmi2Terminate", INITIALIZATION, STEP):
+        if self.in_mode("Terminate", INITIALIZATION, STEP):
             self.mode = TERMINATED
 
     def get_state(self):
@@ -253,7 +258,7 @@ class FmuModel:
         and the current state kept."""
         problems = self.state_problems(state)
         if problems:
-            return self.refuse(f"{self.model_name}: fmi2SetFMUstate refused: " + "; ".join(problems))
+            return self.refuse(f"{self.model_name}: {SET_STATE_CALL[self.fmi]} refused: " + "; ".join(problems))
         reporting = self.values.get(ERROR_REPORTING.name)
         self.values = dict(state["values"])
         self.values[ERROR_REPORTING.name] = reporting  # the shim's setting, not the saved one's

@@ -9,6 +9,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from .forwarding import KINDS, ForwardingSlave, getter, setter
 from .interface import INTEGER
 
 _SCRIPT_NAMESPACES = []
@@ -50,7 +51,7 @@ def register_interface(slave, model):
         ))
 
 
-class ModelSlave(Fmi2Slave):
+class ModelSlave(ForwardingSlave, Fmi2Slave):
     """The pythonfmu slave of every FMU here: forwards each FMI call to :attr:`model_class`.
 
     An FMU script only names the model: ``class DipoleUnicycleController(ModelSlave):
@@ -60,14 +61,16 @@ class ModelSlave(Fmi2Slave):
 
     #: the :class:`~dipole_fmu.fmu.models.FmuModel` subclass behind the FMU
     model_class = None
+    types = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
+    calls = {"real": ("fmi2GetReal", "fmi2SetReal"), "integer": ("fmi2GetInteger", "fmi2SetInteger"),
+             "boolean": ("fmi2GetBoolean", "fmi2SetBoolean"), "string": ("fmi2GetString", "fmi2SetString")}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.description = self.model_class.description
         self.model = self.model_class(log=lambda message, status=0: self.log(message, Fmi2Status(status)))
         register_interface(self, self.model)
-        #: the names of the Real and Integer variables by value reference (the calls' fast path)
-        self._names = {kind: {vr: v.name for vr, v in self.vars.items() if type(v) is kind} for kind in (Real, Integer)}
+        self.index_variables()
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.model.setup_experiment()
@@ -75,14 +78,8 @@ class ModelSlave(Fmi2Slave):
     def enter_initialization_mode(self):
         self.model.enter_initialization_mode()
 
-    def exit_initialization_mode(self):
-        self.model.exit_initialization_mode()
-
     def do_step(self, current_time, step_size):
         return self.model.do_step(current_time, step_size)
-
-    def terminate(self):
-        self.model.terminate()
 
     def _get_fmu_state(self):
         return self.model.get_state()
@@ -92,67 +89,8 @@ class ModelSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(state):
-        # pythonfmu calls this on the class (no instance to log with): bytes that are no JSON
-        # state become a state that set_state refuses with fmi2Error (instead of fmi2Fatal here)
-        try:
-            return Fmi2Slave._fmu_state_from_bytes(state)
-        except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-            return {"model": f"<bytes that are no serialized state: {type(exc).__name__}>"}
+        # pythonfmu calls this on the class (no instance to log with)
+        return ForwardingSlave.state_from_bytes(Fmi2Slave._fmu_state_from_bytes, state)
 
-    # pythonfmu raises (fmi2Fatal) on a value reference it does not know or of another type;
-    # these refuse the call with fmi2Error instead, and the instance stays usable. The check
-    # runs only when pythonfmu's call failed: nothing is added to a good call.
-    def _refused(self, vrs, kind, call):
-        bad = next((vr for vr in vrs if not isinstance(self.vars.get(vr), kind)), None)
-        if bad is None:
-            raise  # not a value reference problem: pythonfmu's own error stands
-        what = type(self.vars[bad]).__name__ if bad in self.vars else "no variable"
-        self.model.refuse(f"{self.model.model_name}: {call}: value reference {bad} is {what}, not {kind.__name__}")
-
-    def _get(self, getter, vrs, kind, call, default):
-        try:
-            return getter(vrs)
-        except (KeyError, TypeError):
-            self._refused(vrs, kind, call)
-            return [default] * len(vrs)
-
-    def _set(self, setter, vrs, values, kind, call):
-        try:
-            setter(vrs, values)
-        except (KeyError, TypeError):
-            self._refused(vrs, kind, call)
-
-    # Real and Integer go to the model by name (pythonfmu's own get/set look up and type-check a
-    # variable object per value); an unknown reference or one of another type is refused as above
-    def _get_model(self, vrs, kind, convert):
-        names, get = self._names[kind], self.model.get
-        return [convert(get(names[vr])) for vr in vrs]
-
-    def _set_model(self, vrs, values, kind):
-        names, set_ = self._names[kind], self.model.set
-        for vr, value in zip(vrs, values):  # up to a bad reference, as pythonfmu's own set
-            set_(names[vr], value)
-
-    def get_real(self, vrs):
-        return self._get(lambda v: self._get_model(v, Real, float), vrs, Real, "fmi2GetReal", 0.0)
-
-    def get_integer(self, vrs):
-        return self._get(lambda v: self._get_model(v, Integer, int), vrs, Integer, "fmi2GetInteger", 0)
-
-    def get_boolean(self, vrs):
-        return self._get(super().get_boolean, vrs, Boolean, "fmi2GetBoolean", False)
-
-    def get_string(self, vrs):
-        return self._get(super().get_string, vrs, String, "fmi2GetString", "")
-
-    def set_real(self, vrs, values):
-        self._set(lambda v, x: self._set_model(v, x, Real), vrs, values, Real, "fmi2SetReal")
-
-    def set_integer(self, vrs, values):
-        self._set(lambda v, x: self._set_model(v, x, Integer), vrs, values, Integer, "fmi2SetInteger")
-
-    def set_boolean(self, vrs, values):
-        self._set(super().set_boolean, vrs, values, Boolean, "fmi2SetBoolean")
-
-    def set_string(self, vrs, values):
-        self._set(super().set_string, vrs, values, String, "fmi2SetString")
+    get_real, get_integer, get_boolean, get_string = (getter(kind) for kind in KINDS)
+    set_real, set_integer, set_boolean, set_string = (setter(kind) for kind in KINDS)

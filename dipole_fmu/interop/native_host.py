@@ -12,7 +12,8 @@ standard library only (no numpy, no site-packages; tested with numpy made unimpo
 
 :func:`native_environment` computes these for the running interpreter; ``dipole-fmu
 native-env`` prints them as shell ``export`` lines.  :func:`system_description` writes the
-plain-text system description read by the C host of ``tests/c_host/fmi2_host.c``.
+plain-text system description read by the C host of ``tests/c_host/fmi_host.c`` (FMI 2.0, or
+compiled with ``-DFMI_VERSION=3`` FMI 3.0).
 """
 from __future__ import annotations
 
@@ -57,7 +58,7 @@ def native_environment(base=None):
     return env
 
 
-def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1, platform="linux64"):
+def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1, platform=None):
     """The C host's input text for a scenario.
 
     Parameters
@@ -73,28 +74,38 @@ def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1,
         Number of steps of ``scenario.step``.
     every : int
         Print every ``every``-th communication point (and the last).
-    platform : str
-        Whose binaries the host loads (:data:`dipole_fmu.build.platforms.PLATFORMS`; the host built
-        for that platform).
+    platform : str or None
+        Whose binaries the host loads (:data:`dipole_fmu.build.platforms.PLATFORMS`, for FMI 3.0
+        FMUs :data:`~dipole_fmu.build.platforms.FMI3_PLATFORMS`; the host built for that platform;
+        default: this machine's). Every FMU of the system must be of one FMI version (the host's).
 
     Returns
     -------
     str
     """
-    from ..build.platforms import PLATFORMS
-    binary = PLATFORMS[platform]
+    from ..build.platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
+    from ..sim.fmi_types import fmi_version
+    versions = {fmi_version(scenario.descriptions[n]) for n in order}
+    if len(versions) != 1:
+        raise ValueError("the C host runs FMUs of one FMI version: this system mixes 2.0 and 3.0")
+    version = versions.pop()
+    binary = PLATFORMS_BY_FMI[version][platform or HOST_PLATFORM[version]]
     index = {name: i for i, name in enumerate(order)}
     variables = {n: {v.name: v for v in scenario.descriptions[n].modelVariables} for n in order}
 
     def ref(comp, var):
         v = variables[comp][var]
-        return f"{v.valueReference} {'I' if v.type == 'Integer' else 'R'}"
+        return f"{v.valueReference} {'I' if v.type in ('Integer', 'Int32') else 'R'}"
 
     lines = []
     for name in order:
         md = scenario.descriptions[name]
         so = Path(unzip_dirs[name]) / "binaries" / binary.folder / f"{md.coSimulation.modelIdentifier}{binary.suffix}"
-        lines.append(f"fmu {name} {so} {(Path(unzip_dirs[name]) / 'resources').as_uri()} {md.guid}")
+        resources = Path(unzip_dirs[name]) / "resources"
+        if version == 3:  # FMI 3.0: a path ending with a separator, and the instantiation token
+            lines.append(f"fmu {name} {so} {resources}{os.sep} {md.instantiationToken}")
+        else:
+            lines.append(f"fmu {name} {so} {resources.as_uri()} {md.guid}")
     for name in order:
         for var, value in scenario.component(name).start_values.items():
             lines.append(f"start {index[name]} {ref(name, var)} {value!r}")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
+from ..sim.fmi_types import BOOLEAN, INTEGER, STRING, fmi_version, lookup
 from ..sim.master import MASTERS
 from ..sim.system import Component, Connection
 from ..sim.loaded import FmuLoadError, load_fmu
@@ -25,8 +26,8 @@ SCENARIO_DIR = Path(str(_resources.files("dipole_fmu.scenarios")))
 DEFAULT_SCENARIO = "fig3_unicycle.toml"
 
 TOP_KEYS = {"name", "description", "simulation", "components", "connections", "output", "stop"}
-SIMULATION_KEYS = {"master", "step", "start_time", "stop_time", "backend"}
-COMPONENT_KEYS = {"fmu", "parameters", "backend"}
+SIMULATION_KEYS = {"master", "step", "start_time", "stop_time", "backend", "fmi"}
+COMPONENT_KEYS = {"fmu", "parameters", "backend", "fmi"}
 STOP_KEYS = {"state", "goal", "position_tolerance", "heading_tolerance", "accept_opposite_heading", "tolerance"}
 
 
@@ -95,6 +96,8 @@ class Scenario:
     record_every: int = 1
     #: the result file's format (``output.format`` / ``--format``): ``"csv"`` or ``"parquet"``
     output_format: str = "csv"
+    #: the FMI version of the built-in FMUs (``simulation.fmi``, or ``run --fmi``): 2 or 3
+    fmi: int = 2
 
     def component(self, name):
         return next(c for c in self.components if c.name == name)
@@ -168,22 +171,29 @@ _BOOLEAN_TEXT = {"true": True, "false": False, "1": True, "0": False}
 
 
 def _typed(where, var, value, from_text=False):
-    """A start value of the variable's FMI type: a finite number for Real, a whole number for
-    Integer and Enumeration, true/false (or 1/0) for Boolean, text for String."""
-    if var.type == "String":
+    """A start value of the variable's FMI type: a finite number for Real (Float64, Float32), a whole
+    number in the type's range for Integer, Enumeration and FMI 3.0's integer types, true/false (or
+    1/0) for Boolean, text for String."""
+    kind = lookup(var.type)
+    if kind is None:
+        raise ScenarioError(f"{where}: {var.name} is a {var.type}: not a type a scenario can set")
+    if kind.kind == STRING:
         if not isinstance(value, str):
             raise ScenarioError(f"{where}: {var.name} is a String, got {value!r}")
         return value
-    if var.type == "Boolean":
+    if kind.kind == BOOLEAN:
         if from_text and isinstance(value, str) and value.strip().lower() in _BOOLEAN_TEXT:
             return _BOOLEAN_TEXT[value.strip().lower()]
         if isinstance(value, bool) or (isinstance(value, int) and value in (0, 1)):
             return bool(value)
         raise ScenarioError(f"{where}: {var.name} is a Boolean: expected true or false, got {value!r}")
     value = _number(where, value, from_text)
-    if var.type in ("Integer", "Enumeration"):
-        if float(value) != int(value) or not -2**31 <= int(value) < 2**31:
-            raise ScenarioError(f"{where}: {var.name} is an {var.type} (32 bits), got {value!r}")
+    if kind.kind == INTEGER:
+        low, high = kind.range
+        if float(value) != int(value) or not low <= int(value) <= high:
+            bits = (high - low).bit_length()
+            raise ScenarioError(f"{where}: {var.name} is an {var.type} ({'unsigned, ' if low == 0 else ''}{bits} bits), "
+                                f"got {value!r}")
         return int(value)
     return float(value)
 
@@ -266,12 +276,12 @@ def _check_times(where, step, start, stop, key):
         raise ScenarioError(f"{where}: {key}: {problem}")
 
 
-def resolve_fmu(spec, scenario_path, fmus, backend=None):
-    """Path of a component's FMU: a built-in name (the provider's FMU of ``backend``, see
-    :func:`fmu_provider`) or a path relative to the scenario file."""
+def resolve_fmu(spec, scenario_path, fmus, backend=None, fmi=2):
+    """Path of a component's FMU: a built-in name (the provider's FMU of ``backend`` and FMI
+    version ``fmi``, see :func:`fmu_provider`) or a path relative to the scenario file."""
     fmus = fmu_provider(fmus)
     if spec in fmus.names:
-        return fmus.path(spec, backend or fmus.default_backend)
+        return fmus.path(spec, backend or fmus.default_backend, fmi)
     path = (Path(scenario_path).parent / spec).resolve()
     if not path.is_file():
         return None
@@ -309,7 +319,7 @@ def _read_scenario_text(path):
 
 
 def load_scenario(path, fmus, check_parameters=True, allow_external_fmus=False, simulation_defaults=None,
-                  backend=None):
+                  backend=None, fmi=None):
     """Read and validate a scenario file: TOML, or an SSP archive (``.ssp``).
 
     Parameters
@@ -329,6 +339,8 @@ def load_scenario(path, fmus, check_parameters=True, allow_external_fmus=False, 
         tool, which carries no step).
     backend : str or None
         The backend of the built-in FMUs, instead of the file's ``simulation.backend``.
+    fmi : int or None
+        The FMI version (2 or 3) of the built-in FMUs, instead of the file's ``simulation.fmi``.
 
     Returns
     -------
@@ -343,7 +355,7 @@ def load_scenario(path, fmus, check_parameters=True, allow_external_fmus=False, 
         except SspError as exc:
             raise ScenarioError(str(exc)) from None
         _fill(raw, simulation_defaults)
-        return scenario_from_dict(raw, path, fmus, check_parameters, backend)
+        return scenario_from_dict(raw, path, fmus, check_parameters, backend, fmi)
     try:
         raw = tomllib.loads(_read_scenario_text(path))
     except FileNotFoundError:
@@ -361,7 +373,7 @@ def load_scenario(path, fmus, check_parameters=True, allow_external_fmus=False, 
     except RecursionError:
         raise ScenarioError(f"{f}: invalid TOML: nested too deeply") from None
     _fill(raw, simulation_defaults)
-    return scenario_from_dict(raw, path, fmus, check_parameters, backend)
+    return scenario_from_dict(raw, path, fmus, check_parameters, backend, fmi)
 
 
 def _fill(raw, simulation_defaults):
@@ -377,11 +389,22 @@ def _backend(where, value, fmus):
     return value
 
 
-def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
+#: FMI versions as a scenario writes them (``fmi = 3``, ``"3.0"``, ...)
+FMI_NAMES = {2: 2, 3: 3, "2": 2, "3": 3, "2.0": 2, "3.0": 3, 2.0: 2, 3.0: 3}
+
+
+def fmi_for(where, value):
+    """An FMI version (2 or 3) as a scenario or the command line gives it, else refused."""
+    if isinstance(value, bool) or value not in FMI_NAMES:
+        raise ScenarioError(f"{where}: unknown FMI version {value!r}; choose from 2, 3")
+    return FMI_NAMES[value]
+
+
+def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None, fmi=None):
     """Validate a scenario given as a dictionary (the TOML structure); errors name ``path``.
 
-    ``backend`` (``"python"`` or ``"native"``) replaces the scenario's ``simulation.backend``
-    (a component's own ``backend`` key stays)."""
+    ``backend`` (``"python"`` or ``"native"``) replaces the scenario's ``simulation.backend``, and
+    ``fmi`` (2 or 3) its ``simulation.fmi`` (a component's own ``backend`` and ``fmi`` keys stay)."""
     path = Path(path)
     f = str(path)
     _check_keys(f, raw, TOP_KEYS)
@@ -402,6 +425,7 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
     fmus = fmu_provider(fmus)
     if backend is None:
         backend = _backend(f"{f}: simulation.backend", sim.get("backend", fmus.default_backend), fmus)
+    fmi = fmi_for(f"{f}: simulation.fmi", sim.get("fmi", 2)) if fmi is None else fmi_for("--fmi", fmi)
 
     comps_raw = raw.get("components")
     if not isinstance(comps_raw, dict) or not comps_raw:
@@ -417,7 +441,8 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
         if "fmu" not in table or not isinstance(table["fmu"], str):
             raise ScenarioError(f"{where}.fmu: missing (a built-in FMU name or a path to an .fmu file)")
         own = _backend(f"{where}.backend", table["backend"], fmus) if "backend" in table else backend
-        fmu = resolve_fmu(table["fmu"], path, fmus, own)
+        own_fmi = fmi_for(f"{where}.fmi", table["fmi"]) if "fmi" in table else fmi
+        fmu = resolve_fmu(table["fmu"], path, fmus, own, own_fmi)
         if fmu is None:
             raise ScenarioError(f"{where}.fmu: unknown FMU {table['fmu']!r}{_hint(table['fmu'], fmus.names)}"
                                 " (neither a built-in FMU nor an existing file)")
@@ -425,6 +450,8 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
             md = load_fmu(fmu).model_description  # extracted and loaded once per process
         except FmuLoadError as exc:
             raise ScenarioError(f"{where}.fmu: {exc}") from None
+        if "fmi" in table and fmi_version(md) != own_fmi:
+            raise ScenarioError(f"{where}.fmi: {own_fmi}, but {fmu} is an FMI {md.fmiVersion} FMU")
         descriptions[name] = md
         md_vars = {v.name: v for v in md.modelVariables}
         params = table.get("parameters", {})
@@ -464,7 +491,8 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
         if (src_decl.unit or "1") != (dst_decl.unit or "1"):
             raise ScenarioError(f"{where}: unit mismatch: {src}.{src_var} is in {src_decl.unit or '1'}, "
                                 f"{dst}.{dst_var} in {dst_decl.unit or '1'}")
-        if src_decl.type != dst_decl.type:
+        src_kind, dst_kind = lookup(src_decl.type), lookup(dst_decl.type)
+        if src_kind is None or dst_kind is None or src_kind.kind != dst_kind.kind:
             raise ScenarioError(f"{where}: type mismatch: {src}.{src_var} is {src_decl.type}, {dst}.{dst_var} is {dst_decl.type}")
         if (dst, dst_var) in connected:
             raise ScenarioError(f"{where}.to: {dst}.{dst_var} is already connected (connections[{connected[(dst, dst_var)]}])")
@@ -491,9 +519,10 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
     record = []
     for i, ref in enumerate(refs):
         comp, var, decl = variable(f"{f}: output.variables[{i}]", ref)
-        if decl.type == "String":
+        kind = lookup(decl.type)
+        if kind is None or kind.kind == STRING:
             if "variables" in output:
-                raise ScenarioError(f"{f}: output.variables[{i}]: {ref} is a String: only numbers are recorded")
+                raise ScenarioError(f"{f}: output.variables[{i}]: {ref} is a {decl.type}: only numbers are recorded")
             continue  # the default records every output that is a number
         record.append((comp, var))
 
@@ -534,4 +563,5 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None):
     if not isinstance(description, str):
         raise ScenarioError(f"{f}: description: expected a string, got {description!r}")
     return Scenario(path, name, description, components, connections,
-                    master, step, start, stop, record, stop_cond, descriptions, backend, fmus, record_every, output_format)
+                    master, step, start, stop, record, stop_cond, descriptions, backend, fmus, record_every, output_format,
+                    fmi)

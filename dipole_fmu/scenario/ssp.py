@@ -87,6 +87,9 @@ def _run_annotations(annotations, scenario):
                         attrib)
     for comp, var in scenario.record:
         ET.SubElement(run, _q("dfmu:Output"), {"variable": f"{comp}.{var}"})
+    for comp in scenario.components:  # the FMI version of each component's FMU (checked when read)
+        ET.SubElement(run, _q("dfmu:Component"), {"name": comp.name,
+                                                  "fmiVersion": scenario.descriptions[comp.name].fmiVersion})
     stop = scenario.stop
     if stop is not None:
         attrib = {k: _number(float(getattr(stop, k))) for k in STOP_TOLERANCES if getattr(stop, k) is not None}
@@ -109,6 +112,12 @@ def _read_run_annotation(run, where):
         sim["step"] = number(run, "step")
     if run.get("description") is not None:
         raw["description"] = run.get("description")
+    versions = {el.get("name"): el.get("fmiVersion") for el in run.iterfind(_q("dfmu:Component"))}
+    for name, version in versions.items():
+        if version not in ("2.0", "3.0"):
+            raise SspError(f"{where}: {SSD}: dfmu:Component {name!r}: fmiVersion must be 2.0 or 3.0, got {version!r}")
+    if versions:
+        raw["fmi_versions"] = versions
     outputs = [el.get("variable") for el in run.iterfind(_q("dfmu:Output"))]
     if outputs:
         raw["output"] = {"variables": outputs}
@@ -160,15 +169,16 @@ def export_ssp(scenario, target):
         for v in md.modelVariables:
             if v.causality not in ("input", "output", "parameter"):
                 continue
-            types[v.name] = v.type
+            ssp_type = ssp_type_of(v.type)
+            types[v.name] = ssp_type
             c = ET.SubElement(connectors, _q("ssd:Connector"), {"name": v.name, "kind": v.causality})
             attrib = {}
-            if v.type == "Real" and v.unit:
+            if ssp_type == "Real" and v.unit:
                 attrib["unit"] = v.unit
                 units[v.unit] = base_units.get(v.unit, {})
-            if v.type == "Enumeration":
+            if ssp_type == "Enumeration":
                 attrib["name"] = v.declaredType.name if v.declaredType is not None else v.name
-            ET.SubElement(c, _q(f"ssc:{v.type}"), attrib)
+            ET.SubElement(c, _q(f"ssc:{ssp_type}"), attrib)
         if comp.start_values:
             bindings = ET.SubElement(el, _q("ssd:ParameterBindings"))
             binding = ET.SubElement(bindings, _q("ssd:ParameterBinding"))
@@ -206,6 +216,18 @@ def export_ssp(scenario, target):
         for arcname, fmu in sources.items():
             z.write(fmu, arcname)
     return target
+
+
+def ssp_type_of(fmi_type):
+    """The SSP 1.0 type of a variable type of FMI 2.0 or 3.0 (SSP 1.0 knows FMI 2.0's: an FMI 3.0
+    Float64 is a Real, an Int32 an Integer, ...)."""
+    from ..sim.fmi_types import lookup
+    if fmi_type in ("Real", "Integer", "Boolean", "String", "Enumeration"):
+        return fmi_type
+    kind = lookup(fmi_type)
+    if kind is None:
+        raise SspError(f"an FMI {fmi_type} variable has no SSP 1.0 type")
+    return {"real": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String"}[kind.kind]
 
 
 def _ssv_value(fmi_type, value):
@@ -431,6 +453,9 @@ def _read(reader):
         if annotation.get("type") == ANNOTATION_TYPE and run is not None:
             run_sim, run_raw = _read_run_annotation(run, where)
             sim.update(run_sim)
+            for name, version in run_raw.pop("fmi_versions", {}).items():
+                if name in raw["components"]:  # the loader checks the FMU is of that version
+                    raw["components"][name]["fmi"] = version
             raw.update(run_raw)
     raw["simulation"] = sim
     return raw

@@ -32,19 +32,37 @@ FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-
 
 
 class Exchange(Structure):
-    _fields_ = [("get", c_void_p), ("set", c_void_p), ("src", c_void_p), ("dst", c_void_p), ("src_vr", c_void_p),
-                ("dst_vr", c_void_p), ("n", c_size_t), ("buf", c_void_p), ("src_index", c_int),
-                ("dst_index", c_int), ("get_call", c_int), ("set_call", c_int), ("reuse", c_void_p),
-                ("is_real", c_int)]
+    _fields_ = [("get", c_void_p), ("set", c_void_p), ("get3", c_void_p), ("set3", c_void_p), ("src", c_void_p),
+                ("dst", c_void_p), ("src_vr", c_void_p), ("dst_vr", c_void_p), ("n", c_size_t), ("buf", c_void_p),
+                ("dst_buf", c_void_p), ("src_index", c_int), ("dst_index", c_int), ("get_call", c_int),
+                ("set_call", c_int), ("reuse", c_void_p), ("src_elem", c_int), ("dst_elem", c_int)]
 
 
 class Sampler(Structure):
-    _fields_ = [("get", c_void_p), ("c", c_void_p), ("vr", c_void_p), ("n", c_size_t), ("buf", c_void_p),
-                ("is_real", c_int), ("columns", c_void_p), ("index", c_int), ("get_call", c_int), ("copy", c_void_p)]
+    _fields_ = [("get", c_void_p), ("get3", c_void_p), ("c", c_void_p), ("vr", c_void_p), ("n", c_size_t),
+                ("buf", c_void_p), ("elem", c_int), ("columns", c_void_p), ("index", c_int), ("get_call", c_int),
+                ("copy", c_void_p)]
 
 
 class Stepper(Structure):
-    _fields_ = [("do_step", c_void_p), ("c", c_void_p), ("index", c_int)]
+    _fields_ = [("do_step", c_void_p), ("do_step3", c_void_p), ("c", c_void_p), ("index", c_int),
+                ("event", c_void_p), ("terminate", c_void_p), ("early", c_void_p), ("last", c_void_p)]
+
+
+#: the C elements of the loop's buffers (native_loop.c's ELEM_*): doubles, 32-bit ints, bytes
+ELEMENTS = {ctypes.c_double: 0, ctypes.c_int: 1, ctypes.c_int32: 1, ctypes.c_bool: 2}
+
+
+class NotCompilable(Exception):
+    """The system has a value type the compiled loop does not exchange (the Python loop runs it)."""
+
+
+def element(kind):
+    """The loop's element code of an :class:`~dipole_fmu.sim.fmi_types.FmiType`."""
+    try:
+        return ELEMENTS[kind.ctype]
+    except KeyError:
+        raise NotCompilable(f"the compiled loop does not exchange {kind.name} values") from None
 
 
 class Plan(Structure):
@@ -108,6 +126,12 @@ def function_address(fmu, name):
     return ctypes.cast(fmu._functions[name], c_void_p).value
 
 
+def by_version(fmu, name):
+    """(FMI 2.0 pointer, FMI 3.0 pointer) of a function, the other None: the loop calls the one set."""
+    address = function_address(fmu, name)
+    return (None, address) if name.startswith("fmi3") else (address, None)
+
+
 def _address(obj):
     return ctypes.cast(obj, c_void_p).value
 
@@ -134,26 +158,32 @@ class CompiledPlan:
                 self.calls.append(name)
             return self.calls.index(name)
         self.reuse = [None if e.reuse is None else (c_int * e.n)(*e.reuse) for e in exchanges]
-        self.exchanges = (Exchange * max(len(exchanges), 1))(*[
-            Exchange(function_address(e.src.fmu, e.get_name), function_address(e.dst.fmu, e.set_name), e.src_c,
-                     e.dst_c, _address(e.src_vr), _address(e.dst_vr), e.n, _address(e.buf), index[e.src_name],
-                     index[e.dst_name], call(e.get_name), call(e.set_name),
-                     None if reuse is None else _address(reuse), int(e.is_real))
-            for e, reuse in zip(exchanges, self.reuse)])
+        exchange = []
+        for e, reuse in zip(exchanges, self.reuse):
+            (get, get3), (set_, set3) = by_version(e.src.fmu, e.get_name), by_version(e.dst.fmu, e.set_name)
+            exchange.append(Exchange(get, set_, get3, set3, e.src_c, e.dst_c, _address(e.src_vr), _address(e.dst_vr), e.n,
+                                     _address(e.buf), _address(e.dst_buf), index[e.src_name], index[e.dst_name],
+                                     call(e.get_name), call(e.set_name), None if reuse is None else _address(reuse),
+                                     element(e.src_kind), element(e.dst_kind)))
+        self.exchanges = (Exchange * max(len(exchanges), 1))(*exchange)
         self.first = (c_int * len(first))(*first)
-        self.steppers = (Stepper * len(order))(*[
-            Stepper(function_address(master.instances[n].fmu, "fmi2DoStep"), master.instances[n].fmu.component,
-                    index[n]) for n in order])
+        steppers = []
+        for n in order:
+            inst = master.instances[n]
+            do_step, do_step3 = by_version(inst.fmu, master._steps[n][0])
+            flags = [ctypes.addressof(f) for f in inst._step_flags] if do_step3 else [None] * 4
+            steppers.append(Stepper(do_step, do_step3, inst.fmu.component, index[n], *flags))
+        self.steppers = (Stepper * len(order))(*steppers)
         self.columns = [(c_int * s.n)(*s.columns) for s in master.samplers]
         self.copies = [None if s.copy is None else
                        (c_void_p * s.n)(*[_address(e.buf) + j * ctypes.sizeof(e.buf._type_) for e, j in s.copy])
                        for s in master.samplers]
         self.samplers = (Sampler * max(len(master.samplers), 1))(*[
-            Sampler(function_address(master.instances[s.name].fmu, s.get_name), s.component, _address(s.vr), s.n,
-                    _address(s.buf), int(s.kind == "Real"), _address(cols), index[s.name], call(s.get_name),
+            Sampler(*by_version(master.instances[s.name].fmu, s.get_name), s.component, _address(s.vr), s.n,
+                    _address(s.buf), element(s.fmi_type), _address(cols), index[s.name], call(s.get_name),
                     None if copy is None else _address(copy))
             for s, cols, copy in zip(master.samplers, self.columns, self.copies)])
-        self.integer_columns = [i for s in master.samplers if s.kind != "Real" for i in s.columns]
+        self.integer_columns = [i for s in master.samplers if s.kind != "real" for i in s.columns]
         n_columns = len(master.record)
         tail = times[-1] - times[-2]
         if abs(tail - master.step) <= 1e-9 * master.step:

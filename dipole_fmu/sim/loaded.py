@@ -21,7 +21,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmpy import extract, platform, read_model_description, sharedLibraryExtension
+from fmpy import extract, platform, platform_tuple, read_model_description, sharedLibraryExtension
 
 
 class FmuLoadError(ValueError):
@@ -106,14 +106,15 @@ def _load(path, data, digest, folder):
     if md.coSimulation is None:
         raise FmuLoadError(f"{path}: {md.modelName} has no CoSimulation interface (a model-exchange "
                            "FMU cannot be co-simulated here)")
-    library = Path(folder) / "binaries" / platform / (md.coSimulation.modelIdentifier + sharedLibraryExtension)
+    here = platform_tuple if str(md.fmiVersion).startswith("3") else platform  # FMI 3.0's folders: x86_64-linux, ...
+    library = Path(folder) / "binaries" / here / (md.coSimulation.modelIdentifier + sharedLibraryExtension)
     if not library.is_file():
-        raise FmuLoadError(f"{path}: no binary for this platform ({platform}): "
-                           f"binaries/{platform}/{library.name} is missing")
+        raise FmuLoadError(f"{path}: no binary for this platform ({here}): "
+                           f"binaries/{here}/{library.name} is missing")
     try:
         handle = ctypes.CDLL(str(library))
     except OSError as exc:
-        raise FmuLoadError(f"{path}: binaries/{platform}/{library.name} does not load: {exc}") from None
+        raise FmuLoadError(f"{path}: binaries/{here}/{library.name} does not load: {exc}") from None
     return LoadedFmu(path, digest, folder, md, str(library), handle)
 
 

@@ -1,9 +1,13 @@
-"""Fixed-step master algorithms on fmpy's FMU2Slave: Gauss-Seidel and Jacobi.
+"""Fixed-step master algorithms on fmpy's FMU2Slave and FMU3Slave: Gauss-Seidel and Jacobi.
 
 Both use communication points ``t_k = t0 + k h`` (no accumulated drift; the last step is
-shortened to land on the stop time) and FMI 2.0 initialization (setupExperiment, enter
-initialization mode, parameters and start values, propagation of the initial outputs in
-dependency order, exit initialization mode).
+shortened to land on the stop time) and the standard's initialization (FMI 2.0's setupExperiment
+and enter initialization mode, or FMI 3.0's enter initialization mode with the start and stop
+time; parameters and start values, propagation of the initial outputs in dependency order, exit
+initialization mode). A system may mix FMI 2.0 and 3.0 components: a connection joins variables of
+one kind (:mod:`.fmi_types`), and the values are converted between the two C types where they
+differ (an fmi2Boolean is an int, an fmi3Boolean a byte; an integer is checked against the range of
+a narrower destination type).
 
 * :class:`GaussSeidelMaster` steps the components one after another in the order of their
   declared output dependencies (:func:`~dipole_fmu.sim.system.stepping_order`); each
@@ -15,10 +19,10 @@ dependency order, exit initialization mode).
   (``x_{k+1} = Phi(x_k, law(x_{k-1}), h)`` for k >= 1).
 
 Everything is prepared before the step loop (value-reference arrays and buffers per pair of
-connected components); the loop makes only FMI calls.  Any FMI status other than fmi2OK
-(fmi2Warning included) stops the run with a :class:`MasterError` naming the component, the
-time, the call and the FMU's last message; what was recorded up to then stays in the result
-writer.
+connected components); the loop makes only FMI calls.  Any FMI status other than OK (Warning
+included), and an FMI 3.0 doStep that did not complete its step (terminateSimulation, earlyReturn,
+eventHandlingNeeded), stops the run with a :class:`MasterError` naming the component, the time, the
+call and the FMU's last message; what was recorded up to then stays in the result writer.
 """
 from __future__ import annotations
 
@@ -35,7 +39,7 @@ from .system import SystemDefinitionError, stepping_order
 
 
 class MasterError(RuntimeError):
-    """An FMU returned a status other than fmi2OK; the message says who, when, what and why."""
+    """An FMU returned a status other than OK; the message says who, when, what and why."""
 
     def __init__(self, component, time, call, status, fmu_message):
         self.component, self.time, self.call, self.status = component, time, call, status
@@ -46,39 +50,61 @@ class MasterError(RuntimeError):
 
 
 class _Exchange:
-    """Copy a group of values from one component's outputs to another's inputs, one get and one set."""
+    """Copy a group of values from one component's outputs to another's inputs, one get and one set
+    (of the source's and the destination's type: the values are converted between them where the
+    C types differ)."""
 
-    __slots__ = ("src", "dst", "get", "set", "src_c", "dst_c", "src_vr", "dst_vr", "n", "buf", "src_name",
-                 "dst_name", "get_name", "set_name", "reuse", "is_real")
+    __slots__ = ("src", "dst", "get", "set", "src_c", "dst_c", "src_vr", "dst_vr", "n", "buf", "dst_buf", "src_name",
+                 "dst_name", "get_name", "set_name", "reuse", "get_args", "set_args", "src_kind",
+                 "dst_kind", "dst_vars")
 
-    def __init__(self, src, dst, pairs, kind):
+    def __init__(self, src, dst, pairs):
+        src_kind, dst_kind = src.fmi_type(pairs[0][0]), dst.fmi_type(pairs[0][1])
         self.src, self.dst = src, dst
+        self.src_kind, self.dst_kind = src_kind, dst_kind
         self.src_name, self.dst_name = src.instance_name, dst.instance_name
         n = len(pairs)
         self.n = n
+        self.dst_vars = [b for _, b in pairs]
         self.src_vr = (c_uint * n)(*[src.vr(a) for a, _ in pairs])
         self.dst_vr = (c_uint * n)(*[dst.vr(b) for _, b in pairs])
-        self.buf = (kind.ctype * n)()  # a String is passed on as the source's pointer, set at once
-        self.get, self.set = getattr(src.fmu, kind.get), getattr(dst.fmu, kind.set)
-        self.get_name, self.set_name = kind.get, kind.set
+        self.buf = (src_kind.ctype * n)()  # a String is passed on as the source's pointer, set at once
+        #: the values in the destination's C type (the same buffer when the types agree)
+        self.dst_buf = self.buf if dst_kind.ctype is src_kind.ctype else (dst_kind.ctype * n)()
+        self.get, self.set = getattr(src.fmu, src_kind.get), getattr(dst.fmu, dst_kind.set)
+        self.get_name, self.set_name = src_kind.get, dst_kind.set
         self.src_c, self.dst_c = src.fmu.component, dst.fmu.component
-        self.is_real = kind.name == "Real"
+        self.get_args = (self.src_c, *src.value_args(self.src_vr, n, self.buf))
+        self.set_args = (self.dst_c, *dst.value_args(self.dst_vr, n, self.dst_buf))
         #: columns of the recorded row that hold the values this exchange gets, when the source has
         #: not been set or stepped since they were recorded (the get is then not needed); else None
         self.reuse = None
+
+    def convert(self):
+        """The values got, into the destination's C type; why one does not fit (or None)."""
+        low_high = self.dst_kind.range
+        for j in range(self.n):
+            value = self.buf[j]
+            if low_high is not None and not low_high[0] <= value <= low_high[1]:
+                return (f"{self.src_name} gives {value!r} for {self.dst_name}.{self.dst_vars[j]}, outside "
+                        f"the range of its type {self.dst_kind.name}")
+            self.dst_buf[j] = value
+        return None
 
 
 class _Sampler:
     """One get of a group of recorded variables of one component and type."""
 
-    __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns", "kind", "copy")
+    __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns", "kind", "copy", "args",
+                 "fmi_type")
 
     def __init__(self, inst, items, kind):
-        self.name, self.component, self.kind = inst.instance_name, inst.fmu.component, kind.name
+        self.name, self.component, self.kind, self.fmi_type = inst.instance_name, inst.fmu.component, kind.kind, kind
         self.get, self.get_name = getattr(inst.fmu, kind.get), kind.get
         self.n = len(items)
         self.vr = (c_uint * self.n)(*[vr for _, vr in items])
         self.buf = (kind.ctype * self.n)()  # Boolean values are recorded as 0 and 1
+        self.args = (self.component, *inst.value_args(self.vr, self.n, self.buf))
         self.columns = [column for column, _ in items]  # positions in the recorded row
         #: in the step loop, (exchange, index) holding each value already, got after the component's
         #: step and untouched since (the get is then not needed); else None
@@ -189,7 +215,7 @@ class FixedStepMaster:
     # -- preparation ---------------------------------------------------------------------
     def setup(self):
         """Instantiate every FMU, find the stepping order and prepare the exchanges (no FMI call
-        beyond fmi2Instantiate); :meth:`run` calls it if it has not been called.  A problem here
+        beyond the instantiation); :meth:`run` calls it if it has not been called.  A problem here
         (an FMU that does not instantiate, an algebraic loop) raises before anything is written.
         On failure the instances made so far are freed."""
         if self._set_up:
@@ -215,11 +241,19 @@ class FixedStepMaster:
         dst = self.instances[dst_name]
         for c in self.connections:
             if c.dst == dst_name:
-                groups[(c.src, dst.fmi_type(c.dst_var).get)].append((c.src_var, c.dst_var))
-        return [_Exchange(self.instances[src], dst, pairs, dst.fmi_type(pairs[0][1]))
-                for (src, _), pairs in groups.items()]
+                src_kind, dst_kind = self.instances[c.src].fmi_type(c.src_var), dst.fmi_type(c.dst_var)
+                if src_kind.kind != dst_kind.kind:
+                    raise SystemDefinitionError(f"{c}: a {src_kind.name} cannot be connected to a {dst_kind.name}")
+                groups[(c.src, src_kind.get, dst_kind.set)].append((c.src_var, c.dst_var))
+        return [_Exchange(self.instances[src], dst, pairs) for (src, _, _), pairs in groups.items()]
 
     def _prepare(self):
+        #: each component's doStep: (call name, function, instance, arguments after t and h)
+        self._steps = {}
+        for name in self.order:
+            fname, f, after = self.instances[name].step_call()
+            self._steps[name] = (fname, f, self.instances[name].fmu.component, after)
+        self._checks_outcome = {name for name in self.order if self.instances[name].fmi_version == 3}
         self.exchanges_into = {name: self._exchanges(name) for name in self.order}
         self.all_exchanges = [e for name in self.order for e in self.exchanges_into[name]]
         # recording: for each component one Real and one Integer get
@@ -228,7 +262,7 @@ class FixedStepMaster:
         for i, (comp, var) in enumerate(self.record):
             inst = self.instances[comp]
             kind = inst.fmi_type(var)
-            if kind.name == "String":
+            if kind.kind == "string":
                 raise SystemDefinitionError(f"{comp}.{var} is a String: it cannot be recorded (not a number)")
             by_call.setdefault((comp, kind.get), (kind, []))[1].append((i, inst.vr(var)))
         for (comp, _), (kind, items) in by_call.items():
@@ -261,10 +295,15 @@ class FixedStepMaster:
         label = STATUS[exc.status] if 0 <= exc.status < len(STATUS) else exc.status
         call = getattr(exc, "function", None) or str(exc).split(" ")[0]
         self.status = RunStatus.FAILED
-        raise MasterError(comp, t, call, f"fmi2{label}", inst.last_message()) from None
+        raise MasterError(comp, t, call, f"{inst.prefix}{label}", inst.last_message()) from None
+
+    def _fail_step(self, comp, t, call, problem):
+        """An FMI 3.0 doStep returned OK without completing its step."""
+        self.status = RunStatus.FAILED
+        raise MasterError(comp, t, call, "fmi3OK", f"{problem}; {self.instances[comp].last_message()}".strip("; "))
 
     def _call(self, comp, t, fname, f, *args):
-        """One FMI call; any status but fmi2OK stops the run (fmpy raises above Warning only)."""
+        """One FMI call; any status but OK stops the run (fmpy raises above Warning only)."""
         try:
             status = f(*args)
         except FMICallException as exc:
@@ -280,11 +319,16 @@ class FixedStepMaster:
             for j, column in enumerate(e.reuse):
                 e.buf[j] = row[column]
             return
-        self._call(e.src_name, t, e.get_name, e.get, e.src_c, e.src_vr, e.n, e.buf)
+        self._call(e.src_name, t, e.get_name, e.get, *e.get_args)
 
     def _write(self, e, t):
-        """The exchange's set: its buffer into the destination's inputs."""
-        self._call(e.dst_name, t, e.set_name, e.set, e.dst_c, e.dst_vr, e.n, e.buf)
+        """The exchange's set: its buffer (converted to the destination's type) into the destination's inputs."""
+        if e.dst_buf is not e.buf:
+            problem = e.convert()
+            if problem:
+                self.status = RunStatus.FAILED
+                raise MasterError(e.dst_name, t, e.set_name, "not called", problem)
+        self._call(e.dst_name, t, e.set_name, e.set, *e.set_args)
 
     def _transfer(self, e, t):
         self._read(e, t)
@@ -297,17 +341,18 @@ class FixedStepMaster:
     def _initialize(self):
         t0 = self.start_time
         for comp in self.components:
-            fmu = self.instances[comp.name].fmu
-            self._call(comp.name, t0, "fmi2SetupExperiment", fmu.setupExperiment, None, t0, self.stop_time)
-            self._call(comp.name, t0, "fmi2EnterInitializationMode", fmu.enterInitializationMode)
+            inst = self.instances[comp.name]
+            for fname, f, args in inst.initialization_calls(t0, self.stop_time):
+                self._call(comp.name, t0, fname, f, inst.fmu.component, *args)
             try:
-                self.instances[comp.name].set(**comp.start_values)
+                inst.set(**comp.start_values)
             except FMICallException as exc:
                 self._fail(comp.name, t0, exc)
         self._propagate(t0)
         for name in self.order:
-            fmu = self.instances[name].fmu
-            self._call(name, t0, "fmi2ExitInitializationMode", fmu.exitInitializationMode)
+            inst = self.instances[name]
+            fname = f"{inst.prefix}ExitInitializationMode"
+            self._call(name, t0, fname, getattr(inst.fmu, fname), inst.fmu.component)
         self._propagate(t0)
 
     def _sample(self, t, in_loop=False):
@@ -319,14 +364,18 @@ class FixedStepMaster:
                 for (e, j), i in zip(s.copy, s.columns):
                     row[i] = e.buf[j]
                 continue
-            call(s.name, t, s.get_name, s.get, s.component, s.vr, s.n, s.buf)
+            call(s.name, t, s.get_name, s.get, *s.args)
             for j, i in enumerate(s.columns):
                 row[i] = s.buf[j]
         return row
 
     def _do_step(self, name, t, h):
-        fmu = self.instances[name].fmu
-        self._call(name, t, "fmi2DoStep", fmu.fmi2DoStep, fmu.component, t, h, 1)
+        fname, f, component, after = self._steps[name]
+        self._call(name, t, fname, f, component, t, h, *after)
+        if name in self._checks_outcome:
+            problem = self.instances[name].step_outcome(t, h)
+            if problem:
+                self._fail_step(name, t, fname, problem)
 
     def step_once(self, t, h):
         """Advance every component from t to t + h (the algorithm's one step)."""
@@ -380,10 +429,10 @@ class FixedStepMaster:
                 lib = native_loop()
                 if lib is None and self.compiled:
                     raise SystemDefinitionError("the compiled loop cannot be built here (no C compiler)")
-            self.loop = "python" if lib is None else "compiled"
             plan = None if lib is None else self._compiled_plan(times, len(values))  # (set-up, not timed)
+            self.loop = "python" if plan is None else "compiled"
             loop_start = time.perf_counter()
-            if lib is not None:
+            if plan is not None:
                 return self._run_compiled(lib, plan, times, writer, bar, values)
             for k in range(len(times) - 1):
                 if self.stop_requested is not None:
@@ -425,9 +474,16 @@ class FixedStepMaster:
     FIRST_CHUNK, MIN_CHUNK, MAX_CHUNK, CHUNK_VALUES = 1024, 256, 65536, 1 << 14
 
     def _compiled_plan(self, times, n_columns):
-        from .compiled import CompiledPlan
+        """The compiled loop's plan, or None where the system has a type it does not exchange (then the
+        Python loop runs, unless the compiled one was asked for)."""
+        from .compiled import CompiledPlan, NotCompilable
         largest = max(self.MIN_CHUNK, min(self.MAX_CHUNK, self.CHUNK_VALUES // max(n_columns, 1)))
-        return CompiledPlan(self, times, largest)
+        try:
+            return CompiledPlan(self, times, largest)
+        except NotCompilable as exc:
+            if self.compiled:
+                raise SystemDefinitionError(f"the compiled loop cannot run this system: {exc}") from None
+            return None
 
     def _run_compiled(self, lib, plan, times, writer, bar, values):
         """The step loop of :meth:`run`, compiled: chunks of steps in C, rows handed to ``writer``
@@ -471,7 +527,10 @@ class FixedStepMaster:
             if bar is not None:
                 bar.update(k + done - bar.n)
             if failure is not None:
-                call = plan.calls[failure.call] if failure.call >= 0 else "fmi2DoStep"
+                name = plan.names[failure.component]
+                call = plan.calls[failure.call] if failure.call >= 0 else self._steps[name][0]
+                if failure.status < 0:  # an FMI 3.0 doStep returned OK without completing its step
+                    self._fail_step(name, failure.t, call, self.instances[name].step_outcome(failure.t, self.step))
                 if failure.call >= 0 and any(s.get_name == call and s.name == plan.names[failure.component]
                                              for s in self.samplers) and failure.t == times[k + done + 1]:
                     self.steps_done = k + done + 1  # the step was done; its values could not be read
@@ -481,7 +540,7 @@ class FixedStepMaster:
         return self.status
 
     def free(self):
-        """Terminate and free every instance (none after fmi2Fatal); a later :meth:`run` starts
+        """Terminate and free every instance (none after a fatal status); a later :meth:`run` starts
         with new instances."""
         for inst in self.instances.values():
             inst.free()

@@ -13,7 +13,7 @@
 #include "controller.h"
 
 static Command evaluate(const ModelState *s) {
-    const fmi2Real *v = s->real;
+    const double *v = s->real;
     Command c;
     c.value[3] = 0.0;
     c.branch = brockett_next_branch(s->internal.branch, v[VR_x1], v[VR_x3], v[VR_band]);

@@ -23,7 +23,7 @@ void model_changed(ModelState *s, int vr) {
     s->internal.fresh = 0;
 }
 
-void model_outputs(ModelState *s, fmi2Real *real, fmi2Integer *integer) {
+void model_outputs(ModelState *s, double *real, int *integer) {
     ModelInternal *in = &s->internal;
     int i;
     if (!(in->has_pending && in->fresh)) { /* else nothing was set since the last evaluation */

@@ -32,7 +32,7 @@ void model_changed(ModelState *s, int vr) {
         if (vr == initial[i]) s->internal.plant[i] = s->real[vr];
 }
 
-void model_outputs(ModelState *s, fmi2Real *real, fmi2Integer *integer) {
+void model_outputs(ModelState *s, double *real, int *integer) {
     int i;
     (void)integer;
     for (i = 0; i < 3; i++) real[outputs[i]] = s->internal.plant[i];
@@ -50,7 +50,7 @@ void model_advance(ModelState *s, double t, double h, StepResult *result) {
     char tt[32], hh[32], a[32], b[32], n[128], o[128];
     PLANT_STEP(x[0], x[1], x[2], u1, u2, h, next);
     if (!(isfinite(next[0]) && isfinite(next[1]) && isfinite(next[2]))) { /* finite inputs, the state overflows */
-        result->status = fmi2Error;
+        result->status = STATUS_ERROR;
         snprintf(result->message, sizeof result->message, "doStep at t=%s refused: the state would not be finite "
                  "(%s) with u1 = %s, u2 = %s over %s s; kept %s", format_real(tt, t), format_state(n, next),
                  format_real(a, u1), format_real(b, u2), format_real(hh, h), format_state(o, x));
@@ -70,7 +70,7 @@ void model_before_step(const ModelState *s, double t, double h, StepResult *resu
     int mode = s->integer[VR_fail_mode];
     if ((s->mode == MODE_STEP || s->mode == MODE_TERMINATED) && t + h > s->real[VR_fail_time] * (1 + 1e-12)) {
         if (mode == 5) abort();
-        result->status = mode == 1 ? fmi2Warning : mode == 2 ? fmi2Discard : mode == 4 ? fmi2Fatal : fmi2Error;
+        result->status = mode == 1 ? STATUS_WARNING : mode == 2 ? STATUS_DISCARD : mode == 4 ? STATUS_FATAL : STATUS_ERROR;
         snprintf(result->message, sizeof result->message, "injected fault in doStep at t=%s", format_real(tt, t));
     }
 #else

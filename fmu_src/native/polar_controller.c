@@ -15,7 +15,7 @@
 #define POLAR_AT_GOAL 2
 
 static Command evaluate(const ModelState *s) {
-    const fmi2Real *v = s->real;
+    const double *v = s->real;
     double law[5]; /* e, bearing, alpha, u1, u2 */
     Command c;
     polar_law(v[VR_x], v[VR_y], v[VR_theta], v[VR_x_goal], v[VR_y_goal], v[VR_theta_goal], v[VR_gamma], v[VR_k],

@@ -13,7 +13,7 @@
 #include "controller.h"
 
 static Command evaluate(const ModelState *s) {
-    const fmi2Real *v = s->real;
+    const double *v = s->real;
     UnicycleBranchParameters g;
     double geometry[7], u2[1]; /* r, phi, theta, h, D, theta_d - theta, tanh r (goal frame) */
     Command c;
@@ -42,7 +42,7 @@ static Command evaluate(const ModelState *s) {
 }
 
 void model_parameter_problems(const ModelState *s, Problems *p) {
-    const fmi2Real *v = s->real;
+    const double *v = s->real;
     char a[32], b[32];
     int before = p->count;
     require_positive(p, s, VR_k);

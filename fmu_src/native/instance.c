@@ -1,0 +1,450 @@
+/*
+ * The co-simulation layer of every native FMU, for both FMI versions (instance.h): the FMI modes,
+ * values by value reference, refusals, doStep and the FMU state over the model interface of
+ * model.h. The FMI layers (fmi2_cosim.c, fmi3_cosim.c) name the calls and convert the types.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "instance.h"
+
+/* An FMU state, in memory and serialized: a header telling whose state it is, and the ModelState. */
+#define STATE_MAGIC "DIPOLEST"
+typedef struct {
+    char magic[8];
+    char guid[48];
+    ModelState s;
+} StoredState;
+
+static const char *MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated"};
+static const char *CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
+                                   "logStatusFatal"};
+
+/* -- shared helpers of the models ------------------------------------------------------------ */
+const char *format_real(char buf[32], double value) {
+    /* Python's repr: the fewest significant digits that read back as the same double, positional
+       for decimal exponents in [-4, 16), else scientific; "1.0", not "1" */
+    int digits, exponent;
+    if (isnan(value)) return strcpy(buf, "nan");
+    if (isinf(value)) return strcpy(buf, value > 0 ? "inf" : "-inf");
+    for (digits = 1; digits < 17; digits++) {
+        snprintf(buf, 32, "%.*e", digits - 1, value);
+        if (strtod(buf, NULL) == value) break;
+    }
+    snprintf(buf, 32, "%.*e", digits - 1, value);
+    exponent = atoi(strchr(buf, 'e') + 1);
+    if (exponent >= -4 && exponent < 16) { /* else %e is already repr's form: 1.5e-05, 1e+16 */
+        snprintf(buf, 32, "%.*f", digits - 1 - exponent > 0 ? digits - 1 - exponent : 0, value);
+        if (!strchr(buf, '.')) strcat(buf, ".0");
+    }
+    return buf;
+}
+
+void add_problem(Problems *p, unsigned long names, const char *format, ...) {
+    va_list ap;
+    if (p->count >= MAX_PROBLEMS) return;
+    p->item[p->count].names = names;
+    va_start(ap, format);
+    vsnprintf(p->item[p->count].text, sizeof p->item[p->count].text, format, ap);
+    va_end(ap);
+    p->count++;
+}
+
+void require_positive(Problems *p, const ModelState *s, int vr) {
+    char v[32];
+    double value = s->real[vr];
+    if (!(isfinite(value) && value > 0.0))
+        add_problem(p, BIT(vr), "parameter %s = %s must be a finite number > 0", model_variables[vr].name,
+                    format_real(v, value));
+}
+
+void require_finite(Problems *p, const ModelState *s, int vr) {
+    char v[32];
+    if (!isfinite(s->real[vr]))
+        add_problem(p, BIT(vr), "parameter %s = %s must be finite", model_variables[vr].name,
+                    format_real(v, s->real[vr]));
+}
+
+/* the problems joined by "; " (only those whose names are exactly `only`, unless only is 0) */
+static int join_problems(const Problems *p, unsigned long only, const char *prefix, char *out, size_t size) {
+    int i, n = 0;
+    size_t used = strlen(out);
+    for (i = 0; i < p->count; i++) {
+        if (only && p->item[i].names != only) continue;
+        used += (size_t)snprintf(out + (used < size ? used : size - 1), used < size ? size - used : 1, "%s%s%s",
+                                 n ? "; " : "", prefix, p->item[i].text);
+        n++;
+    }
+    return n;
+}
+
+/* -- logging and refusals -------------------------------------------------------------------- */
+static void vlog(Instance *c, Status status, const char *format, va_list ap) {
+    char buf[4096];
+    int n;
+    if (!c->log || (status == STATUS_OK && !c->logging_on)) return;
+    n = snprintf(buf, sizeof buf, "%s: ", MODEL_NAME);
+    vsnprintf(buf + n, sizeof buf - (size_t)n, format, ap);
+    c->log(c, status, CATEGORIES[status <= STATUS_FATAL ? status : 0], buf);
+}
+
+void log_message(Instance *c, Status status, const char *format, ...) {
+    va_list ap;
+    va_start(ap, format);
+    vlog(c, status, format, ap);
+    va_end(ap);
+}
+
+Status refuse(Instance *c, const char *format, ...) {
+    va_list ap;
+    va_start(ap, format);
+    vlog(c, STATUS_ERROR, format, ap);
+    va_end(ap);
+    return STATUS_ERROR;
+}
+
+Instance *usable(void *component, const char *call) {
+    Instance *c = (Instance *)component;
+    if (!c) return NULL;
+    if (c->fatal) {
+        log_message(c, STATUS_ERROR, "%s: the instance is unusable after %sFatal (only %sFreeInstance is allowed)",
+                    call, c->fmi, c->fmi);
+        return NULL;
+    }
+    return c;
+}
+
+static Status wrong_mode(Instance *c, const char *call) {
+    return refuse(c, "%s%s: not allowed in %s", c->fmi, call, MODE_NAMES[c->s.mode]);
+}
+
+/* -- life cycle ------------------------------------------------------------------------------ */
+static void reset_state(ModelState *s) {
+    int vr;
+    memset(s, 0, sizeof *s);
+    for (vr = 0; vr < N_VARIABLES; vr++) {
+        if (model_variables[vr].type == TYPE_REAL) s->real[vr] = model_variables[vr].start;
+        else s->integer[vr] = (int)model_variables[vr].start;
+    }
+    s->integer[VR_error_reporting] = 1; /* refused calls are reported as errors */
+    s->mode = MODE_INSTANTIATED;
+    model_reset(s);
+}
+
+Instance *instance_new(size_t size, const char *name, const char *fmi, LogFunction log, int logging_on) {
+    Instance *c = (Instance *)calloc(1, size);
+    if (c) c->instance_name = (char *)malloc(strlen(name) + 1);
+    if (!c || !c->instance_name) {
+        free(c);
+        return NULL;
+    }
+    strcpy(c->instance_name, name);
+    c->fmi = fmi;
+    c->log = log;
+    c->logging_on = logging_on ? 1 : 0;
+    reset_state(&c->s);
+    return c;
+}
+
+void instance_free(Instance *c) {
+    if (!c) return;
+    free(c->instance_name);
+    free(c);
+}
+
+Status instance_setup_experiment(Instance *c, const char *call) {
+    if (c->s.mode != MODE_INSTANTIATED) return wrong_mode(c, call);
+    return STATUS_OK;
+}
+
+Status instance_enter_initialization(Instance *c, double start_time) {
+    if (c->s.mode != MODE_INSTANTIATED) return wrong_mode(c, "EnterInitializationMode");
+    c->s.mode = MODE_INITIALIZATION;
+    c->s.time = start_time;
+    return STATUS_OK;
+}
+
+Status instance_exit_initialization(Instance *c) {
+    Problems problems;
+    char message[4096] = "";
+    if (c->s.mode != MODE_INITIALIZATION) return wrong_mode(c, "ExitInitializationMode");
+    problems.count = 0;
+    model_parameter_problems(&c->s, &problems);
+    if (join_problems(&problems, 0, "", message, sizeof message)) return refuse(c, "%s", message);
+    c->s.mode = MODE_STEP;
+    c->s.parameters_unchecked = 0;
+    /* outputs read in initialization mode are not committed: the importer may set the inputs
+       after it, and doStep decides on those */
+    c->s.internal.has_pending = 0;
+    return STATUS_OK;
+}
+
+Status instance_terminate(Instance *c) {
+    if (c->s.mode != MODE_INITIALIZATION && c->s.mode != MODE_STEP) return wrong_mode(c, "Terminate");
+    c->s.mode = MODE_TERMINATED;
+    return STATUS_OK;
+}
+
+void instance_reset(Instance *c) { reset_state(&c->s); }
+
+/* -- values ---------------------------------------------------------------------------------- */
+/* the name of a variable's type in the standard's words */
+static const char *type_name(const Instance *c, int vr) {
+    int integer = model_variables[vr].type == TYPE_INTEGER;
+    if (c->fmi[3] == '3') return integer ? "Int32" : "Float64";
+    return integer ? "Integer" : "Real";
+}
+
+/* 1 if vr names a variable of the type wanted (want_integer 1: Integer, 0: Real, -1: a type the
+   model has none of, named `want`), else refused */
+static int check_reference(Instance *c, const char *call, unsigned int vr, int want_integer, const char *want) {
+    if (vr < N_VARIABLES && want_integer >= 0 && (model_variables[vr].type == TYPE_INTEGER) == want_integer) return 1;
+    if (vr < N_VARIABLES)
+        log_message(c, STATUS_ERROR, "%s: value reference %u is %s (%s), not %s", call, vr, type_name(c, (int)vr),
+                    model_variables[vr].name, want);
+    else if (vr == N_VARIABLES && c->fmi[3] == '3') /* modelDescription.xml's independent variable */
+        log_message(c, STATUS_ERROR, "%s: value reference %u is time, the independent variable (read with "
+                    "fmi3GetFloat64, never set), not %s", call, vr, want);
+    else
+        log_message(c, STATUS_ERROR, "%s: value reference %u is no variable, not %s", call, vr, want);
+    return 0;
+}
+
+static int reads_an_output(const unsigned int vr[], size_t nvr) {
+    size_t i;
+    for (i = 0; i < nvr; i++)
+        if (vr[i] < N_VARIABLES && model_variables[vr[i]].causality == CAUSALITY_OUTPUT) return 1;
+    return 0;
+}
+
+Status instance_get(Instance *c, const char *call, int want_integer, const char *type, const unsigned int vr[],
+                    size_t nvr, double *real, int *integer) {
+    double out_real[N_VARIABLES];
+    int out_integer[N_VARIABLES];
+    Status status = STATUS_OK;
+    size_t i;
+    if (nvr && (!vr || (!real && !integer))) return refuse(c, "%s: null pointer for %u values", call, (unsigned)nvr);
+    if (reads_an_output(vr, nvr)) model_outputs(&c->s, out_real, out_integer);
+    for (i = 0; i < nvr; i++) {
+        unsigned int r = vr[i];
+        int output;
+        if (r == N_VARIABLES && c->fmi[3] == '3' && real) { /* time (instance_set refuses it) */
+            real[i] = c->s.time;
+            continue;
+        }
+        if (!check_reference(c, call, r, want_integer, type)) {
+            status = STATUS_ERROR;
+            continue;
+        }
+        output = model_variables[r].causality == CAUSALITY_OUTPUT;
+        if (real) real[i] = output ? out_real[r] : c->s.real[r];
+        else integer[i] = output ? out_integer[r] : c->s.integer[r];
+    }
+    return status;
+}
+
+/* set one variable, as the pythonfmu FMUs' FmuModel.set */
+static Status set_value(Instance *c, unsigned int vr, double value) {
+    const VariableInfo *var = &model_variables[vr];
+    ModelState *s = &c->s;
+    char v[32], old_text[32];
+    double old = var->type == TYPE_REAL ? s->real[vr] : (double)s->integer[vr];
+    if (var->causality == CAUSALITY_OUTPUT) return refuse(c, "output %s cannot be set", var->name);
+    if (var->causality == CAUSALITY_LOCAL) return refuse(c, "local variable %s cannot be set", var->name);
+    if (s->mode == MODE_TERMINATED) return refuse(c, "%s cannot be set after %sTerminate", var->name, c->fmi);
+    if (s->mode == MODE_STEP && var->causality == CAUSALITY_PARAMETER && var->variability == VARIABILITY_FIXED)
+        return refuse(c, "parameter %s is fixed and cannot be set after initialization", var->name);
+    if (var->type == TYPE_REAL && !isfinite(value))
+        return refuse(c, "%s %s = %s is not finite; kept %s", var->causality == CAUSALITY_INPUT ? "input" : "parameter",
+                      var->name, format_real(v, value), format_real(old_text, old));
+    if (var->type == TYPE_REAL) s->real[vr] = value;
+    else s->integer[vr] = (int)value;
+    model_changed(s, (int)vr);
+    if (s->mode == MODE_STEP && var->causality == CAUSALITY_PARAMETER) {
+        /* a value wrong by itself is refused at once; a combination (k <= 2 k1) may be completed by
+           the next value of the same call, so it is checked at the next doStep */
+        Problems problems;
+        char message[4096] = "";
+        problems.count = 0;
+        model_parameter_problems(s, &problems);
+        if (join_problems(&problems, BIT(vr), "", message, sizeof message)) {
+            if (var->type == TYPE_REAL) s->real[vr] = old;
+            else s->integer[vr] = (int)old;
+            model_changed(s, (int)vr);
+            return refuse(c, "%s; kept %s = %s", message, var->name,
+                          var->type == TYPE_REAL ? format_real(old_text, old) : (sprintf(old_text, "%d", (int)old), old_text));
+        }
+        s->parameters_unchecked = 1;
+    }
+    return STATUS_OK;
+}
+
+Status instance_set(Instance *c, const char *call, int want_integer, const char *type, const unsigned int vr[],
+                    size_t nvr, const double *real, const int *integer) {
+    Status status = STATUS_OK;
+    size_t i;
+    if (nvr && (!vr || (!real && !integer))) return refuse(c, "%s: null pointer for %u values", call, (unsigned)nvr);
+    for (i = 0; i < nvr; i++) {
+        Status one;
+        if (!check_reference(c, call, vr[i], want_integer, type)) {
+            status = STATUS_ERROR;
+            continue;
+        }
+        one = set_value(c, vr[i], real ? real[i] : (double)integer[i]);
+        if (one > status) status = one;
+    }
+    return status;
+}
+
+Status instance_no_such_type(Instance *c, const char *call, const char *type, const unsigned int vr[], size_t nvr) {
+    size_t i;
+    if (nvr && !vr) return refuse(c, "%s: null pointer for %u values", call, (unsigned)nvr);
+    for (i = 0; i < nvr; i++) check_reference(c, call, vr[i], -1, type);
+    return nvr ? STATUS_ERROR : STATUS_OK;
+}
+
+/* -- doStep ---------------------------------------------------------------------------------- */
+Status instance_do_step(Instance *c, double t, double h) {
+    StepResult result;
+    Problems problems;
+    char message[4096] = "", tt[32], hh[32];
+    Status before = STATUS_OK;
+    result.status = STATUS_OK;
+    result.message[0] = '\0';
+    model_before_step(&c->s, t, h, &result);
+    if (result.status != STATUS_OK) {
+        log_message(c, result.status, "%s", result.message);
+        if (result.status == STATUS_FATAL) c->fatal = 1;
+        if (result.status != STATUS_WARNING) return result.status;
+        before = STATUS_WARNING; /* a warning, and the step goes on */
+    }
+    /* (the numbers are formatted only for a refusal: format_real costs microseconds) */
+    if (c->s.mode == MODE_TERMINATED)
+        return refuse(c, "doStep at t=%s after %sTerminate", format_real(tt, t), c->fmi);
+    if (c->s.mode != MODE_STEP)
+        return refuse(c, "doStep at t=%s before a successful initialization", format_real(tt, t));
+    if (!(isfinite(t) && isfinite(h) && h > 0.0))
+        return refuse(c, "doStep refused: the communication step %s at t=%s must be a finite number > 0 "
+                      "(and the time finite)", format_real(hh, h), format_real(tt, t));
+    if (c->s.parameters_unchecked) {
+        problems.count = 0;
+        model_parameter_problems(&c->s, &problems);
+        if (join_problems(&problems, 0, "", message, sizeof message))
+            return refuse(c, "doStep at t=%s refused: %s", format_real(tt, t), message);
+        c->s.parameters_unchecked = 0;
+    }
+    result.status = STATUS_OK;
+    model_advance(&c->s, t, h, &result);
+    if (result.status != STATUS_OK) {
+        log_message(c, result.status, "%s", result.message);
+        return result.status;
+    }
+    c->s.time = t + h;
+    return before;
+}
+
+/* -- FMU state ------------------------------------------------------------------------------- */
+static void fill_stored(StoredState *st, const ModelState *s) {
+    memset(st, 0, sizeof *st);
+    memcpy(st->magic, STATE_MAGIC, sizeof st->magic);
+    strncpy(st->guid, MODEL_GUID, sizeof st->guid - 1);
+    st->s = *s;
+}
+
+static int is_ours(const StoredState *st) {
+    return memcmp(st->magic, STATE_MAGIC, sizeof st->magic) == 0 && strncmp(st->guid, MODEL_GUID, sizeof st->guid) == 0;
+}
+
+/* why a state cannot be restored (empty: it can): as FmuModel.state_problems */
+static void state_problems(const StoredState *st, char *out, size_t size) {
+    const ModelState *s = &st->s;
+    char v[32];
+    int vr;
+    size_t used;
+    Problems problems;
+    out[0] = '\0';
+    if (!is_ours(st)) {
+        snprintf(out, size, "not a state of %s (it is of another FMU or build)", MODEL_NAME);
+        return;
+    }
+    if (s->mode < MODE_INSTANTIATED || s->mode > MODE_TERMINATED || (s->parameters_unchecked & ~1)) {
+        snprintf(out, size, "no valid mode (%d)", s->mode);
+        return;
+    }
+    for (vr = 0; vr < N_VARIABLES; vr++) {
+        used = strlen(out);
+        if (model_variables[vr].type == TYPE_REAL && model_variables[vr].causality != CAUSALITY_OUTPUT
+            && !isfinite(s->real[vr]))
+            snprintf(out + used, size - used, "%s%s = %s is not a valid Real", used ? "; " : "",
+                     model_variables[vr].name, format_real(v, s->real[vr]));
+    }
+    if (out[0]) return;
+    model_internal_problems(s, out, size);
+    if (out[0]) return;
+    problems.count = 0;
+    model_parameter_problems(s, &problems);
+    join_problems(&problems, 0, "its ", out, size);
+}
+
+Status instance_get_state(Instance *c, const char *call, void **state) {
+    StoredState *st;
+    if (!state) return refuse(c, "%s: null pointer", call);
+    st = *state ? (StoredState *)*state : (StoredState *)malloc(sizeof *st); /* a given state is reused */
+    if (!st) return refuse(c, "%s: out of memory", call);
+    fill_stored(st, &c->s);
+    *state = st;
+    return STATUS_OK;
+}
+
+Status instance_set_state(Instance *c, const char *call, const void *state) {
+    char problems[4096];
+    if (!state) return refuse(c, "%s refused: null state", call);
+    state_problems((const StoredState *)state, problems, sizeof problems);
+    if (problems[0]) return refuse(c, "%s refused: %s", call, problems);
+    c->s = ((const StoredState *)state)->s;
+    c->s.integer[VR_error_reporting] = 1;
+    c->s.internal.fresh = 0; /* outputs are evaluated anew, not taken from the state */
+    return STATUS_OK;
+}
+
+void instance_free_state(void **state) {
+    if (state) {
+        free(*state);
+        *state = NULL;
+    }
+}
+
+size_t instance_state_size(void) { return sizeof(StoredState); }
+
+Status instance_serialize_state(Instance *c, const char *call, const void *state, unsigned char *out, size_t size) {
+    if (!state || !out) return refuse(c, "%s: null pointer", call);
+    if (size < sizeof(StoredState))
+        return refuse(c, "%s: %u bytes given, a state needs %u", call, (unsigned)size, (unsigned)sizeof(StoredState));
+    memcpy(out, state, sizeof(StoredState));
+    return STATUS_OK;
+}
+
+Status instance_deserialize_state(Instance *c, const char *call, const unsigned char *in, size_t size, void **state) {
+    StoredState *st;
+    if (!in || !state) return refuse(c, "%s: null pointer", call);
+    if (size != sizeof(StoredState))
+        return refuse(c, "%s refused: %u bytes are no serialized state of %s (one has %u bytes)", call,
+                      (unsigned)size, MODEL_NAME, (unsigned)sizeof(StoredState));
+    st = (StoredState *)malloc(sizeof *st);
+    if (!st) return refuse(c, "%s: out of memory", call);
+    memcpy(st, in, sizeof *st); /* its values are checked when it is set */
+    if (!is_ours(st)) {
+        free(st);
+        return refuse(c, "%s refused: not a state of %s (it is of another FMU or build)", call, MODEL_NAME);
+    }
+    if (*state) { /* a given state is reused */
+        memcpy(*state, st, sizeof *st);
+        free(st);
+    } else {
+        *state = st;
+    }
+    return STATUS_OK;
+}

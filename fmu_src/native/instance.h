@@ -1,0 +1,76 @@
+/*
+ * The co-simulation layer of every native FMU, the same for FMI 2.0 and FMI 3.0 (instance.c):
+ * one instance, its FMI modes, values by value reference, refusals, doStep and the FMU state,
+ * over the narrow model interface of model.h. The FMI layers (fmi2_cosim.c, fmi3_cosim.c) are
+ * thin: they name the calls of their standard, convert its types, and route messages to its
+ * logger; every rule is here, once.
+ *
+ * The contract (the same as the pythonfmu FMUs of the same model): a refused call (a non-finite
+ * input or step, a fixed parameter after initialization, a gain out of range, an invalid restored
+ * state, a bad value reference, a call in the wrong mode) logs a message naming the variable or
+ * the call and returns STATUS_ERROR; nothing changes, and the instance stays usable (both
+ * standards also allow a reset or restoring a saved state). Only an injected fault of the
+ * fault-injection plant returns STATUS_FATAL. No global mutable state: every instance is one
+ * allocation.
+ */
+#ifndef DIPOLE_INSTANCE_H
+#define DIPOLE_INSTANCE_H
+
+#include <stddef.h>
+
+#include "model.h"
+
+typedef struct Instance Instance;
+
+/* how an FMI layer hands a message to its host's logger */
+typedef void (*LogFunction)(Instance *c, Status status, const char *category, const char *message);
+
+struct Instance {
+    char *instance_name;
+    const char *fmi; /* "fmi2" or "fmi3": the prefix of the call names in messages */
+    LogFunction log;
+    int logging_on;
+    int fatal; /* a fatal status was returned: no call is accepted but freeing the instance */
+    ModelState s;
+};
+
+/* A new instance of `size` bytes (an FMI layer's own struct, whose first member is the Instance),
+   zeroed, with its name copied and its values at their starts; NULL if out of memory. */
+Instance *instance_new(size_t size, const char *name, const char *fmi, LogFunction log, int logging_on);
+void instance_free(Instance *c);
+
+/* a message to the host (OK messages only with logging on); the model name comes first */
+void log_message(Instance *c, Status status, const char *format, ...);
+/* log with STATUS_ERROR and return it */
+Status refuse(Instance *c, const char *format, ...);
+/* the instance, or NULL after a fatal status (logged) */
+Instance *usable(void *component, const char *call);
+#define USABLE(call) Instance *c = usable(component, call); if (!c) return (int)STATUS_ERROR
+
+/* the modes: enter and exit initialization, terminate, reset */
+Status instance_setup_experiment(Instance *c, const char *call);
+Status instance_enter_initialization(Instance *c, double start_time);
+Status instance_exit_initialization(Instance *c);
+Status instance_terminate(Instance *c);
+void instance_reset(Instance *c);
+
+/* values of one type ("Real" or "Integer" by the model's declaration; `type` names it in
+   messages as the standard does): real or integer is the array, the other NULL */
+Status instance_get(Instance *c, const char *call, int want_integer, const char *type, const unsigned int vr[],
+                    size_t nvr, double *real, int *integer);
+Status instance_set(Instance *c, const char *call, int want_integer, const char *type, const unsigned int vr[],
+                    size_t nvr, const double *real, const int *integer);
+/* a type the model has no variable of: any value reference is refused */
+Status instance_no_such_type(Instance *c, const char *call, const char *type, const unsigned int vr[], size_t nvr);
+
+Status instance_do_step(Instance *c, double t, double h);
+
+/* FMU states: a copy of the ModelState behind a header (whose state it is); `call` names the call */
+Status instance_get_state(Instance *c, const char *call, void **state);
+Status instance_set_state(Instance *c, const char *call, const void *state);
+void instance_free_state(void **state);
+size_t instance_state_size(void);
+Status instance_serialize_state(Instance *c, const char *call, const void *state, unsigned char *out, size_t size);
+Status instance_deserialize_state(Instance *c, const char *call, const unsigned char *in, size_t size, void **state);
+
+#endif
