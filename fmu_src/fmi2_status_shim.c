@@ -20,6 +20,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "shim_resources.h"
 
 typedef struct {
     fmi2Component inner;
@@ -79,55 +80,6 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     if (s->host.logger) s->host.logger(s->host.componentEnvironment, s->name, status, category, "%s", buf);
 }
 
-/* the path of a file in the resources folder, from the resource location URI (file:///..., with
-   percent-encoding); returns 0 if it does not fit */
-static int resource_file(fmi2String resource_uri, const char *name, char *path, size_t size) {
-    const char *p = resource_uri ? resource_uri : "";
-    size_t n = 0;
-    if (!strncmp(p, "file://", 7)) p += 7;
-    if (!strncmp(p, "localhost/", 10)) p += 9;
-    for (; *p && n + 1 < size; p++) {  /* percent-decoding */
-        if (*p == '%' && p[1] && p[2]) { char hex[3] = {p[1], p[2], 0}; path[n++] = (char)strtol(hex, NULL, 16); p += 2; }
-        else path[n++] = *p;
-    }
-    path[n] = 0;
-    if (n && path[n - 1] == '/') path[--n] = 0;
-    return snprintf(path + n, size - n, "/%s", name) < (int)(size - n);
-}
-
-/* resources/dipole_shim.txt: line 1 the value reference of the model's Integer "error_reporting",
-   line 2 the GUID of the FMU's modelDescription.xml */
-static long read_shim_info(fmi2String resource_uri, char *guid, size_t guid_size) {
-    char path[4096], line[128];
-    guid[0] = 0;
-    if (!resource_file(resource_uri, "dipole_shim.txt", path, sizeof path)) return -1;
-    FILE *f = fopen(path, "r");
-    if (!f) return -1;
-    long vr = -1;
-    if (fgets(line, sizeof line, f)) vr = strtol(line, NULL, 10);
-    if (fgets(guid, (int)guid_size, f)) guid[strcspn(guid, "\r\n")] = 0;
-    fclose(f);
-    return vr;
-}
-
-/* does resources/<module>.py exist for the module named in resources/slavemodule.txt? (pythonfmu's
-   binary crashes the process when it does not) */
-static int script_present(fmi2String resource_uri) {
-    char path[4096], module[256];
-    if (!resource_file(resource_uri, "slavemodule.txt", path, sizeof path)) return 0;
-    FILE *f = fopen(path, "r");
-    if (!f) return 0;
-    int ok = fgets(module, sizeof module, f) != NULL;
-    fclose(f);
-    if (!ok) return 0;
-    module[strcspn(module, "\r\n")] = 0;
-    strncat(module, ".py", sizeof module - strlen(module) - 1);
-    if (!resource_file(resource_uri, module, path, sizeof path)) return 0;
-    f = fopen(path, "r");
-    if (f) fclose(f);
-    return f != NULL;
-}
-
 /* tell the model that refusals are reported as fmi2Error (at instantiation, and again after
    fmi2Reset, which makes pythonfmu create a fresh model with the variable back at 0) */
 static void enable_reporting(Shim *s) {
@@ -160,7 +112,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     char guid[128];
-    long vr = read_shim_info(fmuResourceLocation, guid, sizeof guid);
+    long unused, vr = read_shim_info(fmuResourceLocation, guid, sizeof guid, &unused);
     const char *refusal = NULL;
     if (guid[0] && (!fmuGUID || strcmp(guid, fmuGUID))) refusal = "the GUID does not match this FMU's modelDescription.xml";
     else if (!script_present(fmuResourceLocation)) refusal = "no Python script in the resources (fmuResourceLocation wrong?)";

@@ -26,6 +26,7 @@
 #if defined(__clang__)
 #pragma clang diagnostic pop
 #endif
+#include "shim_resources.h"
 
 typedef struct {
     fmi3Instance inner;
@@ -143,51 +144,6 @@ static void shim_log(fmi3InstanceEnvironment env, fmi3Status status, fmi3String 
     if (status > s->pending) s->pending = status;
     if (status == fmi3OK && !s->host_logging) return;
     if (s->host_log) s->host_log(s->host_environment, status, category, message ? message : "");
-}
-
-/* a file of the resources folder (FMI 3.0 gives its path, ending with a separator) */
-static int resource_file(fmi3String resources, const char *name, char *path, size_t size) {
-    const char *r = resources ? resources : "";
-    size_t n = strlen(r);
-    return snprintf(path, size, "%s%s%s", r, n && r[n - 1] != '/' ? "/" : "", name) < (int)size;
-}
-
-/* resources/dipole_shim.txt: line 1 the value reference of the model's Int32 "error_reporting",
-   line 2 the instantiation token of the FMU's modelDescription.xml, line 3 the value reference of
-   "time" */
-static long read_shim_info(fmi3String resources, char *token, size_t token_size, long *time_vr) {
-    char path[4096], line[128];
-    long vr = -1;
-    FILE *f;
-    token[0] = 0;
-    *time_vr = -1;
-    if (!resource_file(resources, "dipole_shim.txt", path, sizeof path)) return -1;
-    f = fopen(path, "r");
-    if (!f) return -1;
-    if (fgets(line, sizeof line, f)) vr = strtol(line, NULL, 10);
-    if (fgets(token, (int)token_size, f)) token[strcspn(token, "\r\n")] = 0;
-    if (fgets(line, sizeof line, f)) *time_vr = strtol(line, NULL, 10);
-    fclose(f);
-    return vr;
-}
-
-/* does resources/<module>.py exist for the module named in resources/slavemodule.txt? */
-static int script_present(fmi3String resources) {
-    char path[4096], module[256];
-    int ok;
-    FILE *f;
-    if (!resource_file(resources, "slavemodule.txt", path, sizeof path)) return 0;
-    f = fopen(path, "r");
-    if (!f) return 0;
-    ok = fgets(module, sizeof module, f) != NULL;
-    fclose(f);
-    if (!ok) return 0;
-    module[strcspn(module, "\r\n")] = 0;
-    strncat(module, ".py", sizeof module - strlen(module) - 1);
-    if (!resource_file(resources, module, path, sizeof path)) return 0;
-    f = fopen(path, "r");
-    if (f) fclose(f);
-    return f != NULL;
 }
 
 static void enable_reporting(Shim *s) {

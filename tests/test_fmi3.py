@@ -73,27 +73,10 @@ def test_an_fmi3_fmu_declares_what_the_fmi2_one_declares(fmi3_dir, backend, name
         tuples = {"x86_64-linux": ".so", "aarch64-linux": ".so", "x86_64-windows": ".dll", "x86_64-darwin": ".dylib",
                   "aarch64-darwin": ".dylib"}
         assert {n for n in names if n.startswith("binaries/")} == {f"binaries/{t}/{name}{s}" for t, s in tuples.items()}
-        assert "sources/buildDescription.xml" in names
-
-
-def test_the_native_fmi3_binaries_are_for_their_platforms(fmi3_dir, tmp_path):
-    with zipfile.ZipFile(fmi3(fmi3_dir, "DipoleUnicycleController", "native")) as z:
-        z.extractall(tmp_path)
-    expected = {"x86_64-linux": "ELF 64-bit LSB shared object, x86-64", "aarch64-linux": "ELF 64-bit LSB shared object, ARM aarch64",
-                "x86_64-windows": "PE32+ executable (DLL)", "x86_64-darwin": "Mach-O 64-bit x86_64",
-                "aarch64-darwin": "Mach-O 64-bit arm64"}
-    for folder, kind in expected.items():
-        binary = next((tmp_path / "binaries" / folder).iterdir())
-        out = subprocess.run(["file", "-b", str(binary)], capture_output=True, text=True).stdout
-        assert out.startswith(kind), (folder, out)
-    symbols = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / "binaries/x86_64-linux/DipoleUnicycleController.so")],
-                             capture_output=True, text=True, check=True).stdout.split()[2::3]
-    import re
-    import fmpy
-    header = (pathlib.Path(fmpy.__file__).parent / "c-code" / "fmi3FunctionTypes.h").read_text()
-    assert set(symbols) == set(re.findall(r"(fmi3\w+)TYPE\s*\(", header))  # every FMI 3.0 function, nothing else
-    # the shipped sources compile into the same binary's behaviour (buildDescription.xml lists them)
-    assert "fmi3_cosim.c" in (tmp_path / "sources" / "buildDescription.xml").read_text()
+        with zipfile.ZipFile(path) as z:  # the sources a user on another platform compiles
+            build = ET.fromstring(z.read("sources/buildDescription.xml"))
+        listed = [f.get("name") for f in build.iter("SourceFile")]
+        assert listed[0] == "fmi3_cosim.c" and all(f"sources/{f}" in names for f in listed)
 
 
 @pytest.fixture(scope="module")
@@ -349,3 +332,34 @@ def test_calls_in_the_wrong_mode_are_refused_alike_in_fmi3(fmi3_dir):
     assert said[0][0] == (3, "BrockettPlant: fmi3ExitInitializationMode: not allowed in instantiated")
     assert said[0][1] == (3, "BrockettPlant: fmi3Terminate: not allowed in instantiated")
     assert said[0][3] == "BrockettPlant: u1 cannot be set after fmi3Terminate"
+
+
+@pytest.mark.parametrize("name", ["DipoleUnicycleController", "BrockettPlant"])
+def test_the_fmi3_sources_build_by_their_build_description_into_an_fmu_that_runs_the_same(fmi3_dir, name, tmp_path):
+    # what a user on another platform does: compile sources/buildDescription.xml's files (strict C99)
+    from conftest import STRICT_C, compile_c, edited_fmu
+    original = fmi3(fmi3_dir, name, "native")
+    with zipfile.ZipFile(original) as z:
+        z.extractall(tmp_path / "unpacked")
+    sources = tmp_path / "unpacked" / "sources"
+    config = ET.parse(sources / "buildDescription.xml").getroot().find("BuildConfiguration")
+    assert config.get("modelIdentifier") == name
+    files = [sources / f.get("name") for f in config.iter("SourceFile")]
+    rebuilt = compile_c(tmp_path / f"{name}.so", files, *STRICT_C, "-shared", "-fPIC", "-I", sources,
+                        libs=["-lm"]).read_bytes()
+    copy = edited_fmu(original, tmp_path / f"{name}.fmu", lambda member, data: rebuilt
+                      if member == f"binaries/x86_64-linux/{name}.so" else data)
+    md = read_model_description(str(original))
+    outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Float64"]
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    got = []
+    for path in (original, copy):
+        with FmuInstance(path, "rebuilt") as f:
+            f.initialize()
+            values = []
+            for k in range(50):
+                f.set(**{n: math.sin(k + i) for i, n in enumerate(inputs)})
+                values.append(f.get(*outputs))
+                f.doStep(k * 0.01, 0.01)
+            got.append(values)
+    assert got[0] == got[1] and len(got[0]) == 50

@@ -215,3 +215,45 @@ def test_fmi3_closed_loop_on_another_platform_matches_x86_64_linux(fmi3_dir, hos
     branches = [1 + i for i, (c, v) in enumerate(scenario.record) if v == "branch"]
     assert np.array_equal(there[:, branches], here[:, branches])
     assert np.max(np.abs(there - here)) <= 1e-12  # (as for FMI 2.0: wine's libm is not glibc's)
+
+
+def _fmi3_functions():
+    import re
+    import fmpy
+    header = (Path(fmpy.__file__).parent / "c-code" / "fmi3FunctionTypes.h").read_text()
+    return set(re.findall(r"(fmi3\w+)TYPE\s*\(", header))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_fmi3_binary_exports_only_fmi3_and_needs_only_its_platforms_libraries(fmi3_dir, name, tmp_path):
+    for platform in ("win64", "darwin64", "aarch64-linux"):
+        _require(platform)
+    with zipfile.ZipFile(fmi3_dir / "fmi3" / "native" / f"{name}.fmu") as z:
+        z.extractall(tmp_path)
+    binaries, functions = tmp_path / "binaries", _fmi3_functions()
+    for folder in ("x86_64-linux", "aarch64-linux"):
+        binary = str(binaries / folder / f"{name}.so")
+        dynamic = subprocess.run(["readelf", "-h", "-d", binary], capture_output=True, text=True, check=True).stdout
+        assert ("AArch64" if folder.startswith("aarch64") else "X86-64") in dynamic
+        assert {line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line} == {
+            "libc.so.6", "libm.so.6"}
+        symbols = subprocess.run(["nm", "-D", "--defined-only", binary], capture_output=True, text=True,
+                                 check=True).stdout.split()[2::3]
+        assert set(symbols) == functions, folder
+    dump = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", str(binaries / "x86_64-windows" / f"{name}.dll")],
+                          capture_output=True, text=True, check=True).stdout
+    assert {line.split("DLL Name:")[1].strip() for line in dump.splitlines() if "DLL Name:" in line} <= {
+        "KERNEL32.dll", "msvcrt.dll"}
+    table = dump.split("[Ordinal/Name Pointer] Table", 1)[1].split("\n\n", 1)[0]
+    assert {line.split()[-1] for line in table.strip().splitlines()} == functions
+    nm, objdump = (llvm_lipo().replace("llvm-lipo", tool) for tool in ("llvm-nm", "llvm-objdump"))
+    for folder, arch in (("x86_64-darwin", "x86_64"), ("aarch64-darwin", "arm64")):
+        binary = str(binaries / folder / f"{name}.dylib")
+        info = subprocess.run([llvm_lipo(), "-info", binary], capture_output=True, text=True, check=True).stdout
+        assert info.split(":")[-1].split() == [arch]  # one architecture a tuple: no universal binary
+        exported = {s.lstrip("_") for s in subprocess.run([nm, "-gU", binary], capture_output=True, text=True,
+                                                          check=True).stdout.split()[2::3]}
+        assert exported - {"mh_dylib_header", "dso_handle"} == functions, folder
+        libraries = subprocess.run([objdump, "--macho", "--dylibs-used", binary], capture_output=True, text=True,
+                                   check=True).stdout.splitlines()[1:]
+        assert [line.split()[0] for line in libraries] == [f"@rpath/{name}.dylib", "/usr/lib/libSystem.B.dylib"]

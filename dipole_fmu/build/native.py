@@ -159,39 +159,29 @@ def stage_sources(model_name, sources: Path, model_guid, fmi=2):
 
 
 def _description_header(model_name, model_guid, c_files, fmi=2):
-    """The modelDescription's header: what pythonfmu writes for its FMUs, for the native binary
-    (FMI 3.0: its instantiation token, no SourceFiles)."""
+    """The modelDescription's header: what pythonfmu (pythonfmu3) writes for its FMUs, for the native
+    binary (FMI 2.0: with its SourceFiles; FMI 3.0: an instantiation token, the sources are listed in
+    sources/buildDescription.xml)."""
+    version = {"fmiVersion": f"{fmi}.0", "modelName": model_name, "generationTool": GENERATION_TOOL,
+               "variableNamingConvention": "structured"}
+    cosim = {"modelIdentifier": model_name, "needsExecutionTool": "false"}
     if fmi == 3:
-        root = ET.Element("fmiModelDescription", {
-            "fmiVersion": "3.0", "modelName": model_name, "instantiationToken": model_guid,
-            "generationTool": GENERATION_TOOL, "variableNamingConvention": "structured"})
-        ET.SubElement(root, "CoSimulation", {"modelIdentifier": model_name, "needsExecutionTool": "false"})
-        categories = ET.SubElement(root, "LogCategories")
-        for status in ("Warning", "Discard", "Error", "Fatal"):
-            ET.SubElement(categories, "Category", {"name": f"logStatus{status}",
-                                                   "description": f"Log messages with fmi3{status} status."})
-        ET.SubElement(categories, "Category", {"name": "logAll", "description": "Log all messages."})
-        variables = ET.SubElement(root, "ModelVariables")
-        for vr, var in enumerate(MODELS[model_name].interface):
-            ET.SubElement(variables, "Float64", {"name": var.name, "valueReference": str(vr)})
-        return ET.tostring(root, "UTF-8")
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": model_name, "guid": model_guid, "generationTool": GENERATION_TOOL,
-        "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
-    cosim = ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": model_name, "needsExecutionTool": "false", "canInterpolateInputs": "false",
-        "canNotUseMemoryManagementFunctions": "true"})
-    files = ET.SubElement(cosim, "SourceFiles")
-    for name in c_files:
-        ET.SubElement(files, "File", {"name": name})
+        root = ET.Element("fmiModelDescription", {**version, "instantiationToken": model_guid})
+        ET.SubElement(root, "CoSimulation", cosim)
+    else:
+        root = ET.Element("fmiModelDescription", {**version, "guid": model_guid, "numberOfEventIndicators": "0"})
+        files = ET.SubElement(ET.SubElement(root, "CoSimulation", {
+            **cosim, "canInterpolateInputs": "false", "canNotUseMemoryManagementFunctions": "true"}), "SourceFiles")
+        for name in c_files:
+            ET.SubElement(files, "File", {"name": name})
     categories = ET.SubElement(root, "LogCategories")
     for status in ("Warning", "Discard", "Error", "Fatal"):
         ET.SubElement(categories, "Category", {"name": f"logStatus{status}",
-                                               "description": f"Log messages with fmi2{status} status."})
+                                               "description": f"Log messages with fmi{fmi}{status} status."})
     ET.SubElement(categories, "Category", {"name": "logAll", "description": "Log all messages."})
     variables = ET.SubElement(root, "ModelVariables")
-    for vr, var in enumerate(MODELS[model_name].interface):
-        ET.SubElement(variables, "ScalarVariable", {"name": var.name, "valueReference": str(vr)})
+    for vr, var in enumerate(MODELS[model_name].interface):  # the names and value references the XML is completed from
+        ET.SubElement(variables, "Float64" if fmi == 3 else "ScalarVariable", {"name": var.name, "valueReference": str(vr)})
     return ET.tostring(root, "UTF-8")
 
 

@@ -79,7 +79,7 @@ def source_digest(source: FmuSource, fmi=2):
     for rel in CORE_FILES:
         h.update(rel.encode() + b"\0" + (PACKAGE_ROOT / rel).read_bytes() + b"\0")
     h.update(source.model_name.encode() + b"\0" + (fmu_source_dir() / version.template).read_bytes())
-    h.update((fmu_source_dir() / version.shim).read_bytes())
+    h.update((fmu_source_dir() / version.shim).read_bytes() + (fmu_source_dir() / "shim_resources.h").read_bytes())
     return h.hexdigest()
 
 
