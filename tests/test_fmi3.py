@@ -263,6 +263,9 @@ def test_the_command_line_builds_runs_and_exports_fmi3(fmi3_dir, tmp_path):
     from dipole_fmu import read_results
     a, b = read_results(tmp_path / "run3" / "results.csv"), read_results(tmp_path / "ssp3" / "results.csv")
     assert all(np.array_equal(a.columns[k], b.columns[k]) for k in a.columns)
+    r = subprocess.run(cli + ["sweep", "fig3_unicycle", "--fmi", "3", "--grid", "plant.x0=-1:1:2", "--workers", "1",
+                              "--stop-time", "20", "--out", str(tmp_path / "sweep3"), *common], capture_output=True, text=True)
+    assert r.returncode == 0 and "2 of 2 points" in r.stdout, r.stdout + r.stderr
     # a scenario that names a component's FMI version gets that FMU, and one that does not match is refused
     scenario = (SCENARIO_DIR / "fig3_unicycle.toml").read_text()
     mixed = tmp_path / "mixed.toml"

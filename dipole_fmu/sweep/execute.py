@@ -53,8 +53,8 @@ def scenario_axes(scenario, texts):
             _check_not_driven(f"--grid {name}", comp, var, scenario.connections)
         except ScenarioError as exc:
             raise SweepError(str(exc)) from None
-        if md_vars[var].type != "Real":
-            raise SweepError(f"--grid {name}: {md_vars[var].type} variables are not swept (Real only)")
+        if md_vars[var].type not in ("Real", "Float64"):
+            raise SweepError(f"--grid {name}: {md_vars[var].type} variables are not swept (Real and Float64 only)")
         return md_vars[var].unit
     return [parse_axis(text, unit_of) for text in texts]
 
