@@ -1,6 +1,6 @@
 """Declaration of an FMU's variables, once, for both the running FMU and its modelDescription.
 
-A :class:`Variable` carries everything the FMI 2.0 modelDescription needs (causality,
+A :class:`Variable` carries everything the FMI 2.0 and 3.0 modelDescriptions need (causality,
 variability, unit, description, start, output dependencies); the FMU models in
 :mod:`dipole_fmu.fmu.models` list their variables this way, the slaves register them with
 pythonfmu from the same list, and the build writes the XML from it.
@@ -19,7 +19,7 @@ REAL, INTEGER = "Real", "Integer"
 
 @dataclass(frozen=True)
 class Variable:
-    """One FMI 2.0 scalar variable.
+    """One scalar variable (an FMI 2.0 ScalarVariable; FMI 3.0: a Float64 or Int32).
 
     Attributes
     ----------
@@ -59,7 +59,7 @@ class Variable:
     max: Optional[float] = None
 
 
-#: Units used by the FMUs, as FMI 2.0 BaseUnit exponents.
+#: Units used by the FMUs, as BaseUnit exponents (the same element in FMI 2.0 and 3.0).
 UNITS = {
     "m": {"m": 1},
     "m2": {"m": 2},
@@ -72,10 +72,11 @@ UNITS = {
 }
 
 
-#: Integer local variable every FMU has: the status shim (fmu_src/fmi2_status_shim.c) sets it to 1
-#: at instantiation, and the model then reports refused calls as fmi2Error instead of raising.
+#: Integer local variable every FMU has: the status shim (fmu_src/fmi2_status_shim.c,
+#: fmi3_status_shim.c) sets it to 1 at instantiation, and the model then reports refused calls as
+#: errors (fmi2Error, fmi3Error) instead of raising.
 ERROR_REPORTING = Variable("error_reporting", LOCAL, DISCRETE,
-                           "1 when refused calls are reported as fmi2Error (set by the FMU's status shim)",
+                           "1 when refused calls are reported as errors, not raised (set by the FMU's status shim)",
                            None, 0, INTEGER)
 
 

@@ -16,7 +16,7 @@ from ..core.problems import ParameterError, raise_problems
 from .interface import ERROR_REPORTING, FIXED, INPUT, INTEGER, OUTPUT, PARAMETER, REAL
 
 ERROR = 3
-#: FMI 2.0 co-simulation modes (:attr:`FmuModel.mode`, part of the FMU state); the native FMUs'
+#: the co-simulation modes (:attr:`FmuModel.mode`, part of the FMU state; FMI 3.0's without event mode); the native FMUs'
 #: ``Mode`` of fmu_src/native/model.h, with the same names in messages
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED = range(4)
 MODE_NAMES = ("instantiated", "initialization mode", "step mode", "terminated")

@@ -49,7 +49,7 @@ def feedthrough(model_description):
     -------
     dict
         Output name -> set of input names (all inputs where ``dependencies`` is absent, as
-        FMI 2.0 prescribes).
+        FMI 2.0 and 3.0 prescribe).
     """
     inputs = {v.name for v in model_description.modelVariables if v.causality == "input"}
     deps = {}
