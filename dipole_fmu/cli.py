@@ -1,4 +1,5 @@
-"""Command line: ``dipole-fmu build``, ``run``, ``export-ssp`` and ``native-env``.
+"""Command line: ``dipole-fmu build``, ``run``, ``sweep``, ``cross-check``, ``compare``, ``export-ssp`` and
+``native-env``.
 
 Every failure the user can cause ends in one line on stderr and a non-zero exit status.
 """
@@ -178,6 +179,61 @@ def _export_ssp(args):
     return 0
 
 
+def _compare(args):
+    from .sim.results import read_results
+    from .testing.assertions import compare_with_reference
+
+    read = {}
+    for path in (args.result, args.reference):
+        try:
+            read[path] = read_results(path)
+        except FileNotFoundError:
+            raise UsageError(f"{path}: no such result file") from None
+        except (OSError, ValueError, StopIteration, IndexError) as exc:
+            raise UsageError(f"{path}: not a result file (a CSV with a header row, time first, or a Parquet folder): "
+                             f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]}") from None
+    result, reference = read[args.result], read[args.reference]
+    comparison = compare_with_reference(result, reference, args.rtol, args.atol, method=args.method)
+    print(f"{'match' if comparison.ok else 'MISMATCH'}: {comparison.verdict}")
+    name = comparison.variable
+    if name is not None and name in result.columns and name in reference.columns:
+        from .analysis.plots import plot_comparison_variable
+        figure = args.figure or Path(args.result).parent / f"compare_{name.replace('.', '_')}.png"
+        plot_comparison_variable(figure, name, result.time, result.columns[name], reference.time,
+                                 reference.columns[name], comparison.verdict, comparison.first_time)
+        print(f"  figure of {name} in {figure}")
+    return 0 if comparison.ok else 1
+
+
+def _cross_check(args):
+    from .build.backends import BuiltinFmus
+    from .testing.crosscheck import check_folder, model_folders, write_tree
+
+    if args.check:
+        folders = [args.dir]
+        if not (args.dir / f"{args.dir.name}_ref.csv").is_file():
+            raise UsageError(f"{args.dir}: not a model folder of a cross-check tree (no {args.dir.name}_ref.csv)")
+    else:
+        if args.check_fmu:
+            raise UsageError("--fmu: give it with --check (the FMU to check against one model folder)")
+        write_tree(args.dir, BuiltinFmus(args.fmu_dir), args.backend or ("native", "python"), args.fmi or (2, 3),
+                   report=print)
+        from .build.platforms import HOST_PLATFORM
+        here = set(HOST_PLATFORM.values())
+        folders = [f for f in model_folders(args.dir) if f.parts[-4] in here]  # <platform>/<tool>/<version>/<model>
+    failed = 0
+    for folder in folders:
+        problems, comparison = check_folder(folder, args.check_fmu)
+        if problems:
+            failed += 1
+            print(f"FAILED {folder}: {'; '.join(problems)}")
+        else:
+            print(f"ok {folder}: {comparison.verdict}")
+    print(f"{len(folders) - failed} of {len(folders)} model folders match their references"
+          + ("" if args.check else " (this platform's; the others' binaries are not run here)"))
+    return 1 if failed else 0
+
+
 def _native_env(args):
     from .interop.native_host import native_environment
 
@@ -278,6 +334,33 @@ def make_parser():
     backend_option(w, "the backend of the built-in FMUs (default: native where a C compiler is, else python)")
     fmi_option(w, None)
     w.set_defaults(func=_sweep)
+    x = sub.add_parser("cross-check", help="write the FMI Cross-Check tree of the built FMUs (inputs, references, "
+                                           "options) and check them; or check an FMU against one model folder")
+    x.add_argument("dir", type=Path, help="the tree's folder (with --check: one model folder of a tree)")
+    x.add_argument("--check", action="store_true", help="check only: DIR is a model folder, its FMU or --fmu is run "
+                                                         "with its inputs and compared with its _ref.csv")
+    x.add_argument("--fmu", type=Path, dest="check_fmu",
+                   help="with --check: the FMU to check (default: the folder's own)")
+    x.add_argument("--backend", choices=BACKENDS, action="append",
+                   help="only this backend's FMUs (repeatable; default both)")
+    x.add_argument("--fmi", type=int, choices=[2, 3], action="append",
+                   help="only this FMI version's FMUs (repeatable; default both)")
+    x.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
+                   help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR}); build the native ones "
+                        "for every platform first (dipole-fmu build --backend native) to get their folders")
+    x.set_defaults(func=_cross_check)
+    c = sub.add_parser("compare", help="compare a result with a reference result: exit 0 if it matches, 1 if "
+                                       "not, with a one-line verdict and a figure of the variable that fails first")
+    c.add_argument("result", type=Path, help="results.csv (or results.parquet) of a run")
+    c.add_argument("reference", type=Path, help="the reference result (CSV with time first, e.g. an FMI Cross-Check "
+                                                "<Model>_ref.csv, or a Parquet folder)")
+    c.add_argument("--rtol", type=float, default=1e-9, help="relative tolerance (default 1e-9)")
+    c.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default 1e-12)")
+    c.add_argument("--method", choices=["pointwise", "band"], default="pointwise",
+                   help="pointwise: |result - reference| <= atol + rtol |reference| at every reference time (the "
+                        "default); band: fmpy's validate_result band around the reference")
+    c.add_argument("--figure", type=Path, help="where the figure goes (default: compare_<variable>.png beside RESULT)")
+    c.set_defaults(func=_compare)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)")
     e.add_argument("scenario", help="scenario TOML file, or the name of a shipped one")
     e.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")

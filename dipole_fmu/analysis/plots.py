@@ -201,3 +201,28 @@ def plot_run(out_dir, scenario, loops, t, data, references=None):
         fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
         plt.close(fig)
     return paths
+
+
+def plot_comparison_variable(path, name, time, values, ref_time, ref_values, verdict, first_time=None):
+    """The figure of ``dipole-fmu compare``: one variable of a result over its reference (top) and
+    their difference at the reference's times (bottom), the first time it leaves the band marked;
+    written to ``path``."""
+    plt = pyplot()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, constrained_layout=True)
+    top.plot(ref_time, ref_values, color="0.6", lw=3, label="reference")
+    top.plot(time, values, color="C0", lw=1, label="result")
+    top.set_ylabel(name)
+    top.legend(loc="best")
+    common = (ref_time >= time[0]) & (ref_time <= time[-1])
+    difference = np.interp(ref_time[common], time, values) - ref_values[common]
+    bottom.plot(ref_time[common], difference, color="C3", lw=1)
+    bottom.set_ylabel("result - reference")
+    bottom.set_xlabel("time (s)")
+    for ax in (top, bottom):
+        if first_time is not None:
+            ax.axvline(first_time, color="C3", ls=":", lw=1)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(short(verdict, 110), fontsize=9)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)

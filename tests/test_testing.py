@@ -1,0 +1,159 @@
+"""dipole_fmu.testing and the pytest plugin: a user's test file, the assertions, ``dipole-fmu compare``."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dipole_fmu.sim.results import Results
+from dipole_fmu.testing import (CosimAssertionError, assert_converges, assert_matches_reference, assert_order,
+                                compare_with_reference, run_cosim)
+
+ROOT = Path(__file__).parents[1]
+EXAMPLE = ROOT / "docs" / "examples" / "test_my_loop.py"
+
+
+def _readme_example():
+    text = (ROOT / "README.md").read_text()
+    block = text.split("<!-- user-test -->\n```python\n", 1)[1].split("```\n<!-- /user-test -->", 1)[0]
+    return block
+
+
+def _pytest(folder, *args, env=None):
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args], cwd=folder,
+                          capture_output=True, text=True, env=env, timeout=900)
+
+
+def test_a_users_test_file_passes_and_a_changed_gain_fails_naming_the_variable_and_time(fmi3_dir, tmp_path):
+    assert _readme_example() == EXAMPLE.read_text()  # the README shows the file a user copies
+    reference = run_cosim("fig3_unicycle", fmi3_dir, tmp_path / "reference", backend="native")
+    folder = tmp_path / "user"
+    folder.mkdir()
+    (folder / "fig3_reference.csv").write_bytes((reference.out_dir / "results.csv").read_bytes())
+    (folder / "test_my_loop.py").write_text(_readme_example())
+    r = _pytest(folder)
+    assert r.returncode == 0 and "3 passed" in r.stdout, r.stdout[-3000:] + r.stderr[-2000:]
+    (folder / "test_my_loop.py").write_text(_readme_example().replace("GAIN = 1.0 ", "GAIN = 1.2 "))
+    r = _pytest(folder)
+    assert r.returncode == 1 and "2 failed, 1 passed" in r.stdout, r.stdout[-3000:]
+    assert "CosimAssertionError: controller.u2 leaves the band at t=0: 1.4785624610257" in r.stdout
+    assert "also outside: plant.x (from t=0.001)" in r.stdout
+
+
+def test_the_plugin_is_loaded_and_imports_nothing_heavy():
+    code = ("import sys, dipole_fmu.pytest_plugin; "
+            "print(sorted(m for m in ('numpy', 'fmpy', 'dipole_fmu.sim', 'dipole_fmu.testing', 'dipole_fmu.build') "
+            "if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "[]"
+    from importlib.metadata import entry_points
+    assert [e.value for e in entry_points(group="pytest11") if e.name == "dipole_fmu"] == ["dipole_fmu.pytest_plugin"]
+
+
+def test_without_a_c_compiler_the_fixtures_skip_with_that_reason(tmp_path):
+    (tmp_path / "test_x.py").write_text("def test_loop(cosim):\n    cosim('fig3_unicycle')\n")
+    r = _pytest(tmp_path, "-rs", env={"PATH": str(tmp_path / "no-bin"), "HOME": str(tmp_path)})
+    assert r.returncode == 0 and "1 skipped" in r.stdout, r.stdout + r.stderr
+    assert "no C compiler (gcc or cc) here" in r.stdout
+
+
+def test_a_bad_marker_is_a_usage_error(tmp_path):
+    (tmp_path / "test_x.py").write_text("import pytest\n@pytest.mark.dipole_fmu(backend='rust')\n"
+                                        "def test_loop(dipole_fmus):\n    pass\n")
+    r = _pytest(tmp_path)
+    assert r.returncode != 0 and "the backend is one of python, native" in r.stdout + r.stderr
+
+
+def _results(time, **columns):
+    return Results(np.asarray(time, float), {k: np.asarray(v, float) for k, v in columns.items()}, 1)
+
+
+def test_the_pointwise_check_names_the_first_variable_to_leave_the_band_and_when():
+    t = np.arange(0.0, 1.0001, 0.1)
+    ref = _results(t, a=np.sin(t), b=np.cos(t))
+    assert compare_with_reference(ref, ref).ok
+    shifted = np.cos(t)
+    shifted[7:] += 1e-6
+    bad = _results(t, a=np.sin(t) + np.where(t > 0.85, 1e-3, 0.0), b=shifted)
+    c = compare_with_reference(bad, ref, rtol=1e-9, atol=1e-9)
+    assert not c.ok and c.variable == "b" and c.first_time == pytest.approx(0.7) and c.failing["a"] == pytest.approx(0.9)
+    assert c.verdict.startswith("b leaves the band at t=0.7: ") and "also outside: a (from t=0.9)" in c.verdict
+    assert compare_with_reference(bad, ref, rtol=1e-9, atol=2e-3).ok
+    with pytest.raises(CosimAssertionError, match=r"^b leaves the band at t=0.7"):
+        assert_matches_reference(bad, ref, rtol=1e-9, atol=1e-9)
+    # a result that stops early is named after its last matching row; a band failure before it comes first
+    short = _results(t[:5], a=np.sin(t[:5]), b=np.cos(t[:5]))
+    c = compare_with_reference(short, ref)
+    assert not c.ok and "the result has no row at the reference's t=0.5" in c.verdict
+    assert not compare_with_reference(_results(t, a=np.sin(t)), ref, variables=["b"]).ok  # b missing: named
+    with_nan = np.sin(t)
+    with_nan[3] = np.nan
+    assert compare_with_reference(_results(t, a=with_nan, b=np.cos(t)), ref).first_time == t[3]  # outside any band
+
+
+def test_the_band_check_is_fmpys():
+    t = np.linspace(0.0, 1.0, 101)
+    ref = _results(t, a=np.sin(t))
+    between = np.linspace(0.0, 1.0, 1001)[:-1] + 5e-4  # none of the reference's times
+    other = _results(between, a=np.sin(between))
+    assert compare_with_reference(other, ref, method="band").ok  # other time points are fine for the band
+    assert "no row at any of the reference's times" in compare_with_reference(other, ref).verdict
+    off = _results(t, a=np.sin(t) + np.where(t > 0.5, 0.2, 0.0))
+    c = compare_with_reference(off, ref, method="band")
+    assert not c.ok and c.variable == "a" and 0.5 < c.first_time < 0.6
+
+
+def test_assert_order_fits_the_slope_and_says_what_it_found():
+    steps = [0.1, 0.05, 0.025]
+    assert assert_order([2 * h ** 2 for h in steps], steps, 2) == pytest.approx(2.0)
+    with pytest.raises(CosimAssertionError, match=r"observed order 1.000, expected 2 \+- 0.1 \(h=0.1: 0.3"):
+        assert_order([3 * h for h in steps], steps, 2)
+    with pytest.raises(ValueError, match="an error of 0 has no logarithm"):
+        assert_order([0.0, 1.0], [0.1, 0.2], 1)
+
+
+def test_assert_converges_on_given_states_and_on_the_scenarios_goal(fmi3_dir, tmp_path):
+    t = np.linspace(0.0, 10.0, 101)
+    r = _results(t, x=np.exp(-t), y=0 * t)
+    assert assert_converges(r, tol=1e-2, within=5.0, state=["x", "y"], goal=[0.0, 0.0]) == pytest.approx(4.7)
+    with pytest.raises(CosimAssertionError, match=r"stays within 0.0001 of the goal only from t=9.3, later than 5 s"):
+        assert_converges(r, tol=1e-4, within=5.0, state=["x", "y"], goal=[0.0, 0.0])
+    with pytest.raises(CosimAssertionError, match=r"never comes within 1e-06 .*closest 4.54e-05 at t=10"):
+        assert_converges(r, tol=1e-6, within=5.0, state=["x", "y"], goal=[0.0, 0.0])
+    result = run_cosim("fig3_unicycle", fmi3_dir, tmp_path / "fig3", backend="native", fmi=3)
+    assert assert_converges(result, tol=1e-3, within=7.0) == pytest.approx(result.summary["goal"]["time_to_tolerance"])
+    with pytest.raises(CosimAssertionError, match=r"heading within 0.01 rad \(or opposite\)"):
+        assert_converges(result, tol=1e-3, within=7.0, heading_tol=0.01)
+
+
+def test_compare_on_the_command_line(fmi3_dir, tmp_path):
+    cli = str(Path(sys.executable).with_name("dipole-fmu"))
+    a = run_cosim("fig7_brockett", fmi3_dir, tmp_path / "a", backend="native")
+    b = run_cosim("fig7_brockett", fmi3_dir, tmp_path / "b", backend="native", sets={"controller.k": 2.5})
+    ra, rb = str(a.out_dir / "results.csv"), str(b.out_dir / "results.csv")
+    r = subprocess.run([cli, "compare", ra, ra], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("match: "), r.stdout + r.stderr
+    r = subprocess.run([cli, "compare", rb, ra, "--figure", str(tmp_path / "worst.png")], capture_output=True, text=True)
+    assert r.returncode == 1 and r.stdout.startswith("MISMATCH: controller.") and "leaves the band at t=" in r.stdout
+    assert (tmp_path / "worst.png").stat().st_size > 10_000
+    r = subprocess.run([cli, "compare", str(tmp_path / "none.csv"), ra], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == f"dipole-fmu: error: {tmp_path / 'none.csv'}: no such result file"
+    (tmp_path / "bad.csv").write_text("time,x\n0,zero\n")
+    r = subprocess.run([cli, "compare", str(tmp_path / "bad.csv"), ra], capture_output=True, text=True)
+    assert r.returncode == 2 and "bad.csv: not a result file" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_cosim_runs_a_scenario_given_as_a_dict_and_names_it_in_errors(fmi3_dir, tmp_path):
+    import tomllib
+    from dipole_fmu.scenario import SCENARIO_DIR, ScenarioError
+    raw = tomllib.loads((SCENARIO_DIR / "fig7_brockett.toml").read_text())
+    raw["simulation"]["stop_time"] = 2.0
+    result = run_cosim(raw, fmi3_dir, tmp_path / "dict", backend="native", fmi=3)
+    assert result.time[-1] == 2.0 and result["plant.x1"].shape == result.time.shape
+    assert result.summary["status"] in ("completed", "goal reached")
+    with pytest.raises(KeyError, match="'plant.q' was not recorded; the result has: plant.x1"):
+        result["plant.q"]
+    raw["components"]["plant"]["parameters"] = {"nonsense": 1.0}
+    with pytest.raises(ScenarioError, match=r"scenario.toml: components.plant.parameters.nonsense: unknown variable"):
+        run_cosim(raw, fmi3_dir, tmp_path / "bad", backend="native")
