@@ -59,6 +59,21 @@ def c_host(tmp_path_factory):
                      "-O2", "-Wall", "-I", Path(fmpy.__file__).parent / "c-code", libs=["-ldl"])
 
 
+def driven_outputs(fmu_path, outputs, inputs, steps=50, h=0.01):
+    """The ``outputs`` of an FMU over ``steps`` steps of ``h``, its ``inputs`` set to sin(k + i)
+    before each: how a test tells two builds of one FMU apart (or not)."""
+    import math
+    from dipole_fmu.sim.instance import FmuInstance
+    with FmuInstance(fmu_path, "driven") as f:
+        f.initialize()
+        values = []
+        for k in range(steps):
+            f.set(**{n: math.sin(k + i) for i, n in enumerate(inputs)})
+            values.append(f.get(*outputs))
+            f.doStep(k * h, h)
+    return values
+
+
 def edited_fmu(source, target, edit):
     """Copy an FMU, replacing members: ``edit(name, data)`` returns the new bytes of each member."""
     import zipfile

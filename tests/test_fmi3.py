@@ -340,7 +340,7 @@ def test_calls_in_the_wrong_mode_are_refused_alike_in_fmi3(fmi3_dir):
 @pytest.mark.parametrize("name", ["DipoleUnicycleController", "BrockettPlant"])
 def test_the_fmi3_sources_build_by_their_build_description_into_an_fmu_that_runs_the_same(fmi3_dir, name, tmp_path):
     # what a user on another platform does: compile sources/buildDescription.xml's files (strict C99)
-    from conftest import STRICT_C, compile_c, edited_fmu
+    from conftest import STRICT_C, compile_c, driven_outputs, edited_fmu
     original = fmi3(fmi3_dir, name, "native")
     with zipfile.ZipFile(original) as z:
         z.extractall(tmp_path / "unpacked")
@@ -355,14 +355,5 @@ def test_the_fmi3_sources_build_by_their_build_description_into_an_fmu_that_runs
     md = read_model_description(str(original))
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Float64"]
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
-    got = []
-    for path in (original, copy):
-        with FmuInstance(path, "rebuilt") as f:
-            f.initialize()
-            values = []
-            for k in range(50):
-                f.set(**{n: math.sin(k + i) for i, n in enumerate(inputs)})
-                values.append(f.get(*outputs))
-                f.doStep(k * 0.01, 0.01)
-            got.append(values)
+    got = [driven_outputs(path, outputs, inputs) for path in (original, copy)]
     assert got[0] == got[1] and len(got[0]) == 50

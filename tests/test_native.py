@@ -16,7 +16,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
-from conftest import compile_c, edited_fmu
+from conftest import compile_c, driven_outputs, edited_fmu
 from dipole_fmu.sim.master import MASTERS
 from dipole_fmu.sim.results import ResultWriter
 from dipole_fmu.build.backends import FMUS_BY_NAME
@@ -91,17 +91,8 @@ def test_shipped_sources_build_into_an_fmu_that_runs_the_same(native_fmu, name, 
                       if member == f"binaries/linux64/{name}.so" else data)
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
-    got = []
-    for path in (native_fmu(name), copy):
-        with FmuInstance(path, "rebuilt") as f:
-            f.initialize()
-            values = []
-            for k in range(50):
-                f.set(**{n: math.sin(k + i) for i, n in enumerate(inputs)})
-                values.append(f.get(*outputs))
-                f.doStep(k * 0.01, 0.01)
-            got.append(values)
-    assert got[0] == got[1]
+    got = [driven_outputs(path, outputs, inputs) for path in (native_fmu(name), copy)]
+    assert got[0] == got[1] and len(got[0]) == 50
 
 
 def _random_gains(rng, model):
