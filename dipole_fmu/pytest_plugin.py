@@ -89,11 +89,11 @@ def dipole_fmus(request, dipole_fmu_dir):
 def cosim(request, dipole_fmus, tmp_path):
     """``cosim(scenario, master=None, step=None, stop_time=None, sets=None)``: run a scenario with
     this test's FMUs; returns a :class:`~dipole_fmu.testing.run.CosimResult`."""
+    import itertools
     from dipole_fmu.testing.run import run_cosim
-    runs = []
+    runs = itertools.count(1)
 
-    def run(scenario, **overrides):
-        runs.append(None)
-        return run_cosim(scenario, dipole_fmus.folder, tmp_path / f"cosim{len(runs)}", dipole_fmus.backend,
+    def run(scenario, **overrides):  # each run into a folder of its own
+        return run_cosim(scenario, dipole_fmus.folder, tmp_path / f"cosim{next(runs)}", dipole_fmus.backend,
                          dipole_fmus.fmi, **overrides)
     return run

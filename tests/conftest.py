@@ -59,6 +59,15 @@ def c_host(tmp_path_factory):
                      "-O2", "-Wall", "-I", Path(fmpy.__file__).parent / "c-code", libs=["-ldl"])
 
 
+def pythonfmu_exit_abort(completed, fmu_path):
+    """A host run of a pythonfmu 0.7 FMU that ended in its known exit-time abort (SIGABRT from glibc's
+    heap checks after the last FMI call; README, "Known pythonfmu 0.7.0 behaviour"): the caller then
+    checks the output whole. Never for a native FMU."""
+    from fmpy import read_model_description
+    tool = read_model_description(str(fmu_path)).generationTool or ""
+    return completed.returncode in (-6, 134) and "pythonfmu" in tool.lower() and "pythonfmu3" not in tool.lower()
+
+
 def driven_outputs(fmu_path, outputs, inputs, steps=50, h=0.01):
     """The ``outputs`` of an FMU over ``steps`` steps of ``h``, its ``inputs`` set to sin(k + i)
     before each: how a test tells two builds of one FMU apart (or not)."""

@@ -77,8 +77,11 @@ def test_fmpy_simulate_gives_the_exact_solution(fmu, tmp_path, name, outs, step)
     out = tmp_path / "out.csv"
     cmd = [sys.executable, "-m", "fmpy.cli", "simulate", str(fmu(name)), "--input-file", str(inp),
            "--stop-time", "3", "--output-interval", "0.5", "--output-file", str(out)]
-    subprocess.run(cmd, check=True, capture_output=True)
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    from conftest import pythonfmu_exit_abort
+    assert r.returncode == 0 or pythonfmu_exit_abort(r, fmu(name)), r.stderr[-1000:]
     data = np.genfromtxt(out, delimiter=",", names=True)
+    assert len(data) == 7  # every point to the stop time: the output is complete
     md = read_model_description(str(fmu(name)))
     start = tuple(float(v.start) for v in md.modelVariables if v.causality == "parameter")
     for row in data:

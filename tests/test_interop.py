@@ -222,11 +222,6 @@ def band_start_run(fmu, tmp_path_factory):
     return rows, path
 
 
-def _generation_tool(fmu_path):
-    from fmpy import read_model_description
-    return read_model_description(str(fmu_path)).generationTool or ""
-
-
 def _standalone(host, fmu_path, inputs, out, fmi_tool):
     from dipole_fmu.interop.native_host import native_environment
     if host == "fmpy simulate":
@@ -246,8 +241,8 @@ def _standalone(host, fmu_path, inputs, out, fmi_tool):
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     # pythonfmu 0.7.0's exit-time use-after-free (README) may abort the host after its last FMI call
     # and complete output: accepted for a pythonfmu FMU only; the output is checked whole below
-    exit_abort = r.returncode in (-6, 134) and "corrupted" in r.stderr and "pythonfmu" in _generation_tool(fmu_path).lower()
-    assert r.returncode == 0 or exit_abort, r.stdout + r.stderr
+    from conftest import pythonfmu_exit_abort
+    assert r.returncode == 0 or pythonfmu_exit_abort(r, fmu_path), r.stdout + r.stderr
     if host == "FMU Compliance Checker":
         log = (out.parent / "check.log").read_text()
         assert "\t0 Warning(s)" in log and "\t0 Error(s)" in log, log[-500:]

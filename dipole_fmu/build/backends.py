@@ -27,10 +27,11 @@ DEFAULT_BACKEND = "python"
 
 
 def check_fmi_version(fmi):
-    """``fmi`` as an int (2 or 3); a :class:`BuildError` for another."""
-    if fmi not in FMI_VERSIONS and str(fmi) not in ("2", "3", "2.0", "3.0"):
+    """``fmi`` (2 or 3), or a :class:`BuildError` for another (the scenario loader and the CLI
+    parse what users write)."""
+    if isinstance(fmi, bool) or fmi not in FMI_VERSIONS:
         raise BuildError(f"unknown FMI version {fmi!r}; choose from 2, 3")
-    return int(float(fmi))
+    return int(fmi)
 
 
 def backend_dir(fmu_dir, backend=DEFAULT_BACKEND, fmi=2):

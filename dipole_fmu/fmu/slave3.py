@@ -37,6 +37,8 @@ class ModelSlave3(ForwardingSlave, Fmi3Slave):
                                       fmi=self.fmi)
         #: the communication point reached (FMI 3.0's independent variable)
         self.time = 0.0
+        #: initialization mode was just entered: the status shim's one set of time (the start) is due
+        self._start_pending = False
         for var in self.model.interface:
             cls = Int32 if var.type == INTEGER else Float64
             self.register_variable(cls(
@@ -56,7 +58,7 @@ class ModelSlave3(ForwardingSlave, Fmi3Slave):
         self._start_pending = bool(self.model.enter_initialization_mode())
 
     def set_values(self, vrs, values, kind):
-        if kind == "real" and getattr(self, "_start_pending", False) and list(vrs) == [self.time_vr]:
+        if kind == "real" and self._start_pending and list(vrs) == [self.time_vr]:
             self._start_pending = False
             self.time = float(values[0])
             return

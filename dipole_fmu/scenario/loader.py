@@ -390,7 +390,7 @@ def _backend(where, value, fmus):
 
 
 #: FMI versions as a scenario writes them (``fmi = 3``, ``"3.0"``, ...)
-FMI_NAMES = {2: 2, 3: 3, "2": 2, "3": 3, "2.0": 2, "3.0": 3, 2.0: 2, 3.0: 3}
+FMI_NAMES = {2: 2, 3: 3, "2": 2, "3": 3, "2.0": 2, "3.0": 3}  # (2.0 == 2: a float finds its int)
 
 
 def fmi_for(where, value):

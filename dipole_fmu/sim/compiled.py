@@ -170,8 +170,8 @@ class CompiledPlan:
         steppers = []
         for n in order:
             inst = master.instances[n]
-            do_step, do_step3 = by_version(inst.fmu, master._steps[n][0])
-            flags = [ctypes.addressof(f) for f in inst._step_flags] if do_step3 else [None] * 4
+            do_step, do_step3 = by_version(inst.fmu, master.step_calls[n][0])
+            flags = [ctypes.addressof(f) for f in inst.step_flags] if do_step3 else [None] * 4
             steppers.append(Stepper(do_step, do_step3, inst.fmu.component, index[n], *flags))
         self.steppers = (Stepper * len(order))(*steppers)
         self.columns = [(c_int * s.n)(*s.columns) for s in master.samplers]

@@ -115,8 +115,9 @@ class FmuInstance:
         except Exception:  # fmpy: "Failed to instantiate FMU" (NULL instance)
             said = f": {' '.join(self.last_message().split())}" if self.messages else ""
             raise FmuLoadError(f"{self.path}: fmi3InstantiateCoSimulation of {instance_name!r} failed{said}") from None
-        # doStep's out-arguments, kept for the step loop
-        self._step_flags = (c_bool(), c_bool(), c_bool(), c_double())
+        #: doStep's out-arguments (eventHandlingNeeded, terminateSimulation, earlyReturn,
+        #: lastSuccessfulTime), which the compiled loop writes too
+        self.step_flags = (c_bool(), c_bool(), c_bool(), c_double())
         self._freed = False
 
     # -- the calls whose form differs between FMI 2.0 and 3.0 ----------------------------
@@ -133,7 +134,7 @@ class FmuInstance:
         """(call name, function, arguments after t and h) of doStep: ``f(instance, t, h, *after)``;
         FMI 3.0's out-arguments are :meth:`step_outcome`'s."""
         if self.fmi_version == 3:
-            return "fmi3DoStep", self.fmu.fmi3DoStep, (True, *(byref(flag) for flag in self._step_flags))
+            return "fmi3DoStep", self.fmu.fmi3DoStep, (True, *(byref(flag) for flag in self.step_flags))
         return "fmi2DoStep", self.fmu.fmi2DoStep, (1,)
 
     def step_outcome(self, t, h):
@@ -141,7 +142,7 @@ class FmuInstance:
         the FMU asked to end the simulation, returned early, or asked for event handling."""
         if self.fmi_version != 3:
             return None
-        event, terminate, early, last = (flag.value for flag in self._step_flags)
+        event, terminate, early, last = (flag.value for flag in self.step_flags)
         if terminate:
             return "the FMU asked to terminate the simulation (terminateSimulation)"
         if early:

@@ -249,10 +249,10 @@ class FixedStepMaster:
 
     def _prepare(self):
         #: each component's doStep: (call name, function, instance, arguments after t and h)
-        self._steps = {}
+        self.step_calls = {}
         for name in self.order:
             fname, f, after = self.instances[name].step_call()
-            self._steps[name] = (fname, f, self.instances[name].fmu.component, after)
+            self.step_calls[name] = (fname, f, self.instances[name].fmu.component, after)
         self._checks_outcome = {name for name in self.order if self.instances[name].fmi_version == 3}
         self.exchanges_into = {name: self._exchanges(name) for name in self.order}
         self.all_exchanges = [e for name in self.order for e in self.exchanges_into[name]]
@@ -370,7 +370,7 @@ class FixedStepMaster:
         return row
 
     def _do_step(self, name, t, h):
-        fname, f, component, after = self._steps[name]
+        fname, f, component, after = self.step_calls[name]
         self._call(name, t, fname, f, component, t, h, *after)
         if name in self._checks_outcome:
             problem = self.instances[name].step_outcome(t, h)
@@ -528,7 +528,7 @@ class FixedStepMaster:
                 bar.update(k + done - bar.n)
             if failure is not None:
                 name = plan.names[failure.component]
-                call = plan.calls[failure.call] if failure.call >= 0 else self._steps[name][0]
+                call = plan.calls[failure.call] if failure.call >= 0 else self.step_calls[name][0]
                 if failure.status < 0:  # an FMI 3.0 doStep returned OK without completing its step
                     self._fail_step(name, failure.t, call, self.instances[name].step_outcome(failure.t, self.step))
                 if failure.call >= 0 and any(s.get_name == call and s.name == plan.names[failure.component]

@@ -119,8 +119,13 @@ def csv_text(names, times, rows, quoted=True):
 
 
 def decimated(names, times, rows, limit=MAX_REF_BYTES):
-    """Every n-th row (and the last) so that the CSV stays within ``limit`` bytes."""
-    every = 1
+    """Every n-th row (and the last) so that the CSV stays within ``limit`` bytes: n guessed from
+    the size of the whole, raised until it fits (rows differ in length)."""
+    text = csv_text(names, times, rows)
+    size = len(text.encode())
+    if size <= limit:
+        return text, 1
+    every = -(-size // limit)
     while True:
         keep = np.arange(0, len(times), every)
         if keep[-1] != len(times) - 1:
