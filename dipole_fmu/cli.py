@@ -6,6 +6,7 @@ Every failure the user can cause ends in one line on stderr and a non-zero exit 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -148,6 +149,8 @@ def _sweep(args):
                             batch_size=args.batch_size, retries=args.retries, timeout=args.timeout,
                             samples=args.samples, seed=args.seed, csv=args.csv, after=figures)
         fraction = summary["fraction_converged"]
+        if summary.get("resumed"):
+            print(f"{summary['resumed']} of {summary['points']} points were done already (resumed from {where})")
         print(f"{summary['done']} of {summary['points']} points in {summary['wall_time_s']:.1f} s: "
               + ", ".join(f"{n} {s}" for s, n in summary["statuses"].items())
               + (f"; {fraction:.1%} converged" if fraction is not None else ""))
@@ -181,28 +184,60 @@ def _export_ssp(args):
 
 def _compare(args):
     from .sim.results import read_results
-    from .testing.assertions import compare_with_reference
+    from .testing.assertions import compare_with_reference, tolerance_problems
 
+    problems = [f"--{p}" for p in tolerance_problems(args.rtol, args.atol)]
+    if problems:
+        raise UsageError("; ".join(problems))
+    if args.figure is not None:
+        check_figure_path(args.figure, "--figure")
     read = {}
     for path in (args.result, args.reference):
         try:
             read[path] = read_results(path)
         except FileNotFoundError:
             raise UsageError(f"{path}: no such result file") from None
-        except (OSError, ValueError, StopIteration, IndexError) as exc:
+        except (OSError, ValueError, StopIteration, IndexError, KeyError) as exc:
             raise UsageError(f"{path}: not a result file (a CSV with a header row, time first, or a Parquet folder): "
                              f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]}") from None
+    for path, read_back in read.items():
+        if not len(read_back.time):
+            raise UsageError(f"{path}: no rows (a result file with its header only)")
     result, reference = read[args.result], read[args.reference]
-    comparison = compare_with_reference(result, reference, args.rtol, args.atol, method=args.method)
-    print(f"{'match' if comparison.ok else 'MISMATCH'}: {comparison.verdict}")
+    try:
+        comparison = compare_with_reference(result, reference, args.rtol, args.atol, method=args.method)
+    except ValueError as exc:  # a column that holds no numbers
+        raise UsageError(f"{args.result} or {args.reference}: {exc}") from None
+    print(f"{'match' if comparison.ok else 'MISMATCH'}: {comparison.verdict}", flush=True)
+    verdict = 0 if comparison.ok else 1
     name = comparison.variable
     if name is not None and name in result.columns and name in reference.columns:
         from .analysis.plots import plot_comparison_variable
         figure = args.figure or Path(args.result).parent / f"compare_{name.replace('.', '_')}.png"
-        plot_comparison_variable(figure, name, result.time, result.columns[name], reference.time,
-                                 reference.columns[name], comparison.verdict, comparison.first_time)
+        try:
+            plot_comparison_variable(figure, name, result.time, result.columns[name], reference.time,
+                                     reference.columns[name], comparison.verdict, comparison.first_time)
+        except (OSError, ValueError) as exc:
+            # the verdict stands (a mismatch stays exit 1); a match whose figure is lost is no success
+            print(f"dipole-fmu: error: {figure}: the figure was not written: "
+                  f"{getattr(exc, 'strerror', None) or exc}", file=sys.stderr)
+            return verdict or 2
         print(f"  figure of {name} in {figure}")
-    return 0 if comparison.ok else 1
+    return verdict
+
+
+def check_figure_path(path, option):
+    """Refuse (UsageError) a figure path matplotlib cannot write: a directory, a missing folder, a
+    suffix that is no image format it knows."""
+    from matplotlib.figure import Figure
+    formats = Figure().canvas.get_supported_filetypes()
+    if path.is_dir():
+        raise UsageError(f"{option} {path}: is a directory (give a file, e.g. {path / 'compare.png'})")
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise UsageError(f"{option} {path}: no image format {suffix!r} (one of: {', '.join(sorted(formats))})")
+    if not path.parent.is_dir():
+        raise UsageError(f"{option} {path}: the folder {path.parent} does not exist")
 
 
 def _cross_check(args):
@@ -243,14 +278,44 @@ def _native_env(args):
     return 0
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse's parser, with a usage error in one line (and exit status 2), as every other error."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(kind, low, what, allow_inf=False):
+    """An argparse type: ``kind`` (int or float) of at least ``low`` (``what`` says so in the error)."""
+    def parse(text):
+        try:
+            value = kind(text)
+        except (ValueError, OverflowError):
+            raise argparse.ArgumentTypeError(f"{what}, got {text!r}") from None
+        if kind is float and math.isnan(value) or value < low or (kind is float and math.isinf(value)
+                                                                   and not allow_inf):
+            raise argparse.ArgumentTypeError(f"{what}, got {text!r}")
+        return value
+    parse.__name__ = what
+    return parse
+
+
+#: the command line's numbers
+POSITIVE_COUNT = _number(int, 1, "must be a whole number >= 1")
+SEED = _number(int, 0, "must be a whole number >= 0")
+RETRIES = _number(int, 0, "must be a whole number >= 0")
+TIMEOUT = _number(float, 1e-9, "must be a number of seconds > 0, or inf for no limit", allow_inf=True)
+
+
 def make_parser():
     from . import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="dipole-fmu",
         description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 and 3.0 FMUs.")
     from .build.backends import BACKENDS, FMUS_BY_NAME
     from .build.platforms import FMI3_PLATFORMS, PLATFORMS
+    from .sweep.points import MAX_POINTS
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
 
@@ -308,11 +373,13 @@ def make_parser():
     w.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")
     w.add_argument("--grid", action="append", metavar="COMPONENT.NAME=START:STOP:COUNT",
                    help="an axis (repeatable): COUNT values from START to STOP inclusive; over a full turn of an "
-                        "angle (unit rad, STOP - START = 2 pi to 1e-4) the end is not repeated")
-    w.add_argument("--samples", type=int, metavar="N", help="N points drawn uniformly within the grid's ranges "
-                                                              "instead of the grid")
-    w.add_argument("--seed", type=int, default=0, help="the seed of --samples (default 0)")
-    w.add_argument("--workers", type=int, metavar="N", help="local Dask worker processes (default: one a core)")
+                        "angle (unit rad, STOP - START = 2 pi to 1e-4) the end is not repeated; a sweep has at most "
+                        f"{MAX_POINTS:,} points")
+    w.add_argument("--samples", type=POSITIVE_COUNT, metavar="N",
+                   help=f"N points (at most {MAX_POINTS:,}) drawn uniformly within the grid's ranges instead of the grid")
+    w.add_argument("--seed", type=SEED, default=0, help="the seed of --samples, a whole number >= 0 (default 0)")
+    w.add_argument("--workers", type=POSITIVE_COUNT, metavar="N",
+                   help="local Dask worker processes, a whole number >= 1 (default: one a core)")
     w.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler (tcp://host:port, or its --scheduler-file) instead of local workers")
     w.add_argument("--out", type=Path, help="output directory (default out/sweep_<scenario name>); the same "
@@ -321,11 +388,12 @@ def make_parser():
                    help="a value for every point (repeatable)")
     w.add_argument("--step", type=float, help="override the communication step (s)")
     w.add_argument("--stop-time", type=float, help="override the stop time (s): each point's longest run")
-    w.add_argument("--timeout", type=float, default=60.0, metavar="S", help="a point's wall-time limit (default 60 s)")
-    w.add_argument("--batch-size", type=int, metavar="N", help="points a Dask task (default: up to 64, at least "
-                                                                 "4 tasks a worker)")
-    w.add_argument("--retries", type=int, default=2, help="times a task is sent again after its worker died "
-                                                          "(default 2)")
+    w.add_argument("--timeout", type=TIMEOUT, default=60.0, metavar="S",
+                   help="a point's wall-time limit in seconds, > 0, or inf for none (default 60)")
+    w.add_argument("--batch-size", type=POSITIVE_COUNT, metavar="N",
+                   help="points a Dask task, a whole number >= 1 (default: up to 64, at least 4 tasks a worker)")
+    w.add_argument("--retries", type=RETRIES, default=2, help="times a task is sent again after its worker died, "
+                                                              "a whole number >= 0 (default 2)")
     w.add_argument("--csv", action="store_true", help="also write points.csv")
     w.add_argument("--versus", choices=["polar"],
                    help="also run the classical polar-coordinates law (Aicardi et al. 1995) over the same points "
@@ -384,6 +452,7 @@ def _failure(args):
     from .scenario import ScenarioError
     from .scenario.ssp import SspError
     from .sweep.points import SweepError
+    from .testing.crosscheck import CrossCheckError
 
     try:
         unknown = [n for n in getattr(args, "fmu", None) or () if n not in FMUS_BY_NAME]
@@ -391,7 +460,7 @@ def _failure(args):
             raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
         return args.func(args), None
     except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError, SspError,
-            SweepError) as exc:
+            SweepError, CrossCheckError) as exc:
         return 2, f"error: {exc}"
     except MasterError as exc:
         return 1, f"run failed: {exc} (results up to the failure are on disk)"
@@ -434,8 +503,13 @@ def main(argv=None):
         message = ("interrupted outside the run (an FMU being built is discarded: FMUs are built in a "
                    "temporary folder and moved into place; results written so far are complete)")
     if message:
-        print(f"dipole-fmu: {message}", file=sys.stderr)
+        print(f"dipole-fmu: {one_line(message)}", file=sys.stderr)
     return code
+
+
+def one_line(text):
+    """A message on one line: a control character (a newline in a component name) as its escape."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 
 def exit_without_finalization(code):

@@ -33,6 +33,10 @@ def pytest_configure(config):
                                        "FMI version (2 or 3) of the dipole-fmu FMUs this test co-simulates")
 
 
+#: how a marker may name the FMI versions
+_FMI_NAMES = {**{v: v for v in FMI_VERSIONS}, **{str(v): v for v in FMI_VERSIONS}, **{f"{v}.0": v for v in FMI_VERSIONS}}
+
+
 def _choice(request):
     """(backend, fmi) for a test: its marker, else the command line, else native FMI 2.0."""
     marker = request.node.get_closest_marker("dipole_fmu")
@@ -40,12 +44,14 @@ def _choice(request):
     unknown = set(kwargs) - {"backend", "fmi"}
     if unknown or (marker is not None and marker.args):
         raise pytest.UsageError(f"{request.node.nodeid}: pytest.mark.dipole_fmu takes backend= and fmi= only")
-    backend = kwargs.get("backend") or request.config.getoption("dipole_backend") or "native"
-    fmi = kwargs.get("fmi") or request.config.getoption("dipole_fmi") or 2
-    if backend not in BACKENDS or fmi not in FMI_VERSIONS:
+    # a value the marker gives is taken as it is (a falsy one is refused, not replaced by the default)
+    backend = kwargs["backend"] if "backend" in kwargs else request.config.getoption("dipole_backend") or "native"
+    fmi = kwargs["fmi"] if "fmi" in kwargs else request.config.getoption("dipole_fmi") or 2
+    version = _FMI_NAMES.get(fmi) if not isinstance(fmi, bool) and isinstance(fmi, (int, str)) else None
+    if backend not in BACKENDS or version is None:
         raise pytest.UsageError(f"{request.node.nodeid}: dipole_fmu(backend={backend!r}, fmi={fmi!r}): the backend is "
-                                f"one of {', '.join(BACKENDS)}, the FMI version 2 or 3")
-    return backend, fmi
+                                f"one of {', '.join(BACKENDS)}, the FMI version 2 or 3 (or \"2.0\", \"3.0\")")
+    return backend, version
 
 
 @pytest.fixture(scope="session")

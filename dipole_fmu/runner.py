@@ -197,8 +197,9 @@ def _run_locked(scenario, out_dir, progress, reference):
                 other.unlink()
             elif other != result_path and other.is_dir():
                 shutil.rmtree(other)
+        unsigned = [f"{c}.{v}" for c, v in scenario.record if master.instances[c].fmi_type(v).name == "UInt64"]
         writer = ResultWriter(result_path, columns, every=scenario.record_every, format=scenario.output_format,
-                              paths=path_columns(loops, columns))
+                              paths=path_columns(loops, columns), unsigned=unsigned)
         with stop_on_signals(master):
             status = master.run(writer)
         message = master.message

@@ -1,16 +1,21 @@
 /*
- * fmi2_status_shim: the FMU's linux64 binary; forwards every FMI 2.0 co-simulation call to the
- * pythonfmu binary next to it (<modelIdentifier>.pythonfmu.so) and adds one thing: status.
+ * fmi2_status_shim: the FMU's linux64 binary; forwards the FMI 2.0 co-simulation calls the model
+ * implements to the pythonfmu binary next to it (<modelIdentifier>.pythonfmu.so), answers every
+ * other call itself, and adds status.
  *
  * pythonfmu turns every Python exception into fmi2Fatal and destroys the Python object, so a
  * pythonfmu FMU cannot return fmi2Error and stay usable. Our models instead log a message with
- * status fmi2Error and return normally; the shim watches the messages on their way to the
- * host's logger and returns fmi2Error for the call that logged one. At instantiation it tells
- * the model that it is there (an Integer variable whose value reference is in
- * resources/dipole_shim.txt), so that without the shim (another platform) the model raises
- * instead of failing silently. The inner binary is instantiated with logging on (pythonfmu
- * drops every message otherwise); messages with status OK reach the host only when it asked
- * for logging, warnings and errors always.
+ * status fmi2Error and return normally; the shim watches the messages on their way to the host's
+ * logger and returns fmi2Error for the call that logged one. The inner binary is instantiated
+ * with logging on (pythonfmu drops every message otherwise); messages with status OK reach the
+ * host only when it asked for logging, warnings and errors always.
+ *
+ * pythonfmu also crashes the host on a call after fmi2Fatal, on a null or foreign FMU state, and
+ * answers the status calls from its own bookkeeping: the shim keeps the rules of shim_core.h
+ * (fatal, FMU states, serialized states), refuses Boolean and String values and what is not
+ * provided (fmu_src/native/fmi2_not_provided.h, the native FMUs' list) with the native FMUs'
+ * messages, and asks the model for the status calls (fmi2GetReal of a value reference of
+ * dipole_fmu.fmu.forwarding.STATUS_QUERY, which no variable has and a host may not use).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -20,31 +25,33 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "shim_resources.h"
+#include "shim_core.h"
+
+static fmi2Status not_provided(fmi2Component instance, const char *call, const char *why);
+#include "native/fmi2_not_provided.h"
+
+/* fmi2GetReal of STATUS_QUERY + 4096 type + kind: the model answers the status call (forwarding.py) */
+#define STATUS_QUERY 0xFFFF0000u
 
 typedef struct {
+    ShimCore core;
     fmi2Component inner;
     fmi2CallbackFunctions host;      /* the host's callbacks */
     fmi2CallbackFunctions own;       /* ours, given to the inner binary */
     char *name;
     fmi2Status pending;              /* worst status logged during the current call */
     fmi2Boolean host_logging;        /* the host's loggingOn: OK-status messages only then */
-    long reporting_vr;        /* value reference of "error_reporting", or -1 */
 } Shim;
 
 static void *lib = NULL;
 static char lib_error[1024] = "";
 
-/* every FMI 2.0 co-simulation function, listed once */
+/* the FMI 2.0 functions of the inner binary the shim calls, listed once */
 #define FMI2_FUNCTIONS(X) \
-    X(fmi2GetTypesPlatform) X(fmi2GetVersion) X(fmi2SetDebugLogging) X(fmi2Instantiate) X(fmi2FreeInstance) \
-    X(fmi2SetupExperiment) X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) X(fmi2Terminate) \
-    X(fmi2Reset) X(fmi2GetReal) X(fmi2GetInteger) X(fmi2GetBoolean) X(fmi2GetString) X(fmi2SetReal) \
-    X(fmi2SetInteger) X(fmi2SetBoolean) X(fmi2SetString) X(fmi2GetFMUstate) X(fmi2SetFMUstate) \
-    X(fmi2FreeFMUstate) X(fmi2SerializedFMUstateSize) X(fmi2SerializeFMUstate) X(fmi2DeSerializeFMUstate) \
-    X(fmi2GetDirectionalDerivative) X(fmi2SetRealInputDerivatives) X(fmi2GetRealOutputDerivatives) \
-    X(fmi2DoStep) X(fmi2CancelStep) X(fmi2GetStatus) X(fmi2GetRealStatus) X(fmi2GetIntegerStatus) \
-    X(fmi2GetBooleanStatus) X(fmi2GetStringStatus)
+    X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetDebugLogging) X(fmi2SetupExperiment) \
+    X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) X(fmi2Terminate) X(fmi2Reset) X(fmi2GetReal) \
+    X(fmi2GetInteger) X(fmi2SetReal) X(fmi2SetInteger) X(fmi2GetFMUstate) X(fmi2SetFMUstate) X(fmi2FreeFMUstate) \
+    X(fmi2SerializedFMUstateSize) X(fmi2SerializeFMUstate) X(fmi2DeSerializeFMUstate) X(fmi2DoStep)
 
 #define INNER(name) static name##TYPE *p_##name = NULL;
 FMI2_FUNCTIONS(INNER)
@@ -66,6 +73,9 @@ static const char *load_inner(void) {
     return NULL;
 }
 
+static const char *CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
+                                   "logStatusFatal"};
+
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                         fmi2String category, fmi2String message, ...) {
     Shim *s = (Shim *)env;
@@ -80,23 +90,25 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     if (s->host.logger) s->host.logger(s->host.componentEnvironment, s->name, status, category, "%s", buf);
 }
 
-/* tell the model that refusals are reported as fmi2Error (at instantiation, and again after
-   fmi2Reset, which makes pythonfmu create a fresh model with the variable back at 0) */
-static void enable_reporting(Shim *s) {
-    if (s->reporting_vr < 0) return;
-    fmi2ValueReference ref = (fmi2ValueReference)s->reporting_vr;
-    fmi2Integer on = 1;
-    p_fmi2SetInteger(s->inner, &ref, 1, &on);
+/* the shim's own messages (what it refuses itself) */
+static void core_log(void *shim, int status, const char *message) {
+    Shim *s = (Shim *)shim;
+    if (s->host.logger) s->host.logger(s->host.componentEnvironment, s->name, (fmi2Status)status, CATEGORIES[status],
+                                       "%s", message);
 }
 
 static fmi2Status worst(Shim *s, fmi2Status st) {
     fmi2Status p = s->pending;
     s->pending = fmi2OK;
-    return st > p ? st : p;
+    if (st >= fmi2Fatal) s->core.inner_fatal = 1;
+    if (p > st) st = p;
+    return (fmi2Status)shim_status(&s->core, (int)st);
 }
 
 #define S ((Shim *)c)
-#define CALL(expr) do { S->pending = fmi2OK; fmi2Status st_ = (expr); return worst(S, st_); } while (0)
+#define USABLE(call) do { if (!c) return fmi2Error; if (!shim_usable(&S->core, "fmi2", call)) return fmi2Error; } while (0)
+#define CALL(call, expr) do { USABLE(call); S->pending = fmi2OK; fmi2Status st_ = (expr); return worst(S, st_); } while (0)
+#define REFUSE(...) return (fmi2Status)shim_refuse(&S->core, __VA_ARGS__)
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -104,26 +116,32 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    const char *err = load_inner();
+    const char *err = load_inner(), *refusal = NULL;
+    ShimInfo info;
     if (err) {
         if (functions && functions->logger)
             functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "shim",
                               "cannot load the pythonfmu binary: %s", err);
         return NULL;
     }
-    char guid[128];
-    long unused, vr = read_shim_info(fmuResourceLocation, guid, sizeof guid, &unused);
-    const char *refusal = NULL;
-    if (guid[0] && (!fmuGUID || strcmp(guid, fmuGUID))) refusal = "the GUID does not match this FMU's modelDescription.xml";
+    if (!functions) return NULL;  /* (the standard requires the callbacks) */
+    if (!read_shim_info(fmuResourceLocation, &info))
+        refusal = "no resources/dipole_shim.txt (fmuResourceLocation wrong?)";
+    else if (fmuType != fmi2CoSimulation) refusal = "this FMU implements co-simulation only";
+    else if (!fmuGUID || strcmp(info.token, fmuGUID)) refusal = "the GUID does not match this FMU's modelDescription.xml";
     else if (!script_present(fmuResourceLocation)) refusal = "no Python script in the resources (fmuResourceLocation wrong?)";
     if (refusal) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "shim",
-                              "fmi2Instantiate refused: %s (GUID given: %s)", refusal, fmuGUID ? fmuGUID : "none");
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                              "%s: fmi2Instantiate refused: %s (GUID given: %s)", info.model[0] ? info.model : "shim",
+                              refusal, fmuGUID ? fmuGUID : "none");
         return NULL;
     }
     Shim *s = (Shim *)calloc(1, sizeof(Shim));
     if (!s) return NULL;
+    s->core.info = info;
+    s->core.log = core_log;
+    s->core.shim = s;
     s->host = *functions;
     s->own = *functions;
     s->own.logger = shim_logger;
@@ -133,64 +151,216 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     /* the inner binary always logs: pythonfmu drops every message otherwise, errors included */
     s->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->own, visible, fmi2True);
     if (!s->inner) { free(s->name); free(s); return NULL; }
-    s->reporting_vr = vr;
-    enable_reporting(s);
     s->pending = fmi2OK;
     return s;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
+    ShimHeld *h, *next;
     if (!c) return;
-    p_fmi2FreeInstance(S->inner);
+    for (h = S->core.states; h; h = next) {
+        next = h->next;
+        if (!S->core.inner_fatal) p_fmi2FreeFMUstate(S->inner, &h->inner);
+        free(h);
+    }
+    if (!S->core.inner_fatal) p_fmi2FreeInstance(S->inner); /* else its objects are released already */
     free(S->name);
     free(S);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
     (void)n; (void)cats;
+    USABLE("fmi2SetDebugLogging");
     S->host_logging = on;  /* the inner binary keeps logging everything; the shim filters */
-    CALL(p_fmi2SetDebugLogging(S->inner, fmi2True, 0, NULL));
+    CALL("fmi2SetDebugLogging", p_fmi2SetDebugLogging(S->inner, fmi2True, 0, NULL));
 }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1) {
-    CALL(p_fmi2SetupExperiment(S->inner, td, tol, t0, sd, t1));
+    CALL("fmi2SetupExperiment", p_fmi2SetupExperiment(S->inner, td, tol, t0, sd, t1));
 }
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) { CALL(p_fmi2EnterInitializationMode(S->inner)); }
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) { CALL(p_fmi2ExitInitializationMode(S->inner)); }
-fmi2Status fmi2Terminate(fmi2Component c) { CALL(p_fmi2Terminate(S->inner)); }
-fmi2Status fmi2Reset(fmi2Component c) {
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    CALL("fmi2EnterInitializationMode", p_fmi2EnterInitializationMode(S->inner));
+}
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    CALL("fmi2ExitInitializationMode", p_fmi2ExitInitializationMode(S->inner));
+}
+fmi2Status fmi2Terminate(fmi2Component c) { CALL("fmi2Terminate", p_fmi2Terminate(S->inner)); }
+fmi2Status fmi2Reset(fmi2Component c) { CALL("fmi2Reset", p_fmi2Reset(S->inner)); }
+
+/* -- values: Real and Integer go to the model, Boolean and String have no variable ------------ */
+static int references_ok(Shim *s, const char *call, const fmi2ValueReference vr[], size_t n, const void *v,
+                         const char *type) {
+    size_t i;
+    int ok = 1;
+    if (n && (!vr || !v)) return shim_refuse(&s->core, "%s: null pointer for %u values", call, (unsigned)n), 0;
+    for (i = 0; i < n; i++)
+        if (vr[i] >= STATUS_QUERY) { /* the model's status queries are the shim's own */
+            shim_bad_reference(&s->core, call, vr[i], type);
+            ok = 0;
+        }
+    return ok;
+}
+
+#define FORWARDED(name, T, qualifier, type)                                                              \
+    fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, qualifier T v[]) {         \
+        USABLE(#name);                                                                                    \
+        if (!references_ok(S, #name, vr, n, v, type)) return fmi2Error;                                   \
+        CALL(#name, p_##name(S->inner, vr, n, v));                                                        \
+    }
+FORWARDED(fmi2GetReal, fmi2Real, , "Real")
+FORWARDED(fmi2GetInteger, fmi2Integer, , "Integer")
+FORWARDED(fmi2SetReal, fmi2Real, const, "Real")
+FORWARDED(fmi2SetInteger, fmi2Integer, const, "Integer")
+
+#define NO_SUCH_TYPE(name, type, value_type)                                                           \
+    fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, value_type v[]) {         \
+        (void)v;                                                                                        \
+        USABLE(#name);                                                                                  \
+        return (fmi2Status)shim_no_such_type(&S->core, #name, type, vr, n);                             \
+    }
+NO_SUCH_TYPE(fmi2GetBoolean, "Boolean", fmi2Boolean)
+NO_SUCH_TYPE(fmi2GetString, "String", fmi2String)
+NO_SUCH_TYPE(fmi2SetBoolean, "Boolean", const fmi2Boolean)
+NO_SUCH_TYPE(fmi2SetString, "String", const fmi2String)
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set) {
+    CALL("fmi2DoStep", p_fmi2DoStep(S->inner, t, h, no_set));
+}
+
+/* -- the status calls: the model answers (type: 0 Status, 1 Real, 2 Integer, 3 Boolean, 4 String) -- */
+static fmi2Status status_call(Shim *s, const char *call, int type, fmi2StatusKind kind, fmi2Real *value) {
+    fmi2ValueReference vr = STATUS_QUERY + 4096u * (unsigned)type + ((unsigned)kind < 4096u ? (unsigned)kind : 4095u);
+    fmi2Real answer = 0.0;
+    fmi2Status st;
+    s->pending = fmi2OK;
+    st = worst(s, p_fmi2GetReal(s->inner, &vr, 1, &answer));
+    if (st == fmi2OK && !value) return (fmi2Status)shim_refuse(&s->core, "%s: null pointer", call);
+    if (st == fmi2OK) *value = answer;
+    return st;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
+    (void)v;
+    USABLE("fmi2GetStatus");
+    return status_call(S, "fmi2GetStatus", 0, k, NULL);
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    USABLE("fmi2GetRealStatus");
+    return status_call(S, "fmi2GetRealStatus", 1, k, v);
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
+    (void)v;
+    USABLE("fmi2GetIntegerStatus");
+    return status_call(S, "fmi2GetIntegerStatus", 2, k, NULL);
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    fmi2Real answer = 0.0;
+    fmi2Status st;
+    USABLE("fmi2GetBooleanStatus");
+    st = status_call(S, "fmi2GetBooleanStatus", 3, k, v ? &answer : NULL);
+    if (st == fmi2OK) *v = answer != 0.0 ? fmi2True : fmi2False;
+    return st;
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
+    (void)v;
+    USABLE("fmi2GetStringStatus");
+    return status_call(S, "fmi2GetStringStatus", 4, k, NULL);
+}
+
+static void free_inner(void *shim, void **inner) {
+    p_fmi2FreeFMUstate(((Shim *)shim)->inner, (fmi2FMUstate *)inner);
+}
+
+/* -- FMU states: the shim's handles around pythonfmu's ----------------------------------------- */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    fmi2FMUstate inner = NULL;
+    ShimHeld *h;
+    fmi2Status st;
+    USABLE("fmi2GetFMUstate");
+    if (!state) REFUSE("fmi2GetFMUstate: null pointer");
+    h = *state ? shim_held(&S->core, *state) : NULL;
+    if (*state && !h) return (fmi2Status)shim_not_held(&S->core, "fmi2GetFMUstate", *state);
     S->pending = fmi2OK;
-    fmi2Status st = p_fmi2Reset(S->inner);
-    if (st <= fmi2Warning) enable_reporting(S);
-    return worst(S, st);
+    st = worst(S, p_fmi2GetFMUstate(S->inner, &inner));
+    if (st > fmi2Warning) return st;
+    if (!shim_keep(&S->core, (void **)state, inner, free_inner)) REFUSE("fmi2GetFMUstate: out of memory");
+    return st;
 }
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) { CALL(p_fmi2GetReal(S->inner, vr, n, v)); }
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { CALL(p_fmi2GetInteger(S->inner, vr, n, v)); }
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { CALL(p_fmi2GetBoolean(S->inner, vr, n, v)); }
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { CALL(p_fmi2GetString(S->inner, vr, n, v)); }
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) { CALL(p_fmi2SetReal(S->inner, vr, n, v)); }
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { CALL(p_fmi2SetInteger(S->inner, vr, n, v)); }
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { CALL(p_fmi2SetBoolean(S->inner, vr, n, v)); }
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { CALL(p_fmi2SetString(S->inner, vr, n, v)); }
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st) { CALL(p_fmi2GetFMUstate(S->inner, st)); }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st) { CALL(p_fmi2SetFMUstate(S->inner, st)); }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st) { CALL(p_fmi2FreeFMUstate(S->inner, st)); }
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *size) { CALL(p_fmi2SerializedFMUstateSize(S->inner, st, size)); }
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t size) { CALL(p_fmi2SerializeFMUstate(S->inner, st, b, size)); }
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t size, fmi2FMUstate *st) { CALL(p_fmi2DeSerializeFMUstate(S->inner, b, size, st)); }
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
-                                        size_t nz, const fmi2Real dz[], fmi2Real du[]) {
-    CALL(p_fmi2GetDirectionalDerivative(S->inner, u, nu, z, nz, dz, du));
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    ShimHeld *h;
+    USABLE("fmi2SetFMUstate");
+    h = shim_held(&S->core, state);
+    if (!h) return (fmi2Status)shim_not_held(&S->core, "fmi2SetFMUstate", state);
+    CALL("fmi2SetFMUstate", p_fmi2SetFMUstate(S->inner, h->inner));
 }
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]) {
-    CALL(p_fmi2SetRealInputDerivatives(S->inner, vr, n, o, v));
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    ShimHeld *h;
+    fmi2Status st;
+    USABLE("fmi2FreeFMUstate");
+    if (!state || !*state) return fmi2OK; /* nothing to free (the standard: ignored) */
+    h = shim_held(&S->core, *state);
+    if (!h) return (fmi2Status)shim_not_held(&S->core, "fmi2FreeFMUstate", *state);
+    S->pending = fmi2OK;
+    st = worst(S, p_fmi2FreeFMUstate(S->inner, &h->inner));
+    shim_release(&S->core, h);
+    *state = NULL;
+    return st;
 }
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]) {
-    CALL(p_fmi2GetRealOutputDerivatives(S->inner, vr, n, o, v));
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    ShimHeld *h;
+    fmi2Status st;
+    size_t inner = 0;
+    USABLE("fmi2SerializedFMUstateSize");
+    if (!size) REFUSE("fmi2SerializedFMUstateSize: null pointer");
+    h = shim_held(&S->core, state);
+    if (!h) return (fmi2Status)shim_not_held(&S->core, "fmi2SerializedFMUstateSize", state);
+    S->pending = fmi2OK;
+    st = worst(S, p_fmi2SerializedFMUstateSize(S->inner, h->inner, &inner));
+    if (st <= fmi2Warning) *size = inner + sizeof(ShimStateHeader);
+    return st;
 }
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set) { CALL(p_fmi2DoStep(S->inner, t, h, no_set)); }
-fmi2Status fmi2CancelStep(fmi2Component c) { CALL(p_fmi2CancelStep(S->inner)); }
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { CALL(p_fmi2GetStatus(S->inner, k, v)); }
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) { CALL(p_fmi2GetRealStatus(S->inner, k, v)); }
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) { CALL(p_fmi2GetIntegerStatus(S->inner, k, v)); }
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) { CALL(p_fmi2GetBooleanStatus(S->inner, k, v)); }
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) { CALL(p_fmi2GetStringStatus(S->inner, k, v)); }
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    ShimHeld *h;
+    ShimStateHeader header;
+    size_t inner = 0;
+    fmi2Status st;
+    USABLE("fmi2SerializeFMUstate");
+    if (!bytes) REFUSE("fmi2SerializeFMUstate: null pointer");
+    h = shim_held(&S->core, state);
+    if (!h) return (fmi2Status)shim_not_held(&S->core, "fmi2SerializeFMUstate", state);
+    S->pending = fmi2OK;
+    st = worst(S, p_fmi2SerializedFMUstateSize(S->inner, h->inner, &inner));
+    if (st > fmi2Warning) return st;
+    if (size < inner + sizeof header)
+        REFUSE("fmi2SerializeFMUstate: %u bytes given, a state needs %u", (unsigned)size, (unsigned)(inner + sizeof header));
+    shim_state_header(&S->core, &header, inner);
+    memcpy(bytes, &header, sizeof header);
+    CALL("fmi2SerializeFMUstate", p_fmi2SerializeFMUstate(S->inner, h->inner, bytes + sizeof header, inner));
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
+    fmi2FMUstate inner = NULL;
+    fmi2Status st;
+    USABLE("fmi2DeSerializeFMUstate");
+    if (!bytes || !state) REFUSE("fmi2DeSerializeFMUstate: null pointer");
+    if (*state && !shim_held(&S->core, *state))
+        return (fmi2Status)shim_not_held(&S->core, "fmi2DeSerializeFMUstate", *state);
+    if (!shim_state_bytes(&S->core, "fmi2DeSerializeFMUstate", (const unsigned char *)bytes, size)) return fmi2Error;
+    S->pending = fmi2OK;
+    st = worst(S, p_fmi2DeSerializeFMUstate(S->inner, bytes + sizeof(ShimStateHeader), size - sizeof(ShimStateHeader),
+                                            &inner));
+    if (st > fmi2Warning) return st;
+    if (!shim_keep(&S->core, (void **)state, inner, free_inner))
+        REFUSE("fmi2DeSerializeFMUstate: out of memory");
+    return st;
+}
+
+/* -- what this FMU does not provide: the native FMUs' list and messages ------------------------ */
+static fmi2Status not_provided(fmi2Component c, const char *call, const char *why) {
+    USABLE(call);
+    REFUSE("%s: %s", call, why);
+}
+

@@ -224,13 +224,13 @@ def _native_state_type(n_variables):
     return Stored
 
 
-def edited_state(instance, raw, values=(), branch=None, plant=None):
+def edited_state(instance, raw, values=(), branch=None, plant=None, time=None):
     """A serialized FMU state of ``instance`` (either backend) with variable values, the latched
-    branch or the plant state replaced: how a test makes a state that must be refused."""
+    branch, the plant state or the time replaced: how a test makes a state that must be refused."""
     import json
     values = dict(values)
     if raw.startswith(b"DIPOLEST"):  # native: the C struct
-        md = {v.name: v for v in instance.model_description.modelVariables}
+        md = {v.name: v for v in instance.model_description.modelVariables if v.causality != "independent"}
         stored = _native_state_type(len(md)).from_buffer_copy(raw)
         assert len(raw) == len(bytes(stored))
         for name, value in values.items():
@@ -241,12 +241,21 @@ def edited_state(instance, raw, values=(), branch=None, plant=None):
         if plant is not None:
             for i, value in plant.items():
                 stored.s.internal.plant[i] = value
+        if time is not None:
+            stored.s.time = time
         return bytes(stored)
-    state = json.loads(raw)  # pythonfmu: our JSON
+    import struct
+    header = struct.Struct("<8s64sQ")  # the status shim's header (fmu_src/shim_core.h): magic, token, length
+    magic, token, _ = header.unpack_from(raw)
+    assert magic == b"DIPOLEPY"
+    state = json.loads(raw[header.size:])  # pythonfmu: our JSON after the shim's header
     state["values"].update(values)
     if branch is not None:
         state["internal"]["branch"] = branch
     if plant is not None:
         for i, value in plant.items():
             state["internal"]["state"][i] = value
-    return json.dumps(state).encode()
+    if time is not None:
+        state["time"] = time
+    payload = json.dumps(state).encode()
+    return header.pack(magic, token, len(payload)) + payload

@@ -62,3 +62,85 @@ def test_unknown_scenario_lists_the_shipped_ones(tmp_path):
     r = _cli("run", "fig3", cwd=tmp_path)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "no such scenario file" in r.stderr and "shipped scenarios: brockett_x1_zero, fig3_unicycle" in r.stderr
+
+
+def _fig3(tmp_path, edit):
+    from dipole_fmu.scenario import SCENARIO_DIR
+    path = tmp_path / "edited.toml"
+    path.write_text(edit((SCENARIO_DIR / "fig3_unicycle.toml").read_text()))
+    return str(path)
+
+
+def test_a_control_character_in_a_name_gives_a_one_line_error(fmu_dir, tmp_path):
+    scenario = _fig3(tmp_path, lambda t: t.replace('[components.plant]', '[components."pla\\nnt"]'))
+    r = _cli("run", scenario, "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "components.pla\\nnt: a component name" in r.stderr, \
+        r.stderr
+
+
+def test_extreme_values_and_control_characters_print_no_warnings(fmu_dir, tmp_path):
+    # a description with control characters: figures with the rest of the text, no glyph warnings
+    scenario = _fig3(tmp_path, lambda t: t.replace('description = "Paper', 'description = "\\u0001\\u0007 bell '
+                                                   '\\u001b[31m Paper').replace("stop_time = 30.0", "stop_time = 0.5"))
+    r = _cli("run", scenario, "--fmu-dir", str(fmu_dir), "--backend", "native", "--out", str(tmp_path / "o"),
+             cwd=tmp_path)
+    assert r.returncode == 3 and r.stderr == "dipole-fmu: goal not reached within 0.5 s\n", r.stderr
+    assert len(list((tmp_path / "o").glob("*.png"))) >= 3
+    # a start at 1.7e308: matplotlib cannot draw axes out there; one line says so, no numpy warnings
+    scenario = _fig3(tmp_path, lambda t: t.replace("x0 = 0.1,", "x0 = 1.7e308,").replace("stop_time = 30.0",
+                                                                                          "stop_time = 0.5"))
+    r = _cli("run", scenario, "--fmu-dir", str(fmu_dir), "--backend", "native", "--out", str(tmp_path / "p"),
+             cwd=tmp_path)
+    lines = r.stderr.splitlines()
+    assert r.returncode == 3 and len(lines) <= 2 and "Warning:" not in r.stderr and "overflow" not in r.stderr, lines
+    assert (tmp_path / "p" / "summary.json").is_file() and (tmp_path / "p" / "results.csv").is_file()
+
+
+def test_a_sweep_prints_no_dask_warnings(fmu_dir, tmp_path):
+    import socket
+    busy = socket.socket()  # Dask's default dashboard port, taken
+    try:
+        busy.bind(("127.0.0.1", 8787))
+        busy.listen(1)
+    except OSError:
+        pass
+    try:
+        r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:2", "--stop-time", "1", "--backend", "native",
+                 "--workers", "1", "--out", str(tmp_path / "s"), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    finally:
+        busy.close()
+    assert r.returncode == 0, r.stderr
+    assert "8787" not in r.stderr and "Warning" not in r.stderr and "warn" not in r.stderr.lower(), r.stderr
+
+
+def test_a_full_disk_during_a_sweep_names_the_file(monkeypatch, tmp_path):
+    from dipole_fmu.sim import results
+    from dipole_fmu.sim.results import ResultWriteError
+    from dipole_fmu.sweep import execute
+    from dipole_fmu.sweep.points import Axis
+
+    class Full:
+        def __init__(self, path, *args, **kwargs):
+            self.path = path
+
+        def __enter__(self):
+            raise OSError(28, "No space left on device")
+
+        def __exit__(self, *exc):
+            return False
+    monkeypatch.setattr(execute, "replaced_atomically", Full)
+    axes = [Axis("plant.x0", 0.0, 1.0, 2)]
+    try:
+        execute.write_part(tmp_path, axes, [{"plant.x0": 0.0}], [(0, dict.fromkeys(execute.OUTCOME_COLUMNS))])
+    except ResultWriteError as exc:
+        assert str(exc) == f"{tmp_path / 'part-00000000-00000000.parquet'}: cannot write: No space left on device"
+    else:
+        raise AssertionError("no error")
+    assert results is not None
+
+
+def test_an_output_interval_beyond_the_step_limit_is_one_line(fmu_dir, tmp_path):
+    for interval, said in (("1e308", "is more than"), ("inf", "must be a finite number > 0")):
+        r = _cli("run", "fig3_unicycle", "--output-interval", interval, "--fmu-dir", str(fmu_dir), "--out",
+                 str(tmp_path / "o"), cwd=tmp_path)
+        assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr

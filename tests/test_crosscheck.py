@@ -133,3 +133,78 @@ def test_every_shipped_scenario_matches_its_reference_trajectory(fmi3_dir, scena
     result = run_cosim(path, fmi3_dir, tmp_path / "run", backend="native", fmi=2)
     comparison = compare_with_reference(result, read_results(reference_path(path)), RTOL, ATOL)
     assert comparison.ok, comparison.verdict
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300)
+
+
+def test_a_check_runs_the_folders_own_inputs_wherever_the_folder_is(tree, tmp_path):
+    import shutil
+    out, entries = tree
+    entry = _folder(entries, "native", "linux64")[0]
+    name = entry.model_name
+    copy = tmp_path / "elsewhere" / name  # a model folder copied out of its tree
+    shutil.copytree(entry.folder, copy)
+    r = _cli("cross-check", "--check", copy, cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.startswith(f"ok {copy}"), r.stdout + r.stderr
+    inputs = (copy / f"{name}_in.csv").read_text().splitlines()
+    changed = [inputs[0]] + [",".join(line.split(",")[:1] + ["5.0"] * (line.count(","))) for line in inputs[1:]]
+    (copy / f"{name}_in.csv").write_text("\n".join(changed) + "\n")
+    r = _cli("cross-check", "--check", copy, cwd=tmp_path)
+    assert r.returncode == 1 and f"FAILED {copy}" in r.stdout and "leaves the band" in r.stdout, r.stdout + r.stderr
+    (copy / f"{name}_in.csv").unlink()
+    r = _cli("cross-check", "--check", copy, cwd=tmp_path)
+    assert r.returncode == 2 and f"{name}_in.csv: no such file" in r.stderr and r.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("opt,said", [
+    ("StartTime,0.0\nStopTime,4.0\nStepSize,0.0\n", "StepSize 0.0 must be > 0"),
+    ("StartTime,0.0\nStopTime,4.0\nStepSize,-0.001\n", "StepSize -0.001 must be > 0"),
+    ("StartTime,0.0\nStopTime,4.0\nStepSize,nan\n", "must be finite"),
+    ("StartTime,0.0\nStopTime,4.0\nStepSize,1e-12\n", "more than the 1,000,000 a check runs"),
+    ("StartTime,0.0\nStopTime,1e12\nStepSize,0.001\n", "more than the 1,000,000 a check runs"),
+    ("StartTime,0.0\nStopTime,-1e12\nStepSize,0.001\n", "StopTime -1000000000000.0 > StartTime"),
+    ("StartTime,0.0\nStopTime,4.0\n", "no StepSize")])
+def test_a_bad_ref_opt_is_refused_before_anything_runs(tree, tmp_path, opt, said):
+    _check_edited(tree, tmp_path, "_ref.opt", opt.encode(), said)
+
+
+@pytest.mark.parametrize("text,said", [(b"", "not a reference result"), (b"\xff\xfe garbage", "cannot be read"),
+                                       (b'"time","x"\n', "no rows")])
+def test_a_bad_ref_csv_is_one_line(tree, tmp_path, text, said):
+    _check_edited(tree, tmp_path, "_ref.csv", text, said)
+
+
+def _check_edited(tree, tmp_path, suffix, data, said):
+    """--check of a copy of a model folder whose <Model><suffix> holds ``data``: one line saying ``said``."""
+    import shutil
+    entry = _folder(tree[1], "native", "linux64")[0]
+    copy = tmp_path / entry.model_name
+    shutil.copytree(entry.folder, copy)
+    (copy / f"{entry.model_name}{suffix}").write_bytes(data)
+    r = _cli("cross-check", "--check", copy, cwd=tmp_path)
+    assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_writing_a_tree_follows_no_symbolic_link_and_deletes_no_file_it_did_not_write(fmi3_dir, tmp_path):
+    from dipole_fmu.testing.crosscheck import CrossCheckError
+    target = tmp_path / "elsewhere"
+    target.mkdir()
+    (target / "precious.txt").write_text("mine")
+    out = tmp_path / "tree"
+    out.mkdir()
+    (out / "fmus").symlink_to(target)
+    with pytest.raises(CrossCheckError, match=r"tree/fmus: is a symbolic link"):
+        write_tree(out, BuiltinFmus(fmi3_dir), ("native",), (2,))
+    assert [p.name for p in target.iterdir()] == ["precious.txt"]
+    (out / "fmus").unlink()
+    entries = write_tree(out, BuiltinFmus(fmi3_dir), ("native",), (2,))
+    folder = entries[0].folder
+    (folder / "notes.txt").write_text("mine")
+    again = write_tree(out, BuiltinFmus(fmi3_dir), ("native",), (2,))  # rewritten over an existing tree
+    assert (folder / "notes.txt").read_text() == "mine" and again[0].folder == folder
+    (out / "link").symlink_to(target)
+    r = _cli("cross-check", out / "link", "--backend", "native", "--fmi", "2", "--fmu-dir", fmi3_dir, cwd=tmp_path)
+    assert r.returncode == 2 and "link: is a symbolic link" in r.stderr and r.stderr.count("\n") == 1, r.stderr

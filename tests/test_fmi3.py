@@ -7,6 +7,7 @@ both loops.
 """
 import math
 import random
+import re
 import pathlib
 import subprocess
 import sys
@@ -180,6 +181,23 @@ def test_booleans_and_integers_cross_between_fmi2_and_fmi3(feedthrough_fmu, feed
     m = GaussSeidelMaster([Component("a", feedthrough_fmu, {"Int32_input": 300}), comps[1]], conns[3:4], 0.1, 0.5)
     with pytest.raises(MasterError, match=r"a gives 300 for b.Int8_input, outside the range of its type Int8"):
         m.run(ResultWriter(None, []))
+
+
+def test_a_double_that_a_float32_cannot_hold_stops_the_run_naming_it(feedthrough_fmu, feedthrough3_fmu):
+    # 1e300 as a Float32 would arrive as inf without a word; a value that fits arrives rounded
+    conns = [Connection("a", "Float64_continuous_output", "b", "Float32_continuous_input")]
+    for value, fits in ((1e300, False), (-3.5e38, False), (1.5, True), (3.0e38, True)):
+        m = GaussSeidelMaster([Component("a", feedthrough_fmu, {"Float64_continuous_input": value}),
+                               Component("b", feedthrough3_fmu, {})], conns, 0.1, 0.3,
+                              record=[("b", "Float32_continuous_output")])
+        w = ResultWriter(None, ["b.Float32_continuous_output"])
+        if fits:
+            assert m.run(w) == RunStatus.COMPLETED and w.rows[-1][0] == pytest.approx(value, rel=1e-7)
+            continue
+        said = (f"b at t=0: fmi3SetFloat32 was not called: a gives {value!r} for b.Float32_continuous_input, outside "
+                "the range of its type Float32")
+        with pytest.raises(MasterError, match=re.escape(said)):
+            m.run(w)
 
 
 def test_the_compiled_loop_converts_booleans_between_the_versions(feedthrough_fmu, feedthrough3_fmu, monkeypatch):
@@ -357,3 +375,37 @@ def test_the_fmi3_sources_build_by_their_build_description_into_an_fmu_that_runs
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     got = [driven_outputs(path, outputs, inputs) for path in (original, copy)]
     assert got[0] == got[1] and len(got[0]) == 50
+
+
+def test_64_bit_integers_a_double_cannot_hold_arrive_and_are_recorded_exactly(feedthrough3_fmu, tmp_path):
+    import pyarrow.parquet as pq
+    from types import SimpleNamespace
+    from dipole_fmu.scenario.loader import _typed
+    big = {"UInt64_input": 2 ** 64 - 1, "Int64_input": 2 ** 53 + 1}
+    for name, value in big.items():  # from a TOML file (an int) and from the command line (its text)
+        var = SimpleNamespace(name=name, type=name.split("_")[0])
+        assert _typed("s.toml", var, value) == value and _typed("--set", var, str(value), from_text=True) == value
+    record = [("b", "UInt64_output"), ("b", "Int64_output")]
+    m = GaussSeidelMaster([Component("b", feedthrough3_fmu, big)], [], 0.1, 0.3, record=record)
+    w = ResultWriter(tmp_path / "r.parquet", ["b.UInt64_output", "b.Int64_output"], format="parquet",
+                     unsigned=["b.UInt64_output"])
+    assert m.run(w) == RunStatus.COMPLETED
+    w.close()
+    table = pq.read_table(tmp_path / "r.parquet")
+    assert set(table.column("b.UInt64_output").to_pylist()) == {2 ** 64 - 1}
+    assert set(table.column("b.Int64_output").to_pylist()) == {2 ** 53 + 1}
+
+
+def test_a_state_whose_time_is_not_finite_is_refused(fmi3_dir, backend):
+    from conftest import edited_state
+    with FmuInstance(fmi3(fmi3_dir, "UnicyclePlant", backend), "p") as p:
+        p.initialize()
+        p.set(u1=0.5, u2=0.1)
+        p.doStep(0.0, 0.5)
+        raw = p.serialize_state(p.get_state())
+        for bad in (math.nan, math.inf):
+            with pytest.raises(FMICallException) as info:
+                p.set_state(p.deserialize_state(edited_state(p, raw, time=bad)))
+            assert info.value.status == 3 and "is not finite" in p.last_message(), p.last_message()
+        assert p.get("time") == [0.5]
+        p.set_state(p.deserialize_state(raw))  # its own state is taken

@@ -1,5 +1,6 @@
 """The build: fmpy validation, modelDescription content, self-contained FMUs, fmpy simulate."""
 import math
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -179,10 +180,7 @@ def test_two_builds_of_one_fmu_from_different_sources_run_their_own_code(fmu, tm
     from dipole_fmu.build import pythonfmu as build
     from dipole_fmu.sim.instance import FmuInstance
     variant = tmp_path / "src"
-    variant.mkdir()
-    for f in build.fmu_source_dir().iterdir():
-        if f.is_file():
-            (variant / f.name).write_bytes(f.read_bytes())
+    shutil.copytree(build.fmu_source_dir(), variant)
     template = (variant / build.SCRIPT_TEMPLATE).read_text()
     (variant / build.SCRIPT_TEMPLATE).write_text(template + textwrap.indent(textwrap.dedent("""
         def do_step(self, current_time, step_size):  # the variant steps twice as far

@@ -139,7 +139,13 @@ def test_reset_restores_the_initial_state(instance):
     p.doStep(0.0, 0.5)
     assert p.get("x1")[0] == 2.5
     p.fmu.reset()
+    if p.fmi_version == 2:  # FMI 2.0 has no values before initialization mode
+        with pytest.raises(FMICallException) as info:
+            p.get("x1")
+        assert info.value.status == 3 and "fmi2GetReal: not allowed in instantiated" in p.last_message()
+        p.fmu.enterInitializationMode()
     assert p.get("x1", "x2", "x3") == [1.0, 1.0, 1.0]  # back to the start values
+    p.fmu.reset()
     p.initialize(x1_0=2.0)
     assert p.get("x1")[0] == 2.0
 

@@ -326,7 +326,7 @@ def test_epsilon_exit_of_2_or_more_is_refused_when_set(instance):
 def test_refusals_stay_fmi2_error_after_reset(instance):
     c = instance("DipoleBrockettController")
     c.initialize(k=3.0, k1=1.0)
-    c.fmu.reset()  # pythonfmu makes a fresh model: the shim must enable error reporting again
+    c.fmu.reset()  # pythonfmu makes a fresh model: refusals are still errors
     c.initialize(k=3.0, k1=1.0)
     c.set(x1=1.0, x2=0.5, x3=0.2)
     with pytest.raises(FMICallException) as info:
@@ -458,11 +458,10 @@ def test_a_restored_state_keeps_the_error_contract_and_the_parameter_checks(inst
     p = instance("DipoleUnicycleController", "c")
     p.initialize()
     good = _state_bytes(p)
-    off = edited_state(p, good, {"error_reporting": 0})
-    p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(off))
+    p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(good))
     with pytest.raises(FMICallException) as info:
         p.doStep(0.0, -1.0)
-    assert info.value.status == 3  # still fmi2Error: the shim's setting is not taken from a state
+    assert info.value.status == 3  # still fmi2Error
     for values in ({"k": -5.0}, {"epsilon": 0.0}, {"heading_mode": 7}):
         with pytest.raises(FMICallException) as info:
             p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(edited_state(p, good, values)))
@@ -486,6 +485,34 @@ def test_a_plant_step_that_would_overflow_is_refused(instance):
     assert info.value.status == 3 and "the state would not be finite" in p.messages[-1][2]
     assert p.get("x", "y", "theta") == before
     p.fmu.setFMUstate(p.fmu.getFMUstate())  # its own state is still accepted
+
+
+def test_a_step_whose_arithmetic_overflows_is_an_error_in_every_kind(fmu_of_each_kind):
+    # u2 h = inf: sin and cos of it are no numbers (Python's math raises "math domain error", C gives nan);
+    # the python plant said fmiFatal, the native one fmiError: both say fmiError, naming why
+    with FmuInstance(fmu_of_each_kind("UnicyclePlant"), "p") as p:
+        p.initialize()
+        p.set(u1=1.0, u2=1e308)
+        before = p.get("x", "y", "theta")
+        with pytest.raises(FMICallException) as info:
+            p.doStep(0.0, 2.0)
+        assert info.value.status == 3 and "the state would not be finite" in p.last_message()
+        assert p.get("x", "y", "theta") == before
+        p.set(u2=0.5)
+        p.doStep(0.0, 2.0)  # and the instance goes on
+
+
+def test_no_fmu_has_an_error_reporting_variable_and_nan_inputs_are_errors(fmu_of_each_kind):
+    from dipole_fmu.build.backends import FMUS_BY_NAME
+    for name in FMUS_BY_NAME:
+        with FmuInstance(fmu_of_each_kind(name), name) as f:
+            assert "error_reporting" not in f.variables, name
+            inputs = [v.name for v in f.model_description.modelVariables if v.causality == "input"]
+            f.initialize()
+            for var in inputs:
+                with pytest.raises(FMICallException) as info:
+                    f.set(**{var: math.nan})
+                assert info.value.status == 3 and f"input {var} = nan is not finite" in f.last_message(), name
 
 
 def test_an_fmu_that_unpacks_beyond_the_limit_is_refused(fmu, tmp_path, monkeypatch):

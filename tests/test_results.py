@@ -98,8 +98,48 @@ def test_a_partial_last_csv_line_is_left_out(tmp_path):
     w.close()
     with open(tmp_path / "r.csv", "a") as f:
         f.write("1.0,9")  # what a kill in the middle of a write can leave
+    (tmp_path / "summary.json").write_text('{"status": "running", "pid": 1}')  # as a killed run leaves it
     t, data, _ = read_results(tmp_path / "r.csv")
     assert len(t) == 10 and data["a.x"][-1] == 9.0
+
+
+def test_a_csv_without_its_final_newline_keeps_its_last_row(tmp_path):
+    (tmp_path / "ref.csv").write_text("time,x\n" + "\n".join(f"{k / 10!r},{k}" for k in range(1001)))
+    t, data, _ = read_results(tmp_path / "ref.csv")
+    assert len(t) == 1001 and data["x"][-1] == 1000.0
+    (tmp_path / "cut.csv").write_text("time,x\n0.0,1\n0.1,")
+    with pytest.raises(ValueError, match="its last line .* is incomplete"):
+        read_results(tmp_path / "cut.csv")
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_read_results_returns_at_most_max_rows_and_refuses_no_rows(tmp_path, fmt):
+    w = ResultWriter(tmp_path / f"r.{fmt}", ["a.n"], flush_every=50)
+    for k in range(1001):
+        w.row(k * 1.0, [k])
+    w.close()
+    for n in (1, 2, 3, 10, 100, 999, 1000, 1001, 5000):
+        t, data, every = read_results(tmp_path / f"r.{fmt}", max_rows=n)
+        assert len(t) <= n and (n < 1001 or len(t) == 1001) and t[-1] == 1000.0 and (n == 1 or t[0] == 0.0), n
+        assert len(t) > min(n, 1001) // 2 or n == 1, n  # every n-th row: about as many as asked
+    for bad in (0, -1, 2.5):
+        with pytest.raises(ValueError, match="max_rows"):
+            read_results(tmp_path / f"r.{fmt}", max_rows=bad)
+
+
+def test_parquet_keeps_every_integer_exact_uint64_included(tmp_path):
+    big = [18446744073709547520, 2 ** 64 - 1, 2 ** 53 + 1, 0]
+    w = ResultWriter(tmp_path / "r.parquet", ["a.u", "a.i"], format="parquet", unsigned=["a.u"])
+    for k, value in enumerate(big):
+        w.row(float(k), [value, -(2 ** 63) + k])
+    w.close()
+    import pyarrow.parquet as pq
+    table = pq.read_table(tmp_path / "r.parquet")
+    assert table.column("a.u").to_pylist() == big and table.column("a.i").to_pylist()[0] == -(2 ** 63)
+    c = ResultWriter(tmp_path / "r.csv", ["a.u"])
+    c.row(0.0, [big[0]])
+    c.close()
+    assert (tmp_path / "r.csv").read_text().splitlines()[1] == f"0.0,{big[0]}"
 
 
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])

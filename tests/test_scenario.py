@@ -252,7 +252,8 @@ def test_fmu_failing_to_instantiate_leaves_the_previous_results_untouched(fmu_di
     path.write_text(FIG3.replace('fmu = "UnicyclePlant"', f'fmu = "{broken}"'))
     r = _cli("run", str(path), "--out", str(out), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
-    assert f"{broken}: fmi2Instantiate of 'plant' failed: fmi2Instantiate refused: no Python script" in r.stderr
+    assert f"{broken}: fmi2Instantiate of 'plant' failed: UnicyclePlant: fmi2Instantiate refused: no Python script" \
+        in r.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.suffix in (".csv", ".json")} == before
 
 

@@ -204,3 +204,17 @@ def test_the_output_interval_format_and_the_native_backend_travel_in_the_archive
     with zipfile.ZipFile(ssp) as z:  # the native FMUs themselves are in it
         fmus = [n for n in z.namelist() if n.endswith(".fmu")]
         assert fmus and all(b"(native C)" in zipfile.ZipFile(z.open(n)).read("modelDescription.xml") for n in fmus)
+
+
+def test_a_run_annotation_naming_no_component_of_the_system_is_refused(fig3_ssp, fmu_dir, tmp_path):
+    ssp = rewritten(fig3_ssp, tmp_path / "ghost.ssp",
+                    lambda t: t.replace('<dfmu:Component name="plant"', '<dfmu:Component name="ghost"', 1))
+    r = _cli("run", str(ssp), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "dfmu:Component 'ghost': the system has no component of that name (it has: " in r.stderr
+
+
+def test_a_sweep_takes_an_ssp_the_project_exported(fig3_ssp, fmu_dir, tmp_path):
+    r = _cli("sweep", str(fig3_ssp), "--grid", "plant.x0=-1:1:2", "--stop-time", "1", "--backend", "native",
+             "--workers", "1", "--out", str(tmp_path / "s"), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 0 and "2 of 2 points" in r.stdout, r.stderr

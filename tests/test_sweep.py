@@ -273,3 +273,167 @@ def test_an_fmu_error_and_a_time_limit_are_a_points_status_not_the_sweeps(fmu_di
     r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=1:2:2", *away, "--stop-time", 10000, "--timeout", 0.2,
              "--backend", "native", "--workers", 1, "--out", tmp_path / "t", "--fmu-dir", fmu_dir, cwd=tmp_path)
     assert r.returncode == 2 and "its fmus, backend changed" in r.stderr
+
+
+def _slow_and_fast(tmp_path, stop_time):
+    """The fault-injection plant on the fig3 loop without its goal: a point with fail_time 0.5 fails
+    at once, one with fail_time 1e9 runs the whole ``stop_time``."""
+    path = tmp_path / "slowfast.toml"
+    text = _crash_scenario(tmp_path).read_text().split("[stop]")[0]  # no goal to stop at: the whole run
+    path.write_text(text.replace("fail_mode = 5", "fail_mode = 2").replace("stop_time = 2.0", f"stop_time = {stop_time}"))
+    return path
+
+
+def test_a_sweep_sent_sigterm_mid_batch_stops_at_once_and_resumes_without_duplicates(fmu_dir, tmp_path):
+    import psutil
+    import pyarrow.parquet as pq
+    out = tmp_path / "s"
+    # 3 x 2 points, batches of 1 on 2 workers: the fast ones are written while the slow ones run (~30 s each)
+    args = [sys.executable, "-m", "dipole_fmu.cli", "sweep", str(_slow_and_fast(tmp_path, 30000.0)), "--grid",
+            "plant.x0=-1:1:3", "--grid", "plant.fail_time=0.5:1e9:2", "--backend", "native", "--workers", "2",
+            "--batch-size", "1", "--out", str(out), "--fmu-dir", str(fmu_dir)]
+    sweep = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list((out / "points").glob("part-*")):
+        time.sleep(0.02)
+    time.sleep(1.0)  # both workers in a slow point now
+    family = psutil.Process(sweep.pid).children(recursive=True)
+    assert len(family) >= 2
+    sent = time.time()
+    sweep.send_signal(signal.SIGTERM)
+    stdout, stderr = sweep.communicate(timeout=60)
+    took = time.time() - sent
+    assert sweep.returncode == 143 and took < 2.0, (sweep.returncode, took, stderr)
+    assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr, stderr
+    time.sleep(5)
+    assert [p.pid for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE] == []
+    written = sorted(i for p in (out / "points").glob("part-*") for i in pq.read_table(p).column("id").to_pylist())
+    assert written and set(written) <= {0, 2, 4} and len(written) == len(set(written))  # the fast ones it received
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted_by"] == "SIGTERM" and summary["done"] == len(written)
+    # resumed (the slow points shortened by a time limit: their status says so), it completes
+    r = subprocess.run(args + ["--timeout", "1"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr
+    rows = pq.read_table(out / "points.parquet").to_pylist()
+    assert [row["id"] for row in rows] == list(range(6))
+    assert [row["status"] for row in rows] == ["failed", "timeout"] * 3
+    assert f"{len(written)} of 6 points were done already" in r.stdout
+
+
+def test_two_sweeps_into_one_folder_at_once_the_second_is_refused(fmu_dir, tmp_path):
+    out = tmp_path / "s"
+    args = [sys.executable, "-m", "dipole_fmu.cli", "sweep", str(_slow_and_fast(tmp_path, 30000.0)), "--grid",
+            "plant.fail_time=1e9:2e9:2", "--backend", "native", "--workers", "1", "--out", str(out), "--fmu-dir",
+            str(fmu_dir)]
+    first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not (out / "sweep.json").is_file():
+            time.sleep(0.05)
+        second = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=120)
+        assert second.returncode == 2 and "another run is writing into this folder" in second.stderr, second.stderr
+        assert second.stderr.count("\n") == 1
+    finally:
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=60)
+
+
+def test_a_sweep_has_a_size_limit_refused_before_anything_is_allocated(fmu_dir, tmp_path):
+    from dipole_fmu.sweep.points import MAX_POINTS
+    for grid, said in ((["plant.x0=-1:1:200000000"], "more than a sweep's 1,000,000 points"),
+                       (["plant.x0=-1:1:100000", "plant.y0=-1:1:100000"], "= 10,000,000,000 points, more than"),
+                       (["plant.x0=-1:1:12345678901234567890123"], "more than a sweep's 1,000,000 points")):
+        started = time.time()
+        r = _cli("sweep", "fig3_unicycle", *[a for g in grid for a in ("--grid", g)], "--out", tmp_path / "o",
+                 "--fmu-dir", fmu_dir, cwd=tmp_path)
+        assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
+        assert time.time() - started < 30
+    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--samples", 300000000, "--out", tmp_path / "o",
+             "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 2 and "more than a sweep's" in r.stderr
+    assert MAX_POINTS == 1_000_000 and "1,000,000" in _cli("sweep", "--help", cwd=tmp_path).stdout
+
+
+@pytest.mark.parametrize("option,value,said", [
+    ("--seed", "-1", "--seed: must be a whole number >= 0"), ("--batch-size", "-1", "must be a whole number >= 1"),
+    ("--batch-size", "0", "must be a whole number >= 1"), ("--workers", "-1", "must be a whole number >= 1"),
+    ("--workers", "0", "must be a whole number >= 1"), ("--timeout", "nan", "must be a number of seconds > 0"),
+    ("--timeout", "-5", "must be a number of seconds > 0"), ("--retries", "-1", "must be a whole number >= 0"),
+    ("--samples", "0", "must be a whole number >= 1")])
+def test_sweep_options_that_make_no_sense_are_refused(tmp_path, option, value, said):
+    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", option, value, "--out", tmp_path / "o",
+             cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("scheduler,said", [
+    ("", "--scheduler: empty"), ("DIR", "is a directory"), ("missing.json", "no such scheduler file"),
+    ("garbage.json", "not a scheduler file"), ("empty.json", "not a scheduler file"),
+    ("five.json", "has no \"address\""), ("inproc://x", "the protocol 'inproc' is not one"),
+    ("tcp://[::1", "not an address"), ("nonsense://x", "the protocol 'nonsense' is not one")])
+def test_a_bad_scheduler_is_one_line(fmu_dir, tmp_path, scheduler, said):
+    (tmp_path / "DIR").mkdir()
+    (tmp_path / "garbage.json").write_bytes(b"\x00\xff garbage")
+    (tmp_path / "empty.json").write_text("")
+    (tmp_path / "five.json").write_text('{"address": 5}')
+    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--scheduler", scheduler, "--out", tmp_path / "o",
+             "--fmu-dir", fmu_dir, cwd=tmp_path, timeout=120)
+    assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_resuming_over_parts_that_are_not_the_sweeps_is_refused_naming_the_part(fmu_dir, tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    out = tmp_path / "s"
+    args = ["sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--stop-time", 2, "--backend", "native",
+            "--workers", 1, "--out", out, "--fmu-dir", fmu_dir]
+    r = _cli(*args, cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr
+    part = sorted((out / "points").glob("part-*"))[0]
+    good = pq.read_table(part)
+    bad = {"truncated": lambda p: p.write_bytes(part.read_bytes()[:50]), "empty": lambda p: p.write_bytes(b""),
+           "foreign schema": lambda p: pq.write_table(pa.table({"a": [1]}), p),
+           "null id": lambda p: pq.write_table(good.set_column(0, "id", pa.array([None] * len(good), pa.int64())), p),
+           "string id": lambda p: pq.write_table(good.set_column(0, "id", pa.array(["x"] * len(good))), p),
+           "id outside": lambda p: pq.write_table(good.set_column(0, "id", pa.array([7] * len(good), pa.int64())), p),
+           "a folder": lambda p: p.mkdir()}
+    for case, make in bad.items():
+        extra = out / "points" / "part-00000090-00000090.parquet"
+        make(extra)
+        r = _cli(*args, cwd=tmp_path, timeout=300)
+        assert r.returncode == 2 and "part-00000090-00000090.parquet" in r.stderr, (case, r.stderr)
+        assert r.stderr.count("\n") == 1 and "internal error" not in r.stderr, (case, r.stderr)
+        extra.rmdir() if extra.is_dir() else extra.unlink()
+    (out / "sweep.json").write_text("[1, 2]")
+    r = _cli(*args, cwd=tmp_path, timeout=300)
+    assert r.returncode == 2 and "holds a JSON list, not an object" in r.stderr
+
+
+def test_a_resume_with_another_time_limit_computes_the_timed_out_points_again(fmu_dir, tmp_path):
+    import pyarrow.parquet as pq
+    out = tmp_path / "s"
+    base = ["sweep", str(_slow_and_fast(tmp_path, 20.0)), "--grid", "plant.fail_time=0.5:1e9:2", "--backend", "native",
+            "--workers", 1, "--out", out, "--fmu-dir", fmu_dir]
+    r = _cli(*base, "--timeout", 1e-6, cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert [row["status"] for row in pq.read_table(out / "points.parquet").to_pylist()][1] == "timeout"
+    r = _cli(*base, "--timeout", "inf", cwd=tmp_path, timeout=300)
+    assert r.returncode == 0 and "Traceback" not in r.stderr and "Exception" not in r.stderr, r.stderr
+    rows = pq.read_table(out / "points.parquet").to_pylist()
+    assert [row["status"] for row in rows] == ["failed", "completed"] and rows[1]["steps"] == 20000
+
+
+def test_the_worker_cache_takes_an_fmu_only_by_its_digest(fig3, fmu_dir):
+    import hashlib
+    from dipole_fmu.build.backends import fmu_path
+    from dipole_fmu.sweep import run
+    spec = SweepSpec.of(fig3)
+    digest = spec.digests["plant"]
+    planted = run.fmu_cache() / f"{digest}.fmu"
+    planted.parent.mkdir(parents=True, exist_ok=True)
+    planted.write_bytes(fmu_path(fmu_dir, "BrockettPlant", "native").read_bytes())  # another FMU at that path
+    run._LOCAL.clear()
+    scenario = local_scenario(spec)
+    assert hashlib.sha256(planted.read_bytes()).hexdigest() == digest
+    assert scenario.component("plant").fmu == planted

@@ -157,3 +157,91 @@ def test_cosim_runs_a_scenario_given_as_a_dict_and_names_it_in_errors(fmi3_dir, 
     raw["components"]["plant"]["parameters"] = {"nonsense": 1.0}
     with pytest.raises(ScenarioError, match=r"scenario.toml: components.plant.parameters.nonsense: unknown variable"):
         run_cosim(raw, fmi3_dir, tmp_path / "bad", backend="native")
+
+
+def _csv(path, header, rows, newline=True):
+    lines = [",".join(repr(float(v)) for v in r) for r in rows]
+    path.write_text(",".join(header) + "\n" + "\n".join(lines) + ("\n" if newline else ""))
+    return str(path)
+
+
+def test_compare_refuses_invalid_tolerances_and_never_matches_what_differs():
+    t = np.linspace(0.0, 1.0, 11)
+    ref = _results(t, **{f"v{i}": np.sin(t + i) for i in range(8)})
+    scaled = _results(t, **{f"v{i}": np.sin(t + i) * (1.5 if i == 3 else 1.0) for i in range(8)})
+    for rtol, atol in ((np.nan, 1e-12), (1e-9, np.nan), (-1.0, 1e-12), (0.0, -1.0), (np.inf, 0.0)):
+        with pytest.raises(ValueError, match="must be a finite number >= 0"):
+            compare_with_reference(scaled, ref, rtol=rtol, atol=atol)
+    assert not compare_with_reference(scaled, ref, rtol=0.0, atol=0.0).ok  # both 0: equality
+    assert compare_with_reference(ref, ref, rtol=0.0, atol=0.0).ok
+    one = _results(t, v0=np.sin(t))  # 1 of the reference's 8 variables
+    c = compare_with_reference(one, ref)
+    assert not c.ok and c.verdict.startswith("the result lacks 7 of the 8 variables compared: v1, v2")
+    inf = _results(t, a=np.where(t > 0.5, np.inf, t), b=np.full(11, np.nan))
+    assert compare_with_reference(inf, inf).ok  # the same infinities and nans
+    for got in (np.where(t > 0.5, 1e308, t), np.where(t > 0.5, -np.inf, t), np.where(t > 0.5, np.nan, t)):
+        c = compare_with_reference(_results(t, a=got, b=np.full(11, np.nan)), inf, rtol=1.0, atol=1.0)
+        assert not c.ok and c.variable == "a" and c.first_time == pytest.approx(0.6), got
+    assert not compare_with_reference(_results(t, a=np.where(t > 0.5, np.inf, t), b=t), inf).ok  # nan wanted
+    empty = _results(np.empty(0), **{f"v{i}": np.empty(0) for i in range(8)})
+    assert compare_with_reference(empty, ref).verdict == "the result has no rows"
+
+
+def test_compare_on_the_command_line_refuses_bad_input_in_one_line(tmp_path):
+    cli = str(Path(sys.executable).with_name("dipole-fmu"))
+    t = np.linspace(0.0, 1.0, 5)
+    ref = _csv(tmp_path / "ref.csv", ["time", "x", "u2"], [(a, np.sin(a), np.cos(a)) for a in t])
+    off = _csv(tmp_path / "off.csv", ["time", "x", "u2"], [(a, np.sin(a), 1.5 * np.cos(a)) for a in t])
+
+    def run(*args):
+        return subprocess.run([cli, "compare", *map(str, args)], capture_output=True, text=True, cwd=tmp_path)
+    for tol in (["--rtol", "nan"], ["--atol", "nan"], ["--rtol", "-1"], ["--atol", "-1", "--rtol", "0"]):
+        r = run(off, ref, *tol)
+        assert r.returncode == 2 and "must be a finite number >= 0" in r.stderr and r.stderr.count("\n") == 1, tol
+    r = run(off, ref, "--figure", tmp_path)  # a folder: not DIR.png beside it
+    assert r.returncode == 2 and "is a directory" in r.stderr and not (tmp_path.parent / f"{tmp_path.name}.png").exists()
+    for figure, said in (("x.xyz", "no image format 'xyz'"), ("/dev/full", "no image format ''"),
+                         ("missing/x.png", "does not exist")):
+        r = run(off, ref, "--figure", figure)
+        assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, (figure, r.stderr)
+    header = tmp_path / "header.csv"
+    header.write_text("time,x,u2\n")
+    r = run(header, ref)
+    assert r.returncode == 2 and "header.csv: no rows" in r.stderr, r.stderr
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    strings = tmp_path / "strings.parquet"
+    pq.write_table(pa.table({"time": t, "x": [str(v) for v in t], "u2": np.cos(t)}), strings)
+    r = run(strings, ref)
+    assert r.returncode == 2 and "column x holds no numbers" in r.stderr and "MISMATCH" not in r.stdout, r.stderr
+    # a CSV without its final newline keeps its last row
+    last = _csv(tmp_path / "last.csv", ["time", "x", "u2"], [(a, np.sin(a), np.cos(a)) for a in t], newline=False)
+    r = run(last, ref)
+    assert r.returncode == 0 and "at all 5 reference times" in r.stdout, r.stdout + r.stderr
+    # a figure that cannot be written (a full disk): a mismatch stays exit 1, a match is no success
+    from dipole_fmu import cli
+    from dipole_fmu.analysis import plots
+
+    def full(path, *args):
+        raise OSError(28, "No space left on device")
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(plots, "plot_comparison_variable", full)
+        assert cli.main(["compare", off, ref, "--figure", str(tmp_path / "f.png")]) == 1
+        assert cli.main(["compare", ref, ref, "--figure", str(tmp_path / "f.png")]) == 2
+
+
+@pytest.mark.parametrize("marker,want", [
+    (dict(fmi=0), None), (dict(backend=""), None), (dict(fmi=False), None), (dict(fmi=3.5), None),
+    (dict(fmi="3"), ("native", 3)), (dict(fmi="2.0"), ("native", 2)), (dict(fmi=3, backend="python"), ("python", 3)),
+    ({}, ("native", 2))])
+def test_the_marker_takes_its_values_as_given(marker, want):
+    from types import SimpleNamespace
+    from dipole_fmu.pytest_plugin import _choice
+    mark = pytest.mark.dipole_fmu(**marker).mark
+    request = SimpleNamespace(node=SimpleNamespace(nodeid="t.py::test", get_closest_marker=lambda name: mark),
+                              config=SimpleNamespace(getoption=lambda name: None))
+    if want is None:  # a falsy value is refused, not replaced by the default
+        with pytest.raises(pytest.UsageError, match="the FMI version 2 or 3|the backend is one of"):
+            _choice(request)
+    else:
+        assert _choice(request) == want

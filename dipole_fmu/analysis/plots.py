@@ -11,6 +11,8 @@ descriptions and units.
 """
 from __future__ import annotations
 
+import warnings
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -27,9 +29,21 @@ MAX_LABEL = 100
 
 
 def short(text, limit=MAX_LABEL):
-    """``text`` on one line, cut to ``limit`` characters (with an ellipsis)."""
-    text = " ".join(str(text).split())
+    """``text`` on one line without control characters (no font has a glyph for them), cut to
+    ``limit`` characters (with an ellipsis)."""
+    text = "".join(c if c.isprintable() else " " for c in str(text))
+    text = " ".join(text.split())
     return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
+@contextmanager
+def quiet_numbers():
+    """numpy's and matplotlib's warnings about what the figures show (overflow in a transform of
+    a state near 1e308, a value a log axis cannot show) stay out of the command's output: the
+    figures show the values as they are, and the summary says what they are."""
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        yield
 
 
 def pyplot():
@@ -69,13 +83,22 @@ def flow_lines(ax, goal, span, extent=None):
     from ..core.fields import point_dipole_field
     from ..core.unicycle import to_goal_frame
     x0, x1, y0, y1 = extent or (goal[0] - span, goal[0] + span, goal[1] - span, goal[1] + span)
-    gx, gy = np.meshgrid(np.linspace(x0, x1, 60), np.linspace(y0, y1, 60))
+    xs, ys = np.linspace(x0, x1, 60), np.linspace(y0, y1, 60)
+    if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(ys))) or not (_even(xs) and _even(ys)):
+        return  # no flow lines where the plane is beyond what doubles space evenly (a path out at 1e308)
+    gx, gy = np.meshgrid(xs, ys)
     c, s = np.cos(goal[2]), np.sin(goal[2])
     u, v = np.empty_like(gx), np.empty_like(gy)
     for idx in np.ndindex(gx.shape):
         fx, fy = point_dipole_field(*to_goal_frame(gx[idx], gy[idx], 0.0, *goal)[:2])
         u[idx], v[idx] = c * fx - s * fy, s * fx + c * fy
     ax.streamplot(gx, gy, u, v, color="0.8", density=1.2, linewidth=0.7)
+
+
+def _even(values):
+    """Evenly spaced as matplotlib's streamplot asks (to its tolerance)."""
+    steps = np.diff(values)
+    return bool(np.all(steps > 0) and np.allclose(steps, steps[0]))
 
 
 def path_figure(scenario, loops, t, data, references):
@@ -196,10 +219,11 @@ def plot_run(out_dir, scenario, loops, t, data, references=None):
     """Write the figures of :func:`make_figures` as PNG files; returns their paths."""
     plt = pyplot()
     paths = []
-    for name, fig in make_figures(scenario, loops, t, data, references).items():
-        paths.append(Path(out_dir) / name)
-        fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
-        plt.close(fig)
+    with quiet_numbers():
+        for name, fig in make_figures(scenario, loops, t, data, references).items():
+            paths.append(Path(out_dir) / name)
+            fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
+            plt.close(fig)
     return paths
 
 

@@ -55,6 +55,7 @@ MODEL_SOURCES = {
 COMMON_SOURCES = ("instance.c", "branch_logic.c")
 COMMON_HEADERS = ("model.h", "instance.h", "branch_logic.h", "controller.h")
 FMI_LAYER = {2: "fmi2_cosim.c", 3: "fmi3_cosim.c"}
+FMI_LAYER_HEADERS = {2: ("fmi2_not_provided.h",), 3: ("fmi3_not_provided.h",)}
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 FMI_VERSIONS = tuple(FMI_LAYER)
@@ -148,7 +149,7 @@ def stage_sources(model_name, sources: Path, model_guid, fmi=2):
                  "model_variables.c": model_variables_source(model_class)}
     for name, text in generated.items():
         (sources / name).write_text(text)
-    for name in (FMI_LAYER[fmi], *COMMON_SOURCES, *COMMON_HEADERS, *MODEL_SOURCES[model_name]):
+    for name in (FMI_LAYER[fmi], *FMI_LAYER_HEADERS[fmi], *COMMON_SOURCES, *COMMON_HEADERS, *MODEL_SOURCES[model_name]):
         shutil.copy2(native_source_dir() / name, sources / name)
     for name in FMI_HEADERS[fmi]:
         shutil.copy2(fmi_headers_dir() / name, sources / name)

@@ -16,9 +16,12 @@ For each FMU the build
    descriptions, start values, ModelStructure with true dependencies, InitialUnknowns);
 4. replaces the linux64 (FMI 3.0: x86_64-linux) binary by the status shim
    (``fmu_src/fmi2_status_shim.c``, ``fmi3_status_shim.c``, compiled here with the C compiler)
-   that forwards to pythonfmu's binary and turns the problems the model logs as errors into
-   fmi2Error or fmi3Error (a C compiler is a prerequisite: without one the build stops with a
-   one-line :class:`BuildError`, rather than ship an FMU with another error contract);
+   that forwards to pythonfmu's binary, turns the problems the model logs as errors into
+   fmi2Error or fmi3Error and refuses what pythonfmu's binary would crash on (a C compiler is a
+   prerequisite: without one the build stops with a one-line :class:`BuildError`, rather than
+   ship an FMU with another error contract), and drops pythonfmu's binaries of the other
+   platforms (Windows), which have no shim: the FMU declares only the platform where its
+   contract holds;
 5. validates the result with ``fmpy.validate_fmu`` and refuses to leave an invalid FMU.
 """
 import hashlib
@@ -35,6 +38,7 @@ from pathlib import Path
 
 from fmpy.validation import validate_fmu
 
+from ..fmu.interface import INTEGER, REAL
 from ..fmu.models import MODELS
 from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, FmuSource, c_compiler, fmu_source_dir
 from .model_description import complete_model_description
@@ -79,7 +83,8 @@ def source_digest(source: FmuSource, fmi=2):
     for rel in CORE_FILES:
         h.update(rel.encode() + b"\0" + (PACKAGE_ROOT / rel).read_bytes() + b"\0")
     h.update(source.model_name.encode() + b"\0" + (fmu_source_dir() / version.template).read_bytes())
-    h.update((fmu_source_dir() / version.shim).read_bytes() + (fmu_source_dir() / "shim_resources.h").read_bytes())
+    for rel in (version.shim, "shim_core.h", f"native/fmi{fmi}_not_provided.h"):
+        h.update((fmu_source_dir() / rel).read_bytes())
     return h.hexdigest()
 
 
@@ -124,11 +129,21 @@ def _stage(source: FmuSource, digest, stage_dir: Path, template=SCRIPT_TEMPLATE)
     return script, core
 
 
-def _rewrite_zip(fmu_path: Path, replacements):
+def shim_info(model_class, token, fmi):
+    """resources/dipole_shim.txt, what the status shim reads (fmu_src/shim_core.h): the instantiation
+    token, the model name, FMI 3.0's time value reference (-1 for FMI 2.0) and the variable table
+    (type and name by value reference) the shim's messages name."""
+    types = {2: {REAL: "Real", INTEGER: "Integer"}, 3: {REAL: "Float64", INTEGER: "Int32"}}[fmi]
+    rows = [f"{types[v.type]} {v.name}" for v in model_class.interface]
+    time_vr = len(rows) if fmi == 3 else -1
+    return "\n".join([token, model_class.model_name, str(time_vr), str(len(rows)), *rows]) + "\n"
+
+
+def _rewrite_zip(fmu_path: Path, replacements, drop=()):
     tmp = fmu_path.with_suffix(".tmp")
     with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
-            if item.filename in replacements:
+            if item.filename in replacements or item.filename in drop:
                 continue
             zout.writestr(item, zin.read(item.filename))
         for name, data in replacements.items():
@@ -193,20 +208,21 @@ def build_fmu(model_name, out_dir, fmi=2):
             xml = z.read("modelDescription.xml")
             linux = f"binaries/{version.platform}/{model_name}.so"
             pythonfmu_binary = z.read(linux)
+            unshimmed = [n for n in z.namelist() if n.startswith("binaries/") and not
+                         n.startswith(f"binaries/{version.platform}/")]
         replacements = {
             "modelDescription.xml": complete_model_description(xml, model_class, source.default_experiment),
         }
         shim = Path(tmp) / "shim.so"
         compile_shim(shim, fmi)
-        names = [v.name for v in model_class.interface]
         replacements[linux] = shim.read_bytes()
         replacements[f"binaries/{version.platform}/{model_name}.pythonfmu.so"] = pythonfmu_binary
         token = ET.fromstring(replacements["modelDescription.xml"]).get(version.token)
-        replacements[SHIM_INFO] = f"{names.index('error_reporting')}\n{token}\n" + (f"{len(names)}\n" if fmi == 3 else "")
+        replacements[SHIM_INFO] = shim_info(model_class, token, fmi)
         info = {"model_name": model_name, "source_digest": digest, "backend": "python", "fmi_version": f"{fmi}.0",
                 "bundle": bundle_name(digest), "status_shim": True}
         replacements[BUILD_INFO] = json.dumps(info, indent=2)
-        _rewrite_zip(target, replacements)
+        _rewrite_zip(target, replacements, drop=unshimmed)
         problems = validate_fmu(str(target))
         if problems:
             raise BuildError(f"{model_name}: the built FMU does not validate: " + "; ".join(problems))

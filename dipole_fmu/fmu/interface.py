@@ -72,14 +72,6 @@ UNITS = {
 }
 
 
-#: Integer local variable every FMU has: the status shim (fmu_src/fmi2_status_shim.c,
-#: fmi3_status_shim.c) sets it to 1 at instantiation, and the model then reports refused calls as
-#: errors (fmi2Error, fmi3Error) instead of raising.
-ERROR_REPORTING = Variable("error_reporting", LOCAL, DISCRETE,
-                           "1 when refused calls are reported as errors, not raised (set by the FMU's status shim)",
-                           None, 0, INTEGER)
-
-
 def real_input(name, description, unit):
     """A continuous Real input with start 0."""
     return Variable(name, INPUT, CONTINUOUS, description, unit, 0.0)

@@ -12,16 +12,20 @@ from __future__ import annotations
 
 import math
 
-from ..core.problems import ParameterError, raise_problems
-from .interface import ERROR_REPORTING, FIXED, INPUT, INTEGER, OUTPUT, PARAMETER, REAL
+from ..core.problems import raise_problems
+from .interface import FIXED, INPUT, INTEGER, OUTPUT, PARAMETER, REAL
 
-ERROR = 3
+WARNING, DISCARD, ERROR, FATAL = 1, 2, 3, 4
 #: the co-simulation modes (:attr:`FmuModel.mode`, part of the FMU state; FMI 3.0's without event mode); the native FMUs'
 #: ``Mode`` of fmu_src/native/model.h, with the same names in messages
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED = range(4)
 MODE_NAMES = ("instantiated", "initialization mode", "step mode", "terminated")
 #: the call that restores a state, as each FMI version spells it (in messages)
 SET_STATE_CALL = {"fmi2": "fmi2SetFMUstate", "fmi3": "fmi3SetFMUState"}
+#: FMI 2.0's status calls by the type of their value (fmi2GetStatus, fmi2GetRealStatus, ...) and the
+#: two kinds of status available (doStep never returns fmi2Pending)
+STATUS_TYPES = ("Status", "Real", "Integer", "Boolean", "String")
+LAST_SUCCESSFUL_TIME, TERMINATED_KIND = 2, 3
 
 
 def is_finite_number(value):
@@ -43,11 +47,6 @@ class FmuModel:
     #: :data:`dipole_fmu.analysis.reference.SYSTEMS`): a controller and a plant of the same system form a loop
     system = ""
 
-    def __init_subclass__(cls, **kwargs):
-        super().__init_subclass__(**kwargs)
-        if "interface" in cls.__dict__ and ERROR_REPORTING not in cls.interface:
-            cls.interface = cls.interface + (ERROR_REPORTING,)
-
     def __init__(self, log=None, fmi="fmi2"):
         #: ``log(message, status)`` of the pythonfmu slave (messages reach the host's FMI logger)
         self.log = log or (lambda message, status=None: None)
@@ -59,6 +58,9 @@ class FmuModel:
         self.mode = INSTANTIATED
         #: tunable parameters were set after initialization and their combination is not checked yet
         self.parameters_unchecked = False
+        #: the communication point reached (FMI 3.0's independent variable ``time``; FMI 2.0's
+        #: fmi2LastSuccessfulTime): the start time, then the end of each completed doStep
+        self.time = 0.0
         self.reset_internal()
 
     @property
@@ -116,12 +118,23 @@ class FmuModel:
         return self.outputs()[name]
 
     def refuse(self, message):
-        """Refuse a call: log ``message`` with fmi2Error status (the FMU's shim then returns
-        fmi2Error and the instance stays usable), or, without the shim, raise (fmi2Fatal)."""
-        if self.values.get(ERROR_REPORTING.name):
-            self.log(message, ERROR)
-            return False
-        raise ParameterError(message)
+        """Refuse a call: log ``message`` with status Error (the FMU's status shim then returns
+        fmi2Error or fmi3Error, and the instance stays usable); returns False."""
+        self.log(message, ERROR)
+        return False
+
+    def set_all(self, pairs):
+        """Set several variables (name, value) in one call, all or nothing: the first value refused
+        leaves every value of the call as it was (returns False)."""
+        before = (dict(self.values), self.internal_state(), self.parameters_unchecked)
+        for name, value in pairs:
+            if not self.set(name, value):
+                self.values = before[0]
+                self.changed_parameters()
+                self.restore_internal(before[1])
+                self.parameters_unchecked = before[2]
+                return False
+        return True
 
     def set(self, name, value):
         """Set an input or a parameter; refuses non-finite values, fixed parameters after
@@ -152,16 +165,26 @@ class FmuModel:
             self.parameters_unchecked = True
         return True
 
-    def setup_experiment(self):
-        """fmi2SetupExperiment: allowed only before initialization mode."""
-        return self.in_mode("SetupExperiment", INSTANTIATED)
+    def setup_experiment(self, start_time=0.0):
+        """fmi2SetupExperiment: allowed only before initialization mode; gives the start time."""
+        if not self.in_mode("SetupExperiment", INSTANTIATED):
+            return False
+        if not math.isfinite(start_time):
+            return self.refuse(f"{self.model_name}: fmi2SetupExperiment: the start time {start_time!r} is not finite")
+        self.time = float(start_time)
+        return True
 
-    def enter_initialization_mode(self):
-        """fmi2EnterInitializationMode or fmi3EnterInitializationMode."""
-        if self.in_mode("EnterInitializationMode", INSTANTIATED):
-            self.mode = INITIALIZATION
-            return True
-        return False
+    def enter_initialization_mode(self, start_time=None):
+        """fmi2EnterInitializationMode or fmi3EnterInitializationMode (FMI 3.0 gives the start time)."""
+        if not self.in_mode("EnterInitializationMode", INSTANTIATED):
+            return False
+        if start_time is not None:
+            if not math.isfinite(start_time):
+                return self.refuse(f"{self.model_name}: {self.fmi}EnterInitializationMode: the start time "
+                                   f"{start_time!r} is not finite")
+            self.time = float(start_time)
+        self.mode = INITIALIZATION
+        return True
 
     def exit_initialization_mode(self):
         """Check the parameters (the message names the bad ones) and leave initialization."""
@@ -179,37 +202,62 @@ class FmuModel:
         """Called once initialization mode is left successfully."""
 
     def do_step(self, current_time, step_size):
-        """fmi2DoStep; returns True (fmi2OK).  Refused (nothing advances) before a successful
-        initialization, or while tunable parameters set since the last step form an invalid
-        combination (the values stay, so that the host can correct them)."""
+        """fmi2DoStep or fmi3DoStep; True if the step was made (the time is then its end).
+        Refused (nothing advances, the status is that of the logged message) outside step
+        mode, for a step that is not a finite number > 0, or while tunable parameters set since
+        the last step form an invalid combination (the values stay, so that the host can
+        correct them)."""
         if self.terminated:
-            self.refuse(f"{self.model_name}: doStep at t={current_time!r} after {self.fmi}Terminate")
-            return True
+            return self.refuse(f"{self.model_name}: doStep at t={current_time!r} after {self.fmi}Terminate")
         if not self.initialized:
-            self.refuse(f"{self.model_name}: doStep at t={current_time!r} before a successful initialization")
-            return True
+            return self.refuse(f"{self.model_name}: doStep at t={current_time!r} before a successful initialization")
         if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size > 0.0):
-            self.refuse(f"{self.model_name}: doStep refused: the communication step {step_size!r} at "
-                        f"t={current_time!r} must be a finite number > 0 (and the time finite)")
-            return True
+            return self.refuse(f"{self.model_name}: doStep refused: the communication step {step_size!r} at "
+                               f"t={current_time!r} must be a finite number > 0 (and the time finite)")
+        fault = self.before_step(current_time, step_size)
+        if fault is not None and fault != WARNING:
+            return False
         if self.parameters_unchecked:
             problems = self.parameter_problems()
             if problems:
-                self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: " + "; ".join(problems))
-                return True
+                return self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: " + "; ".join(problems))
             self.parameters_unchecked = False
-        self.advance(current_time, step_size)
+        if self.advance(current_time, step_size) is False:
+            return False
+        self.time = current_time + step_size
         return True
 
+    def before_step(self, current_time, step_size):
+        """A fault injected into doStep (the status of the message it logged), or None."""
+        return None
+
     def terminate(self):
-        """fmi2Terminate (from initialization or step mode): no doStep and no set is accepted
-        afterwards (until fmi2Reset)."""
-        if self.in_mode("Terminate", INITIALIZATION, STEP):
+        """fmi2Terminate or fmi3Terminate (from step mode): no doStep and no set is accepted
+        afterwards (until a reset)."""
+        if self.in_mode("Terminate", STEP):
             self.mode = TERMINATED
+            return True
+        return False
+
+    def status(self, type_index, kind):
+        """FMI 2.0's status calls (``type_index`` into :data:`STATUS_TYPES`): fmi2LastSuccessfulTime
+        (Real) is :attr:`time`, fmi2Terminated (Boolean) is false; every other kind is not
+        available (fmi2Discard), and none is before initialization (fmi2Error)."""
+        call = f"fmi2Get{'' if type_index == 0 else STATUS_TYPES[type_index]}Status"
+        if not self.in_mode(call[4:], STEP, TERMINATED):
+            return None
+        if (type_index, kind) == (1, LAST_SUCCESSFUL_TIME):
+            return self.time
+        if (type_index, kind) == (3, TERMINATED_KIND):
+            return False
+        self.log(f"{self.model_name}: {call}: no {STATUS_TYPES[type_index]} status of kind {kind} (doStep never "
+                 "returns fmi2Pending: only fmi2LastSuccessfulTime (Real) and fmi2Terminated (Boolean) are "
+                 "available)", DISCARD)
+        return None
 
     def get_state(self):
         """Snapshot for fmi2GetFMUstate (JSON-serializable, floats round-trip exactly)."""
-        return {"model": self.model_name, "values": dict(self.values), "mode": self.mode,
+        return {"model": self.model_name, "values": dict(self.values), "mode": self.mode, "time": self.time,
                 "parameters_unchecked": self.parameters_unchecked, "internal": self.internal_state()}
 
     def state_problems(self, state):
@@ -233,6 +281,8 @@ class FmuModel:
         mode = state.get("mode")
         if type(mode) is not int or mode not in range(len(MODE_NAMES)):
             problems.append(f"no valid mode ({mode!r})")
+        if not is_finite_number(state.get("time")):
+            problems.append(f"the time {state.get('time')!r} is not finite")
         return problems or self.internal_problems(state.get("internal")) or self._candidate_problems(values)
 
     def _candidate_problems(self, values):
@@ -259,11 +309,10 @@ class FmuModel:
         problems = self.state_problems(state)
         if problems:
             return self.refuse(f"{self.model_name}: {SET_STATE_CALL[self.fmi]} refused: " + "; ".join(problems))
-        reporting = self.values.get(ERROR_REPORTING.name)
         self.values = dict(state["values"])
-        self.values[ERROR_REPORTING.name] = reporting  # the shim's setting, not the saved one's
         self.changed_parameters()
         self.mode = state["mode"]
+        self.time = float(state["time"])
         self.parameters_unchecked = bool(state.get("parameters_unchecked", False))
         self.restore_internal(state["internal"])
         return True

@@ -43,12 +43,16 @@ class _PlantModel(FmuModel):
 
     def advance(self, current_time, step_size):
         u1, u2 = self.values["u1"], self.values["u2"]
-        state = list(type(self).step(*self.state, u1, u2, step_size))
+        try:
+            state = list(type(self).step(*self.state, u1, u2, step_size))
+        except (ValueError, OverflowError):  # math.sin(inf): "math domain error"; C gives nan
+            state = [math.nan] * len(self.state)
         if not all(math.isfinite(v) for v in state):  # finite inputs, but the state overflows
-            self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: the state would not be finite "
-                        f"({state!r}) with u1 = {u1!r}, u2 = {u2!r} over {step_size!r} s; kept {self.state!r}")
-            return
+            return self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: the state would not be "
+                               f"finite ({state!r}) with u1 = {u1!r}, u2 = {u2!r} over {step_size!r} s; "
+                               f"kept {self.state!r}")
         self.state = state
+        return True
 
     def internal_state(self):
         return {"state": list(self.state)}
@@ -110,30 +114,27 @@ class FaultyUnicyclePlantModel(UnicyclePlantModel):
     """Fault injection: the unicycle plant, failing in the doStep that reaches ``fail_time``.
 
     For testing masters and importers: ``fail_mode = 1`` logs a warning (the status shim returns
-    fmi2Warning) and steps on, ``2`` returns fmi2Discard (with a logged message), ``4`` raises,
-    which pythonfmu turns into fmi2Fatal, ``5`` aborts the process (an FMU that takes its host down:
-    what a sweep's worker must survive).
+    fmi2Warning) and steps on, ``2`` returns fmi2Discard and ``3`` fmi2Error (each with a logged
+    message, the step not made), ``4`` fmi2Fatal (after which the instance only takes being freed),
+    ``5`` aborts the process (an FMU that takes its host down: what a sweep's worker must survive).
     """
 
     model_name = "FaultyUnicyclePlant"
     description = "Unicycle kinematics (9) that fails on purpose at fail_time (fault injection for tests)"
     interface = UnicyclePlantModel.interface + (
         parameter("fail_time", "Time at which doStep fails", "s", 1.0, FIXED),
-        parameter("fail_mode", "1: doStep warns (fmi2Warning); 2: returns fmi2Discard; 4: raises (fmi2Fatal); "
-                  "5: aborts the process", None, 2, FIXED, INTEGER, 1, 5),
+        parameter("fail_mode", "1: doStep warns (fmi2Warning); 2: returns fmi2Discard; 3: fmi2Error; "
+                  "4: fmi2Fatal; 5: aborts the process", None, 2, FIXED, INTEGER, 1, 5),
     )
 
-    def do_step(self, current_time, step_size):
-        if self.initialized and current_time + step_size > self.values["fail_time"] * (1 + 1e-12):
+    def before_step(self, current_time, step_size):
+        # (called in step mode only, for a valid step)
+        if current_time + step_size > self.values["fail_time"] * (1 + 1e-12):
             message = f"{self.model_name}: injected fault in doStep at t={current_time!r}"
             mode = self.values["fail_mode"]
-            if mode == 4:
-                raise RuntimeError(message)
             if mode == 5:
                 import os
                 os.abort()
             self.log(message, mode)
-            if mode == 1:
-                return super().do_step(current_time, step_size)
-            return False
-        return super().do_step(current_time, step_size)
+            return mode
+        return None

@@ -9,7 +9,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from .forwarding import KINDS, ForwardingSlave, getter, setter
+from .forwarding import KINDS, ForwardingSlave, getter, guarded, setter
 from .interface import INTEGER
 
 _SCRIPT_NAMESPACES = []
@@ -62,6 +62,7 @@ class ModelSlave(ForwardingSlave, Fmi2Slave):
     #: the :class:`~dipole_fmu.fmu.models.FmuModel` subclass behind the FMU
     model_class = None
     types = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
+    type_names = {"real": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String"}
     calls = {"real": ("fmi2GetReal", "fmi2SetReal"), "integer": ("fmi2GetInteger", "fmi2SetInteger"),
              "boolean": ("fmi2GetBoolean", "fmi2SetBoolean"), "string": ("fmi2GetString", "fmi2SetString")}
 
@@ -72,18 +73,25 @@ class ModelSlave(ForwardingSlave, Fmi2Slave):
         register_interface(self, self.model)
         self.index_variables()
 
+    @guarded("SetupExperiment")
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.model.setup_experiment()
+        self.model.setup_experiment(start_time)
 
+    @guarded("EnterInitializationMode")
     def enter_initialization_mode(self):
         self.model.enter_initialization_mode()
 
+    @guarded("DoStep", lambda *args: True)
     def do_step(self, current_time, step_size):
-        return self.model.do_step(current_time, step_size)
+        # a refused or failed step logged its message (the status shim returns its status)
+        self.model.do_step(current_time, step_size)
+        return True
 
+    @guarded("GetFMUstate", lambda: {})
     def _get_fmu_state(self):
         return self.model.get_state()
 
+    @guarded("SetFMUstate")
     def _set_fmu_state(self, state):
         self.model.set_state(state)
 

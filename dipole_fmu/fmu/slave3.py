@@ -13,7 +13,7 @@ from pythonfmu3 import Fmi3Slave
 from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.variables import Boolean, Float64, Int32, String
 
-from .forwarding import KINDS, ForwardingSlave, getter, setter
+from .forwarding import KINDS, ForwardingSlave, getter, guarded, setter
 from .interface import INTEGER
 
 _CAUSALITY = {c.name: c for c in Fmi3Causality}
@@ -26,6 +26,7 @@ class ModelSlave3(ForwardingSlave, Fmi3Slave):
 
     model_class = None
     types = {"real": Float64, "integer": Int32, "boolean": Boolean, "string": String}
+    type_names = {"real": "Float64", "integer": "Int32", "boolean": "Boolean", "string": "String"}
     fmi = "fmi3"
     calls = {"real": ("fmi3GetFloat64", "fmi3SetFloat64"), "integer": ("fmi3GetInt32", "fmi3SetInt32"),
              "boolean": ("fmi3GetBoolean", "fmi3SetBoolean"), "string": ("fmi3GetString", "fmi3SetString")}
@@ -35,8 +36,6 @@ class ModelSlave3(ForwardingSlave, Fmi3Slave):
         self.description = self.model_class.description
         self.model = self.model_class(log=lambda message, status=0: self.log(message, Fmi3Status(status)),
                                       fmi=self.fmi)
-        #: the communication point reached (FMI 3.0's independent variable)
-        self.time = 0.0
         #: initialization mode was just entered: the status shim's one set of time (the start) is due
         self._start_pending = False
         for var in self.model.interface:
@@ -49,9 +48,13 @@ class ModelSlave3(ForwardingSlave, Fmi3Slave):
         self.time_vr = len(self.vars)
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,
                                        variability=Fmi3Variability.continuous, description="Simulation time",
-                                       getter=lambda: self.time))
+                                       getter=lambda: self.model.time))
         self.index_variables()
 
+    def readable_own(self, vr, kind):
+        return self.model.time if vr == self.time_vr and kind == "real" else None
+
+    @guarded("EnterInitializationMode")
     def enter_initialization_mode(self):
         # pythonfmu3 drops fmi3EnterInitializationMode's start time: the status shim sets it next,
         # the one set of time accepted (fmu_src/fmi3_status_shim.c)
@@ -60,25 +63,24 @@ class ModelSlave3(ForwardingSlave, Fmi3Slave):
     def set_values(self, vrs, values, kind):
         if kind == "real" and self._start_pending and list(vrs) == [self.time_vr]:
             self._start_pending = False
-            self.time = float(values[0])
+            self.model.time = float(values[0])  # (the shim passes only a finite start time)
             return
+        self._start_pending = False
         super().set_values(vrs, values, kind)
 
+    @guarded("DoStep", lambda *args: True)
     def do_step(self, current_time, step_size):
         self._start_pending = False
-        mode = self.model.mode
-        done = self.model.do_step(current_time, step_size)
-        if mode == self.model.mode and self.model.initialized and not self.model.terminated:
-            self.time = current_time + step_size  # (a refused step logs an error: the shim returns it)
-        return done
+        self.model.do_step(current_time, step_size)  # (a refused step logs an error: the shim returns it)
+        return True
 
+    @guarded("GetFMUState", lambda: {})
     def _get_fmu_state(self):
-        return {"fmi3": self.model.get_state(), "time": self.time}
+        return self.model.get_state()
 
+    @guarded("SetFMUState")
     def _set_fmu_state(self, state):
-        inner = state.get("fmi3") if isinstance(state, dict) else state
-        if self.model.set_state(inner) and isinstance(state, dict):
-            self.time = float(state.get("time", self.time))
+        self.model.set_state(state)
 
     @staticmethod
     def _fmu_state_from_bytes(state):

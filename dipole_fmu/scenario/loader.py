@@ -187,15 +187,27 @@ def _typed(where, var, value, from_text=False):
         if isinstance(value, bool) or (isinstance(value, int) and value in (0, 1)):
             return bool(value)
         raise ScenarioError(f"{where}: {var.name} is a Boolean: expected true or false, got {value!r}")
-    value = _number(where, value, from_text)
     if kind.kind == INTEGER:
-        low, high = kind.range
-        if float(value) != int(value) or not low <= int(value) <= high:
-            bits = (high - low).bit_length()
-            raise ScenarioError(f"{where}: {var.name} is an {var.type} ({'unsigned, ' if low == 0 else ''}{bits} bits), "
-                                f"got {value!r}")
-        return int(value)
-    return float(value)
+        return _whole(where, var, kind, value, from_text)
+    return float(_number(where, value, from_text))
+
+
+def _whole(where, var, kind, value, from_text):
+    """A whole number in the range of an integer type, exactly (2^53 + 1 and 2^64 - 1 are no doubles:
+    an int or its text is taken as it is, a float only if it is whole)."""
+    if from_text and isinstance(value, str):
+        try:
+            value = int(value.strip())
+        except ValueError:
+            value = _number(where, value, from_text)
+    elif not (isinstance(value, int) and not isinstance(value, bool)):
+        value = _number(where, value, from_text)
+    low, high = kind.range
+    if (isinstance(value, float) and not value.is_integer()) or not low <= int(value) <= high:
+        bits = (high - low).bit_length()
+        raise ScenarioError(f"{where}: {var.name} is an {var.type} ({'unsigned, ' if low == 0 else ''}{bits} bits), "
+                            f"got {value!r}")
+    return int(value)
 
 
 def _check_model_parameters(where, fmus, md, values):
@@ -227,8 +239,11 @@ def output_format_for(where, name):
 
 def record_every_for(where, interval, step):
     """How many steps an output interval is: a whole multiple of the step (to 1e-9), else refused."""
+    from ..sim.master import MAX_STEPS
     if not (math.isfinite(interval) and interval > 0):
         raise ScenarioError(f"{where}: the output interval {interval!r} must be a finite number > 0")
+    if not interval / step <= MAX_STEPS:
+        raise ScenarioError(f"{where}: the output interval {interval!r} is more than {MAX_STEPS:,} steps of {step!r}")
     n = round(interval / step)
     if n < 1 or abs(n * step - interval) > 1e-9 * interval:
         raise ScenarioError(f"{where}: the output interval {interval!r} is not a multiple of the step {step!r}")

@@ -454,8 +454,10 @@ def _read(reader):
             run_sim, run_raw = _read_run_annotation(run, where)
             sim.update(run_sim)
             for name, version in run_raw.pop("fmi_versions", {}).items():
-                if name in raw["components"]:  # the loader checks the FMU is of that version
-                    raw["components"][name]["fmi"] = version
+                if name not in raw["components"]:
+                    raise SspError(f"{where}: {SSD}: dfmu:Component {name!r}: the system has no component of that "
+                                   f"name (it has: {', '.join(raw['components']) or 'none'})")
+                raw["components"][name]["fmi"] = version  # the loader checks the FMU is of that version
             raw.update(run_raw)
     raw["simulation"] = sim
     return raw

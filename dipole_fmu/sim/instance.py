@@ -269,14 +269,11 @@ class FmuInstance:
             return
         self._freed = True
         try:
-            if self.failed_status is not None and self.failed_status >= 4:
-                # no call is allowed after a fatal status (pythonfmu has already released the
-                # Python object; terminate or free would touch it again and crash).
-                return
-            try:
-                self.fmu.terminate()
-            except FMICallException:
-                pass  # terminate is refused after an error; freeing is still allowed
+            if self.failed_status is None or self.failed_status < 4:  # after fmiFatal only freeing is allowed
+                try:
+                    self.fmu.terminate()
+                except FMICallException:
+                    pass  # terminate is refused outside step mode and after an error; freeing is still allowed
             # fmpy's freeInstance also closes this instance's handle to the library; the loaded
             # FMU's own handle keeps it mapped (unloading a pythonfmu binary corrupted the heap).
             self.fmu.freeInstance()

@@ -30,12 +30,16 @@ import math
 import sys
 import time
 from collections import defaultdict
-from ctypes import c_uint
+from ctypes import c_float, c_uint
 
 from fmpy.fmi1 import FMICallException
 
 from .instance import STATUS, FmuInstance
 from .system import SystemDefinitionError, stepping_order
+
+
+#: the largest finite Float32
+FLOAT32_MAX = 3.4028234663852886e38
 
 
 class MasterError(RuntimeError):
@@ -46,7 +50,8 @@ class MasterError(RuntimeError):
         self.fmu_message = fmu_message
         one_line = " ".join(fmu_message.split())  # pythonfmu's messages span lines
         detail = f": {one_line}" if one_line else ""
-        super().__init__(f"{component} at t={time:.9g}: {call} returned {status}{detail}")
+        outcome = "was not called" if status is None else f"returned {status}"  # None: the master refused it
+        super().__init__(f"{component} at t={time:.9g}: {call} {outcome}{detail}")
 
 
 class _Exchange:
@@ -81,11 +86,15 @@ class _Exchange:
         self.reuse = None
 
     def convert(self):
-        """The values got, into the destination's C type; why one does not fit (or None)."""
+        """The values got, into the destination's C type; why one does not fit (or None): an integer
+        outside the destination type's range, or a finite number a Float32 cannot hold (it would
+        arrive as an infinity)."""
         low_high = self.dst_kind.range
+        single = self.dst_kind.ctype is c_float
         for j in range(self.n):
             value = self.buf[j]
-            if low_high is not None and not low_high[0] <= value <= low_high[1]:
+            if (low_high is not None and not low_high[0] <= value <= low_high[1]) or (
+                    single and math.isfinite(value) and abs(value) > FLOAT32_MAX):
                 return (f"{self.src_name} gives {value!r} for {self.dst_name}.{self.dst_vars[j]}, outside "
                         f"the range of its type {self.dst_kind.name}")
             self.dst_buf[j] = value
@@ -327,7 +336,7 @@ class FixedStepMaster:
             problem = e.convert()
             if problem:
                 self.status = RunStatus.FAILED
-                raise MasterError(e.dst_name, t, e.set_name, "not called", problem)
+                raise MasterError(e.dst_name, t, e.set_name, None, problem)
         self._call(e.dst_name, t, e.set_name, e.set, *e.set_args)
 
     def _transfer(self, e, t):

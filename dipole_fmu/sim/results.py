@@ -276,10 +276,12 @@ class _ParquetParts:
     #: values (rows x columns) per part by default: 8 MB of doubles, whatever the system's size
     PART_VALUES = 1 << 20
 
-    def __init__(self, path, columns, flush_every):
+    def __init__(self, path, columns, flush_every, unsigned=()):
         import pyarrow  # noqa: F401  (a missing pyarrow is said before the run, not at its first block)
         self.path = Path(path)
         self.columns = list(columns)
+        #: the columns of UInt64 variables: uint64 (the others' integers are int64)
+        self.unsigned = {self.columns.index(c) for c in unsigned}
         self.flush_every = flush_every or max(1024, self.PART_VALUES // (len(self.columns) + 1))
         self.integer_columns = None  # known from the first rows
         self._pending, self._count, self._part = [], 0, 0
@@ -295,15 +297,27 @@ class _ParquetParts:
             return
         if self.integer_columns is None:
             self.integer_columns = [i for i, v in enumerate(rows[0]) if isinstance(v, int)]
-        self._add(np.asarray(times, dtype=float), np.array(rows, dtype=float).reshape(len(rows), len(self.columns)))
+        # the integers as the ints they are (a double holds them exactly only up to 2^53)
+        exact = {i: [row[i] for row in rows] for i in self.integer_columns}
+        self._add(np.asarray(times, dtype=float), np.array(rows, dtype=float).reshape(len(rows), len(self.columns)),
+                  exact)
 
     def block(self, times, block, integer_columns):
         if self.integer_columns is None:
             self.integer_columns = list(integer_columns)
         self._add(np.asarray(times, dtype=float), block)
 
-    def _add(self, times, block):
-        self._pending.append((times, block))
+    def _integers(self, i, values):
+        import pyarrow as pa
+        kind = pa.uint64() if i in self.unsigned else pa.int64()
+        try:
+            return pa.array(values, type=kind)
+        except (OverflowError, pa.ArrowInvalid):
+            raise ResultWriteError(f"{self.path}: a value of {self.columns[i]} does not fit a Parquet {kind} column "
+                                   "(write CSV instead: [output] format = \"csv\")") from None
+
+    def _add(self, times, block, exact=None):
+        self._pending.append((times, block, exact))
         self._count += len(times)
         if self._count >= self.flush_every:
             self.flush()
@@ -313,11 +327,18 @@ class _ParquetParts:
             return
         import pyarrow as pa
         import pyarrow.parquet as pq
-        times = np.concatenate([t for t, _ in self._pending])
-        block = np.concatenate([b for _, b in self._pending])
+        pending = self._pending
+        times = np.concatenate([t for t, _, _ in pending])
+        block = np.concatenate([b for _, b, _ in pending])
         self._pending, self._count = [], 0
         integer = set(self.integer_columns or ())
-        arrays = [pa.array(times)] + [pa.array(block[:, i].astype(np.int64) if i in integer else block[:, i])
+
+        def exact(i):  # an integer column's values: the ints of the rows, else the block's
+            values = []
+            for _, b, ints in pending:
+                values += ints[i] if ints is not None else b[:, i].astype(np.int64).tolist()
+            return self._integers(i, values)
+        arrays = [pa.array(times)] + [exact(i) if i in integer else pa.array(block[:, i])
                                       for i in range(len(self.columns))]
         table = pa.Table.from_arrays(arrays, names=["time"] + self.columns)
         name = self.path / f"part-{self._part:06d}.parquet"
@@ -352,9 +373,11 @@ class ResultWriter:
         ``"csv"`` or ``"parquet"``; default: ``"parquet"`` when ``path`` ends in ``.parquet``.
     paths : dict or None
         Position columns of the paths whose lengths the statistics measure (:class:`RunStatistics`).
+    unsigned : sequence of str
+        The columns of UInt64 variables (Parquet stores them as uint64, every other integer as int64).
     """
 
-    def __init__(self, path, columns, keep=None, flush_every=None, every=1, format=None, paths=None):
+    def __init__(self, path, columns, keep=None, flush_every=None, every=1, format=None, paths=None, unsigned=()):
         self.columns = list(columns)
         self.every = int(every)
         self._seen = 0
@@ -371,8 +394,10 @@ class ResultWriter:
         self._file = None
         if self.path is not None:
             try:
-                sink = _ParquetParts if format == "parquet" else _CsvFile
-                self._file = sink(self.path, self.columns, flush_every)
+                if format == "parquet":
+                    self._file = _ParquetParts(self.path, self.columns, flush_every, unsigned)
+                else:
+                    self._file = _CsvFile(self.path, self.columns, flush_every)
             except OSError as exc:
                 raise ResultWriteError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
         self._sinks = [s for s in (self._memory, self._file) if s is not None]
@@ -494,12 +519,17 @@ def read_results(path, max_rows=None):
 
 
 def _picked(total, max_rows):
-    """The decimation and the row numbers kept of ``total`` rows (every n-th and the last)."""
-    every = 1 if max_rows is None else max(1, math.ceil(total / max_rows))
-    keep = np.arange(0, total, every)
-    if total and keep[-1] != total - 1:
-        keep = np.append(keep, total - 1)
-    return every, keep
+    """The decimation and the row numbers kept of ``total`` rows: every n-th and the last, at most
+    ``max_rows`` in all (None: every row)."""
+    if max_rows is not None and (isinstance(max_rows, bool) or not isinstance(max_rows, int) or max_rows < 1):
+        raise ValueError(f"max_rows = {max_rows!r} must be a whole number >= 1 (or None for every row)")
+    if max_rows is None or total <= max_rows:
+        return 1, np.arange(total)
+    if max_rows == 1:
+        return total, np.array([total - 1])
+    every = math.ceil((total - 1) / (max_rows - 1))  # rows 0, n, 2n, ... before the last: max_rows - 1 of them
+    keep = np.arange(0, total - 1, every)
+    return every, np.append(keep, total - 1)
 
 
 def _read_parquet(path, max_rows):
@@ -528,12 +558,14 @@ def _read_csv(path, max_rows):
     with open(path, newline="", encoding="utf-8") as f:
         header = next(csv.reader(f))
         total = 0
-        complete = True
+        last = "\n"
         for line in f:
             total += 1
-            complete = line.endswith("\n")
-        if not complete:  # a killed writer's partial last line
-            total -= 1
+            last = line
+        if not last.endswith("\n") and total and (_writer_killed(path) or not _whole_row(last, len(header))):
+            if not _writer_killed(path):
+                raise ValueError(f"its last line ({last[:80]!r}) is incomplete")
+            total -= 1  # what a killed writer left: its partial last line
     every, keep = _picked(total, max_rows)
     table = np.empty((len(keep), len(header)))
     wanted = set(keep.tolist()) if every > 1 else None
@@ -548,6 +580,28 @@ def _read_csv(path, max_rows):
                 table[i] = [float(v) for v in row]
                 i += 1
     return Results(table[:, 0], {c: table[:, j + 1] for j, c in enumerate(header[1:])}, every)
+
+
+def _writer_killed(path):
+    """The run writing ``path`` did not end: its summary.json beside it still says "running" (a
+    killed run's last line may be cut anywhere; another file's last line without a newline is a row)."""
+    summary = Path(path).parent / "summary.json"
+    try:
+        return json.loads(summary.read_text(encoding="utf-8")).get("status") == "running"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _whole_row(line, width):
+    """A CSV line of ``width`` numbers."""
+    fields = next(csv.reader([line]), [])
+    if len(fields) != width:
+        return False
+    try:
+        [float(v) for v in fields]
+    except ValueError:
+        return False
+    return True
 
 
 def write_json(path, summary):

@@ -16,6 +16,9 @@ import numpy as np
 
 #: how close to 2 pi a range of an angle must be to be a full turn
 FULL_TURN_TOLERANCE = 1e-4
+#: the most points a sweep has (a grid's product of counts, or --samples): about 2 hours of fig3 points
+#: on 2 cores, and the point list in memory a few hundred MB; refused beyond, before anything is allocated
+MAX_POINTS = 1_000_000
 
 
 class SweepError(ValueError):
@@ -65,6 +68,8 @@ def parse_axis(text, unit_of=None):
         raise SweepError(f"{where}: START and STOP must be finite")
     if count < 1:
         raise SweepError(f"{where}: COUNT must be at least 1, got {count}")
+    if count > MAX_POINTS:
+        raise SweepError(f"{where}: COUNT {count} is more than a sweep's {MAX_POINTS:,} points")
     if count > 1 and start == stop:
         raise SweepError(f"{where}: START equals STOP: one value needs COUNT 1")
     unit = unit_of(name) if unit_of is not None else None
@@ -82,6 +87,10 @@ def sample_points(axes, samples, seed):
     """``samples`` points drawn uniformly within the axes' ranges (numpy's PCG64 from ``seed``)."""
     if samples < 1:
         raise SweepError(f"--samples: must be at least 1, got {samples}")
+    if samples > MAX_POINTS:
+        raise SweepError(f"--samples {samples}: more than a sweep's {MAX_POINTS:,} points")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise SweepError(f"--seed: must be a whole number >= 0, got {seed!r}")
     rng = np.random.default_rng(seed)
     low = np.array([min(a.start, a.stop) for a in axes])
     high = np.array([max(a.start, a.stop) for a in axes])
@@ -98,4 +107,8 @@ def sweep_points(axes, samples=None, seed=0):
         raise SweepError(f"--grid: {', '.join(twice)} is swept twice")
     if not axes:
         raise SweepError("--grid: at least one axis is needed (COMPONENT.NAME=START:STOP:COUNT)")
+    total = math.prod(a.count for a in axes)
+    if samples is None and total > MAX_POINTS:
+        raise SweepError(f"--grid: {' x '.join(str(a.count) for a in axes)} = {total:,} points, more than a sweep's "
+                         f"{MAX_POINTS:,} (use fewer values, or --samples)")
     return grid_points(axes) if samples is None else sample_points(axes, samples, seed)

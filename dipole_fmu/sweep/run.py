@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 import tempfile
 import threading
@@ -61,7 +62,8 @@ def fmu_cache():
 
 
 def local_scenario(spec):
-    """The spec's scenario with its FMUs in this process's cache (written once per process)."""
+    """The spec's scenario with its FMUs in this process's cache (written, or checked by digest,
+    once per process)."""
     key = tuple(sorted(spec.digests.items()))
     scenario = _LOCAL.get(key)
     if scenario is not None:
@@ -70,7 +72,8 @@ def local_scenario(spec):
     folder.mkdir(parents=True, exist_ok=True)
     for digest, data in spec.fmus.items():
         path = folder / f"{digest}.fmu"
-        if not path.is_file():
+        # a file at the digest's path is taken only if it is those bytes (a stale or planted file is replaced)
+        if not (path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == digest):
             fd, tmp = tempfile.mkstemp(dir=folder, suffix=".fmu")
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
@@ -101,17 +104,20 @@ def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
     writer = ResultWriter(None, columns, keep=False, paths=path_columns(loops, columns))
     master = MASTERS[sc.master](sc.components, sc.connections, sc.step, sc.stop_time, sc.start_time, sc.record,
                                 stop, progress=False)
-    timer = threading.Timer(timeout, lambda: setattr(master, "stop_requested", "timeout"))
-    timer.daemon = True
+    timer = None
+    if math.isfinite(timeout):  # (inf: no limit)
+        timer = threading.Timer(timeout, lambda: setattr(master, "stop_requested", "timeout"))
+        timer.daemon = True
+        timer.start()
     message = ""
-    timer.start()
     try:
         status = master.run(writer)
         message = master.message
     except (MasterError, SystemDefinitionError) as exc:
         status, message = RunStatus.FAILED, str(exc)
     finally:
-        timer.cancel()
+        if timer is not None:
+            timer.cancel()
         master.free()
     if status == RunStatus.INTERRUPTED and master.stop_requested == "timeout":
         status, message = "timeout", f"the point's time limit of {timeout:g} s was reached at t = {master.last_time!r}"

@@ -47,11 +47,19 @@ class Comparison:
 def _columns(result):
     """(time, columns) of a result: a :class:`~dipole_fmu.testing.run.CosimResult`, a
     :class:`~dipole_fmu.sim.results.Results` (``read_results``), or a path to a result file."""
-    if hasattr(result, "time") and hasattr(result, "columns"):
-        return np.asarray(result.time, dtype=float), {k: np.asarray(v, dtype=float) for k, v in result.columns.items()}
-    from ..sim.results import read_results
-    read = read_results(result)
-    return np.asarray(read.time, dtype=float), {k: np.asarray(v, dtype=float) for k, v in read.columns.items()}
+    if not (hasattr(result, "time") and hasattr(result, "columns")):
+        from ..sim.results import read_results
+        result = read_results(result)
+    columns = {"time": result.time, **result.columns}
+    numbers = {}
+    for name, values in columns.items():
+        array = np.asarray(values)
+        if array.dtype.kind not in "biuf" or array.ndim != 1:  # (text, lists, objects: no numbers to compare)
+            kind = type(values[0]).__name__ if len(values) else array.dtype.name
+            raise ValueError(f"column {name} holds no numbers (it has {kind} values)")
+        numbers[name] = array.astype(float)
+    time = numbers.pop("time")
+    return time, numbers
 
 
 def _matching_rows(time, ref_time):
@@ -64,6 +72,16 @@ def _matching_rows(time, ref_time):
     return nearest, np.abs(time[nearest] - ref_time) <= tolerance
 
 
+def tolerance_problems(rtol, atol):
+    """Why ``rtol`` and ``atol`` are no tolerances (each must be a finite number >= 0); a list."""
+    problems = []
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not math.isfinite(value) \
+                or value < 0:
+            problems.append(f"{name} = {value!r} must be a finite number >= 0")
+    return problems
+
+
 def compare_with_reference(result, reference, rtol=1e-9, atol=1e-12, variables=None, method="pointwise"):
     """Compare a result with a reference result, variable by variable.
 
@@ -74,9 +92,12 @@ def compare_with_reference(result, reference, rtol=1e-9, atol=1e-12, variables=N
         returns) or paths of result files (CSV, or a Parquet folder).
     rtol, atol : float
         ``method="pointwise"``: at every reference time the result must lie within
-        ``atol + rtol * |reference|`` of it (the result needs a row at each reference time).
+        ``atol + rtol * |reference|`` of it (the result needs a row at each reference time); where
+        the reference is not finite (inf, nan) the result must be the same. Each a finite number
+        >= 0 (else ValueError); both 0 asks for equality.
     variables : list of str or None
-        The variables to compare (default: every variable both have).
+        The variables to compare (default: every variable of the reference, each of which the
+        result must have).
     method : str
         ``"pointwise"`` (the strict check above) or ``"band"``: fmpy's ``validate_result``, the
         FMI Cross-Check's band around the reference (the result may have other time points; any
@@ -85,20 +106,33 @@ def compare_with_reference(result, reference, rtol=1e-9, atol=1e-12, variables=N
     Returns
     -------
     Comparison
+
+    Raises
+    ------
+    ValueError
+        For tolerances that are not finite numbers >= 0, or an unknown method.
     """
+    problems = tolerance_problems(rtol, atol)
+    if problems:
+        raise ValueError("; ".join(problems))
+    if method not in ("pointwise", "band"):
+        raise ValueError(f"unknown method {method!r}; choose from pointwise, band")
     time, columns = _columns(result)
     ref_time, ref_columns = _columns(reference)
-    names = list(variables) if variables is not None else [n for n in ref_columns if n in columns]
+    names = list(variables) if variables is not None else list(ref_columns)
     missing = [n for n in names if n not in columns or n not in ref_columns]
     if missing:
-        where = "the result" if missing[0] not in columns else "the reference"
-        return Comparison(False, f"{missing[0]} is not in {where}", missing[0])
+        lacking = [n for n in missing if n not in columns]
+        if lacking:
+            return Comparison(False, f"the result lacks {len(lacking)} of the {len(names)} variables compared: "
+                                     f"{', '.join(lacking)}", lacking[0])
+        return Comparison(False, f"{missing[0]} is not in the reference", missing[0])
     if not names:
-        return Comparison(False, "the result and the reference have no variable in common")
+        return Comparison(False, "the reference has no variable to compare")
+    if not len(time) or not len(ref_time):
+        return Comparison(False, f"{'the result' if not len(time) else 'the reference'} has no rows")
     if method == "band":
         return _band(time, columns, ref_time, ref_columns, names)
-    if method != "pointwise":
-        raise ValueError(f"unknown method {method!r}; choose from pointwise, band")
     rows, present = _matching_rows(time, ref_time)
     if not present.any():
         return Comparison(False, "the result has no row at any of the reference's times (pointwise needs them: "
@@ -108,9 +142,7 @@ def compare_with_reference(result, reference, rtol=1e-9, atol=1e-12, variables=N
     worst, failing, first = {}, {}, None
     for name in names:
         got, want = columns[name][rows], ref_columns[name][present]
-        band = atol + rtol * np.abs(want)
-        excess = np.abs(got - want) / np.where(band > 0, band, np.inf)
-        excess = np.where(np.isnan(got) != np.isnan(want), np.inf, np.nan_to_num(excess, nan=0.0))
+        excess = _excess(got, want, atol, rtol)
         k = int(np.argmax(excess))
         worst[name] = (float(excess[k]), float(ref_time[k]))
         outside = np.nonzero(excess > 1.0)[0]
@@ -138,6 +170,19 @@ def compare_with_reference(result, reference, rtol=1e-9, atol=1e-12, variables=N
     return Comparison(False, f"{first} leaves the band at t={t:.9g}: {got!r} against the reference's {want!r} "
                              f"(|difference| {abs(got - want):.3g} > atol {atol:g} + rtol {rtol:g} * |reference| = "
                              f"{atol + rtol * abs(want):.3g}){also}", first, t, worst, failing)
+
+
+def _excess(got, want, atol, rtol):
+    """|got - want| as a share of the band atol + rtol |want| (> 1: outside). Where the reference is
+    not finite, the result must be the same value (nan where it is nan, the same infinity): 0 if it
+    is, inf if not; a nan result against a finite reference is outside."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        finite = np.isfinite(want)
+        difference = np.abs(got - want)
+        band = atol + rtol * np.abs(want)
+        ratio = np.where(band > 0, difference / np.where(band > 0, band, 1.0), np.where(difference == 0, 0.0, np.inf))
+        same = (got == want) | (np.isnan(got) & np.isnan(want))
+        return np.where(finite, np.where(np.isnan(got), np.inf, ratio), np.where(same, 0.0, np.inf))
 
 
 def _band(time, columns, ref_time, ref_columns, names):

@@ -18,13 +18,12 @@ advances its time by repeated addition (the FMU Compliance Checker does) and int
 reads the same value at every point as the exact grid does. FMI 3.0 hosts (fmusim) instead make a
 step an input event and a communication point of its own: in the FMI 3.0 folders the steps lie on
 communication points, where such a host applies the new value, as the reference does. The values
-are poses and speeds well away from any branch switch. The
-reference (``_ref.csv``, at most 10 variables, quoted header names, decimated to 1 MB) is what a
+are poses and speeds. The reference (``_ref.csv``, at most 10 variables, quoted header names, decimated to 1 MB) is what a
 standalone host records: the outputs at t_k+1 after setting the inputs at t_k and stepping.
 """
 from __future__ import annotations
 
-import shutil
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,6 +48,17 @@ INPUTS = {
     "UnicyclePlant": (("u1", "u2"), SPEEDS),
     "BrockettPlant": (("u1", "u2"), SPEEDS),
 }
+
+#: what ``--check`` reads of a model folder at most: a run's communication steps, and the bytes of
+#: a CSV (the rules allow 1 MB); a folder asking for more is refused before anything is allocated
+MAX_CHECK_STEPS = 1_000_000
+MAX_CSV_BYTES = 64_000_000
+
+
+class CrossCheckError(ValueError):
+    """A cross-check tree that cannot be written, or a model folder that cannot be checked: one line
+    naming the file."""
+
 
 #: the tolerance of the check against ``_ref.csv``, by backend and platform: the references are
 #: computed on x86_64 Linux; another libm (wine's) differed by up to 3.7e-15 in the closed-loop runs
@@ -87,20 +97,23 @@ def reference_variables(model_description):
     return outputs[:MAX_REF_VARIABLES]
 
 
-def standalone_run(fmu_path, model_name, variables, start=START, stop=STOP, step=STEP, fmi=2):
+def standalone_run(fmu_path, model_name, variables, start=START, stop=STOP, step=STEP, fmi=2, inputs=None):
     """What a standalone host records: (times, rows) of ``variables`` at every communication point,
-    the inputs set at t_k before each doStep (the ``_in.csv`` values of FMI version ``fmi``'s tree)."""
+    the inputs set at t_k before each doStep: ``inputs(t)`` (a dict), by default the ``_in.csv``
+    values of FMI version ``fmi``'s tree."""
     from ..sim.instance import FmuInstance
 
+    if inputs is None and model_name in INPUTS:
+        inputs = lambda t: inputs_at(model_name, t, fmi)  # noqa: E731
     n = round((stop - start) / step)
     times = start + step * np.arange(n + 1)
     rows = np.empty((n + 1, len(variables)))
     with FmuInstance(fmu_path, model_name) as f:
-        f.initialize(start, stop, **(inputs_at(model_name, start, fmi) if model_name in INPUTS else {}))
+        f.initialize(start, stop, **(inputs(start) if inputs else {}))
         rows[0] = f.get(*variables)
         for k in range(n):
-            if model_name in INPUTS:
-                f.set(**inputs_at(model_name, times[k], fmi))
+            if inputs:
+                f.set(**inputs(times[k]))
             f.doStep(times[k], step)
             rows[k + 1] = f.get(*variables)
     return times, rows
@@ -175,6 +188,38 @@ Check with: `dipole-fmu cross-check --check {entry.folder.name}`.
 """
 
 
+def safe_folder(root, folder):
+    """Create ``folder`` under ``root``, refusing (CrossCheckError) a symbolic link on the way: the
+    tree is written inside ``root`` and nowhere else."""
+    root = Path(root)
+    if root.is_symlink():
+        raise CrossCheckError(f"{root}: is a symbolic link; give the tree's own folder")
+    if root.exists() and not root.is_dir():
+        raise CrossCheckError(f"{root}: exists and is not a folder")
+    current = root
+    for part in Path(folder).relative_to(root).parts:
+        current = current / part
+        if current.is_symlink():
+            raise CrossCheckError(f"{current}: is a symbolic link; the tree is not written through it (remove it or "
+                                  "choose another folder)")
+        if current.exists() and not current.is_dir():
+            raise CrossCheckError(f"{current}: exists and is not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
+
+
+def write_file(path, data):
+    """Write one file of the tree atomically, replacing only a file of that name (never through a
+    symbolic link; other files in the folder stay)."""
+    from ..sim.results import replaced_atomically
+    if path.is_symlink() or (path.exists() and not path.is_file()):
+        raise CrossCheckError(f"{path}: is a symbolic link or not a file; the tree does not write through it")
+    try:
+        with replaced_atomically(path, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+    except OSError as exc:
+        raise CrossCheckError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
 def write_tree(out_dir, fmus, backends=("native", "python"), fmi_versions=(2, 3), report=None):
     """Write the cross-check tree of the built-in FMUs under ``out_dir`` (``fmus``: a
     :class:`~dipole_fmu.build.backends.BuiltinFmus`, building what is missing); returns the
@@ -207,53 +252,133 @@ def write_tree(out_dir, fmus, backends=("native", "python"), fmi_versions=(2, 3)
                         within = fmi == 2 and platform in ("linux64", "win64", "darwin64")
                         root = out_dir / ("fmus" if within else "beyond-rules")
                         folder = root / f"{fmi}.0" / "cs" / platform / TOOLS[backend] / __version__ / name
-                        if folder.exists():
-                            shutil.rmtree(folder)
-                        folder.mkdir(parents=True)
-                        shutil.copy2(path, folder / f"{name}.fmu")
+                        safe_folder(out_dir, folder)
+                        entry = TreeEntry(folder, name, backend, platform, fmi, within)
+                        files = {f"{name}.fmu": Path(path).read_bytes(), f"{name}_ref.csv": ref,
+                                 f"{name}_ref.opt": f"StartTime,{START!r}\nStopTime,{STOP!r}\nStepSize,{STEP!r}\n"
+                                                    f"RelTol,{TOLERANCE['rtol']!r}\n",
+                                 "ReadMe.md": readme(entry, every, TOOLS[backend])}
                         if name in INPUTS:
                             in_names, in_rows = input_rows(name, fmi)
-                            (folder / f"{name}_in.csv").write_text(
-                                csv_text(in_names, [r[0] for r in in_rows], [r[1:] for r in in_rows]))
-                        (folder / f"{name}_ref.csv").write_text(ref)
-                        (folder / f"{name}_ref.opt").write_text(
-                            f"StartTime,{START!r}\nStopTime,{STOP!r}\nStepSize,{STEP!r}\nRelTol,{TOLERANCE['rtol']!r}\n")
-                        entry = TreeEntry(folder, name, backend, platform, fmi, within)
-                        (folder / "ReadMe.md").write_text(readme(entry, every, TOOLS[backend]))
+                            files[f"{name}_in.csv"] = csv_text(in_names, [r[0] for r in in_rows],
+                                                               [r[1:] for r in in_rows])
+                        for file_name, data in files.items():
+                            write_file(folder / file_name, data)
                         entries.append(entry)
                         if report is not None:
                             report(f"wrote {folder}")
     return entries
 
 
+def read_opt(path):
+    """StartTime, StopTime and StepSize of a ``_ref.opt``, checked: finite, StopTime > StartTime,
+    StepSize > 0 and at most :data:`MAX_CHECK_STEPS` steps (CrossCheckError naming the file)."""
+    try:
+        text = _read_text(path)
+        opts = dict(line.split(",", 1) for line in text.splitlines() if "," in line)
+        start, stop, step = (float(opts[k]) for k in ("StartTime", "StopTime", "StepSize"))
+    except KeyError as exc:
+        raise CrossCheckError(f"{path}: no {exc.args[0]} (a _ref.opt has StartTime, StopTime, StepSize)") from None
+    except ValueError as exc:
+        raise CrossCheckError(f"{path}: not a _ref.opt ({' '.join(str(exc).split())[:200]})") from None
+    if not all(math.isfinite(v) for v in (start, stop, step)):
+        raise CrossCheckError(f"{path}: StartTime {start!r}, StopTime {stop!r} and StepSize {step!r} must be finite")
+    if step <= 0 or stop <= start:
+        raise CrossCheckError(f"{path}: StepSize {step!r} must be > 0 and StopTime {stop!r} > StartTime {start!r}")
+    if (stop - start) / step > MAX_CHECK_STEPS:
+        raise CrossCheckError(f"{path}: {(stop - start) / step:.3g} steps of {step!r} s from {start!r} to {stop!r} s, "
+                              f"more than the {MAX_CHECK_STEPS:,} a check runs")
+    return start, stop, step
+
+
+def _read_text(path):
+    path = Path(path)
+    if not path.is_file():
+        raise CrossCheckError(f"{path}: no such file")
+    if path.stat().st_size > MAX_CSV_BYTES:
+        raise CrossCheckError(f"{path}: {path.stat().st_size:,} bytes, more than the {MAX_CSV_BYTES:,} a check reads")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CrossCheckError(f"{path}: cannot be read: {exc}") from None
+
+
+def _read_csv_file(path, what):
+    """A cross-check CSV (time first, a header row, at least one row) as Results."""
+    from ..sim.results import read_results
+    _read_text(path)  # (exists, size)
+    try:
+        read = read_results(path)
+    except (OSError, ValueError, StopIteration, IndexError) as exc:
+        raise CrossCheckError(f"{path}: not a {what} (a CSV with a header row, time first): "
+                              f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]}") from None
+    if not len(read.time):
+        raise CrossCheckError(f"{path}: no rows")
+    if not (np.all(np.isfinite(read.time)) and np.all(np.diff(read.time) >= 0)):
+        raise CrossCheckError(f"{path}: its times are not finite and increasing")
+    return read
+
+
+def held_inputs(read):
+    """``inputs(t)`` of an ``_in.csv``: right-continuous at a step (two rows with one time), linear
+    between rows otherwise, held after the last row (the FMI Cross-Check's reading)."""
+    times = np.asarray(read.time, dtype=float)
+    names = list(read.columns)
+    values = np.column_stack([np.asarray(read.columns[n], dtype=float) for n in names])
+
+    def inputs(t):
+        i = int(np.searchsorted(times, t, side="right")) - 1  # the last row at or before t
+        if i < 0:
+            row = values[0]
+        elif i == len(times) - 1 or times[i] == t or times[i + 1] == times[i]:
+            row = values[i]
+        else:
+            w = (t - times[i]) / (times[i + 1] - times[i])
+            row = values[i] + w * (values[i + 1] - values[i])
+        return dict(zip(names, row.tolist()))
+    return inputs
+
+
 def check_folder(folder, fmu_path=None):
     """Check an FMU (default: the folder's own) against a model folder of the tree: fmpy's
-    cross-check validation of the folder (for one within the rules), then a standalone run of the
-    FMU with the folder's inputs, compared with ``_ref.csv`` at the stated tolerance. Returns
-    (problems, :class:`~dipole_fmu.testing.assertions.Comparison` or None)."""
-    from ..sim.loaded import load_fmu
+    cross-check validation of the folder (for one within the rules, in its tree), then a standalone
+    run of the FMU with the folder's ``_in.csv`` inputs, compared with ``_ref.csv`` at the stated
+    tolerance. Returns (problems, :class:`~dipole_fmu.testing.assertions.Comparison` or None);
+    a folder that cannot be checked raises CrossCheckError naming the file."""
+    from ..sim.loaded import FmuLoadError, load_fmu
     from ..sim.results import Results
     from .assertions import compare_with_reference
 
     folder = Path(folder)
     name = folder.name
     problems = []
-    if "beyond-rules" not in folder.parts:
+    parts = folder.parts
+    in_tree = len(parts) >= 7 and parts[-7] == "fmus" and parts[-5] == "cs"
+    if in_tree:
         from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
         problems += validate_test_fmu(str(folder))
-    opts = dict(line.split(",", 1) for line in (folder / f"{name}_ref.opt").read_text().splitlines() if "," in line)
-    start, stop, step = (float(opts[k]) for k in ("StartTime", "StopTime", "StepSize"))
+    start, stop, step = read_opt(folder / f"{name}_ref.opt")
     fmu_path = Path(fmu_path) if fmu_path is not None else folder / f"{name}.fmu"
-    md = load_fmu(fmu_path).model_description
-    from ..sim.results import read_results
-    reference = read_results(folder / f"{name}_ref.csv")
+    try:
+        md = load_fmu(fmu_path).model_description
+    except FmuLoadError as exc:
+        raise CrossCheckError(str(exc)) from None
+    reference = _read_csv_file(folder / f"{name}_ref.csv", "reference result")
     variables = list(reference.columns)
-    known = {v.name for v in md.modelVariables}
-    missing = [v for v in variables if v not in known]
+    by_name = {v.name: v for v in md.modelVariables}
+    missing = [v for v in variables if v not in by_name]
     if missing:
         return problems + [f"{fmu_path}: has no variable {missing[0]!r} of the reference"], None
-    # the inputs are those of the folder's FMI version (<fmi>.0/cs/<platform>/<tool>/<version>/<model>)
-    times, rows = standalone_run(fmu_path, md.modelName, variables, start, stop, step, int(folder.parts[-6][0]))
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    drive = None
+    if inputs:
+        given = _read_csv_file(folder / f"{name}_in.csv", "input file")
+        unknown = [n for n in given.columns if n not in inputs]
+        if unknown:
+            raise CrossCheckError(f"{folder / (name + '_in.csv')}: {unknown[0]!r} is not an input of {md.modelName} "
+                                  f"(its inputs: {', '.join(inputs)})")
+        drive = held_inputs(given)
+    times, rows = standalone_run(fmu_path, md.modelName, variables, start, stop, step, inputs=drive)
     result = Results(times, {v: rows[:, j] for j, v in enumerate(variables)}, 1)
     comparison = compare_with_reference(result, reference, TOLERANCE["rtol"], TOLERANCE["atol"])
     if not comparison.ok:

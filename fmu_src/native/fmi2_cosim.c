@@ -7,6 +7,9 @@
 #include "fmi2Functions.h"
 #include "instance.h"
 
+static fmi2Status not_provided(fmi2Component instance, const char *call, const char *why);
+#include "fmi2_not_provided.h"
+
 /* an FMI 2.0 instance: the layer's instance and the host's callbacks */
 typedef struct {
     Instance core; /* first: an fmi2Component is also an Instance */
@@ -65,13 +68,13 @@ void fmi2FreeInstance(fmi2Component component) { instance_free((Instance *)compo
 fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     USABLE("fmi2SetupExperiment");
-    (void)toleranceDefined; (void)tolerance; (void)startTime; (void)stopTimeDefined; (void)stopTime;
-    return (fmi2Status)instance_setup_experiment(c, "SetupExperiment");
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    return (fmi2Status)instance_setup_experiment(c, startTime);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component component) {
     USABLE("fmi2EnterInitializationMode");
-    return (fmi2Status)instance_enter_initialization(c, 0.0); /* (no time variable in FMI 2.0) */
+    return (fmi2Status)instance_enter_initialization(c, c->s.time); /* the start time of fmi2SetupExperiment */
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component component) {
@@ -131,46 +134,45 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
     return (fmi2Status)instance_do_step(c, t, h);
 }
 
-fmi2Status fmi2CancelStep(fmi2Component component) {
-    USABLE("fmi2CancelStep");
-    return (fmi2Status)refuse(c, "fmi2CancelStep: doStep is never asynchronous here (canRunAsynchronuously is false)");
-}
-
+/* -- what this FMU does not provide ------------------------------------------------------------ */
 static fmi2Status not_provided(fmi2Component component, const char *call, const char *why) {
     USABLE(call);
     return (fmi2Status)refuse(c, "%s: %s", call, why);
 }
 
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component component, const fmi2ValueReference vUnknown_ref[],
-                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
-                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return not_provided(component, "fmi2GetDirectionalDerivative", "not provided (providesDirectionalDerivative is false)");
+
+/* the status calls (doStep is never asynchronous: only fmi2LastSuccessfulTime and fmi2Terminated) */
+fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s, fmi2Status *value) {
+    USABLE("fmi2GetStatus");
+    (void)value;
+    return (fmi2Status)instance_status(c, "fmi2GetStatus", 0, (int)s, NULL, NULL);
 }
 
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr; (void)nvr; (void)order; (void)value;
-    return not_provided(component, "fmi2SetRealInputDerivatives", "not provided (canInterpolateInputs is false)");
+fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value) {
+    USABLE("fmi2GetRealStatus");
+    return (fmi2Status)instance_status(c, "fmi2GetRealStatus", 1, (int)s, value, NULL);
 }
 
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    (void)vr; (void)nvr; (void)order; (void)value;
-    return not_provided(component, "fmi2GetRealOutputDerivatives", "not provided (maxOutputDerivativeOrder is 0)");
+fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s, fmi2Integer *value) {
+    USABLE("fmi2GetIntegerStatus");
+    (void)value;
+    return (fmi2Status)instance_status(c, "fmi2GetIntegerStatus", 2, (int)s, NULL, NULL);
 }
 
-#define NO_STATUS(name, type)                                                     \
-    fmi2Status name(fmi2Component component, const fmi2StatusKind s, type *value) { \
-        (void)s;                                                                    \
-        (void)value;                                                                \
-        return not_provided(component, #name, "doStep is never asynchronous here, there is no pending status"); \
-    }
-NO_STATUS(fmi2GetStatus, fmi2Status)
-NO_STATUS(fmi2GetRealStatus, fmi2Real)
-NO_STATUS(fmi2GetIntegerStatus, fmi2Integer)
-NO_STATUS(fmi2GetBooleanStatus, fmi2Boolean)
-NO_STATUS(fmi2GetStringStatus, fmi2String)
+fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s, fmi2Boolean *value) {
+    int terminated = 0;
+    fmi2Status status;
+    USABLE("fmi2GetBooleanStatus");
+    status = (fmi2Status)instance_status(c, "fmi2GetBooleanStatus", 3, (int)s, NULL, value ? &terminated : NULL);
+    if (status == fmi2OK) *value = terminated ? fmi2True : fmi2False;
+    return status;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s, fmi2String *value) {
+    USABLE("fmi2GetStringStatus");
+    (void)value;
+    return (fmi2Status)instance_status(c, "fmi2GetStringStatus", 4, (int)s, NULL, NULL);
+}
 
 /* -- FMU state ------------------------------------------------------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *FMUstate) {
@@ -185,16 +187,12 @@ fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate FMUstate) {
 
 fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *FMUstate) {
     USABLE("fmi2FreeFMUstate");
-    instance_free_state(FMUstate);
-    return fmi2OK;
+    return (fmi2Status)instance_free_state(c, "fmi2FreeFMUstate", FMUstate);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate FMUstate, size_t *size) {
     USABLE("fmi2SerializedFMUstateSize");
-    (void)FMUstate;
-    if (!size) return (fmi2Status)refuse(c, "fmi2SerializedFMUstateSize: null pointer");
-    *size = instance_state_size();
-    return fmi2OK;
+    return (fmi2Status)instance_state_size(c, "fmi2SerializedFMUstateSize", FMUstate, size);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate FMUstate, fmi2Byte serializedState[],

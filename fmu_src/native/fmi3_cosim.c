@@ -23,6 +23,11 @@
 #endif
 #include "instance.h"
 
+static fmi3Status not_provided(fmi3Instance instance, const char *call, const char *why);
+static fmi3Status no_such_type(fmi3Instance instance, const char *call, const char *type,
+                               const fmi3ValueReference vr[], size_t nvr);
+#include "fmi3_not_provided.h"
+
 /* an FMI 3.0 instance: the layer's instance and the host's logger */
 typedef struct {
     Instance core; /* first: an fmi3Instance is also an Instance */
@@ -185,49 +190,11 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
     return (fmi3Status)instance_set(c, "fmi3SetInt32", 1, "Int32", valueReferences, nValueReferences, NULL, values);
 }
 
-/* the types the model has no variable of: any value reference is refused */
-#define NO_SUCH_TYPE(name, type, value_type)                                                                   \
-    fmi3Status name(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, \
-                    value_type values[], size_t nValues) {                                                     \
-        USABLE3(#name);                                                                                         \
-        (void)values;                                                                                           \
-        (void)nValues;                                                                                          \
-        return (fmi3Status)instance_no_such_type(c, #name, type, valueReferences, nValueReferences);            \
-    }
-#define NO_SUCH_TYPES(X)                                                                                       \
-    X(Float32, fmi3Float32) X(Int8, fmi3Int8) X(UInt8, fmi3UInt8) X(Int16, fmi3Int16) X(UInt16, fmi3UInt16)     \
-    X(UInt32, fmi3UInt32) X(Int64, fmi3Int64) X(UInt64, fmi3UInt64) X(Boolean, fmi3Boolean) X(String, fmi3String)
-#define GETTER(T, C) NO_SUCH_TYPE(fmi3Get##T, #T, C)
-#define SETTER(T, C) NO_SUCH_TYPE(fmi3Set##T, #T, const C)
-NO_SUCH_TYPES(GETTER)
-NO_SUCH_TYPES(SETTER)
-
-fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         size_t valueSizes[], fmi3Binary values[], size_t nValues) {
-    USABLE3("fmi3GetBinary");
-    (void)valueSizes; (void)values; (void)nValues;
-    return (fmi3Status)instance_no_such_type(c, "fmi3GetBinary", "Binary", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
-    USABLE3("fmi3SetBinary");
-    (void)valueSizes; (void)values; (void)nValues;
-    return (fmi3Status)instance_no_such_type(c, "fmi3SetBinary", "Binary", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        fmi3Clock values[]) {
-    USABLE3("fmi3GetClock");
-    (void)values;
-    return (fmi3Status)instance_no_such_type(c, "fmi3GetClock", "Clock", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        const fmi3Clock values[]) {
-    USABLE3("fmi3SetClock");
-    (void)values;
-    return (fmi3Status)instance_no_such_type(c, "fmi3SetClock", "Clock", valueReferences, nValueReferences);
+/* the types the model has no variable of: any value reference is refused (fmi3_not_provided.h) */
+static fmi3Status no_such_type(fmi3Instance instance, const char *call, const char *type,
+                               const fmi3ValueReference vr[], size_t nvr) {
+    USABLE3(call);
+    return (fmi3Status)instance_no_such_type(c, call, type, vr, nvr);
 }
 
 /* -- doStep ---------------------------------------------------------------------------------- */
@@ -260,16 +227,12 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     USABLE3("fmi3FreeFMUState");
-    instance_free_state(FMUState);
-    return fmi3OK;
+    return (fmi3Status)instance_free_state(c, "fmi3FreeFMUState", FMUState);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
     USABLE3("fmi3SerializedFMUStateSize");
-    (void)FMUState;
-    if (!size) return (fmi3Status)refuse(c, "fmi3SerializedFMUStateSize: null pointer");
-    *size = instance_state_size();
-    return fmi3OK;
+    return (fmi3Status)instance_state_size(c, "fmi3SerializedFMUStateSize", FMUState, size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size) {
@@ -288,148 +251,3 @@ static fmi3Status not_provided(fmi3Instance instance, const char *call, const ch
     USABLE3(call);
     return (fmi3Status)refuse(c, "%s: %s", call, why);
 }
-
-fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    return not_provided(instance, "fmi3EnterEventMode", "no event mode (hasEventMode is false)");
-}
-
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference, size_t* nDependencies) {
-    (void)valueReference; (void)nDependencies;
-    return not_provided(instance, "fmi3GetNumberOfVariableDependencies", "not provided (the dependencies are in the modelDescription's ModelStructure)");
-}
-
-fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[], fmi3ValueReference independents[], size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[], size_t nDependencies) {
-    (void)dependent; (void)elementIndicesOfDependent; (void)independents; (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)nDependencies;
-    return not_provided(instance, "fmi3GetVariableDependencies", "not provided (the dependencies are in the modelDescription's ModelStructure)");
-}
-
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity; (void)nSensitivity;
-    return not_provided(instance, "fmi3GetDirectionalDerivative", "not provided (providesDirectionalDerivatives is false)");
-}
-
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity; (void)nSensitivity;
-    return not_provided(instance, "fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives is false)");
-}
-
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
-    return not_provided(instance, "fmi3EnterConfigurationMode", "no structural parameters to configure");
-}
-
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
-    return not_provided(instance, "fmi3ExitConfigurationMode", "no structural parameters to configure");
-}
-
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]) {
-    (void)valueReferences; (void)nValueReferences; (void)intervals; (void)qualifiers;
-    return not_provided(instance, "fmi3GetIntervalDecimal", "no clocks");
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions; (void)qualifiers;
-    return not_provided(instance, "fmi3GetIntervalFraction", "no clocks");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 shifts[]) {
-    (void)valueReferences; (void)nValueReferences; (void)shifts;
-    return not_provided(instance, "fmi3GetShiftDecimal", "no clocks");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return not_provided(instance, "fmi3GetShiftFraction", "no clocks");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 intervals[]) {
-    (void)valueReferences; (void)nValueReferences; (void)intervals;
-    return not_provided(instance, "fmi3SetIntervalDecimal", "no clocks");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return not_provided(instance, "fmi3SetIntervalFraction", "no clocks");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 shifts[]) {
-    (void)valueReferences; (void)nValueReferences; (void)shifts;
-    return not_provided(instance, "fmi3SetShiftDecimal", "no clocks");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return not_provided(instance, "fmi3SetShiftFraction", "no clocks");
-}
-
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
-    return not_provided(instance, "fmi3EvaluateDiscreteStates", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean* discreteStatesNeedUpdate, fmi3Boolean* terminateSimulation, fmi3Boolean* nominalsOfContinuousStatesChanged, fmi3Boolean* valuesOfContinuousStatesChanged, fmi3Boolean* nextEventTimeDefined, fmi3Float64* nextEventTime) {
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation; (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged; (void)nextEventTimeDefined; (void)nextEventTime;
-    return not_provided(instance, "fmi3UpdateDiscreteStates", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    return not_provided(instance, "fmi3EnterContinuousTimeMode", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean* enterEventMode, fmi3Boolean* terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    return not_provided(instance, "fmi3CompletedIntegratorStep", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    (void)time;
-    return not_provided(instance, "fmi3SetTime", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[], size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    return not_provided(instance, "fmi3SetContinuousStates", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates) {
-    (void)derivatives; (void)nContinuousStates;
-    return not_provided(instance, "fmi3GetContinuousStateDerivatives", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
-    (void)eventIndicators; (void)nEventIndicators;
-    return not_provided(instance, "fmi3GetEventIndicators", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    return not_provided(instance, "fmi3GetContinuousStates", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
-    (void)nominals; (void)nContinuousStates;
-    return not_provided(instance, "fmi3GetNominalsOfContinuousStates", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t* nEventIndicators) {
-    (void)nEventIndicators;
-    return not_provided(instance, "fmi3GetNumberOfEventIndicators", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t* nContinuousStates) {
-    (void)nContinuousStates;
-    return not_provided(instance, "fmi3GetNumberOfContinuousStates", "model exchange only (this FMU implements co-simulation only)");
-}
-
-fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
-    return not_provided(instance, "fmi3EnterStepMode", "step mode follows initialization directly (no event mode: hasEventMode is false)");
-}
-
-fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)orders; (void)values; (void)nValues;
-    return not_provided(instance, "fmi3GetOutputDerivatives", "not provided (maxOutputDerivativeOrder is 0)");
-}
-
-fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime) {
-    (void)clockReference; (void)activationTime;
-    return not_provided(instance, "fmi3ActivateModelPartition", "no clocks");
-}
-

@@ -19,6 +19,12 @@ typedef struct {
     ModelState s;
 } StoredState;
 
+/* An FMU state an instance handed out: in its list until freed (a handle is &held->stored) */
+typedef struct Held {
+    struct Held *next;
+    StoredState stored;
+} Held;
+
 static const char *MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated"};
 static const char *CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
                                    "logStatusFatal"};
@@ -117,8 +123,30 @@ Instance *usable(void *component, const char *call) {
     return c;
 }
 
-static Status wrong_mode(Instance *c, const char *call) {
-    return refuse(c, "%s%s: not allowed in %s", c->fmi, call, MODE_NAMES[c->s.mode]);
+#define MODE_BIT(mode) (1u << (mode))
+#define ANY_MODE (MODE_BIT(MODE_INSTANTIATED) | MODE_BIT(MODE_INITIALIZATION) | MODE_BIT(MODE_STEP) | MODE_BIT(MODE_TERMINATED))
+
+int instance_allows(Instance *c, Call call, const char *name) {
+    static const unsigned masks[] = {
+        MODE_BIT(MODE_INSTANTIATED),                     /* setup experiment */
+        MODE_BIT(MODE_INSTANTIATED),                     /* enter initialization */
+        MODE_BIT(MODE_INITIALIZATION),                   /* exit initialization */
+        MODE_BIT(MODE_STEP),                             /* terminate */
+        ANY_MODE,                                        /* get (FMI 3.0; FMI 2.0 not when instantiated) */
+        MODE_BIT(MODE_STEP) | MODE_BIT(MODE_TERMINATED), /* status (FMI 2.0) */
+    };
+    unsigned mask = masks[call];
+    if (call == CALL_GET && c->fmi[3] == '2') mask &= ~MODE_BIT(MODE_INSTANTIATED); /* FMI 2.0: not before initialization */
+    if (mask & MODE_BIT(c->s.mode)) return 1;
+    refuse(c, "%s: not allowed in %s", name, MODE_NAMES[c->s.mode]);
+    return 0;
+}
+
+/* a mode call (its name without the version's prefix) allowed in the current mode, or refused */
+static int allows_mode_call(Instance *c, Call call, const char *suffix) {
+    char name[64];
+    snprintf(name, sizeof name, "%s%s", c->fmi, suffix);
+    return instance_allows(c, call, name);
 }
 
 /* -- life cycle ------------------------------------------------------------------------------ */
@@ -129,7 +157,6 @@ static void reset_state(ModelState *s) {
         if (model_variables[vr].type == TYPE_REAL) s->real[vr] = model_variables[vr].start;
         else s->integer[vr] = (int)model_variables[vr].start;
     }
-    s->integer[VR_error_reporting] = 1; /* refused calls are reported as errors */
     s->mode = MODE_INSTANTIATED;
     model_reset(s);
 }
@@ -150,18 +177,32 @@ Instance *instance_new(size_t size, const char *name, const char *fmi, LogFuncti
 }
 
 void instance_free(Instance *c) {
+    Held *h, *next;
     if (!c) return;
+    for (h = (Held *)c->states; h; h = next) { /* the FMU states it still holds */
+        next = h->next;
+        free(h);
+    }
     free(c->instance_name);
     free(c);
 }
 
-Status instance_setup_experiment(Instance *c, const char *call) {
-    if (c->s.mode != MODE_INSTANTIATED) return wrong_mode(c, call);
+Status instance_setup_experiment(Instance *c, double start_time) {
+    if (!allows_mode_call(c, CALL_SETUP_EXPERIMENT, "SetupExperiment")) return STATUS_ERROR;
+    if (!isfinite(start_time)) {
+        char v[32];
+        return refuse(c, "fmi2SetupExperiment: the start time %s is not finite", format_real(v, start_time));
+    }
+    c->s.time = start_time;
     return STATUS_OK;
 }
 
 Status instance_enter_initialization(Instance *c, double start_time) {
-    if (c->s.mode != MODE_INSTANTIATED) return wrong_mode(c, "EnterInitializationMode");
+    if (!allows_mode_call(c, CALL_ENTER_INITIALIZATION, "EnterInitializationMode")) return STATUS_ERROR;
+    if (!isfinite(start_time)) {
+        char v[32];
+        return refuse(c, "%sEnterInitializationMode: the start time %s is not finite", c->fmi, format_real(v, start_time));
+    }
     c->s.mode = MODE_INITIALIZATION;
     c->s.time = start_time;
     return STATUS_OK;
@@ -170,7 +211,7 @@ Status instance_enter_initialization(Instance *c, double start_time) {
 Status instance_exit_initialization(Instance *c) {
     Problems problems;
     char message[4096] = "";
-    if (c->s.mode != MODE_INITIALIZATION) return wrong_mode(c, "ExitInitializationMode");
+    if (!allows_mode_call(c, CALL_EXIT_INITIALIZATION, "ExitInitializationMode")) return STATUS_ERROR;
     problems.count = 0;
     model_parameter_problems(&c->s, &problems);
     if (join_problems(&problems, 0, "", message, sizeof message)) return refuse(c, "%s", message);
@@ -183,7 +224,7 @@ Status instance_exit_initialization(Instance *c) {
 }
 
 Status instance_terminate(Instance *c) {
-    if (c->s.mode != MODE_INITIALIZATION && c->s.mode != MODE_STEP) return wrong_mode(c, "Terminate");
+    if (!allows_mode_call(c, CALL_TERMINATE, "Terminate")) return STATUS_ERROR;
     c->s.mode = MODE_TERMINATED;
     return STATUS_OK;
 }
@@ -220,30 +261,40 @@ static int reads_an_output(const unsigned int vr[], size_t nvr) {
     return 0;
 }
 
+/* every value reference names a variable of the type wanted (each bad one is logged) */
+static int all_references(Instance *c, const char *call, const unsigned int vr[], size_t nvr, int want_integer,
+                          const char *type, int time_readable) {
+    int ok = 1;
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        if (time_readable && vr[i] == N_VARIABLES && c->fmi[3] == '3') continue; /* time (never set) */
+        if (!check_reference(c, call, vr[i], want_integer, type)) ok = 0;
+    }
+    return ok;
+}
+
 Status instance_get(Instance *c, const char *call, int want_integer, const char *type, const unsigned int vr[],
                     size_t nvr, double *real, int *integer) {
     double out_real[N_VARIABLES];
     int out_integer[N_VARIABLES];
-    Status status = STATUS_OK;
     size_t i;
     if (nvr && (!vr || (!real && !integer))) return refuse(c, "%s: null pointer for %u values", call, (unsigned)nvr);
+    if (!instance_allows(c, CALL_GET, call)) return STATUS_ERROR;
+    /* every reference is checked before any output is evaluated: a refused get changes nothing */
+    if (!all_references(c, call, vr, nvr, want_integer, type, real != NULL)) return STATUS_ERROR;
     if (reads_an_output(vr, nvr)) model_outputs(&c->s, out_real, out_integer);
     for (i = 0; i < nvr; i++) {
         unsigned int r = vr[i];
         int output;
-        if (r == N_VARIABLES && c->fmi[3] == '3' && real) { /* time (instance_set refuses it) */
+        if (r == N_VARIABLES) { /* time (FMI 3.0) */
             real[i] = c->s.time;
-            continue;
-        }
-        if (!check_reference(c, call, r, want_integer, type)) {
-            status = STATUS_ERROR;
             continue;
         }
         output = model_variables[r].causality == CAUSALITY_OUTPUT;
         if (real) real[i] = output ? out_real[r] : c->s.real[r];
         else integer[i] = output ? out_integer[r] : c->s.integer[r];
     }
-    return status;
+    return STATUS_OK;
 }
 
 /* set one variable, as the pythonfmu FMUs' FmuModel.set */
@@ -284,19 +335,19 @@ static Status set_value(Instance *c, unsigned int vr, double value) {
 
 Status instance_set(Instance *c, const char *call, int want_integer, const char *type, const unsigned int vr[],
                     size_t nvr, const double *real, const int *integer) {
-    Status status = STATUS_OK;
+    ModelState before;
     size_t i;
     if (nvr && (!vr || (!real && !integer))) return refuse(c, "%s: null pointer for %u values", call, (unsigned)nvr);
+    if (!all_references(c, call, vr, nvr, want_integer, type, 0)) return STATUS_ERROR;
+    /* all or nothing: a value refused leaves every value of the call as it was */
+    before = c->s;
     for (i = 0; i < nvr; i++) {
-        Status one;
-        if (!check_reference(c, call, vr[i], want_integer, type)) {
-            status = STATUS_ERROR;
-            continue;
+        if (set_value(c, vr[i], real ? real[i] : (double)integer[i]) != STATUS_OK) {
+            c->s = before;
+            return STATUS_ERROR;
         }
-        one = set_value(c, vr[i], real ? real[i] : (double)integer[i]);
-        if (one > status) status = one;
     }
-    return status;
+    return STATUS_OK;
 }
 
 Status instance_no_such_type(Instance *c, const char *call, const char *type, const unsigned int vr[], size_t nvr) {
@@ -312,6 +363,14 @@ Status instance_do_step(Instance *c, double t, double h) {
     Problems problems;
     char message[4096] = "", tt[32], hh[32];
     Status before = STATUS_OK;
+    /* (the numbers are formatted only for a refusal: format_real costs microseconds) */
+    if (c->s.mode == MODE_TERMINATED)
+        return refuse(c, "doStep at t=%s after %sTerminate", format_real(tt, t), c->fmi);
+    if (c->s.mode != MODE_STEP)
+        return refuse(c, "doStep at t=%s before a successful initialization", format_real(tt, t));
+    if (!(isfinite(t) && isfinite(h) && h > 0.0))
+        return refuse(c, "doStep refused: the communication step %s at t=%s must be a finite number > 0 "
+                      "(and the time finite)", format_real(hh, h), format_real(tt, t));
     result.status = STATUS_OK;
     result.message[0] = '\0';
     model_before_step(&c->s, t, h, &result);
@@ -321,14 +380,6 @@ Status instance_do_step(Instance *c, double t, double h) {
         if (result.status != STATUS_WARNING) return result.status;
         before = STATUS_WARNING; /* a warning, and the step goes on */
     }
-    /* (the numbers are formatted only for a refusal: format_real costs microseconds) */
-    if (c->s.mode == MODE_TERMINATED)
-        return refuse(c, "doStep at t=%s after %sTerminate", format_real(tt, t), c->fmi);
-    if (c->s.mode != MODE_STEP)
-        return refuse(c, "doStep at t=%s before a successful initialization", format_real(tt, t));
-    if (!(isfinite(t) && isfinite(h) && h > 0.0))
-        return refuse(c, "doStep refused: the communication step %s at t=%s must be a finite number > 0 "
-                      "(and the time finite)", format_real(hh, h), format_real(tt, t));
     if (c->s.parameters_unchecked) {
         problems.count = 0;
         model_parameter_problems(&c->s, &problems);
@@ -346,6 +397,25 @@ Status instance_do_step(Instance *c, double t, double h) {
     return before;
 }
 
+/* -- FMI 2.0's status calls ---------------------------------------------------------------- */
+Status instance_status(Instance *c, const char *call, int type, int kind, double *real, int *boolean) {
+    static const char *TYPES[] = {"Status", "Real", "Integer", "Boolean", "String"};
+    if (!instance_allows(c, CALL_STATUS, call)) return STATUS_ERROR;
+    if (type == 1 && kind == 2) { /* fmi2LastSuccessfulTime: the end of the last completed step */
+        if (!real) return refuse(c, "%s: null pointer", call);
+        *real = c->s.time;
+        return STATUS_OK;
+    }
+    if (type == 3 && kind == 3) { /* fmi2Terminated: this FMU never asks to end the simulation */
+        if (!boolean) return refuse(c, "%s: null pointer", call);
+        *boolean = 0;
+        return STATUS_OK;
+    }
+    log_message(c, STATUS_DISCARD, "%s: no %s status of kind %d (doStep never returns fmi2Pending: only "
+                "fmi2LastSuccessfulTime (Real) and fmi2Terminated (Boolean) are available)", call, TYPES[type], kind);
+    return STATUS_DISCARD;
+}
+
 /* -- FMU state ------------------------------------------------------------------------------- */
 static void fill_stored(StoredState *st, const ModelState *s) {
     memset(st, 0, sizeof *st);
@@ -356,6 +426,22 @@ static void fill_stored(StoredState *st, const ModelState *s) {
 
 static int is_ours(const StoredState *st) {
     return memcmp(st->magic, STATE_MAGIC, sizeof st->magic) == 0 && strncmp(st->guid, MODEL_GUID, sizeof st->guid) == 0;
+}
+
+/* the instance's record of a handle it gave out, or NULL (the pointer is compared, never read) */
+static Held *held(Instance *c, const void *state) {
+    Held *h;
+    for (h = (Held *)c->states; h; h = h->next)
+        if ((const void *)&h->stored == state) return h;
+    return NULL;
+}
+
+static StoredState *new_held(Instance *c) {
+    Held *h = (Held *)malloc(sizeof *h);
+    if (!h) return NULL;
+    h->next = (Held *)c->states;
+    c->states = h;
+    return &h->stored;
 }
 
 /* why a state cannot be restored (empty: it can): as FmuModel.state_problems */
@@ -374,6 +460,10 @@ static void state_problems(const StoredState *st, char *out, size_t size) {
         snprintf(out, size, "no valid mode (%d)", s->mode);
         return;
     }
+    if (!isfinite(s->time)) {
+        snprintf(out, size, "the time %s is not finite", format_real(v, s->time));
+        return;
+    }
     for (vr = 0; vr < N_VARIABLES; vr++) {
         used = strlen(out);
         if (model_variables[vr].type == TYPE_REAL && model_variables[vr].causality != CAUSALITY_OUTPUT
@@ -389,10 +479,16 @@ static void state_problems(const StoredState *st, char *out, size_t size) {
     join_problems(&problems, 0, "its ", out, size);
 }
 
+static Status not_held(Instance *c, const char *call, const void *state) {
+    if (!state) return refuse(c, "%s refused: null state", call);
+    return refuse(c, "%s refused: not a state this instance made (or freed already)", call);
+}
+
 Status instance_get_state(Instance *c, const char *call, void **state) {
     StoredState *st;
     if (!state) return refuse(c, "%s: null pointer", call);
-    st = *state ? (StoredState *)*state : (StoredState *)malloc(sizeof *st); /* a given state is reused */
+    if (*state && !held(c, *state)) return not_held(c, call, *state); /* a given state is reused: ours only */
+    st = *state ? (StoredState *)*state : new_held(c);
     if (!st) return refuse(c, "%s: out of memory", call);
     fill_stored(st, &c->s);
     *state = st;
@@ -401,26 +497,39 @@ Status instance_get_state(Instance *c, const char *call, void **state) {
 
 Status instance_set_state(Instance *c, const char *call, const void *state) {
     char problems[4096];
-    if (!state) return refuse(c, "%s refused: null state", call);
+    if (!state || !held(c, state)) return not_held(c, call, state);
     state_problems((const StoredState *)state, problems, sizeof problems);
     if (problems[0]) return refuse(c, "%s refused: %s", call, problems);
     c->s = ((const StoredState *)state)->s;
-    c->s.integer[VR_error_reporting] = 1;
     c->s.internal.fresh = 0; /* outputs are evaluated anew, not taken from the state */
     return STATUS_OK;
 }
 
-void instance_free_state(void **state) {
-    if (state) {
-        free(*state);
-        *state = NULL;
+Status instance_free_state(Instance *c, const char *call, void **state) {
+    Held **p;
+    if (!state || !*state) return STATUS_OK; /* nothing to free (the standard: ignored) */
+    for (p = (Held **)&c->states; *p; p = &(*p)->next) {
+        if ((void *)&(*p)->stored == *state) {
+            Held *h = *p;
+            *p = h->next;
+            free(h);
+            *state = NULL;
+            return STATUS_OK;
+        }
     }
+    return not_held(c, call, *state);
 }
 
-size_t instance_state_size(void) { return sizeof(StoredState); }
+Status instance_state_size(Instance *c, const char *call, const void *state, size_t *size) {
+    if (!size) return refuse(c, "%s: null pointer", call);
+    if (!state || !held(c, state)) return not_held(c, call, state);
+    *size = sizeof(StoredState);
+    return STATUS_OK;
+}
 
 Status instance_serialize_state(Instance *c, const char *call, const void *state, unsigned char *out, size_t size) {
-    if (!state || !out) return refuse(c, "%s: null pointer", call);
+    if (!out) return refuse(c, "%s: null pointer", call);
+    if (!state || !held(c, state)) return not_held(c, call, state);
     if (size < sizeof(StoredState))
         return refuse(c, "%s: %u bytes given, a state needs %u", call, (unsigned)size, (unsigned)sizeof(StoredState));
     memcpy(out, state, sizeof(StoredState));
@@ -428,23 +537,18 @@ Status instance_serialize_state(Instance *c, const char *call, const void *state
 }
 
 Status instance_deserialize_state(Instance *c, const char *call, const unsigned char *in, size_t size, void **state) {
-    StoredState *st;
+    StoredState probe, *st;
     if (!in || !state) return refuse(c, "%s: null pointer", call);
+    if (*state && !held(c, *state)) return not_held(c, call, *state);
     if (size != sizeof(StoredState))
         return refuse(c, "%s refused: %u bytes are no serialized state of %s (one has %u bytes)", call,
                       (unsigned)size, MODEL_NAME, (unsigned)sizeof(StoredState));
-    st = (StoredState *)malloc(sizeof *st);
-    if (!st) return refuse(c, "%s: out of memory", call);
-    memcpy(st, in, sizeof *st); /* its values are checked when it is set */
-    if (!is_ours(st)) {
-        free(st);
+    memcpy(&probe, in, sizeof probe); /* its values are checked when it is set */
+    if (!is_ours(&probe))
         return refuse(c, "%s refused: not a state of %s (it is of another FMU or build)", call, MODEL_NAME);
-    }
-    if (*state) { /* a given state is reused */
-        memcpy(*state, st, sizeof *st);
-        free(st);
-    } else {
-        *state = st;
-    }
+    st = *state ? (StoredState *)*state : new_held(c); /* a given state is reused */
+    if (!st) return refuse(c, "%s: out of memory", call);
+    *st = probe;
+    *state = st;
     return STATUS_OK;
 }

@@ -31,8 +31,16 @@ struct Instance {
     LogFunction log;
     int logging_on;
     int fatal; /* a fatal status was returned: no call is accepted but freeing the instance */
+    void *states; /* the FMU states this instance handed out and has not freed (a list) */
     ModelState s;
 };
+
+/* The calls whose allowed modes the standard fixes (the Reference-FMUs' masks, co-simulation, no
+   event mode): a call outside them is refused, naming the call and the mode. */
+typedef enum { CALL_SETUP_EXPERIMENT, CALL_ENTER_INITIALIZATION, CALL_EXIT_INITIALIZATION, CALL_TERMINATE,
+               CALL_GET, CALL_STATUS } Call;
+/* 1 if `call` (its full name in messages) is allowed in the current mode, else refused (0) */
+int instance_allows(Instance *c, Call call, const char *name);
 
 /* A new instance of `size` bytes (an FMI layer's own struct, whose first member is the Instance),
    zeroed, with its name copied and its values at their starts; NULL if out of memory. */
@@ -43,12 +51,13 @@ void instance_free(Instance *c);
 void log_message(Instance *c, Status status, const char *format, ...);
 /* log with STATUS_ERROR and return it */
 Status refuse(Instance *c, const char *format, ...);
-/* the instance, or NULL after a fatal status (logged) */
+/* the instance, or NULL after a fatal status (refused with a message) or for a null instance */
 Instance *usable(void *component, const char *call);
 #define USABLE(call) Instance *c = usable(component, call); if (!c) return (int)STATUS_ERROR
 
-/* the modes: enter and exit initialization, terminate, reset */
-Status instance_setup_experiment(Instance *c, const char *call);
+/* the modes: enter and exit initialization, terminate, reset (FMI 2.0's setup experiment gives the
+   start time, FMI 3.0's enter initialization) */
+Status instance_setup_experiment(Instance *c, double start_time);
 Status instance_enter_initialization(Instance *c, double start_time);
 Status instance_exit_initialization(Instance *c);
 Status instance_terminate(Instance *c);
@@ -65,11 +74,18 @@ Status instance_no_such_type(Instance *c, const char *call, const char *type, co
 
 Status instance_do_step(Instance *c, double t, double h);
 
-/* FMU states: a copy of the ModelState behind a header (whose state it is); `call` names the call */
+/* fmi2GetStatus and its kin (FMI 2.0): `type` 0 Status, 1 Real, 2 Integer, 3 Boolean, 4 String; only
+   fmi2LastSuccessfulTime (Real) and fmi2Terminated (Boolean) are available, as doStep never
+   returns fmi2Pending */
+Status instance_status(Instance *c, const char *call, int type, int kind, double *real, int *boolean);
+
+/* FMU states: a copy of the ModelState behind a header (whose state it is), held by the instance
+   that made it until freed (a pointer it did not hand out is refused, never read); `call` names
+   the call */
 Status instance_get_state(Instance *c, const char *call, void **state);
 Status instance_set_state(Instance *c, const char *call, const void *state);
-void instance_free_state(void **state);
-size_t instance_state_size(void);
+Status instance_free_state(Instance *c, const char *call, void **state);
+Status instance_state_size(Instance *c, const char *call, const void *state, size_t *size);
 Status instance_serialize_state(Instance *c, const char *call, const void *state, unsigned char *out, size_t size);
 Status instance_deserialize_state(Instance *c, const char *call, const unsigned char *in, size_t size, void **state);
 

@@ -1,0 +1,253 @@
+/*
+ * What both status shims (fmi2_status_shim.c, fmi3_status_shim.c) share: what they read from the
+ * FMU's resources folder before they instantiate pythonfmu's binary, and the rules they keep
+ * themselves because pythonfmu's binary cannot (it crashes or aborts the host instead):
+ *
+ * - after a fatal status no call but freeing the instance reaches the inner binary;
+ * - FMU states are handed out as the shim's own handles, held in a list per instance: a pointer
+ *   the instance did not hand out (NULL, freed, another FMU's) is refused without being read;
+ * - a serialized state starts with a header naming the FMU (its instantiation token) and the
+ *   length of pythonfmu's bytes, so that bytes of another FMU, truncated or garbage, are refused
+ *   at deserialization as the native FMUs refuse them;
+ * - the messages of what the shim refuses are those of the native FMUs (the same model name, call
+ *   names and variable table).
+ *
+ * The resource location is FMI 2.0's resource URI (file:///..., percent-encoded) or FMI 3.0's
+ * resource path (a directory path).
+ */
+#ifndef DIPOLE_SHIM_CORE_H
+#define DIPOLE_SHIM_CORE_H
+
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* the path of a file in the resources folder; returns 0 if it does not fit */
+static int resource_file(const char *location, const char *name, char *path, size_t size) {
+    const char *p = location ? location : "";
+    size_t n = 0;
+    int uri = !strncmp(p, "file://", 7);
+    if (uri) p += 7;
+    if (uri && !strncmp(p, "localhost/", 10)) p += 9;
+    for (; *p && n + 1 < size; p++) { /* percent-decoding of a URI */
+        if (uri && *p == '%' && p[1] && p[2]) { char hex[3] = {p[1], p[2], 0}; path[n++] = (char)strtol(hex, NULL, 16); p += 2; }
+        else path[n++] = *p;
+    }
+    path[n] = 0;
+    if (n && path[n - 1] == '/') path[--n] = 0;
+    return snprintf(path + n, size - n, "/%s", name) < (int)(size - n);
+}
+
+/* resources/dipole_shim.txt, written by the build (dipole_fmu.build.pythonfmu): the instantiation
+   token (FMI 2.0: GUID), the model name, the value reference of FMI 3.0's time (-1 in FMI 2.0), the
+   number of variables and then one line per value reference: its type (as the standard names it)
+   and its name */
+#define SHIM_MAX_VARIABLES 64
+typedef struct {
+    char token[128];
+    char model[128];
+    long time_vr;
+    long n;
+    char type[SHIM_MAX_VARIABLES][16];
+    char name[SHIM_MAX_VARIABLES][64];
+} ShimInfo;
+
+static int read_shim_info(const char *location, ShimInfo *info) {
+    char path[4096], line[256];
+    long i;
+    FILE *f;
+    memset(info, 0, sizeof *info);
+    info->time_vr = -1;
+    if (!resource_file(location, "dipole_shim.txt", path, sizeof path)) return 0;
+    f = fopen(path, "r");
+    if (!f) return 0;
+    if (fgets(info->token, sizeof info->token, f)) info->token[strcspn(info->token, "\r\n")] = 0;
+    if (fgets(info->model, sizeof info->model, f)) info->model[strcspn(info->model, "\r\n")] = 0;
+    if (fgets(line, sizeof line, f)) info->time_vr = strtol(line, NULL, 10);
+    if (fgets(line, sizeof line, f)) info->n = strtol(line, NULL, 10);
+    if (info->n < 0 || info->n > SHIM_MAX_VARIABLES) info->n = 0;
+    for (i = 0; i < info->n && fgets(line, sizeof line, f); i++) {
+        if (sscanf(line, "%15s %63s", info->type[i], info->name[i]) != 2) break;
+    }
+    fclose(f);
+    if (i < info->n) info->n = i;
+    return info->token[0] && info->model[0];
+}
+
+/* does resources/<module>.py exist for the module named in resources/slavemodule.txt? (pythonfmu's
+   binary crashes the process when it does not) */
+static int script_present(const char *location) {
+    char path[4096], module[256];
+    int ok;
+    FILE *f;
+    if (!resource_file(location, "slavemodule.txt", path, sizeof path)) return 0;
+    f = fopen(path, "r");
+    if (!f) return 0;
+    ok = fgets(module, sizeof module, f) != NULL;
+    fclose(f);
+    if (!ok) return 0;
+    module[strcspn(module, "\r\n")] = 0;
+    strncat(module, ".py", sizeof module - strlen(module) - 1);
+    if (!resource_file(location, module, path, sizeof path)) return 0;
+    f = fopen(path, "r");
+    if (f) fclose(f);
+    return f != NULL;
+}
+
+/* -- what the shim keeps per instance -------------------------------------------------------- */
+typedef struct ShimHeld {
+    struct ShimHeld *next;
+    void *inner; /* pythonfmu's state */
+} ShimHeld;
+
+typedef void (*ShimLog)(void *shim, int status, const char *message);
+
+typedef struct {
+    ShimInfo info;
+    int fatal;         /* a call returned a fatal status: only freeing the instance is allowed */
+    int inner_fatal;   /* the inner binary itself returned it (pythonfmu then released the Python objects,
+                          and would release them again when freed: the shim frees only its own) */
+    ShimHeld *states;  /* the handles given out (a handle is the ShimHeld pointer) */
+    ShimLog log;
+    void *shim;        /* the version's own struct, for log */
+} ShimCore;
+
+#define SHIM_STATUS_ERROR 3
+#define SHIM_STATUS_FATAL 4
+
+/* an error message in the native FMUs' form ("<Model>: <text>"); returns the error status */
+static int shim_refuse(ShimCore *core, const char *format, ...) {
+    char buf[4096];
+    int n;
+    va_list ap;
+    n = snprintf(buf, sizeof buf, "%s: ", core->info.model);
+    va_start(ap, format);
+    vsnprintf(buf + n, sizeof buf - (size_t)n, format, ap);
+    va_end(ap);
+    core->log(core->shim, SHIM_STATUS_ERROR, buf);
+    return SHIM_STATUS_ERROR;
+}
+
+/* the instance may still be called (else the call is refused: only freeing it is allowed) */
+static int shim_usable(ShimCore *core, const char *prefix, const char *call) {
+    if (!core->fatal) return 1;
+    shim_refuse(core, "%s: the instance is unusable after %sFatal (only %sFreeInstance is allowed)", call, prefix, prefix);
+    return 0;
+}
+
+/* remember a fatal status of the inner binary; returns the status */
+static int shim_status(ShimCore *core, int status) {
+    if (status >= SHIM_STATUS_FATAL) core->fatal = 1;
+    return status;
+}
+
+/* why value reference vr is refused by a call for `want` values (the native FMUs' words) */
+static void shim_bad_reference(ShimCore *core, const char *call, unsigned int vr, const char *want) {
+    if (vr < SHIM_MAX_VARIABLES && (long)vr < core->info.n)
+        shim_refuse(core, "%s: value reference %u is %s (%s), not %s", call, vr, core->info.type[vr],
+                    core->info.name[vr], want);
+    else if ((long)vr == core->info.time_vr)
+        shim_refuse(core, "%s: value reference %u is time, the independent variable (read with fmi3GetFloat64, "
+                    "never set), not %s", call, vr, want);
+    else
+        shim_refuse(core, "%s: value reference %u is no variable, not %s", call, vr, want);
+}
+
+/* a type the model has no variable of: every value reference is refused */
+static int shim_no_such_type(ShimCore *core, const char *call, const char *type, const unsigned int vr[], size_t nvr) {
+    size_t i;
+    if (nvr && !vr) return shim_refuse(core, "%s: null pointer for %u values", call, (unsigned)nvr);
+    for (i = 0; i < nvr; i++) shim_bad_reference(core, call, vr[i], type);
+    return nvr ? SHIM_STATUS_ERROR : 0;
+}
+
+/* -- FMU states ------------------------------------------------------------------------------ */
+static ShimHeld *shim_held(ShimCore *core, const void *handle) {
+    ShimHeld *h;
+    for (h = core->states; h; h = h->next)
+        if ((const void *)h == handle) return h;
+    return NULL;
+}
+
+static int shim_not_held(ShimCore *core, const char *call, const void *handle) {
+    if (!handle) return shim_refuse(core, "%s refused: null state", call);
+    return shim_refuse(core, "%s refused: not a state this instance made (or freed already)", call);
+}
+
+static ShimHeld *shim_hold(ShimCore *core, void *inner) {
+    ShimHeld *h = (ShimHeld *)calloc(1, sizeof *h);
+    if (!h) return NULL;
+    h->inner = inner;
+    h->next = core->states;
+    core->states = h;
+    return h;
+}
+
+/* frees one of pythonfmu's states (the version's fmiXFreeFMUState on the inner instance) */
+typedef void (*ShimFreeInner)(void *shim, void **inner);
+
+/* pythonfmu's state `inner` behind the handle *handle: a given (held) handle is reused, its old
+   inner state freed; else a new handle. Returns 0 when out of memory (inner freed, *handle kept). */
+static int shim_keep(ShimCore *core, void **handle, void *inner, ShimFreeInner free_inner) {
+    ShimHeld *h = *handle ? (ShimHeld *)*handle : NULL;
+    if (h) {
+        free_inner(core->shim, &h->inner);
+        h->inner = inner;
+        return 1;
+    }
+    h = shim_hold(core, inner);
+    if (!h) {
+        free_inner(core->shim, &inner);
+        return 0;
+    }
+    *handle = h;
+    return 1;
+}
+
+/* unlink a held state (the caller frees the inner one) */
+static void shim_release(ShimCore *core, ShimHeld *held) {
+    ShimHeld **p;
+    for (p = &core->states; *p; p = &(*p)->next) {
+        if (*p == held) {
+            *p = held->next;
+            free(held);
+            return;
+        }
+    }
+}
+
+/* a serialized state: this header, then pythonfmu's bytes */
+#define SHIM_STATE_MAGIC "DIPOLEPY"
+typedef struct {
+    char magic[8];
+    char token[64];
+    uint64_t length; /* of pythonfmu's bytes after the header */
+} ShimStateHeader;
+
+static void shim_state_header(const ShimCore *core, ShimStateHeader *header, size_t length) {
+    memset(header, 0, sizeof *header);
+    memcpy(header->magic, SHIM_STATE_MAGIC, sizeof header->magic);
+    strncpy(header->token, core->info.token, sizeof header->token - 1);
+    header->length = (uint64_t)length;
+}
+
+/* 1 if bytes are a serialized state of this FMU (else refused) */
+static int shim_state_bytes(ShimCore *core, const char *call, const unsigned char *bytes, size_t size) {
+    ShimStateHeader header, ours;
+    if (size < sizeof header)
+        return shim_refuse(core, "%s refused: %u bytes are no serialized state of %s", call, (unsigned)size,
+                           core->info.model), 0;
+    memcpy(&header, bytes, sizeof header);
+    shim_state_header(core, &ours, size - sizeof header);
+    if (memcmp(header.magic, ours.magic, sizeof ours.magic) || memcmp(header.token, ours.token, sizeof ours.token))
+        return shim_refuse(core, "%s refused: not a state of %s (it is of another FMU or build)", call,
+                           core->info.model), 0;
+    if (header.length != ours.length)
+        return shim_refuse(core, "%s refused: %u bytes are no serialized state of %s (its header says %u)", call,
+                           (unsigned)size, core->info.model, (unsigned)(header.length + sizeof header)), 0;
+    return 1;
+}
+
+#endif
