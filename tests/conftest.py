@@ -9,6 +9,24 @@ import pytest
 
 from dipole_fmu.build.backends import BACKENDS, FMUS_BY_NAME, build_all, fmu_path
 
+pytest_plugins = ["pytester"]  # the pytest plugin's own tests run pytest in pytest
+
+
+#: the third-party co-simulation engines a test of these modules runs (besides the tools of fmi_tool)
+_ENGINES = ("ecos", "container", "libcosim", "omsimulator")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The layers: ``external`` (a third-party tool or engine runs our FMUs), ``emulated`` (wine or
+    qemu runs a binary of another platform); ``slow`` is marked where a test is."""
+    for item in items:
+        name = item.name.lower()
+        if "fmi_tool" in getattr(item, "fixturenames", ()) or (
+                item.path.name == "test_interop.py" and any(e in name for e in _ENGINES)):
+            item.add_marker(pytest.mark.external)
+        if "hosts" in getattr(item, "fixturenames", ()) and "another_platform" in name:
+            item.add_marker(pytest.mark.emulated)
+
 
 def pytest_sessionfinish(session, exitstatus):
     session.config.dipole_exit_status = int(exitstatus)
@@ -57,6 +75,29 @@ def c_host(tmp_path_factory):
     import fmpy
     return compile_c(tmp_path_factory.mktemp("c_host") / "fmi2_host", [Path(__file__).parent / "c_host" / "fmi_host.c"],
                      "-O2", "-Wall", "-I", Path(fmpy.__file__).parent / "c-code", libs=["-ldl"])
+
+
+def cli_in_process(*args, cwd=None):
+    """``dipole-fmu ARGS`` in this process (no interpreter start-up: ~1 s a call saved), as a
+    ``subprocess.CompletedProcess`` with its exit status and what it printed; ``cwd`` is the working
+    folder meanwhile. A test of how the process itself ends (signals, exit codes of the console
+    script) runs the real command instead."""
+    import contextlib
+    import io
+    from dipole_fmu.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    before = os.getcwd()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main([str(a) for a in args])
+            except SystemExit as exc:  # argparse's usage errors and --help
+                code = exc.code if isinstance(exc.code, int) else 2
+    finally:
+        os.chdir(before)
+    return subprocess.CompletedProcess(["dipole-fmu", *map(str, args)], code, out.getvalue(), err.getvalue())
 
 
 def pythonfmu_exit_abort(completed, fmu_path):
@@ -125,36 +166,40 @@ def fmu_of_each_kind(request, fmi3_dir):
     return lambda name: fmu_path(fmi3_dir, name, backend, fmi)
 
 
-#: The offline build kit of the third-party FMI tools (read-only, beside the repository).
-FMI_CHECKERS_KIT = Path(os.environ.get("DIPOLE_FMI_CHECKERS_KIT",
-                                       Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmi-checkers"))
-FMI_TOOLS = {  # tool -> (build script of the kit, folder under the cache prefix)
-    "fmuCheck.linux64": ("build.sh", "bin"),
-    "fmusim": ("build.sh", "bin"),
-    "OMSimulator": ("build-omsimulator.sh", "omsimulator/bin"),
+#: The third-party FMI tools' sources and their build script, in the repository.
+FMI_TOOLS_DIR = Path(__file__).resolve().parents[1] / "third_party" / "fmi-tools"
+FMI_TOOLS = {  # tool -> (what build.sh builds it as, folder under the cache prefix)
+    "fmuCheck.linux64": ("checkers", "bin"),
+    "fmusim": ("checkers", "bin"),
+    "OMSimulator": ("omsimulator", "omsimulator/bin"),
 }
 
 
+def _missing(reason):
+    """Skip for a tool or source that cannot be had here, or fail where CI requires every tool."""
+    if os.environ.get("DIPOLE_REQUIRE_FMI_TOOLS"):
+        pytest.fail(reason)
+    pytest.skip(reason)
+
+
 def _fmi_tool(name):
-    """Path of a third-party FMI tool: on PATH, in the kit's cache, or built there now (cached)."""
+    """Path of a third-party FMI tool: on PATH, in the tools' cache, or built there now from the
+    sources in third_party/fmi-tools (once: the cache keeps it)."""
     found = shutil.which(name)
     if found:
         return Path(found)
     prefix = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fmi-checkers"
-    script, folder = FMI_TOOLS[name]
+    target, folder = FMI_TOOLS[name]
     path = prefix / folder / name
+    command = f"bash third_party/fmi-tools/build.sh {target}"
     built = ""
-    if not path.is_file() and (FMI_CHECKERS_KIT / script).is_file():
-        # CI (.ci/run) builds the tools before the tests; here a missing one is built now (cached)
-        r = subprocess.run(["bash", str(FMI_CHECKERS_KIT / script)], capture_output=True, text=True)
-        built = f"; the kit's build failed: {' '.join(r.stderr.split())[-300:]}" if r.returncode else ""
+    if not path.is_file():
+        r = subprocess.run(["bash", str(FMI_TOOLS_DIR / "build.sh"), target], capture_output=True, text=True)
+        built = f"; the build said: {' '.join(r.stderr.split())[-300:]}" if r.returncode else ""
     if path.is_file():
         return path
-    reason = (f"{name} is not built: run bash {FMI_CHECKERS_KIT / script} (the kit of "
-              f"../shared/tools/fmi-checkers){built}")
-    if os.environ.get("DIPOLE_REQUIRE_FMI_TOOLS"):
-        pytest.fail(reason)
-    pytest.skip(reason)
+    _missing(f"{name} could not be built here: run {command} (it needs cmake, make, gcc and g++; Debian: "
+             f"apt-get install cmake make gcc g++){built}")
 
 
 @pytest.fixture(scope="session")
@@ -177,10 +222,9 @@ def reference_fmu(tmp_path_factory, model, fmi=2):
     Reference-FMUs sources: a third-party FMU (skipped, or failed in CI, without the kit)."""
     import tarfile
     import zipfile
-    archive = next(FMI_CHECKERS_KIT.glob("Reference-FMUs-*.tar.gz"), None)
+    archive = next(FMI_TOOLS_DIR.glob("Reference-FMUs-*.tar.gz"), None)
     if archive is None:
-        reason = f"no Reference-FMUs sources in {FMI_CHECKERS_KIT}"
-        pytest.fail(reason) if os.environ.get("DIPOLE_REQUIRE_FMI_TOOLS") else pytest.skip(reason)
+        _missing(f"no Reference-FMUs sources in {FMI_TOOLS_DIR} (the repository's third_party/ is incomplete)")
     work = tmp_path_factory.mktemp(f"{model.lower()}{fmi}")
     with tarfile.open(archive) as tar:
         top = tar.getnames()[0].split("/")[0]

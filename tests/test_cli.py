@@ -2,11 +2,12 @@
 import subprocess
 import sys
 
+from conftest import cli_in_process
 from fmpy.validation import validate_fmu
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return cli_in_process(*args, cwd=cwd)
 
 
 def test_build_writes_valid_fmus(tmp_path):

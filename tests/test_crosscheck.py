@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 from fmpy.util import read_ref_opt_file
 
 from dipole_fmu.build.backends import BuiltinFmus
@@ -136,8 +137,7 @@ def test_every_shipped_scenario_matches_its_reference_trajectory(fmi3_dir, scena
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
+    return cli_in_process(*args, cwd=cwd)
 
 
 def test_a_check_runs_the_folders_own_inputs_wherever_the_folder_is(tree, tmp_path):

@@ -162,11 +162,12 @@ def _host_run(hosts, platform, scenario, master, env, fmi=2):
     order = stepping_order([c.name for c in scenario.components], scenario.connections, scenario.descriptions)
     n = round((scenario.stop_time - scenario.start_time) / scenario.step)
     text = system_description(scenario, order, dirs, master, n, platform=platform)
-    r = subprocess.run(hosts[platform if fmi == 2 else ("fmi3", platform)], input=text, capture_output=True,
-                       text=True, env=env, timeout=600)
+    command = hosts[platform if fmi == 2 else ("fmi3", platform)]
+    r = subprocess.run(command, input=text, capture_output=True, text=True, env=env, timeout=600)
     for d in dirs.values():
         shutil.rmtree(d, ignore_errors=True)
-    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.returncode == 0, (f"{' '.join(map(str, command))} exited {r.returncode}; stdout "
+                               f"({len(r.stdout)} characters) ends {r.stdout[-500:]!r}; stderr {r.stderr[-2000:]!r}")
     return np.array([[float(x) for x in line.split(",")] for line in r.stdout.splitlines()])
 
 

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 import dipole_fmu
 from dipole_fmu.scenario import SCENARIO_DIR
@@ -15,8 +16,7 @@ from dipole_fmu.sim.results import ResultWriter, read_results
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd)
+    return cli_in_process(*args, cwd=cwd)
 
 
 def _long_fig3(tmp_path, stop_time):

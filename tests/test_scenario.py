@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import cli_in_process
 
 from dipole_fmu.scenario import SCENARIO_DIR, ScenarioError, load_scenario
 
@@ -12,7 +13,7 @@ FIG3 = (SCENARIO_DIR / "fig3_unicycle.toml").read_text()
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return cli_in_process(*args, cwd=cwd)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -244,7 +245,7 @@ def test_fmu_failing_to_instantiate_leaves_the_previous_results_untouched(fmu_di
     out = tmp_path / "o"
     r = _cli("run", "fig3_unicycle", "--stop-time", "0.5", "--out", str(out), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.suffix in (".csv", ".json")}
-    from conftest import edited_fmu
+    from conftest import cli_in_process, edited_fmu
     # its script module does not exist: the shim refuses to instantiate (pythonfmu's binary crashed)
     broken = edited_fmu(fmu_dir / "UnicyclePlant.fmu", tmp_path / "Broken.fmu", lambda name, data: (
         b"no_such_module" if name == "resources/slavemodule.txt" else data))

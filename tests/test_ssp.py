@@ -6,6 +6,7 @@ import sys
 import zipfile
 
 import pytest
+from conftest import cli_in_process
 
 from dipole_fmu.scenario import ScenarioError, find_scenario, load_scenario
 from dipole_fmu.scenario.ssp import MAX_SSD_BYTES, SSD, export_ssp, read_ssp
@@ -32,7 +33,7 @@ def rewritten(ssp, target, edit_ssd=lambda text: text, extra=None, drop=()):
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return cli_in_process(*args, cwd=cwd)
 
 
 @pytest.mark.parametrize("source", ["../../UnicyclePlant.fmu", "/tmp/UnicyclePlant.fmu", "resources/../../x.fmu"])

@@ -20,25 +20,18 @@ def _readme_example():
     return block
 
 
-def _pytest(folder, *args, env=None):
-    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args], cwd=folder,
-                          capture_output=True, text=True, env=env, timeout=900)
-
-
-def test_a_users_test_file_passes_and_a_changed_gain_fails_naming_the_variable_and_time(fmi3_dir, tmp_path):
+def test_a_users_test_file_passes_and_a_changed_gain_fails_naming_the_variable_and_time(fmi3_dir, tmp_path, pytester):
     assert _readme_example() == EXAMPLE.read_text()  # the README shows the file a user copies
     reference = run_cosim("fig3_unicycle", fmi3_dir, tmp_path / "reference", backend="native")
-    folder = tmp_path / "user"
-    folder.mkdir()
-    (folder / "fig3_reference.csv").write_bytes((reference.out_dir / "results.csv").read_bytes())
-    (folder / "test_my_loop.py").write_text(_readme_example())
-    r = _pytest(folder)
-    assert r.returncode == 0 and "3 passed" in r.stdout, r.stdout[-3000:] + r.stderr[-2000:]
-    (folder / "test_my_loop.py").write_text(_readme_example().replace("GAIN = 1.0 ", "GAIN = 1.2 "))
-    r = _pytest(folder)
-    assert r.returncode == 1 and "2 failed, 1 passed" in r.stdout, r.stdout[-3000:]
-    assert "CosimAssertionError: controller.u2 leaves the band at t=0: 1.4785624610257" in r.stdout
-    assert "also outside: plant.x (from t=0.001)" in r.stdout
+    pytester.path.joinpath("fig3_reference.csv").write_bytes((reference.out_dir / "results.csv").read_bytes())
+    pytester.makepyfile(test_my_loop=_readme_example())
+    result = pytester.runpytest("-q", "-p", "no:cacheprovider")
+    result.assert_outcomes(passed=3)
+    pytester.makepyfile(test_my_loop=_readme_example().replace("GAIN = 1.0 ", "GAIN = 1.2 "))
+    result = pytester.runpytest("-q", "-p", "no:cacheprovider")
+    result.assert_outcomes(passed=1, failed=2)
+    result.stdout.fnmatch_lines(["*CosimAssertionError: controller.u2 leaves the band at t=0: 1.4785624610257*",
+                                 "*also outside: plant.x (from t=0.001)*"])
 
 
 def test_the_plugin_is_loaded_and_imports_nothing_heavy():
@@ -51,18 +44,20 @@ def test_the_plugin_is_loaded_and_imports_nothing_heavy():
     assert [e.value for e in entry_points(group="pytest11") if e.name == "dipole_fmu"] == ["dipole_fmu.pytest_plugin"]
 
 
-def test_without_a_c_compiler_the_fixtures_skip_with_that_reason(tmp_path):
-    (tmp_path / "test_x.py").write_text("def test_loop(cosim):\n    cosim('fig3_unicycle')\n")
-    r = _pytest(tmp_path, "-rs", env={"PATH": str(tmp_path / "no-bin"), "HOME": str(tmp_path)})
-    assert r.returncode == 0 and "1 skipped" in r.stdout, r.stdout + r.stderr
-    assert "no C compiler (gcc or cc) here" in r.stdout
+def test_without_a_c_compiler_the_fixtures_skip_with_that_reason(pytester, monkeypatch):
+    pytester.makepyfile(test_x="def test_loop(cosim):\n    cosim('fig3_unicycle')\n")
+    monkeypatch.setenv("PATH", str(pytester.path / "no-bin"))
+    result = pytester.runpytest("-rs", "-p", "no:cacheprovider")
+    result.assert_outcomes(skipped=1)
+    result.stdout.fnmatch_lines(["*no C compiler (gcc or cc) here*"])
 
 
-def test_a_bad_marker_is_a_usage_error(tmp_path):
-    (tmp_path / "test_x.py").write_text("import pytest\n@pytest.mark.dipole_fmu(backend='rust')\n"
-                                        "def test_loop(dipole_fmus):\n    pass\n")
-    r = _pytest(tmp_path)
-    assert r.returncode != 0 and "the backend is one of python, native" in r.stdout + r.stderr
+def test_a_bad_marker_is_a_usage_error(pytester):
+    pytester.makepyfile(test_x="import pytest\n@pytest.mark.dipole_fmu(backend='rust')\n"
+                               "def test_loop(dipole_fmus):\n    pass\n")
+    result = pytester.runpytest("-p", "no:cacheprovider")
+    assert result.ret != 0
+    assert "the backend is one of python, native" in result.stdout.str() + result.stderr.str()
 
 
 def _results(time, **columns):
