@@ -39,6 +39,9 @@ def pytest_unconfigure(config):
     # behaviour"): leave with pytest's own exit status instead.
     status = getattr(config, "dipole_exit_status", None)
     if status is not None:
+        for module in ("dipole_fmu.scenario.ssp", "dipole_fmu.sim.loaded"):  # atexit does not run after os._exit
+            if module in sys.modules:
+                sys.modules[module].remove_extractions()  # the FMUs this process unpacked
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(status)

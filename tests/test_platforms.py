@@ -175,7 +175,13 @@ def _host_run(hosts, platform, scenario, master, env, fmi=2):
 def wine_env(tmp_path_factory):
     """A wine prefix of the test session (made once: wine's first start takes seconds)."""
     prefix = tmp_path_factory.mktemp("wineprefix")
-    return {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
+    env = {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
+    yield env
+    # a prefix is some 700 MB: not left behind (its wineserver ended first)
+    server = shutil.which("wineserver") or "/usr/lib/wine/wineserver"
+    if Path(server).is_file():
+        subprocess.run([server, "-k"], env=env, capture_output=True, timeout=60)
+    shutil.rmtree(prefix, ignore_errors=True)
 
 
 @pytest.mark.parametrize("platform", ["win64", "aarch64-linux"])
