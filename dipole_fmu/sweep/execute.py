@@ -393,6 +393,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
                     bar.update(len(rows))
                 return True
 
+            failed_futures = []
             queue = as_completed([submit(b) for b in batches])
             # the client waits in short sleeps, not in Dask's blocking iteration: a signal is seen at once
             while not stop and not queue.is_empty():
@@ -400,6 +401,10 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
                     time.sleep(0.02)
                     continue
                 for future in queue.next_batch(block=False):
+                    if future.status != "finished":
+                        # held to the end: releasing a failed task while its points run again made Dask
+                        # cancel them now and then ("cancelled", no exception)
+                        failed_futures.append(future)
                     finished(future)
             if stop:
                 # every point whose result reached the client is written; the rest is computed on resume
