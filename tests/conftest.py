@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from dipole_fmu.build.backends import BACKENDS, FMUS_BY_NAME, build_all, fmu_path
+from dipole_fmu.build.platforms import HOST_PLATFORM
 
 pytest_plugins = ["pytester"]  # the pytest plugin's own tests run pytest in pytest
 
@@ -18,7 +19,8 @@ _ENGINES = ("ecos", "container", "libcosim", "omsimulator")
 
 def pytest_collection_modifyitems(config, items):
     """The layers: ``external`` (a third-party tool or engine runs our FMUs), ``emulated`` (wine or
-    qemu runs a binary of another platform); ``slow`` is marked where a test is."""
+    qemu runs a binary of another platform); ``slow``: the tests of the cross-built binaries, and
+    where a test is marked (over ~5 s)."""
     for item in items:
         name = item.name.lower()
         if "fmi_tool" in getattr(item, "fixturenames", ()) or (
@@ -26,6 +28,8 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.external)
         if "hosts" in getattr(item, "fixturenames", ()) and "another_platform" in name:
             item.add_marker(pytest.mark.emulated)
+        if "cross_dir" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -47,13 +51,19 @@ def pytest_unconfigure(config):
         os._exit(status)
 
 
+def _build_fmus(out, fmi, platforms):
+    """Every FMU of both backends and FMI version ``fmi`` (the test-support ones included) under
+    ``out``, the native ones for ``platforms`` (None: every platform whose toolchain is here)."""
+    build_all(out, list(FMUS_BY_NAME), "python", fmi=fmi)
+    build_all(out, list(FMUS_BY_NAME), "native", platforms, fmi=fmi)
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
-    """Directory with every FMU of both backends, freshly built (the test-support one included):
-    pythonfmu ones in it, native ones in its native/ subfolder."""
+    """Directory with every FMI 2.0 FMU of both backends, freshly built for this machine's platform
+    (the test-support ones included): pythonfmu ones in it, native ones in its native/ subfolder."""
     out = tmp_path_factory.mktemp("fmus")
-    for backend in BACKENDS:
-        build_all(out, list(FMUS_BY_NAME), backend)
+    _build_fmus(out, 2, [HOST_PLATFORM[2]])
     return out
 
 
@@ -157,9 +167,19 @@ def fmu_of_each_backend(request, fmu_dir):
 @pytest.fixture(scope="session")
 def fmi3_dir(fmu_dir):
     """``fmu_dir`` with the FMI 3.0 FMUs of both backends built too (under ``fmi3/``)."""
-    for backend in BACKENDS:
-        build_all(fmu_dir, list(FMUS_BY_NAME), backend, fmi=3)
+    _build_fmus(fmu_dir, 3, [HOST_PLATFORM[3]])
     return fmu_dir
+
+
+@pytest.fixture(scope="session")
+def cross_dir(tmp_path_factory):
+    """Like ``fmi3_dir``, the native FMUs with a binary for every platform whose toolchain is here
+    (what is shipped): for the tests of the other platforms' binaries (marked ``slow``: the cross
+    builds take most of a minute)."""
+    out = tmp_path_factory.mktemp("cross")
+    for fmi in (2, 3):
+        _build_fmus(out, fmi, None)
+    return out
 
 
 @pytest.fixture(scope="module", params=[(b, v) for v in (2, 3) for b in BACKENDS], ids=lambda p: f"{p[0]}-fmi{p[1]}")
@@ -210,6 +230,20 @@ def fmi_tool():
     """``fmi_tool(name)``: path of fmuCheck.linux64, fmusim or OMSimulator (skips if unavailable,
     fails instead when DIPOLE_REQUIRE_FMI_TOOLS is set, as in CI)."""
     return _fmi_tool
+
+
+@pytest.fixture
+def saved_figures(monkeypatch):
+    """The matplotlib figures this test's code saves, by file name (still written): what a test of
+    a figure's content reads, instead of judging the PNG's size."""
+    from matplotlib.figure import Figure
+    saved, savefig = {}, Figure.savefig
+
+    def recording(self, fname, *args, **kwargs):
+        saved[Path(fname).name] = self
+        return savefig(self, fname, *args, **kwargs)
+    monkeypatch.setattr(Figure, "savefig", recording)
+    return saved
 
 
 @pytest.fixture(autouse=True)

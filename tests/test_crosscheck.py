@@ -22,16 +22,24 @@ SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 @pytest.fixture(scope="module")
 def tree(fmi3_dir, tmp_path_factory):
+    """The tree of the FMUs built for this platform."""
     out = tmp_path_factory.mktemp("crosscheck")
     return out, write_tree(out, BuiltinFmus(fmi3_dir))
+
+
+@pytest.fixture(scope="module")
+def shipped_tree(cross_dir, tmp_path_factory):
+    """The tree of the FMUs as shipped: every platform's binary in the native ones."""
+    out = tmp_path_factory.mktemp("crosscheck-shipped")
+    return out, write_tree(out, BuiltinFmus(cross_dir))
 
 
 def _folder(entries, backend, platform, fmi=2):
     return [e for e in entries if e.backend == backend and e.platform == platform and e.fmi == fmi]
 
 
-def test_the_tree_has_every_shipped_fmu_for_every_platform_in_its_place(tree):
-    out, entries = tree
+def test_the_tree_has_every_shipped_fmu_for_every_platform_in_its_place(shipped_tree):
+    out, entries = shipped_tree
     models = {"DipoleUnicycleController", "UnicyclePlant", "DipoleBrockettController", "BrockettPlant",
               "PolarUnicycleController"}
     for backend, platforms in (("native", ("linux64", "win64", "darwin64", "aarch64-linux")), ("python", ("linux64",))):

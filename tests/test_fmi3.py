@@ -70,10 +70,8 @@ def test_an_fmi3_fmu_declares_what_the_fmi2_one_declares(fmi3_dir, backend, name
     assert _structure(three) == _structure(two)  # the same dependencies (FMI 3.0 by value reference)
     with zipfile.ZipFile(path) as z:
         names = z.namelist()
+    assert f"binaries/x86_64-linux/{name}.so" in names  # (every other tuple: test_platforms)
     if backend == "native":
-        tuples = {"x86_64-linux": ".so", "aarch64-linux": ".so", "x86_64-windows": ".dll", "x86_64-darwin": ".dylib",
-                  "aarch64-darwin": ".dylib"}
-        assert {n for n in names if n.startswith("binaries/")} == {f"binaries/{t}/{name}{s}" for t, s in tuples.items()}
         with zipfile.ZipFile(path) as z:  # the sources a user on another platform compiles
             build = ET.fromstring(z.read("sources/buildDescription.xml"))
         listed = [f.get("name") for f in build.iter("SourceFile")]

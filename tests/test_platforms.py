@@ -15,6 +15,7 @@ from fmpy import extract
 from fmpy.validation import validate_fmu
 
 from conftest import compile_c
+from dipole_fmu.build.backends import fmu_path
 from dipole_fmu.build.platforms import PLATFORMS, llvm_lipo
 from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 from test_native import FMI2_FUNCTIONS, NAMES
@@ -36,18 +37,29 @@ def _require(platform, runner=True, why=None):
         pytest.skip(f"{platform}: {reason}")
 
 
+@pytest.fixture(scope="session")
+def cross_fmu(cross_dir):
+    """Path of a native FMI 2.0 FMU with every platform's binary, by model name."""
+    return lambda name: fmu_path(cross_dir, name, "native")
+
+
 def _members(path):
     with zipfile.ZipFile(path) as z:
         return sorted(n for n in z.namelist() if n.startswith("binaries/"))
 
 
-def test_every_platform_is_built_into_the_fmus_of_its_kind(native_fmu):
+def test_every_platform_is_built_into_the_fmus_of_its_kind(cross_dir, cross_fmu):
     _require("win64"), _require("darwin64"), _require("aarch64-linux")
     for name in NAMES:
-        assert _members(native_fmu(name)) == [f"binaries/darwin64/{name}.dylib", f"binaries/linux64/{name}.so",
+        assert _members(cross_fmu(name)) == [f"binaries/darwin64/{name}.dylib", f"binaries/linux64/{name}.so",
                                               f"binaries/win64/{name}.dll"]
-        arm = native_fmu(name).parent / "aarch64-linux" / f"{name}.fmu"
+        arm = cross_fmu(name).parent / "aarch64-linux" / f"{name}.fmu"
         assert _members(arm) == [f"binaries/linux64/{name}.so"] and validate_fmu(str(arm)) == []
+        # FMI 3.0 names a platform by its tuple: one FMU holds them all
+        tuples = {"aarch64-darwin": ".dylib", "aarch64-linux": ".so", "x86_64-darwin": ".dylib", "x86_64-linux": ".so",
+                  "x86_64-windows": ".dll"}
+        assert _members(fmu_path(cross_dir, name, "native", fmi=3)) == [f"binaries/{t}/{name}{s}"
+                                                                        for t, s in sorted(tuples.items())]
 
 
 def test_a_missing_toolchain_is_skipped_by_default_and_fatal_when_asked_for(tmp_path):
@@ -77,17 +89,17 @@ def test_a_missing_toolchain_is_skipped_by_default_and_fatal_when_asked_for(tmp_
     assert not (tmp_path / "p").exists() or not list((tmp_path / "p").rglob("*.fmu"))
 
 
-def _binary(native_fmu, name, platform, tmp_path):
+def _binary(cross_fmu, name, platform, tmp_path):
     p = PLATFORMS[platform]
-    path = native_fmu(name) if not p.separate else native_fmu(name).parent / platform / f"{name}.fmu"
+    path = cross_fmu(name) if not p.separate else cross_fmu(name).parent / platform / f"{name}.fmu"
     with zipfile.ZipFile(path) as z:
         return z.extract(f"binaries/{p.folder}/{name}{p.suffix}", tmp_path)
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_win64_dll_needs_only_windows_own_libraries_and_exports_only_fmi(native_fmu, name, tmp_path):
+def test_win64_dll_needs_only_windows_own_libraries_and_exports_only_fmi(cross_fmu, name, tmp_path):
     _require("win64")
-    dump = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", _binary(native_fmu, name, "win64", tmp_path)],
+    dump = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", _binary(cross_fmu, name, "win64", tmp_path)],
                           capture_output=True, text=True, check=True).stdout
     dlls = {line.split("DLL Name:")[1].strip() for line in dump.splitlines() if "DLL Name:" in line}
     assert dlls <= {"KERNEL32.dll", "msvcrt.dll"}, dlls
@@ -96,9 +108,9 @@ def test_win64_dll_needs_only_windows_own_libraries_and_exports_only_fmi(native_
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_darwin64_binary_is_universal_and_exports_only_fmi(native_fmu, name, tmp_path):
+def test_darwin64_binary_is_universal_and_exports_only_fmi(cross_fmu, name, tmp_path):
     _require("darwin64")
-    binary = _binary(native_fmu, name, "darwin64", tmp_path)
+    binary = _binary(cross_fmu, name, "darwin64", tmp_path)
     info = subprocess.run([llvm_lipo(), "-info", binary], capture_output=True, text=True, check=True).stdout
     assert info.split(":")[-1].split() == ["x86_64", "arm64"]
     nm = llvm_lipo().replace("llvm-lipo", "llvm-nm")
@@ -115,9 +127,9 @@ def test_darwin64_binary_is_universal_and_exports_only_fmi(native_fmu, name, tmp
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_aarch64_binary_is_an_aarch64_elf_needing_libc_and_libm(native_fmu, name, tmp_path):
+def test_aarch64_binary_is_an_aarch64_elf_needing_libc_and_libm(cross_fmu, name, tmp_path):
     _require("aarch64-linux")
-    binary = _binary(native_fmu, name, "aarch64-linux", tmp_path)
+    binary = _binary(cross_fmu, name, "aarch64-linux", tmp_path)
     header = subprocess.run(["readelf", "-h", "-d", binary], capture_output=True, text=True, check=True).stdout
     assert "AArch64" in header
     needed = {line.split("[")[1].rstrip("]") for line in header.splitlines() if "(NEEDED)" in line}
@@ -154,6 +166,7 @@ def hosts(tmp_path_factory):
 
 
 def _host_run(hosts, platform, scenario, master, env, fmi=2):
+    import tempfile
     from dipole_fmu.interop.native_host import system_description
     from dipole_fmu.sim.system import stepping_order
     separate = fmi == 2 and PLATFORMS[platform].separate
@@ -163,36 +176,54 @@ def _host_run(hosts, platform, scenario, master, env, fmi=2):
     n = round((scenario.stop_time - scenario.start_time) / scenario.step)
     text = system_description(scenario, order, dirs, master, n, platform=platform)
     command = hosts[platform if fmi == 2 else ("fmi3", platform)]
-    r = subprocess.run(command, input=text, capture_output=True, text=True, env=env, timeout=600)
+    # output into files, not pipes: a process wine starts beside the host (its services) may hold a
+    # pipe open after the host ended, and a reader of the pipe would wait for it
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        r = subprocess.run(command, input=text.encode(), stdout=out, stderr=err, env=env, timeout=600)
+        stdout, stderr = (f.seek(0) or f.read().decode(errors="replace") for f in (out, err))
     for d in dirs.values():
         shutil.rmtree(d, ignore_errors=True)
     assert r.returncode == 0, (f"{' '.join(map(str, command))} exited {r.returncode}; stdout "
-                               f"({len(r.stdout)} characters) ends {r.stdout[-500:]!r}; stderr {r.stderr[-2000:]!r}")
-    return np.array([[float(x) for x in line.split(",")] for line in r.stdout.splitlines()])
+                               f"({len(stdout)} characters) ends {stdout[-500:]!r}; stderr {stderr[-2000:]!r}")
+    return np.array([[float(x) for x in line.split(",")] for line in stdout.splitlines()])
+
+
+def _wineserver():
+    return shutil.which("wineserver") or ("/usr/lib/wine/wineserver" if Path("/usr/lib/wine/wineserver").is_file()
+                                          else None)
 
 
 @pytest.fixture(scope="session")
 def wine_env(tmp_path_factory):
-    """A wine prefix of the test session (made once: wine's first start takes seconds)."""
+    """A wine prefix of the test session, made before any test runs in it, and one wineserver kept
+    running for the session: a test's wine starts no server and builds no prefix (under load, a
+    wine started while the previous one's server was ending or the prefix was being made exited 1)."""
     prefix = tmp_path_factory.mktemp("wineprefix")
     env = {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
-    yield env
-    # a prefix is some 700 MB: not left behind (its wineserver ended first)
-    server = shutil.which("wineserver") or "/usr/lib/wine/wineserver"
-    if Path(server).is_file():
-        subprocess.run([server, "-k"], env=env, capture_output=True, timeout=60)
-    shutil.rmtree(prefix, ignore_errors=True)
+    server = _wineserver()
+    if WINE is None or server is None:
+        yield env  # (the tests that need wine skip)
+        return
+    quiet = {"stdin": subprocess.DEVNULL, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    subprocess.run([server, "--persistent"], env=env, check=True, timeout=60, **quiet)  # (it detaches)
+    try:
+        subprocess.run([WINE, "wineboot", "--init"], env=env, check=True, timeout=600, **quiet)
+        yield env
+    finally:
+        # a prefix is some 700 MB: not left behind (its wineserver, and what runs in it, ended first)
+        subprocess.run([server, "--kill"], env=env, timeout=60, **quiet)
+        shutil.rmtree(prefix, ignore_errors=True)
 
 
 @pytest.mark.parametrize("platform", ["win64", "aarch64-linux"])
 @pytest.mark.parametrize("master", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("scenario_name", SHIPPED)
-def test_closed_loop_on_another_platform_matches_linux64(fmu_dir, hosts, wine_env, platform, master, scenario_name):
+def test_closed_loop_on_another_platform_matches_linux64(cross_dir, hosts, wine_env, platform, master, scenario_name):
     _require(platform)
     if platform not in hosts:
         _require(platform, runner=False, why="no wine or qemu-user here (Debian: apt-get install wine64 "
                                              "qemu-user-static)")
-    scenario = load_scenario(find_scenario(scenario_name), fmu_dir, backend="native")
+    scenario = load_scenario(find_scenario(scenario_name), cross_dir, backend="native")
     here = _host_run(hosts, "linux64", scenario, master, {})
     there = _host_run(hosts, platform, scenario, master, wine_env if platform == "win64" else {})
     assert there.shape == here.shape and np.array_equal(there[:, 0], here[:, 0])
@@ -206,16 +237,16 @@ def test_closed_loop_on_another_platform_matches_linux64(fmu_dir, hosts, wine_en
 @pytest.mark.parametrize("platform", ["x86_64-windows", "aarch64-linux"])
 @pytest.mark.parametrize("master", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("scenario_name", SHIPPED)
-def test_fmi3_closed_loop_on_another_platform_matches_x86_64_linux(fmi3_dir, hosts, wine_env, platform, master,
+def test_fmi3_closed_loop_on_another_platform_matches_x86_64_linux(cross_dir, hosts, wine_env, platform, master,
                                                                     scenario_name):
     _require("win64" if platform == "x86_64-windows" else platform)
     if ("fmi3", platform) not in hosts:
         _require(platform, runner=False, why="no wine or qemu-user here (Debian: apt-get install wine64 "
                                              "qemu-user-static)")
-    scenario = load_scenario(find_scenario(scenario_name), fmi3_dir, backend="native", fmi=3)
+    scenario = load_scenario(find_scenario(scenario_name), cross_dir, backend="native", fmi=3)
     here = _host_run(hosts, "x86_64-linux", scenario, master, {}, fmi=3)
     there = _host_run(hosts, platform, scenario, master, wine_env if platform == "x86_64-windows" else {}, fmi=3)
-    two = _host_run(hosts, "linux64", load_scenario(find_scenario(scenario_name), fmi3_dir, backend="native"),
+    two = _host_run(hosts, "linux64", load_scenario(find_scenario(scenario_name), cross_dir, backend="native"),
                     master, {})
     assert np.array_equal(here, two)  # the FMI 3.0 binary here runs the FMI 2.0 one's trajectory, bit for bit
     assert there.shape == here.shape and np.array_equal(there[:, 0], here[:, 0])
@@ -232,10 +263,10 @@ def _fmi3_functions():
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_every_fmi3_binary_exports_only_fmi3_and_needs_only_its_platforms_libraries(fmi3_dir, name, tmp_path):
+def test_every_fmi3_binary_exports_only_fmi3_and_needs_only_its_platforms_libraries(cross_dir, name, tmp_path):
     for platform in ("win64", "darwin64", "aarch64-linux"):
         _require(platform)
-    with zipfile.ZipFile(fmi3_dir / "fmi3" / "native" / f"{name}.fmu") as z:
+    with zipfile.ZipFile(cross_dir / "fmi3" / "native" / f"{name}.fmu") as z:
         z.extractall(tmp_path)
     binaries, functions = tmp_path / "binaries", _fmi3_functions()
     for folder in ("x86_64-linux", "aarch64-linux"):

@@ -34,7 +34,7 @@ def test_csv_and_parquet_hold_the_same_run(fmu_dir, tmp_path, backend):
     for fmt in ("csv", "parquet"):
         r = _cli("run", "fig3_unicycle", "--backend", backend, "--format", fmt, "--out", tmp_path / fmt,
                  "--fmu-dir", fmu_dir, "--stop-time", 3.0, cwd=tmp_path)
-        assert r.returncode in (0, 3), r.stderr
+        assert r.returncode == 3, r.stderr
         runs[fmt] = read_results(tmp_path / fmt / f"results.{fmt}"), json.loads((tmp_path / fmt / "summary.json").read_text())
     (csv, s_csv), (parquet, s_parquet) = runs["csv"], runs["parquet"]
     assert not (tmp_path / "parquet" / "results.csv").exists()
@@ -53,7 +53,7 @@ def test_a_run_into_a_folder_replaces_the_other_formats_result(fmu_dir, tmp_path
     out = tmp_path / "o"
     for fmt in ("parquet", "csv", "parquet"):
         assert _cli("run", "fig3_unicycle", "--backend", "native", "--format", fmt, "--out", out, "--fmu-dir", fmu_dir,
-                    "--stop-time", 0.5, cwd=tmp_path).returncode in (0, 3)
+                    "--stop-time", 0.5, cwd=tmp_path).returncode == 3
     assert (out / "results.parquet").is_dir() and not (out / "results.csv").exists()
     assert [p.name for p in (out / "results.parquet").iterdir()] == ["part-000000.parquet"]
 

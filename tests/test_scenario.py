@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from conftest import cli_in_process
 
@@ -70,7 +71,7 @@ def test_set_checks_the_combination_once_all_values_are_applied(fmu_dir, tmp_pat
     args = [a for item in sets for a in ("--set", item)]
     r = _cli("run", "fig7_brockett", *args, "--stop-time", "1", "--out", str(tmp_path / "o"),
              "--fmu-dir", str(fmu_dir), cwd=tmp_path)
-    assert r.returncode in (0, 3), r.stderr
+    assert r.returncode == 3, r.stderr
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["parameters"]["controller"]["k"] == 2.0 and s["parameters"]["controller"]["k1"] == 0.5
 
@@ -84,7 +85,7 @@ def test_set_can_complete_an_invalid_combination_of_the_file(fmu_dir, tmp_path):
     assert bad.returncode == 2 and f"{path}: components.controller.parameters" in bad.stderr, bad.stderr
     r = _cli("run", str(path), "--set", "controller.k1=0.5", "--stop-time", "1", "--out", str(tmp_path / "o"),
              "--fmu-dir", str(fmu_dir), cwd=tmp_path)
-    assert r.returncode in (0, 3), r.stderr
+    assert r.returncode == 3, r.stderr
 
 
 def test_set_of_an_invalid_combination_names_every_value(fmu_dir, tmp_path):
@@ -155,17 +156,27 @@ def test_malformed_scenarios_give_one_readable_line(fmu_dir, tmp_path, text, mes
 
 
 @pytest.mark.parametrize("name", ["fig7_brockett", "brockett_x1_zero", "unicycle_goal_pose"])
-def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path, name):
+def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path, name, saved_figures):
     # x1_zero and goal_pose switch branch: the reference must go through the switches
     r = _cli("run", name, "--reference", "--stop-time", "5", "--out", str(tmp_path / "o"),
              "--fmu-dir", str(fmu_dir), cwd=tmp_path)
-    assert r.returncode in (0, 3), r.stderr
+    assert r.returncode == 3 and "goal not reached within 5 s" in r.stderr, r.stderr
     assert "warning" not in r.stderr, r.stderr  # figures not written would say so
     assert sorted(p.name for p in (tmp_path / "o").glob("*.png")) == ["path.png", "states.png", "u2_branch.png"]
+    assert sorted(saved_figures) == ["path.png", "states.png", "u2_branch.png"]
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert "controller.u2" in summary["reference"]["controller"]["max_deviation"]
+    deviation = summary["reference"]["controller"]["max_deviation"]
     assert "max deviation from the continuous reference (controller)" in r.stdout
-    # what the figures show is tested in test_plots.py
+    # every state panel and the u2 panel draw the co-simulation and the reference the summary measured
+    panels = [ax for ax in saved_figures["states.png"].axes + saved_figures["u2_branch.png"].axes[:1]]
+    steps = summary["steps"]
+    for ax, column in zip(panels, [*(c for c in deviation if c.startswith("plant.")), "controller.u2"]):
+        cosim, reference = ax.get_lines()
+        assert reference.get_label() == "continuous reference" and reference.get_linestyle() == "--"
+        assert np.array_equal(cosim.get_xdata(), reference.get_xdata()) and len(cosim.get_xdata()) == steps + 1
+        assert np.max(np.abs(cosim.get_ydata() - reference.get_ydata())) == deviation[column], column
+    branch = saved_figures["u2_branch.png"].axes[1].get_lines()[0].get_ydata()
+    assert (len(set(branch)) > 1) == (name != "fig7_brockett")  # the runs that switch branch, drawn so
 
 
 @pytest.mark.parametrize("mode,status", [(1, "fmi2Warning"), (2, "fmi2Discard"), (4, "fmi2Fatal")])
@@ -431,9 +442,10 @@ def test_output_files_get_the_usual_mode(fmu_dir, tmp_path):
     import os
     import stat
     r = subprocess.run(["sh", "-c", f"umask 022 && {sys.executable} -m dipole_fmu.cli run fig3_unicycle --stop-time 0.2"
-                        f" --out {tmp_path / 'o'} --fmu-dir {fmu_dir}; {sys.executable} -m dipole_fmu.cli export-ssp"
-                        f" fig3_unicycle -o {tmp_path / 'x.ssp'} --fmu-dir {fmu_dir}"], capture_output=True, text=True)
-    assert r.returncode in (0, 3), r.stderr
+                        f" --out {tmp_path / 'o'} --fmu-dir {fmu_dir}; run=$?; {sys.executable} -m dipole_fmu.cli"
+                        f" export-ssp fig3_unicycle -o {tmp_path / 'x.ssp'} --fmu-dir {fmu_dir}; echo $run $?"],
+                       capture_output=True, text=True)
+    assert r.stdout.splitlines()[-1] == "3 0", r.stderr  # the run is too short to reach the goal
     for path in (tmp_path / "o" / "summary.json", tmp_path / "x.ssp", tmp_path / "o" / "results.csv"):
         assert stat.S_IMODE(os.stat(path).st_mode) == 0o644, path
 
@@ -450,7 +462,7 @@ def test_output_interval_decimates_the_csv_and_the_summary_sees_every_step(fmu_d
     path.write_text(FIG3.replace("[output]\n", "[output]\ninterval = 0.05\n").replace("stop_time = 30.0", "stop_time = 1.0"))
     r = _cli("run", str(path), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), "--backend", "native",
              cwd=tmp_path)
-    assert r.returncode in (0, 3), r.stderr
+    assert r.returncode == 3, r.stderr
     rows = (tmp_path / "o" / "results.csv").read_text().splitlines()[1:]
     times = [float(row.split(",")[0]) for row in rows]
     assert times == pytest.approx([0.05 * k for k in range(21)], abs=1e-12) and len(times) == 21
@@ -477,12 +489,12 @@ def test_output_format_from_the_file_and_a_bad_one_named(fmu_dir, tmp_path):
                                                                                        "stop_time = 0.5"))
     r = _cli("run", str(path), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), "--backend", "native",
              cwd=tmp_path)
-    assert r.returncode in (0, 3), r.stderr
+    assert r.returncode == 3, r.stderr
     assert (tmp_path / "o" / "results.parquet" / "part-000000.parquet").is_file()
     assert not (tmp_path / "o" / "results.csv").exists()
     r = _cli("run", str(path), "--out", str(tmp_path / "c"), "--fmu-dir", str(fmu_dir), "--backend", "native",
              "--format", "csv", cwd=tmp_path)  # the command line's format wins
-    assert r.returncode in (0, 3) and (tmp_path / "c" / "results.csv").is_file()
+    assert r.returncode == 3 and (tmp_path / "c" / "results.csv").is_file()
     bad = tmp_path / "bad.toml"
     bad.write_text(FIG3.replace("[output]\n", '[output]\nformat = "hdf5"\n'))
     r = _cli("run", str(bad), "--fmu-dir", str(fmu_dir), cwd=tmp_path)

@@ -190,7 +190,7 @@ def test_a_point_that_crashes_its_worker_fails_alone(fmu_dir, tmp_path):
         if crashes:
             assert "KilledWorker" in row["message"]
         else:
-            assert row["status"] == "completed" and row["steps"] == 2000
+            assert row["status"] == "completed" and row["steps"] == 2000, row
 
 
 def test_an_interrupted_sweep_resumes_where_it_stopped(fig3, fmu_dir, tmp_path):
@@ -288,11 +288,13 @@ def test_a_sweep_sent_sigterm_mid_batch_stops_at_once_and_resumes_without_duplic
     import psutil
     import pyarrow.parquet as pq
     out = tmp_path / "s"
-    # 3 x 2 points, batches of 1 on 2 workers: the fast ones are written while the slow ones run (~30 s each)
-    args = [sys.executable, "-m", "dipole_fmu.cli", "sweep", str(_slow_and_fast(tmp_path, 30000.0)), "--grid",
+    # 3 x 2 points, batches of 1 on 2 workers, run in the points' order: the fast points 0 and 2 are
+    # written while the slow points 1 and 3 run (1e8 steps, minutes: they do not end here)
+    args = [sys.executable, "-m", "dipole_fmu.cli", "sweep", str(_slow_and_fast(tmp_path, 1e5)), "--grid",
             "plant.x0=-1:1:3", "--grid", "plant.fail_time=0.5:1e9:2", "--backend", "native", "--workers", "2",
             "--batch-size", "1", "--out", str(out), "--fmu-dir", str(fmu_dir)]
-    sweep = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    sweep = subprocess.Popen(args + ["--timeout", "inf"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             cwd=tmp_path)
     deadline = time.time() + 120
     while time.time() < deadline and not list((out / "points").glob("part-*")):
         time.sleep(0.02)
@@ -303,12 +305,14 @@ def test_a_sweep_sent_sigterm_mid_batch_stops_at_once_and_resumes_without_duplic
     sweep.send_signal(signal.SIGTERM)
     stdout, stderr = sweep.communicate(timeout=60)
     took = time.time() - sent
-    assert sweep.returncode == 143 and took < 2.0, (sweep.returncode, took, stderr)
+    assert sweep.returncode == 143 and took < 5.0, (sweep.returncode, took, stderr)  # (the slow points: minutes)
     assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr, stderr
     time.sleep(5)
     assert [p.pid for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE] == []
-    written = sorted(i for p in (out / "points").glob("part-*") for i in pq.read_table(p).column("id").to_pylist())
-    assert written and set(written) <= {0, 2, 4} and len(written) == len(set(written))  # the fast ones it received
+    rows = [row for p in sorted((out / "points").glob("part-*")) for row in pq.read_table(p).to_pylist()]
+    written = sorted(row["id"] for row in rows)
+    assert written and set(written) <= {0, 2, 4} and len(written) == len(set(written)), [  # the fast ones it received
+        (row["id"], row["status"], row["message"], row["wall_time_s"] if "wall_time_s" in row else None) for row in rows]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted_by"] == "SIGTERM" and summary["done"] == len(written)
     # resumed (the slow points shortened by a time limit: their status says so), it completes

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 from dipole_fmu.sim.results import Results
 from dipole_fmu.testing import (CosimAssertionError, assert_converges, assert_matches_reference, assert_order,
@@ -122,16 +123,30 @@ def test_assert_converges_on_given_states_and_on_the_scenarios_goal(fmi3_dir, tm
         assert_converges(result, tol=1e-3, within=7.0, heading_tol=0.01)
 
 
-def test_compare_on_the_command_line(fmi3_dir, tmp_path):
+def test_compare_on_the_command_line(fmi3_dir, tmp_path, saved_figures):
     cli = str(Path(sys.executable).with_name("dipole-fmu"))
     a = run_cosim("fig7_brockett", fmi3_dir, tmp_path / "a", backend="native")
     b = run_cosim("fig7_brockett", fmi3_dir, tmp_path / "b", backend="native", sets={"controller.k": 2.5})
     ra, rb = str(a.out_dir / "results.csv"), str(b.out_dir / "results.csv")
     r = subprocess.run([cli, "compare", ra, ra], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.startswith("match: "), r.stdout + r.stderr
-    r = subprocess.run([cli, "compare", rb, ra, "--figure", str(tmp_path / "worst.png")], capture_output=True, text=True)
+    r = cli_in_process("compare", rb, ra, "--figure", tmp_path / "worst.png")
     assert r.returncode == 1 and r.stdout.startswith("MISMATCH: controller.") and "leaves the band at t=" in r.stdout
-    assert (tmp_path / "worst.png").stat().st_size > 10_000
+    # the figure draws the worst variable of both runs, their difference and where it leaves the band
+    name = r.stdout.split()[1].rstrip(":")
+    first = float(r.stdout.split("leaves the band at t=")[1].split()[0].rstrip(",;:"))
+    top, bottom = saved_figures["worst.png"].axes
+    lines = {line.get_label(): line for line in top.get_lines()}
+    assert top.get_ylabel() == name and np.array_equal(lines["result"].get_ydata(), b.columns[name])
+    assert np.array_equal(lines["reference"].get_ydata(), a.columns[name])
+    difference, marked = bottom.get_lines()[0], bottom.get_lines()[1]
+    within = a.time <= b.time[-1]  # at the reference's times the result spans
+    assert np.array_equal(difference.get_xdata(), a.time[within])
+    assert np.allclose(difference.get_ydata(), np.interp(a.time[within], b.time, b.columns[name])
+                       - a.columns[name][within], rtol=0, atol=1e-12)
+    assert marked.get_xdata()[0] == pytest.approx(first, rel=1e-3)
+    from matplotlib.image import imread
+    assert imread(tmp_path / "worst.png").shape == (600, 800, 4)  # the PNG written, 8 x 6 in at 100 dpi
     r = subprocess.run([cli, "compare", str(tmp_path / "none.csv"), ra], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.strip() == f"dipole-fmu: error: {tmp_path / 'none.csv'}: no such result file"
     (tmp_path / "bad.csv").write_text("time,x\n0,zero\n")

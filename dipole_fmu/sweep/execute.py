@@ -14,7 +14,9 @@ Files in the output folder:
 
 A batch whose task fails (its worker died ``retries`` times: a point that crashes its process, or
 workers lost) is sent again as single points; a single point that still fails is recorded as
-``"worker lost"`` with Dask's message, and the rest of its batch keeps its results.
+``"worker lost"`` with Dask's message, and the rest of its batch keeps its results. A task Dask
+cancels on its own (no verdict on its points) is sent again, up to :data:`MAX_CANCELLED` times.
+Batches run in the order of their points.
 """
 from __future__ import annotations
 
@@ -304,8 +306,23 @@ def dask_client(workers=None, scheduler=None, retries=2, stop=None):
                     raise
 
 
+#: times a batch is sent again after Dask cancelled it (not an error of its points: it gets no
+#: verdict from that, so it does not count against ``retries``)
+MAX_CANCELLED = 5
+
+
 def _spec(spec):
     return spec
+
+
+def _cancellation(future):
+    """The error a future that did not finish and holds no exception gives (Dask's cancellation,
+    with its reason)."""
+    try:
+        future.result(timeout=5)
+    except Exception as exc:  # noqa: BLE001 (the error is the message)
+        return exc
+    return RuntimeError(f"Dask ended the task as {future.status!r}")
 
 
 def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, batch_size=None, retries=2,
@@ -359,13 +376,16 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
             token = _digest(json.dumps(identity, sort_keys=True))[:12]
             # the spec as a task, not scattered data: a worker that dies with it does not lose it (the
             # scheduler computes it again); the workers get it once from each other
-            spec_future = client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}")
-            sent, tries = {}, {}
+            specs = [client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}-0")]
+            sent, attempts, cancelled = {}, {}, {}
 
             def submit(batch):
-                attempt = tries.get(tuple(batch), 0)
-                future = client.submit(run_batch, spec_future, [(pid, points[pid]) for pid in batch],
-                                       retries=retries, pure=False,
+                attempt = attempts[tuple(batch)] = attempts.get(tuple(batch), -1) + 1
+                if specs[-1].status in ("cancelled", "lost"):  # Dask lost the spec itself: sent again
+                    specs.append(client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}-{len(specs)}"))
+                # in the order of the points (tasks sent together would otherwise tie, in no set order)
+                future = client.submit(run_batch, specs[-1], [(pid, points[pid]) for pid in batch],
+                                       retries=retries, pure=False, priority=-batch[0],
                                        key=f"dipole-sweep-{token}-{batch[0]}-{batch[-1]}-{len(batch)}-{attempt}")
                 sent[future.key] = future, batch
                 return future
@@ -375,8 +395,9 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
                 _, batch = sent.pop(future.key)
                 if future.status == "finished":
                     rows = future.result()
-                elif future.status == "cancelled" and tries.get(tuple(batch), 0) < retries:
-                    tries[tuple(batch)] = tries.get(tuple(batch), 0) + 1  # Dask gave up on it: send it again
+                elif future.status == "cancelled" and cancelled.get(tuple(batch), 0) < MAX_CANCELLED:
+                    # Dask dropped the task (a lost dependency, say): no verdict on its points; sent again
+                    cancelled[tuple(batch)] = cancelled.get(tuple(batch), 0) + 1
                     queue.add(submit(batch))
                     return False
                 elif len(batch) > 1:  # the batch failed: its points one by one, so that only the bad one fails
@@ -384,7 +405,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
                         queue.add(submit([pid]))
                     return False
                 else:
-                    exc = future.exception()
+                    exc = future.exception() if future.status == "error" else _cancellation(future)
                     status = "worker lost" if isinstance(exc, KilledWorker) else "failed"
                     rows = [(batch[0], dict(dict.fromkeys(OUTCOME_COLUMNS), status=status, converged=False,
                                             message=" ".join(f"{type(exc).__name__}: {exc}".split())))]
