@@ -97,6 +97,7 @@ def test_algebraic_loop_is_reported(fmu):
         GaussSeidelMaster(comps, conns, 1e-2, 1.0).run(ResultWriter(None, []))
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_streamed_run_keeps_nothing_per_step(fmu, tmp_path):
     # peak Python memory of a run writing its CSV must not grow with its length (it was ~400 B a
     # step: 1e6 steps peaked at 558 MB); measured with tracemalloc around the run

@@ -62,6 +62,7 @@ def test_the_tree_has_every_shipped_fmu_for_every_platform_in_its_place(shipped_
         assert (e.folder / f"{name}_in.csv").is_file() and (e.folder / f"{name}.fmu").is_file()
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_every_folder_of_this_platform_validates_and_matches_its_reference(tree):
     out, entries = tree
     here = [e for e in entries if e.platform in ("linux64", "x86_64-linux")]

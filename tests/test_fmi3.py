@@ -120,7 +120,8 @@ def _run(fmu_dir, scenario_name, master, fmi, backend, loop, monkeypatch):
     return np.array(w.rows)
 
 
-@pytest.mark.parametrize("scenario_name", SHIPPED)
+@pytest.mark.parametrize("scenario_name", [pytest.param(s, marks=pytest.mark.slow) if s in ("two_robots", "unicycle_goal_pose")
+                                           else s for s in SHIPPED])  # (those two over 5 s)
 @pytest.mark.parametrize("master", list(MASTERS))
 def test_an_fmi3_scenario_gives_the_fmi2_trajectory(fmi3_dir, scenario_name, master, monkeypatch):
     for backend_name in BACKENDS:
@@ -258,6 +259,7 @@ def test_time_is_fmi3s_independent_variable(fmi3_dir, backend):
     p.free()
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_the_command_line_builds_runs_and_exports_fmi3(fmi3_dir, tmp_path):
     cli = [str(pathlib.Path(sys.executable).with_name("dipole-fmu"))]
     r = subprocess.run(cli + ["build", "--fmi", "3", "--backend", "native", "--fmu", "UnicyclePlant", "--platforms",

@@ -199,7 +199,8 @@ def wine_env(tmp_path_factory):
     running for the session: a test's wine starts no server and builds no prefix (under load, a
     wine started while the previous one's server was ending or the prefix was being made exited 1)."""
     prefix = tmp_path_factory.mktemp("wineprefix")
-    env = {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
+    # wine's own errors kept (its err channel): a wine that fails says why in the test's message
+    env = {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all,err+all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
     server = _wineserver()
     if WINE is None or server is None:
         yield env  # (the tests that need wine skip)

@@ -230,6 +230,7 @@ def _cli(*args, cwd):
     return subprocess.run([sys.executable, "-m", "dipole_fmu.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_two_robots_in_one_system_have_no_cross_talk(fmu_dir, tmp_path):
     import dataclasses
     from dipole_fmu.sim.master import GaussSeidelMaster
@@ -352,6 +353,7 @@ def test_invalid_combination_is_refused_when_leaving_initialization(instance):
     assert info.value.status == 3 and "epsilon_exit" in c.messages[-1][2]
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_thousands_of_runs_in_one_process_do_not_leak(fmu_dir, tmp_path):
     # each FMU is extracted and loaded once per process (by content); pythonfmu's own leak is
     # kept small by the script template. Measured over 10,000 runs: 2.5 kB a run

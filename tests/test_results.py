@@ -49,6 +49,7 @@ def test_csv_and_parquet_hold_the_same_run(fmu_dir, tmp_path, backend):
     assert {k: s_csv[k] for k in keys} == {k: s_parquet[k] for k in keys}
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_a_run_into_a_folder_replaces_the_other_formats_result(fmu_dir, tmp_path):
     out = tmp_path / "o"
     for fmt in ("parquet", "csv", "parquet"):
@@ -142,6 +143,7 @@ def test_parquet_keeps_every_integer_exact_uint64_included(tmp_path):
     assert (tmp_path / "r.csv").read_text().splitlines()[1] == f"0.0,{big[0]}"
 
 
+@pytest.mark.slow  # (over 5 s)
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])
 def test_a_killed_run_leaves_every_block_written_readable(fmu_dir, tmp_path, fmt):
     # SIGKILL: no handler runs; what is on disk is what the blocks wrote. It must read back as a
@@ -182,6 +184,7 @@ def test_a_killed_run_leaves_every_block_written_readable(fmu_dir, tmp_path, fmt
         assert np.array_equal(killed.columns[name][:m], whole.columns[name][:m]), name
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_the_summary_statistics_agree_with_the_recorded_trajectory(fmu_dir, tmp_path):
     # path length and control effort, computed as the run goes (in blocks, compiled loop), against
     # the same sums from the file (every step recorded)

@@ -17,7 +17,8 @@ def _cli(*args, cwd):
     return cli_in_process(*args, cwd=cwd)
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", [pytest.param(s, marks=pytest.mark.slow) if s == "two_robots" else s
+                                  for s in SHIPPED])  # (two_robots: over 5 s)
 def test_shipped_scenarios_reach_their_goals(fmu_dir, tmp_path, name):
     r = _cli("run", name, "--out", str(tmp_path / name), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr

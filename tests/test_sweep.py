@@ -120,6 +120,7 @@ def _stop(procs):
         p.wait(timeout=30)
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_a_sweep_on_a_scheduler_and_two_workers_equals_the_points_one_by_one(fig3, fmu_dir, tmp_path):
     import pyarrow.parquet as pq
     file, procs = _start_cluster(tmp_path)
@@ -138,6 +139,7 @@ def test_a_sweep_on_a_scheduler_and_two_workers_equals_the_points_one_by_one(fig
     assert 0 < summary["fraction_converged"] < 1 and "84 of 84 points" in r.stdout
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(fig3, fmu_dir, tmp_path):
     import pyarrow.parquet as pq
     file, procs = _start_cluster(tmp_path)
@@ -190,9 +192,10 @@ def test_a_point_that_crashes_its_worker_fails_alone(fmu_dir, tmp_path):
         if crashes:
             assert "KilledWorker" in row["message"]
         else:
-            assert row["status"] == "completed" and row["steps"] == 2000, row
+            assert row["status"] == "completed" and row["steps"] == 2000, (row["id"], row["status"], row["message"])
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_an_interrupted_sweep_resumes_where_it_stopped(fig3, fmu_dir, tmp_path):
     import pyarrow.parquet as pq
     out = tmp_path / "s"
@@ -284,6 +287,7 @@ def _slow_and_fast(tmp_path, stop_time):
     return path
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_a_sweep_sent_sigterm_mid_batch_stops_at_once_and_resumes_without_duplicates(fmu_dir, tmp_path):
     import psutil
     import pyarrow.parquet as pq
@@ -386,6 +390,7 @@ def test_a_bad_scheduler_is_one_line(fmu_dir, tmp_path, scheduler, said):
     assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_resuming_over_parts_that_are_not_the_sweeps_is_refused_naming_the_part(fmu_dir, tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq

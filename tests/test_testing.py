@@ -21,6 +21,7 @@ def _readme_example():
     return block
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_a_users_test_file_passes_and_a_changed_gain_fails_naming_the_variable_and_time(fmi3_dir, tmp_path, pytester):
     assert _readme_example() == EXAMPLE.read_text()  # the README shows the file a user copies
     reference = run_cosim("fig3_unicycle", fmi3_dir, tmp_path / "reference", backend="native")
