@@ -174,11 +174,35 @@ def fmi3_dir(fmu_dir):
 @pytest.fixture(scope="session")
 def cross_dir(tmp_path_factory):
     """Like ``fmi3_dir``, the native FMUs with a binary for every platform whose toolchain is here
-    (what is shipped): for the tests of the other platforms' binaries (marked ``slow``: the cross
-    builds take most of a minute)."""
-    out = tmp_path_factory.mktemp("cross")
-    for fmi in (2, 3):
-        _build_fmus(out, fmi, None)
+    (what is shipped): for the tests of the other platforms' binaries, which only read them (marked
+    ``slow``). The cross builds take most of a minute: they are kept in a cache
+    (``~/.cache/dipole-fmu/test-fmus``) under the digest of every FMU's sources and the platforms
+    built, and made again when either changes (the cache holds the newest only)."""
+    import hashlib
+    import tempfile
+    from dipole_fmu.build.backends import current_digest
+    from dipole_fmu.build.platforms import PLATFORMS
+    here = sorted(name for name, p in PLATFORMS.items() if p.missing() is None)
+    key = hashlib.sha256(repr((here, [current_digest(name, backend, fmi) for fmi in (2, 3) for backend in BACKENDS
+                                      for name in sorted(FMUS_BY_NAME)])).encode()).hexdigest()[:16]
+    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "dipole-fmu" / "test-fmus"
+    out = cache / f"cross-{key}"
+    if not out.is_dir():
+        cache.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=".building-", dir=cache))
+        try:
+            for fmi in (2, 3):
+                _build_fmus(work, fmi, None)
+        except BaseException:
+            shutil.rmtree(work, ignore_errors=True)
+            raise
+        try:
+            work.rename(out)  # whole or not at all (another test process may have won: its copy is the same)
+        except OSError:
+            shutil.rmtree(work, ignore_errors=True)
+        for old in cache.iterdir():
+            if old != out and old.name.startswith("cross-"):
+                shutil.rmtree(old, ignore_errors=True)
     return out
 
 

@@ -484,6 +484,7 @@ def test_output_interval_decimates_the_csv_and_the_summary_sees_every_step(fmu_d
     assert r.returncode == 2 and "output.interval: the output interval -1.0 must be a finite number > 0" in r.stderr
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_output_format_from_the_file_and_a_bad_one_named(fmu_dir, tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(FIG3.replace("[output]\n", '[output]\nformat = "parquet"\n').replace("stop_time = 30.0",

@@ -176,6 +176,7 @@ def _crash_scenario(tmp_path):
     return path
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_a_point_that_crashes_its_worker_fails_alone(fmu_dir, tmp_path):
     # fail_mode 5 aborts the worker's process in the doStep that reaches fail_time: points with
     # fail_time < 2 (the stop time) crash, the others run; a batch holding both keeps the others
@@ -219,6 +220,7 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(fig3, fmu_dir, tmp_path):
     assert r.returncode == 2 and "holds another sweep (its grid changed)" in r.stderr
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_versus_polar_runs_both_laws_over_the_same_points_by_the_same_rule(fmu_dir, tmp_path):
     import csv
 
@@ -253,6 +255,7 @@ def test_versus_polar_runs_both_laws_over_the_same_points_by_the_same_rule(fmu_d
     assert r.returncode == 2 and "the controller's own values are not compared" in r.stderr
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_an_fmu_error_and_a_time_limit_are_a_points_status_not_the_sweeps(fmu_dir, tmp_path):
     import pyarrow.parquet as pq
     crash = _crash_scenario(tmp_path)

@@ -198,6 +198,7 @@ def test_compare_refuses_invalid_tolerances_and_never_matches_what_differs():
     assert compare_with_reference(empty, ref).verdict == "the result has no rows"
 
 
+@pytest.mark.slow  # (over 5 s)
 def test_compare_on_the_command_line_refuses_bad_input_in_one_line(tmp_path):
     cli = str(Path(sys.executable).with_name("dipole-fmu"))
     t = np.linspace(0.0, 1.0, 5)
