@@ -46,6 +46,8 @@ def pytest_unconfigure(config):
         for module in ("dipole_fmu.scenario.ssp", "dipole_fmu.sim.loaded"):  # atexit does not run after os._exit
             if module in sys.modules:
                 sys.modules[module].remove_extractions()  # the FMUs this process unpacked
+        if "dipole_fmu.sim.loaded" in sys.modules:  # and those of the processes it started that were killed
+            sys.modules["dipole_fmu.sim.loaded"].remove_orphaned_extractions()
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(status)

@@ -552,3 +552,19 @@ def test_calls_in_the_wrong_mode_are_refused_and_the_instance_stays_usable(insta
     f.set(x=0.1, y=0.5, theta=0.0)
     f.doStep(0.0, 1e-3)
     assert f.get("branch") == [0]
+
+
+def test_the_extractions_of_a_killed_process_are_removed_by_the_next(native_fmu):
+    # a process that ends without its exit handlers (killed, aborted, os._exit: a sweep's ended
+    # workers) leaves its extracted FMUs; the next process's first extraction removes them
+    import tempfile
+    from dipole_fmu.sim import loaded
+    code = ("import os, sys; from dipole_fmu.sim.loaded import load_fmu; f = load_fmu(sys.argv[1]); "
+            "print(f.unzip_dir); sys.stdout.flush(); os._exit(0)")
+    r = subprocess.run([sys.executable, "-c", code, str(native_fmu("UnicyclePlant"))], capture_output=True, text=True,
+                       check=True)
+    folder = Path(r.stdout.strip())
+    assert folder.is_dir() and folder.parent == Path(tempfile.gettempdir())
+    mine = loaded.load_fmu(native_fmu("BrockettPlant")).unzip_dir  # this process's own stays
+    loaded.remove_orphaned_extractions()  # (what the first extraction of a process did, if this was not it)
+    assert not folder.exists() and Path(mine).is_dir()

@@ -7,7 +7,9 @@ under a folder named by the SHA-256 of the file, so that every instance of it us
 library path (the dynamic loader then maps it once); the cache is keyed by the content, not the
 path, so an FMU rebuilt in place is extracted anew, never served from the old copy.  The cache
 holds its own handle to each library, so fmpy's ``freeInstance`` (which also unloads the library)
-never unmaps code that other instances, or pythonfmu's interpreter state, still use.
+never unmaps code that other instances, or pythonfmu's interpreter state, still use.  The folders
+go at exit; those of a process that ended without its exit handlers (named by its process id) are
+removed by the next process's first extraction.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import atexit
 import ctypes
 import hashlib
 import io
+import os
 import shutil
 import tempfile
 import zipfile
@@ -57,6 +60,10 @@ def file_digest(path):
     return h.hexdigest()
 
 
+#: extraction folders: <temp>/dipole_fmu_<process id>_<digest>_<random>
+_PREFIX = "dipole_fmu_"
+
+
 def load_fmu(path):
     """The :class:`LoadedFmu` of an ``.fmu`` file, extracted and loaded on first use.
 
@@ -77,7 +84,9 @@ def load_fmu(path):
     loaded = _LOADED.get(digest)
     if loaded is not None:
         return loaded
-    folder = tempfile.mkdtemp(prefix=f"dipole_fmu_{digest[:12]}_")
+    if not _FOLDERS:
+        remove_orphaned_extractions()  # (once a process, at its first extraction)
+    folder = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}_{digest[:12]}_")
     try:
         loaded = _load(path, data, digest, folder)
     except BaseException:
@@ -127,6 +136,20 @@ def remove_extractions():
     """Remove the extraction folders (the libraries stay mapped; called at exit)."""
     while _FOLDERS:
         shutil.rmtree(_FOLDERS.pop(), ignore_errors=True)
+
+
+def remove_orphaned_extractions():
+    """Remove the extraction folders of processes that ended without their exit handlers (killed,
+    aborted, ``os._exit``: a sweep's ended workers, say), named by their process id; returns how
+    many."""
+    import psutil
+    removed = 0
+    for folder in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*_*_*"):
+        pid = folder.name[len(_PREFIX):].split("_", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not psutil.pid_exists(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed += 1
+    return removed
 
 
 atexit.register(remove_extractions)
