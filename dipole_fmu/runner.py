@@ -161,11 +161,11 @@ READ_BACK_ROWS = 200_000
 
 
 def path_columns(loops, columns):
-    """The position columns of each loop's plant, where recorded: ``{plant: [x, y]}`` for a
-    unicycle, the whole state for the Brockett integrator."""
+    """The position columns of each loop's plant (its declared position states), where recorded:
+    ``{plant: [x, y]}`` for a unicycle, the whole state for the Brockett integrator."""
     paths = {}
     for loop in loops:
-        position = loop.states[:2] if loop.system == "unicycle" else loop.states
+        position = loop.position
         if all(c in columns for c in position):
             paths[loop.plant] = list(position)
     return paths

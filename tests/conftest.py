@@ -312,15 +312,25 @@ def feedthrough_fmu(tmp_path_factory):
     return reference_fmu(tmp_path_factory, "Feedthrough", 2)
 
 
-def _native_state_type(n_variables):
-    """The serialized state of a native FMU with ``n_variables`` variables, as ctypes: the layout of
-    StoredState in fmu_src/native/instance.c and ModelState in model.h (the size is checked)."""
+def _native_state_type(model_class):
+    """The serialized state of the native FMU of a model (its declaration), as ctypes: the layout of
+    StoredState in fmu_src/native/instance.c and ModelState in model.h, sized by the declaration
+    (the size is checked)."""
     import ctypes as c
 
+    n_variables = len(model_class.interface)
+    if model_class.role == "plant":
+        internal = [("plant", c.c_double * len(model_class.states))]
+        if model_class.applied_outputs:
+            internal.append(("applied", c.c_double * len(model_class.applied_outputs)))
+    else:
+        n_command = len(model_class.command_type._fields) - 1
+        internal = [("branch", c.c_int), ("has_previous", c.c_int), ("previous_d", c.c_double),
+                    ("has_pending", c.c_int), ("pending", c.c_double * n_command), ("pending_branch", c.c_int),
+                    ("fresh", c.c_int)]
+
     class Internal(c.Structure):
-        _fields_ = [("branch", c.c_int), ("has_previous", c.c_int), ("previous_d", c.c_double),
-                    ("has_pending", c.c_int), ("pending", c.c_double * 4), ("pending_branch", c.c_int),
-                    ("fresh", c.c_int), ("plant", c.c_double * 3)]
+        _fields_ = internal
 
     class Model(c.Structure):
         _fields_ = [("real", c.c_double * n_variables), ("integer", c.c_int * n_variables), ("mode", c.c_int),
@@ -337,8 +347,9 @@ def edited_state(instance, raw, values=(), branch=None, plant=None, time=None):
     import json
     values = dict(values)
     if raw.startswith(b"DIPOLEST"):  # native: the C struct
+        from dipole_fmu.fmu.models import MODELS
         md = {v.name: v for v in instance.model_description.modelVariables if v.causality != "independent"}
-        stored = _native_state_type(len(md)).from_buffer_copy(raw)
+        stored = _native_state_type(MODELS[instance.model_description.modelName]).from_buffer_copy(raw)
         assert len(raw) == len(bytes(stored))
         for name, value in values.items():
             array = stored.s.integer if md[name].type == "Integer" else stored.s.real

@@ -80,4 +80,4 @@ def test_a_polar_loop_says_it_has_no_continuous_reference(fmu_dir, tmp_path):
     path = tmp_path / "polar.toml"
     path.write_text(text.replace("stop_time = 30.0", "stop_time = 1.0"))
     result = run_scenario(load_scenario(path, fmu_dir, backend="native"), tmp_path / "o", reference=True)
-    assert "no continuous reference for controller (PolarGains)" in result.summary["reference"]["error"]
+    assert "no continuous reference for controller (PolarUnicycleController)" in result.summary["reference"]["error"]

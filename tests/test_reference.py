@@ -18,6 +18,8 @@ SYSTEMS = {
                  (1.0, 1.0, 1.0), BrockettGains(k=3.0, k1=1.0)),
 }
 T = 3.0
+#: the controller and plant of each system
+PAIR = {system: spec[:2] for system, spec in SYSTEMS.items()}
 
 
 def _cosim(fmu, system, master, h, T=T):
@@ -34,13 +36,13 @@ def _cosim(fmu, system, master, h, T=T):
 
 def _error(fmu, system, master, h, T=T):
     t, rows = _cosim(fmu, system, master, h, T)
-    ref = closed_loop_reference(system, SYSTEMS[system][4], SYSTEMS[system][5], t)
+    ref = closed_loop_reference(*PAIR[system], SYSTEMS[system][4], SYSTEMS[system][5], t)
     return np.max(np.abs(rows - ref))
 
 
 def test_reference_is_exact_for_the_unicycle_output():
     ts = np.linspace(0, 5, 51)
-    q = closed_loop_reference("unicycle", (0.1, 0.5, -math.pi / 2), UnicycleGains(k=1.0), ts)
+    q = closed_loop_reference(*PAIR["unicycle"], (0.1, 0.5, -math.pi / 2), UnicycleGains(k=1.0), ts)
     h = np.array([dipole_output(*row) for row in q])
     assert np.allclose(h, dipole_output(0.1, 0.5, -math.pi / 2) * np.exp(-ts), atol=1e-8)
 
@@ -101,7 +103,7 @@ def test_reference_through_branch_switches_agrees_with_the_sampled_loop(case):
     errors = []
     for h in (1e-3, 1e-4):
         t, q = _sampled_loop(system, x0, gains, h, T)
-        ref = closed_loop_reference(system, x0, gains, t)
+        ref = closed_loop_reference(*PAIR[system], x0, gains, t)
         assert np.all(np.isfinite(ref))
         errors.append(np.max(np.abs(q - ref)))
     print(case, errors)
@@ -113,7 +115,7 @@ def test_reference_through_branch_switches_agrees_with_the_sampled_loop(case):
 
 @pytest.mark.parametrize("x0", [(0.0, 0.0, 1.0), (1e-4, 1.0, -1.0), (0.0, 1.0, 0.0), (0.0, -0.5, 2.0)])
 def test_reference_from_the_x1_band_converges(x0):
-    ref = closed_loop_reference("brockett", x0, BrockettGains(k=3.0, k1=1.0, band=0.05), np.linspace(0, 30, 31))
+    ref = closed_loop_reference(*PAIR["brockett"], x0, BrockettGains(k=3.0, k1=1.0, band=0.05), np.linspace(0, 30, 31))
     assert np.all(np.isfinite(ref)) and np.linalg.norm(ref[-1]) < 1e-6
 
 
@@ -131,7 +133,7 @@ def test_band_at_the_start_is_latched_by_both_masters(fmu, master, tol):
     w = ResultWriter(None, [f"{a}.{b}" for a, b in rec])
     master(comps, conns, 1e-3, T, record=rec).run(w)
     t, rows = np.array(w.times), np.array(w.rows)
-    ref = closed_loop_reference("unicycle", x0, gains, t)
+    ref = closed_loop_reference(*PAIR["unicycle"], x0, gains, t)
     assert np.max(np.abs(rows[:, :3] - ref)) < tol
     assert np.max(np.abs(rows[:, 3])) < 5.0
     switches = t[np.flatnonzero(np.diff(rows[:, 4])) + 1]

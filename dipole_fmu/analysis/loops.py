@@ -1,9 +1,10 @@
 """The closed loops of a scenario: one of our controller FMUs driving one of our plant FMUs.
 
 A loop is found from the FMUs' model names (:data:`dipole_fmu.fmu.models.MODELS`): a controller
-and a plant of the same ``system`` connected both ways.  It carries what the continuous-time
-reference, the summary and the figures need: gains and initial state (the scenario's values
-over the FMUs' defaults) and the recorded columns of its states, inputs and branch.
+and a plant of the same ``system`` connected both ways.  It carries their declarations and what the
+continuous-time reference, the summary and the figures need: gains, the plant's step parameters and
+initial state (the scenario's values over the FMUs' defaults) and the recorded columns of its
+states, inputs and branch.
 """
 from __future__ import annotations
 
@@ -20,24 +21,34 @@ class Loop:
     ----------
     controller, plant : str
         Component names.
-    system : str
-        ``"unicycle"`` or ``"brockett"`` (a key of :data:`dipole_fmu.analysis.reference.SYSTEMS`).
-    gains : UnicycleGains or BrockettGains
+    controller_model, plant_model : type
+        Their declarations (:class:`~dipole_fmu.fmu.controllers.ControllerModel`,
+        :class:`~dipole_fmu.fmu.plants.PlantModel` subclasses).
+    gains : UnicycleGains, BrockettGains or PolarGains
     x0 : tuple of float
         Initial plant state.
     states : tuple of str
         Columns of the plant state (``plant.x``, ...).
     goal : tuple of float
-        The goal state (for the unicycle the goal pose, for Brockett the origin).
+        The goal state (the controller's goal parameters, or the origin).
+    plant_parameters : dict
+        The plant's step parameters.
     """
 
     controller: str
     plant: str
-    system: str
+    controller_model: type
+    plant_model: type
     gains: object
     x0: tuple
     states: tuple
     goal: tuple
+    plant_parameters: dict
+
+    @property
+    def position(self):
+        """The columns of the plant's position states."""
+        return tuple(f"{self.plant}.{s}" for s in self.plant_model.position)
 
     def column(self, variable):
         """The column of a controller output (``u1``, ``u2``, ``branch``)."""
@@ -57,20 +68,20 @@ def find_loops(scenario):
     linked = {(c.src, c.dst) for c in scenario.connections}
     loops = []
     for ctrl, cmodel in models.items():
-        if cmodel is None or getattr(cmodel, "gains_class", None) is None:
+        if cmodel is None or cmodel.role != "controller":
             continue
         for plant, pmodel in models.items():
-            if (pmodel is None or not getattr(pmodel, "state_outputs", ()) or pmodel.system != cmodel.system
+            if (pmodel is None or pmodel.role != "plant" or pmodel.system != cmodel.system
                     or (plant, ctrl) not in linked or (ctrl, plant) not in linked):
                 continue
             cvalues, pvalues = scenario.component(ctrl).start_values, scenario.component(plant).start_values
             cstart = {v.name: v.start for v in cmodel.interface if v.start is not None}
             pstart = {v.name: v.start for v in pmodel.interface if v.start is not None}
             gains = cmodel.gains_class(**{n: cvalues.get(n, cstart[n]) for n in cmodel.gain_names})
-            goal = (gains.x_goal, gains.y_goal, gains.theta_goal) if cmodel.system == "unicycle" else (0.0, 0.0, 0.0)
-            loops.append(Loop(ctrl, plant, cmodel.system, gains,
+            loops.append(Loop(ctrl, plant, cmodel, pmodel, gains,
                               tuple(float(pvalues.get(n, pstart[n])) for n in pmodel.initial_parameters),
-                              tuple(f"{plant}.{s}" for s in pmodel.state_outputs), goal))
+                              tuple(f"{plant}.{s}" for s in pmodel.states), cmodel.goal(gains, len(pmodel.states)),
+                              {n: pvalues.get(n, pstart[n]) for n in pmodel.step_parameters}))
             break
     return loops
 
@@ -80,7 +91,7 @@ class LoopReference:
     """The continuous-time reference of a loop at the recorded times."""
 
     states: np.ndarray
-    """Shape (len(t), 3)."""
+    """Shape (len(t), number of states)."""
     inputs: np.ndarray
     """(u1, u2) along the reference, shape (len(t), 2)."""
     branches: np.ndarray
@@ -88,15 +99,14 @@ class LoopReference:
 
 def loop_reference(loop, t):
     """:func:`~dipole_fmu.analysis.reference.closed_loop_solution` of a loop at the times ``t``."""
-    from ..core.brockett import BrockettGains
-    from ..core.unicycle import UnicycleGains
     from .reference import closed_loop_solution, reference_inputs
 
-    if not isinstance(loop.gains, (UnicycleGains, BrockettGains)):
-        raise ValueError(f"no continuous reference for {loop.controller} ({type(loop.gains).__name__}): the reference "
-                         "integrates the dipole laws (12)/(13) and (17) only")
-    states, branches = closed_loop_solution(loop.system, loop.x0, loop.gains, t)
-    return LoopReference(states, reference_inputs(loop.system, states, branches, loop.gains), branches)
+    if loop.controller_model.switching_events is None:
+        raise ValueError(f"no continuous reference for {loop.controller} ({loop.controller_model.model_name}): the "
+                         "reference integrates the dipole laws (12)/(13) and (17) only")
+    states, branches = closed_loop_solution(loop.controller_model, loop.plant_model, loop.x0, loop.gains, t,
+                                            loop.plant_parameters)
+    return LoopReference(states, reference_inputs(loop.controller_model, states, branches, loop.gains), branches)
 
 
 def deviation(loop, reference, data):

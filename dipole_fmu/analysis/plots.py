@@ -17,9 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import brockett, unicycle
-
-BRANCH_NAMES = {"unicycle": unicycle.BRANCH_NAMES, "brockett": brockett.BRANCH_NAMES}
 _UNIT_TEXT = {"m2": "m²", "1/(m.s)": "1/(m·s)"}
 _SYMBOL = {"theta": "θ"}
 
@@ -110,12 +107,13 @@ def path_figure(scenario, loops, t, data, references):
         ref = references.get(loop.controller)
         states = [data[s] for s in loop.states]
         label = _cosim_label(scenario)
-        if loop.system == "unicycle":
+        if loop.plant_model.path_plot == "plane":
             ax = fig.add_subplot((n + 1) // 2, min(n, 2), i + 1)
             x, y = states[0], states[1]
             goal = loop.goal
             span = max(np.max(np.abs(x - goal[0])), np.max(np.abs(y - goal[1])), 0.5) * 1.2
-            flow_lines(ax, goal, span)
+            if loop.controller_model.flow_lines:
+                flow_lines(ax, goal, span)
             ax.plot(x, y, "C0", lw=2, label=label)
             if ref is not None:
                 ax.plot(ref.states[:, 0], ref.states[:, 1], "C3--", lw=1, label="continuous reference")
@@ -123,7 +121,8 @@ def path_figure(scenario, loops, t, data, references):
             ax.plot([goal[0]], [goal[1]], "r*", ms=12, label="goal")
             ax.set(xlabel=axis_label(scenario, loop.states[0]), ylabel=axis_label(scenario, loop.states[1]),
                    aspect="equal")
-            ax.set_title(short(f"{loop.plant}: path in the dipole field of its goal"))
+            ax.set_title(short(f"{loop.plant}: path in the dipole field of its goal" if loop.controller_model.flow_lines
+                               else f"{loop.plant}: path in the plane"))
         else:
             ax = fig.add_subplot((n + 1) // 2, min(n, 2), i + 1, projection="3d")
             ax.plot(*states, "C0", lw=2, label=label)
@@ -139,22 +138,26 @@ def path_figure(scenario, loops, t, data, references):
     return fig
 
 
-def _grid(loops, rows, height):
-    """A figure with ``rows`` panels for each kind of system (a column each), and the loops by system."""
-    systems = {}
+def _grid(loops, rows, height, kind):
+    """A figure with ``rows`` panels for each kind of loop (a column each), and the loops by kind
+    (``kind(loop)``: loops of one kind share their panels)."""
+    kinds = {}
     for loop in loops:
-        systems.setdefault(loop.system, []).append(loop)
-    groups = list(systems.values())
+        kinds.setdefault(kind(loop), []).append(loop)
+    groups = list(kinds.values())
     fig, axes = pyplot().subplots(rows, len(groups), figsize=(7 * len(groups), height), squeeze=False)
     return fig, axes, groups
 
 
 def states_figure(scenario, loops, t, data, references):
-    """Rows: the three plant states; columns: one per kind of system; every loop in each panel."""
-    fig, axes, groups = _grid(loops, 3, 9)
+    """Rows: the plant states; columns: one per kind of plant state; every loop in each panel."""
+    fig, axes, groups = _grid(loops, max((len(loop.states) for loop in loops), default=3), 9,
+                              lambda loop: loop.plant_model.states)
     for col, group in enumerate(groups):
         several = len(group) > 1
-        for row in range(3):
+        for row in range(len(group[0].states), axes.shape[0]):
+            axes[row, col].set_axis_off()
+        for row in range(len(group[0].states)):
             ax = axes[row, col]
             for j, loop in enumerate(group):
                 ref = references.get(loop.controller)
@@ -170,8 +173,8 @@ def states_figure(scenario, loops, t, data, references):
 
 
 def inputs_figure(scenario, loops, t, data, references):
-    """Per kind of system: u2 of every controller (and its reference), then the active branch."""
-    fig, axes, groups = _grid(loops, 2, 6.5)
+    """Per controller model: u2 of every controller (and its reference), then the active branch."""
+    fig, axes, groups = _grid(loops, 2, 6.5, lambda loop: loop.controller_model)
     for col, group in enumerate(groups):
         several = len(group) > 1
         ax_u, ax_b = axes[0, col], axes[1, col]
@@ -183,7 +186,7 @@ def inputs_figure(scenario, loops, t, data, references):
                                    j, who)
             if loop.column("branch") in data:
                 ax_b.step(t, data[loop.column("branch")], f"C{2 * j}", where="post", label=short(f"{who}branch"))
-        names = BRANCH_NAMES[group[0].system]
+        names = group[0].controller_model.branch_names()
         ax_b.set_yticks(sorted(names), [f"{k}: {v}" for k, v in sorted(names.items())])
         ax_b.set_ylim(min(names) - 0.3, max(names) + 0.3)
         ax_u.set(xlabel="t (s)", ylabel=axis_label(scenario, group[0].column("u2")),

@@ -10,99 +10,69 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..core import brockett, unicycle
-from ..core.plants import brockett_rhs, unicycle_rhs
 
 
-def _unicycle_events(g, branch, q0):
-    """(event function, direction, next branch) for the switches out of ``branch``."""
-
-    def geometry(q):  # (r, phi, theta, h, D, misalignment, u1) in the goal frame
-        return unicycle.unicycle_geometry(*q, g)
-
-    def abs_d(q):
-        return abs(geometry(q)[4])
-
-    def r(t, q):
-        return geometry(q)[0] - g.r_stop
-
-    def after_turn(q):  # the turn ends: the law decides between band and regular
-        return unicycle.BAND if abs_d(q) <= g.epsilon else unicycle.REGULAR
-
-    events = [(r, -1, lambda q: unicycle.AT_GOAL)]
-    if branch == unicycle.REGULAR:
-        events.append((lambda t, q: abs_d(q) - g.epsilon, -1, lambda q: unicycle.BAND))
-    elif branch == unicycle.BAND:
-        events.append((lambda t, q: abs_d(q) - g.epsilon_exit, +1, lambda q: unicycle.REGULAR))
-    elif branch == unicycle.TURN:
-        def misalignment(t, q):
-            return abs(geometry(q)[5]) - g.align_tol
-        events.append((misalignment, -1, after_turn))
-    return events
+def model(model):
+    """The declaration of a model given by name (a key of :data:`dipole_fmu.fmu.models.MODELS`) or class."""
+    from ..fmu.models import MODELS
+    return MODELS[model] if isinstance(model, str) else model
 
 
-def _brockett_events(g, branch, q0):
-    if branch == brockett.PUSH_OFF and q0[0] == 0.0 and q0[2] == 0.0:
-        return []  # x1 = x3 = 0 is invariant under push-off (u1 = 0, dx3/dt = 0): it never ends
-    if branch == brockett.PUSH_OFF:
-        # push-off holds while |x1| <= band and |x3| >= band |x1|: one function, >= 0 inside
-        def inside(t, x):
-            return min(g.band - abs(x[0]), abs(x[2]) - g.band * abs(x[0]))
-        return [(inside, -1, lambda x: brockett.REGULAR)]
-    return []
-
-
-SYSTEMS = {
-    "unicycle": (unicycle.unicycle_law, unicycle_rhs, _unicycle_events, unicycle.AT_GOAL),
-    "brockett": (brockett.brockett_law, brockett_rhs, _brockett_events, None),
-}
-
-
-def closed_loop_reference(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
+def closed_loop_reference(controller, plant, x0, gains, t_eval, plant_parameters=None, rtol=1e-10, atol=1e-12):
     """The states of :func:`closed_loop_solution` (the continuous-time closed loop).
 
     Returns
     -------
-    numpy.ndarray, shape (len(t_eval), 3)
+    numpy.ndarray, shape (len(t_eval), number of states)
     """
-    return closed_loop_solution(system, x0, gains, t_eval, rtol, atol)[0]
+    return closed_loop_solution(controller, plant, x0, gains, t_eval, plant_parameters, rtol, atol)[0]
 
 
-def reference_inputs(system, states, branches, gains):
+def reference_inputs(controller, states, branches, gains):
     """The inputs (u1, u2) along a reference: the law at each state with its branch held.
 
     Returns
     -------
     numpy.ndarray, shape (len(states), 2)
     """
-    law = SYSTEMS[system][0]
+    law = model(controller).law
     return np.array([law(*q, gains, int(b), hold=True)[:2] for q, b in zip(states, branches)], dtype=float)
 
 
-def closed_loop_solution(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
-    """Integrate the continuous-time closed loop.
+def closed_loop_solution(controller, plant, x0, gains, t_eval, plant_parameters=None, rtol=1e-10, atol=1e-12):
+    """Integrate the continuous-time closed loop of a controller and a plant (their declarations).
 
-    The branch is held between switching events (the law is evaluated with ``hold=True``);
-    at an event the next branch follows from which switching condition was met.
+    The law is the controller's :attr:`~dipole_fmu.fmu.controllers.ControllerModel.law`, the plant's
+    kinematics its :attr:`~dipole_fmu.fmu.plants.PlantModel.rhs`. The branch is held between the
+    controller's switching events (the law is evaluated with ``hold=True``); at an event the next
+    branch follows from which switching condition was met.
 
     Parameters
     ----------
-    system : str
-        ``"unicycle"`` (law (12)/(13), plant (9)) or ``"brockett"`` (law (17), plant (14)).
+    controller, plant : str or type
+        Model names (``"DipoleUnicycleController"``, ``"UnicyclePlant"``) or declarations.
     x0 : sequence of float
         Initial plant state.
     gains : UnicycleGains or BrockettGains
     t_eval : array_like
         Increasing times at which to return the state (the first is the start time).
+    plant_parameters : dict or None
+        The plant's step parameters (its declaration's defaults where not given).
 
     Returns
     -------
     (numpy.ndarray, numpy.ndarray)
-        The states, shape (len(t_eval), 3), and the branch active at each time.
+        The states, shape (len(t_eval), number of states), and the branch active at each time.
     """
-    law, rhs_plant, events_for, stopped = SYSTEMS[system]
+    controller, plant = model(controller), model(plant)
+    if controller.switching_events is None:
+        raise ValueError(f"no continuous reference for {controller.model_name}: it declares no switching events")
+    law, rhs_plant, events_for, stopped = controller.law, plant.rhs, controller.switching_events, controller.stopped_branch
+    defaults = {v.name: v.start for v in plant.interface}
+    params = {n: (plant_parameters or {}).get(n, defaults[n]) for n in plant.step_parameters}
     t_eval = np.asarray(t_eval, dtype=float)
-    out = np.empty((len(t_eval), 3))
+    size = len(plant.states)
+    out = np.empty((len(t_eval), size))
     branches = np.empty(len(t_eval), dtype=int)
     t, q = float(t_eval[0]), np.array(x0, dtype=float)
     branch = law(*q, gains).branch
@@ -115,7 +85,7 @@ def closed_loop_solution(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
         b = branch
 
         def rhs(s, x):
-            return rhs_plant(s, x, law(*x, gains, b, hold=True)[:2])
+            return rhs_plant(s, x, law(*x, gains, b, hold=True)[:2], params)
 
         specs = events_for(gains, b, q)
         events = []
@@ -126,7 +96,7 @@ def closed_loop_solution(system, x0, gains, t_eval, rtol=1e-10, atol=1e-12):
         todo = todo[todo >= t]
         sol = solve_ivp(rhs, (t, float(t_eval[-1])), q, t_eval=todo, events=events or None,
                         rtol=rtol, atol=atol, method="DOP853")
-        y = np.asarray(sol.y, dtype=float).reshape(3, -1)
+        y = np.asarray(sol.y, dtype=float).reshape(size, -1)
         out[i:i + y.shape[1]] = y.T
         branches[i:i + y.shape[1]] = b
         i += y.shape[1]

@@ -1,8 +1,10 @@
 """Figures of a sweep: the convergence map over the initial positions.
 
-``convergence_map.png``: for a sweep over a plant's ``x0`` and ``y0``, one panel per value of the
-other axes (the initial heading, typically): each point at its initial position, coloured by its
-time to goal, a red cross where it did not converge; the dipole flow lines of the goal behind.
+``convergence_map.png``: for a sweep over the initial position of a plant drawn in the plane (the
+first two of its initial-state parameters: ``x0`` and ``y0``), one panel per value of the other axes
+(the initial heading, typically): each point at its initial position, coloured by its time to goal, a
+red cross where it did not converge; behind, the dipole flow lines of the goal where the controller
+follows them.
 A sample (``--samples``) has no repeated headings: its points share one panel.
 """
 from __future__ import annotations
@@ -23,20 +25,24 @@ def plot_sweep(out_dir, scenario, axes, table, dpi=100, name="convergence_map.pn
     """Write the convergence map of a sweep (a pyarrow Table of its rows); returns the path, or None
     when the sweep does not vary a plant's initial position."""
     names = [a.name for a in axes]
-    plant = next((n[:-3] for n in names if n.endswith(".x0") and n[:-3] + ".y0" in names), None)
-    if plant is None or table is None or table.num_rows == 0:
+    # the loop whose plant's initial position (the first two of its initial-state parameters, for a
+    # plant drawn in the plane) is swept
+    loop = next((lp for lp in find_loops(scenario) if lp.plant_model.path_plot == "plane"
+                 and all(f"{lp.plant}.{p}" in names for p in lp.plant_model.initial_parameters[:2])), None)
+    if loop is None or table is None or table.num_rows == 0:
         return None
+    x_name, y_name = (f"{loop.plant}.{p}" for p in loop.plant_model.initial_parameters[:2])
     rows = table.to_pydict()
-    x, y = np.array(rows[f"{plant}.x0"]), np.array(rows[f"{plant}.y0"])
+    x, y = np.array(rows[x_name]), np.array(rows[y_name])
     converged = np.array([bool(c) for c in rows["converged"]])
     ttg = np.array([math.nan if v is None else v for v in rows["time_to_goal"]], dtype=float)
-    others = [n for n in names if n not in (f"{plant}.x0", f"{plant}.y0")]
+    others = [n for n in names if n not in (x_name, y_name)]
     keys = list(zip(*(rows[n] for n in others))) if others else [()] * len(x)
     groups = sorted(set(keys))
     if len(groups) > MAX_PANELS:
         groups, keys = [()], [()] * len(x)
-    loop = next((lp for lp in find_loops(scenario) if lp.plant == plant), None)
-    goal = loop.goal if loop is not None and loop.system == "unicycle" else None
+    goal = loop.goal
+    field = loop.controller_model.flow_lines
     plt = pyplot()
     n = len(groups)
     cols = min(4, n)
@@ -49,19 +55,18 @@ def plot_sweep(out_dir, scenario, axes, table, dpi=100, name="convergence_map.pn
     size = float(np.clip(6000.0 / max(len(x) / n, 1), 2.0, 14.0))  # the flow lines still show on a dense grid
     for ax, group in zip(axs.flat, groups):
         mine = np.array([k == group for k in keys])
-        if goal is not None:
+        if field:
             flow_lines(ax, goal, 0.0, extent)
         ok, bad = mine & converged, mine & ~converged
         scatter = ax.scatter(x[ok], y[ok], c=ttg[ok], cmap="viridis", vmin=vmin, vmax=vmax, s=size, zorder=3)
         ax.scatter(x[bad], y[bad], marker="x", color="tab:red", s=size * 1.2, linewidths=1, zorder=4,
                    label="not converged" if bad.any() else None)
-        if goal is not None:
-            ax.plot(goal[0], goal[1], marker="*", color="k", ms=10, zorder=5)
+        ax.plot(goal[0], goal[1], marker="*", color="k", ms=10, zorder=5)
         title = ", ".join(f"{n.split('.', 1)[1]} = {v:.3g}" for n, v in zip(others, group)) or "every point"
         ax.set_title(short(f"{title}: {int(ok.sum())}/{int(mine.sum())} converged"), fontsize=9)
         ax.set_xlim(extent[:2]), ax.set_ylim(extent[2:])
         ax.set_aspect("equal")
-        ax.set_xlabel(f"{plant}.x0"), ax.set_ylabel(f"{plant}.y0")
+        ax.set_xlabel(x_name), ax.set_ylabel(y_name)
     for ax in list(axs.flat)[n:]:
         ax.set_visible(False)
     if scatter is not None:

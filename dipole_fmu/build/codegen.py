@@ -25,7 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import sympy as sp
+from sympy.core.mul import _keep_coeff
 from sympy.printing.c import C99CodePrinter
+from sympy.printing.precedence import PRECEDENCE, precedence
 from sympy.printing.pycode import PythonCodePrinter
 
 GENERATED_PY = Path(__file__).resolve().parents[1] / "core" / "generated_formulas.py"
@@ -134,9 +136,11 @@ def _wrapped(symbol, angle):
 
 def _polar():
     """The classical polar-coordinates law of Aicardi, Casalino, Bicchi and Balestrino (1995), its
-    forward speed saturated: see :mod:`dipole_fmu.core.polar` for the derivation."""
+    forward speed saturated, and its branch: see :mod:`dipole_fmu.core.polar` for the derivation."""
+    from ..core import polar
+
     x, y, theta, xg, yg, thg = sp.symbols("x y theta x_goal y_goal theta_goal", real=True)
-    gamma, k, h, u_max = sp.symbols("gamma k h u_max", real=True)
+    gamma, k, h, u_max, r_stop = sp.symbols("gamma k h u_max r_stop", real=True)
     xr, yr, th, e, bearing, alpha, u = sp.symbols("xr yr th e bearing alpha u", real=True)
     zero = sp.UnevaluatedExpr(sp.Float(0.0))
     c, s = sp.cos(thg), sp.sin(thg)
@@ -152,9 +156,15 @@ def _polar():
     u1 = sp.Piecewise((sp.Min(u_max, sp.Max(-u_max, free)), saturated), (free, True))
     speed_over_e = sp.Piecewise((u1 / e, saturated), (gamma * sp.cos(alpha), True))  # e > 0 where saturated
     sinc = sp.Piecewise((1 - alpha ** 2 / 6, sp.Abs(alpha) < sp.Float("1e-4")), (sp.sin(alpha) / alpha, True))
-    return (Formula("polar_law", "Aicardi et al. (1995) with |u1| <= u_max: (e, bearing, alpha, u1, u2) "
-                    "in the goal frame.", (x, y, theta, xg, yg, thg, gamma, k, h, u_max),
-                    (e, bearing, alpha, u, k * alpha + speed_over_e * sinc * (alpha + h * bearing)),
+    at_goal = e <= r_stop
+    branch = sp.Piecewise((sp.Float(polar.AT_GOAL), at_goal), (sp.Float(polar.SATURATED), saturated),
+                          (sp.Float(polar.REGULAR), True))
+    return (Formula("polar_law", "Aicardi et al. (1995) with |u1| <= u_max: (e, bearing, alpha, u1, u2, branch) in "
+                    "the goal frame; within r_stop of the goal (0, 0) and branch AT_GOAL, else SATURATED where "
+                    "|u1| is limited, REGULAR otherwise.", (x, y, theta, xg, yg, thg, gamma, k, h, u_max, r_stop),
+                    (e, bearing, alpha, sp.Piecewise((sp.Float(0.0), at_goal), (u, True)),
+                     sp.Piecewise((sp.Float(0.0), at_goal),
+                                  (k * alpha + speed_over_e * sinc * (alpha + h * bearing), True)), branch),
                     geometry + ((u, u1),)),)
 
 
@@ -178,7 +188,60 @@ class _Printing:
 
 
 class _Python(_Printing, PythonCodePrinter):
-    """Python with ``math.`` functions (no numpy)."""
+    """Python with ``math.`` functions (no numpy), total as C's libm is: where ``math`` raises or
+    differs (``sin``/``cos`` of an infinity, ``floor`` of a non-finite number, ``min``/``max`` with a
+    NaN, a division by zero), :mod:`dipole_fmu.core.c_math` gives C's value, so that every input, NaN and
+    infinities included, gives the same doubles in both."""
+
+    def _print_sin(self, expr):
+        return f"c_sin({self._print(expr.args[0])})"
+
+    def _print_cos(self, expr):
+        return f"c_cos({self._print(expr.args[0])})"
+
+    def _print_floor(self, expr):
+        return f"c_floor({self._print(expr.args[0])})"
+
+    def _print_Min(self, expr):
+        return self._nested("c_fmin", expr.args)
+
+    def _print_Max(self, expr):
+        return self._nested("c_fmax", expr.args)
+
+    def _print_Mul(self, expr):
+        """sympy's ``CodePrinter._print_Mul`` with the division ``num/den`` as ``c_div(num, den)``."""
+        text = super()._print_Mul(expr)
+        c, e = expr.as_coeff_Mul()
+        sign = "-" if c < 0 else ""
+        body = _keep_coeff(-c, e) if c < 0 else expr
+        args = body.as_ordered_factors() if self.order not in ("old", "none") else sp.Mul.make_args(body)
+        if not any(a.is_commutative and a.is_Pow and a.exp.is_Rational and a.exp.is_negative for a in args):
+            return text
+        numerator, denominator = [], []
+        for item in args:
+            if item.is_commutative and item.is_Pow and item.exp.is_Rational and item.exp.is_negative:
+                denominator.append(sp.Pow(item.base, -item.exp, evaluate=item.exp == -1))
+            else:
+                numerator.append(item)
+        prec = precedence(expr)
+        if len(numerator) == 1 and sign == "-":
+            a_str = [self.parenthesize(numerator[0], 0.5 * (PRECEDENCE["Pow"] + PRECEDENCE["Mul"]))]
+        else:
+            a_str = [self.parenthesize(x, prec) for x in numerator] or ["1"]
+        b_str = [self.parenthesize(x, prec) for x in denominator]
+        return f"{sign}c_div({'*'.join(a_str)}, {'*'.join(b_str)})"
+
+    def _print_Pow(self, expr, *args, **kwargs):
+        if expr.exp == -1:
+            return f"c_div(1, {self._print(expr.base)})"
+        return super()._print_Pow(expr, *args, **kwargs)
+
+    def _nested(self, name, args):
+        first, *rest = args
+        text = self._print(first)
+        for arg in rest:
+            text = f"{name}({text}, {self._print(arg)})"
+        return text
 
 
 class _C(_Printing, C99CodePrinter):
@@ -194,7 +257,8 @@ def _statements(formula):
 def python_source():
     """The text of :mod:`dipole_fmu.core.generated_formulas`."""
     out = ['"""Formulas generated by ``python -m dipole_fmu.build.codegen`` from :mod:`dipole_fmu.build.codegen` (do not edit).',
-           "", "Standard library only: bundled into the pythonfmu FMUs.", '"""', "import math", ""]
+           "", "Standard library only: bundled into the pythonfmu FMUs.", '"""', "import math", "",
+           "from .c_math import c_cos, c_div, c_floor, c_fmax, c_fmin, c_sin", ""]
     printer = _Python()
     for f in FORMULAS:
         subs, results = _statements(f)

@@ -22,16 +22,13 @@ class FmuSource:
     default: bool = True  # built by ``dipole-fmu build`` without --fmu
 
 
-_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}
-FMUS = (
-    FmuSource("DipoleUnicycleController", _EXPERIMENT),
-    FmuSource("UnicyclePlant", _EXPERIMENT),
-    FmuSource("DipoleBrockettController", _EXPERIMENT),
-    FmuSource("BrockettPlant", _EXPERIMENT),
-    FmuSource("FaultyUnicyclePlant", _EXPERIMENT, default=False),
-    FmuSource("PolarUnicycleController", _EXPERIMENT),
-)
-#: the template of every FMU's pythonfmu script (``string.Template``)
+def _fmus():
+    from ..fmu.models import MODELS
+    return tuple(FmuSource(name, dict(m.default_experiment), m.built_by_default) for name, m in MODELS.items())
+
+
+#: every FMU, one a model (from the models' declarations)
+FMUS = _fmus()
 FMUS_BY_NAME = {f.model_name: f for f in FMUS}
 
 

@@ -9,7 +9,7 @@ For each FMU the build
 2. copies the hand-written C of ``fmu_src/native/`` beside them: the co-simulation layer
    (``instance.c``, the same for both FMI versions) under the thin layer of the FMI version
    (``fmi2_cosim.c`` or ``fmi3_cosim.c``), the branch logic (``branch_logic.c``) and the model
-   (:data:`MODEL_SOURCES`), and fmpy's headers of that version, into the FMU's ``sources/``
+   (its declaration's ``c_sources``), and fmpy's headers of that version, into the FMU's ``sources/``
    (declared in ``<SourceFiles>`` for FMI 2.0, in ``sources/buildDescription.xml`` for FMI 3.0, so
    that a user on another platform can compile the FMU);
 3. compiles them for each platform (:mod:`.platforms`: FMI 2.0's linux64, win64, darwin64 and, as
@@ -42,15 +42,6 @@ from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, fmu_source_dir
 from .model_description import complete_model_description
 from .platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
 
-#: the C files of each model in fmu_src/native/ (compiled beside the FMI layer)
-MODEL_SOURCES = {
-    "DipoleUnicycleController": ("controller.c", "unicycle_controller.c"),
-    "DipoleBrockettController": ("controller.c", "brockett_controller.c"),
-    "PolarUnicycleController": ("controller.c", "polar_controller.c"),
-    "UnicyclePlant": ("plants.c",),
-    "BrockettPlant": ("plants.c",),
-    "FaultyUnicyclePlant": ("plants.c",),
-}
 #: hand-written C shared by every native FMU, and the FMI layer and fmpy's headers of each version
 COMMON_SOURCES = ("instance.c", "branch_logic.c")
 COMMON_HEADERS = ("model.h", "instance.h", "branch_logic.h", "controller.h")
@@ -103,17 +94,75 @@ def _c_number(value):
     return repr(float(value if value is not None else 0.0))
 
 
+def _c_value(model_class, name, state="s"):
+    """The C expression of variable ``name``'s value in a ModelState ``state``."""
+    var = next(v for v in model_class.interface if v.name == name)
+    return f"{state}->{'integer' if var.type == INTEGER else 'real'}[VR_{name}]"
+
+
+def _vrs(names):
+    return "{" + ", ".join(f"VR_{n}" for n in names) + "}"
+
+
+def plant_prototypes(model_class):
+    """The C declarations of a plant's calls (model.h expands them once its types are defined): each
+    takes what the Python function of the same name takes, doubles and ints, then ``out``."""
+    def c_type(name):
+        var = next(v for v in model_class.interface if v.name == name)
+        return "int" if var.type == INTEGER else "double"
+    arguments = [f"{c_type(n)} {n}" for n in (*model_class.inputs, *model_class.step_parameters)]
+    states = [f"double {n}" for n in model_class.states]
+    found = [f"void {model_class.step.__name__}({', '.join(states + arguments)}, double dt, double *out);"]
+    if model_class.applied is not None:
+        found.append(f"void {model_class.applied.__name__}({', '.join(arguments)}, double *out);")
+    if model_class.problems is not None:
+        found.append(f"void {model_class.problems.__name__}(Problems *p, const ModelState *s);")
+    if model_class.c_before_step is not None:
+        found.append(f"void {model_class.c_before_step}(const ModelState *s, double t, double h, StepResult *result);")
+    return found
+
+
+def role_config(model_class):
+    """The lines of ``model_config.h`` that the model's role takes from its declaration: a plant's
+    state size, its variables and the C calls of its step (the function of the same name as the
+    declaration's Python step), applied outputs and checks; a controller's command size, outputs,
+    last branch and the output it remembers."""
+    if model_class.role == "plant":
+        step_arguments = [f"x[{i}]" for i in range(len(model_class.states))]
+        step_arguments += [_c_value(model_class, n) for n in (*model_class.inputs, *model_class.step_parameters)]
+        lines = [f"#define N_STATES {len(model_class.states)}", f"#define N_INPUTS {len(model_class.inputs)}",
+                 f"#define PLANT_INITIAL {_vrs(model_class.initial_parameters)}",
+                 f"#define PLANT_STATES {_vrs(model_class.states)}", f"#define PLANT_INPUTS {_vrs(model_class.inputs)}",
+                 f"#define PLANT_STEP(x, s, h, next) {model_class.step.__name__}({', '.join(step_arguments)}, h, next)"]
+        if model_class.applied is not None:
+            arguments = [_c_value(model_class, n) for n in (*model_class.inputs, *model_class.step_parameters)]
+            lines += [f"#define N_APPLIED {len(model_class.applied_outputs)}",
+                      f"#define PLANT_APPLIED_OUTPUTS {_vrs(model_class.applied_outputs)}",
+                      "#define PLANT_APPLIED_INITIAL {" + ", ".join(map(_c_number, model_class.applied_initial)) + "}",
+                      f"#define PLANT_APPLIED(s, out) {model_class.applied.__name__}({', '.join(arguments)}, out)"]
+        if model_class.problems is not None:
+            lines.append(f"#define PLANT_PROBLEMS(p, s) {model_class.problems.__name__}(p, s)")
+        if model_class.c_before_step is not None:
+            lines.append(f"#define PLANT_BEFORE_STEP {model_class.c_before_step}")
+        return lines + [f"#define PLANT_PROTOTYPES {' '.join(plant_prototypes(model_class))}"]
+    if model_class.role == "controller":
+        fields = model_class.command_type._fields
+        reals = [f for f in fields if f != "branch"]
+        memory = reals.index(model_class.remembers) if model_class.remembers else -1
+        return [f"#define N_COMMAND {len(reals)}", f"#define COMMAND_OUTPUTS {_vrs(reals)}",
+                f"#define LAST_BRANCH {max(model_class.branch_names())}", f"#define COMMAND_MEMORY {memory}"]
+    raise BuildError(f"{model_class.model_name}: role {model_class.role!r} is neither controller nor plant")
+
+
 def model_config(model_class, model_guid):
-    """``model_config.h``: the model's name, GUID and value references (``VR_<name>``)."""
+    """``model_config.h``: the model's name, GUID, value references (``VR_<name>``) and what its role
+    takes from its declaration (:func:`role_config`)."""
     lines = [f"/* Generated by dipole_fmu.build.native from the declaration of {model_class.__name__} (do not edit). */",
              "#ifndef DIPOLE_MODEL_CONFIG_H", "#define DIPOLE_MODEL_CONFIG_H", "",
              f'#define MODEL_NAME "{model_class.model_name}"', f'#define MODEL_GUID "{model_guid}"',
              f"#define N_VARIABLES {len(model_class.interface)}"]
     lines += [f"#define VR_{v.name} {vr}" for vr, v in enumerate(model_class.interface)]
-    if hasattr(model_class, "initial_parameters"):  # a plant
-        lines += ["#define PLANT_INITIAL {" + ", ".join(f"VR_{n}" for n in model_class.initial_parameters) + "}",
-                  "#define PLANT_OUTPUTS {" + ", ".join(f"VR_{n}" for n in model_class.state_outputs) + "}",
-                  f"#define PLANT_STEP {model_class.step.__name__}"]
+    lines += role_config(model_class)
     return "\n".join(lines + ["", "#endif", ""])
 
 
@@ -149,11 +198,11 @@ def stage_sources(model_name, sources: Path, model_guid, fmi=2):
                  "model_variables.c": model_variables_source(model_class)}
     for name, text in generated.items():
         (sources / name).write_text(text)
-    for name in (FMI_LAYER[fmi], *FMI_LAYER_HEADERS[fmi], *COMMON_SOURCES, *COMMON_HEADERS, *MODEL_SOURCES[model_name]):
+    for name in (FMI_LAYER[fmi], *FMI_LAYER_HEADERS[fmi], *COMMON_SOURCES, *COMMON_HEADERS, *model_class.c_sources):
         shutil.copy2(native_source_dir() / name, sources / name)
     for name in FMI_HEADERS[fmi]:
         shutil.copy2(fmi_headers_dir() / name, sources / name)
-    c_files = [FMI_LAYER[fmi], *COMMON_SOURCES, *MODEL_SOURCES[model_name], "formulas.c", "model_variables.c"]
+    c_files = [FMI_LAYER[fmi], *COMMON_SOURCES, *model_class.c_sources, "formulas.c", "model_variables.c"]
     if fmi == 3:
         (sources / "buildDescription.xml").write_bytes(build_description(model_name, c_files))
     return c_files

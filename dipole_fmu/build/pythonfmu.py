@@ -45,13 +45,10 @@ from .model_description import complete_model_description
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 
-#: Library files bundled into every FMU (relative to the dipole_fmu package).
-CORE_FILES = (
-    "core/__init__.py", "core/fields.py", "core/plants.py", "core/generated_formulas.py", "core/problems.py",
-    "core/unicycle.py", "core/brockett.py", "core/polar.py",
-    "fmu/__init__.py", "fmu/interface.py", "fmu/model.py", "fmu/controllers.py", "fmu/plants.py", "fmu/models.py",
-    "fmu/forwarding.py", "fmu/slave.py", "fmu/slave3.py",
-)
+#: Library files bundled into every FMU (relative to the dipole_fmu package): the laws and plants
+#: (``core/``) and the FMI-facing models (``fmu/``), every module of both.
+CORE_FILES = tuple(sorted(p.relative_to(PACKAGE_ROOT).as_posix() for folder in ("core", "fmu")
+                          for p in (PACKAGE_ROOT / folder).glob("*.py")))
 SHIM_INFO = "resources/dipole_shim.txt"
 
 
@@ -124,8 +121,7 @@ def _stage(source: FmuSource, digest, stage_dir: Path, template=SCRIPT_TEMPLATE)
         f'"""dipole_fmu library modules bundled into the FMU (source digest {digest[:12]})."""\n')
     script = stage_dir / f"{script_module(source.model_name, digest)}.py"
     template = string.Template((fmu_source_dir() / template).read_text())
-    script.write_text(template.substitute(model_name=source.model_name, package=package,
-                                          model_class=MODELS[source.model_name].__name__))
+    script.write_text(template.substitute(model_name=source.model_name, package=package))
     return script, core
 
 

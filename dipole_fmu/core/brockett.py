@@ -162,6 +162,19 @@ def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET, hold=False):
     return BrockettCommand(u1, u2, h, branch)
 
 
+def switching_events(g: BrockettGains, branch, q0):
+    """The switches out of ``branch`` for the continuous-time closed loop (see
+    :func:`dipole_fmu.core.unicycle.switching_events`): push-off ends where the band is left."""
+    if branch == PUSH_OFF and q0[0] == 0.0 and q0[2] == 0.0:
+        return []  # x1 = x3 = 0 is invariant under push-off (u1 = 0, dx3/dt = 0): it never ends
+    if branch == PUSH_OFF:
+        # push-off holds while |x1| <= band and |x3| >= band |x1|: one function, >= 0 inside
+        def inside(t, x):
+            return min(g.band - abs(x[0]), abs(x[2]) - g.band * abs(x[0]))
+        return [(inside, -1, lambda x: REGULAR)]
+    return []
+
+
 def regular_closed_loop(t, x0, g: BrockettGains):
     """Closed-form solution of (14) under the regular branch of (17), x1(0) != 0.
 

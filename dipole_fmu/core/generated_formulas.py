@@ -4,14 +4,16 @@ Standard library only: bundled into the pythonfmu FMUs.
 """
 import math
 
+from .c_math import c_cos, c_div, c_floor, c_fmax, c_fmin, c_sin
+
 
 def unicycle_step(x, y, theta, u1, u2, dt):
     """Exact solution of (9) after ``dt`` with (u1, u2) held (a circular arc)."""
     t_0 = dt*u2
     t_1 = (1/2)*t_0
     t_2 = t_1 + theta
-    t_3 = dt*u1*((-1/24*(dt*dt)*(u2*u2) + 1) if (abs(t_0) < 0.0002) else (2*math.sin(t_1)/(dt*u2)))
-    return (t_3*math.cos(t_2) + x, t_3*math.sin(t_2) + y, t_0 + theta,)
+    t_3 = dt*u1*((-1/24*(dt*dt)*(u2*u2) + 1) if (abs(t_0) < 0.0002) else (c_div(2*c_sin(t_1), dt*u2)))
+    return (t_3*c_cos(t_2) + x, t_3*c_sin(t_2) + y, t_0 + theta,)
 
 
 def brockett_step(x1, x2, x3, u1, u2, dt):
@@ -21,48 +23,48 @@ def brockett_step(x1, x2, x3, u1, u2, dt):
 
 def brockett_regular(x1, x2, x3, k, k1):
     """Regular branch of (17), x1 != 0: (u1, u2, h)."""
-    ratio = x3/x1
-    return (min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -k1*x1)), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -min(1.7976931348623157e+308, max(-1.7976931348623157e+308, k1*x2)) + min(1.7976931348623157e+308, max(-1.7976931348623157e+308, ratio*(-k + k1))))), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, x1*x3)),)
+    ratio = c_div(x3, x1)
+    return (c_fmin(1.7976931348623157e+308, c_fmax(-1.7976931348623157e+308, -k1*x1)), c_fmin(1.7976931348623157e+308, c_fmax(-1.7976931348623157e+308, -c_fmin(1.7976931348623157e+308, c_fmax(-1.7976931348623157e+308, k1*x2)) + c_fmin(1.7976931348623157e+308, c_fmax(-1.7976931348623157e+308, ratio*(-k + k1))))), c_fmin(1.7976931348623157e+308, c_fmax(-1.7976931348623157e+308, x1*x3)),)
 
 
 def brockett_push_off(x1, x2, x3, k2, k3):
     """The x1 = 0 branch of (17): (u1, u2, h)."""
-    return (min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -k3*x3)), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, -k2*x2)), min(1.7976931348623157e+308, max(-1.7976931348623157e+308, x1*x3)),)
+    return (c_fmin(1.7976931348623157e+308, c_fmax(-1.7976931348623157e+308, -k3*x3)), c_fmin(1.7976931348623157e+308, c_fmax(-1.7976931348623157e+308, -k2*x2)), c_fmin(1.7976931348623157e+308, c_fmax(-1.7976931348623157e+308, x1*x3)),)
 
 
 def point_dipole_field(x, y):
     """Field (7) direction at (x, y): (F_x, F_y); at the origin phi = 0."""
     phi = math.atan2(y, x)
-    t_0 = math.sin(phi)
-    t_1 = math.cos(phi)
+    t_0 = c_sin(phi)
+    t_1 = c_cos(phi)
     return (-(t_0*t_0) + 2*(t_1*t_1), 3*t_0*t_1,)
 
 
 def goal_frame(x, y, theta, x_goal, y_goal, theta_goal):
     """A pose in the goal frame (origin at the goal, x axis along theta_goal)."""
-    xr = ((x - x_goal)*math.cos(theta_goal) + (y - y_goal)*math.sin(theta_goal)) + 0.0
-    yr = (-(x - x_goal)*math.sin(theta_goal) + (y - y_goal)*math.cos(theta_goal)) + 0.0
+    xr = ((x - x_goal)*c_cos(theta_goal) + (y - y_goal)*c_sin(theta_goal)) + 0.0
+    yr = (-(x - x_goal)*c_sin(theta_goal) + (y - y_goal)*c_cos(theta_goal)) + 0.0
     th = theta - theta_goal
     return (xr, yr, th,)
 
 
 def unicycle_geometry(x, y, theta, x_goal, y_goal, theta_goal):
     """The quantities of law (12)/(13) at a pose, in the goal frame: (r, phi, theta, h, D, theta_d - theta wrapped, u1 = tanh r)."""
-    xr = ((x - x_goal)*math.cos(theta_goal) + (y - y_goal)*math.sin(theta_goal)) + 0.0
-    yr = (-(x - x_goal)*math.sin(theta_goal) + (y - y_goal)*math.cos(theta_goal)) + 0.0
+    xr = ((x - x_goal)*c_cos(theta_goal) + (y - y_goal)*c_sin(theta_goal)) + 0.0
+    yr = (-(x - x_goal)*c_sin(theta_goal) + (y - y_goal)*c_cos(theta_goal)) + 0.0
     th = theta - theta_goal
     r = math.sqrt((xr*xr) + (yr*yr))
     phi = math.atan2(yr, xr)
-    shifted = -th + math.atan2(3*math.sin(phi)*math.cos(phi), -((math.sin(phi))*(math.sin(phi))) + 2*((math.cos(phi))*(math.cos(phi)))) + 3.141592653589793
-    misalignment = shifted - 6.283185307179586*math.floor(0.15915494309189535*shifted) - 3.141592653589793
+    shifted = -th + math.atan2(3*c_sin(phi)*c_cos(phi), -((c_sin(phi))*(c_sin(phi))) + 2*((c_cos(phi))*(c_cos(phi)))) + 3.141592653589793
+    misalignment = shifted - 6.283185307179586*c_floor(0.15915494309189535*shifted) - 3.141592653589793
     t_0 = 2*phi - th
-    return (r, phi, th, (3/2)*math.sin(t_0) - 1/2*math.sin(th), 3*math.cos(t_0) + math.cos(th), misalignment, math.tanh(r),)
+    return (r, phi, th, (3/2)*c_sin(t_0) - 1/2*c_sin(th), 3*c_cos(t_0) + c_cos(th), misalignment, math.tanh(r),)
 
 
 def unicycle_regular_u2(r, phi, th, h, d, k):
     """Corrected (12): the u2 that gives dh/dt = -k h (D != 0)."""
     t_0 = -th
-    return ((2*h*k - 6*((1 - 1/3*(r*r)) if (r < 0.0001) else (math.tanh(r)/r))*math.sin(phi + t_0)*math.cos(2*phi + t_0))/d,)
+    return (c_div((2*h*k - 6*((1 - 1/3*(r*r)) if (r < 0.0001) else (c_div(math.tanh(r), r)))*c_sin(phi + t_0)*c_cos(2*phi + t_0)), d),)
 
 
 def unicycle_turn_u2(misalignment, k):
@@ -70,18 +72,19 @@ def unicycle_turn_u2(misalignment, k):
     return (k*misalignment,)
 
 
-def polar_law(x, y, theta, x_goal, y_goal, theta_goal, gamma, k, h, u_max):
-    """Aicardi et al. (1995) with |u1| <= u_max: (e, bearing, alpha, u1, u2) in the goal frame."""
-    xr = ((x - x_goal)*math.cos(theta_goal) + (y - y_goal)*math.sin(theta_goal)) + 0.0
-    yr = (-(x - x_goal)*math.sin(theta_goal) + (y - y_goal)*math.cos(theta_goal)) + 0.0
+def polar_law(x, y, theta, x_goal, y_goal, theta_goal, gamma, k, h, u_max, r_stop):
+    """Aicardi et al. (1995) with |u1| <= u_max: (e, bearing, alpha, u1, u2, branch) in the goal frame; within r_stop of the goal (0, 0) and branch AT_GOAL, else SATURATED where |u1| is limited, REGULAR otherwise."""
+    xr = ((x - x_goal)*c_cos(theta_goal) + (y - y_goal)*c_sin(theta_goal)) + 0.0
+    yr = (-(x - x_goal)*c_sin(theta_goal) + (y - y_goal)*c_cos(theta_goal)) + 0.0
     th = theta - theta_goal
     e = math.sqrt((xr*xr) + (yr*yr))
     bearing_shifted = math.atan2(-yr, -xr) + 3.141592653589793
-    bearing = bearing_shifted - 6.283185307179586*math.floor(0.15915494309189535*bearing_shifted) - 3.141592653589793
+    bearing = bearing_shifted - 6.283185307179586*c_floor(0.15915494309189535*bearing_shifted) - 3.141592653589793
     alpha_shifted = bearing - th + 3.141592653589793
-    alpha = alpha_shifted - 6.283185307179586*math.floor(0.15915494309189535*alpha_shifted) - 3.141592653589793
-    u = ((min(u_max, max(-u_max, e*gamma*math.cos(alpha)))) if (u_max < abs(e*gamma*math.cos(alpha))) else (e*gamma*math.cos(alpha)))
-    t_0 = gamma*math.cos(alpha)
-    t_1 = e*t_0
-    t_2 = (u_max < abs(t_1))
-    return (e, bearing, alpha, u, alpha*k + (alpha + bearing*h)*((((min(u_max, max(t_1, -u_max))) if t_2 else (t_1))/e) if t_2 else (t_0))*((1 - 1/6*(alpha*alpha)) if (abs(alpha) < 0.0001) else (math.sin(alpha)/alpha)),)
+    alpha = alpha_shifted - 6.283185307179586*c_floor(0.15915494309189535*alpha_shifted) - 3.141592653589793
+    u = ((c_fmin(u_max, c_fmax(-u_max, e*gamma*c_cos(alpha)))) if (u_max < abs(e*gamma*c_cos(alpha))) else (e*gamma*c_cos(alpha)))
+    t_0 = (e <= r_stop)
+    t_1 = gamma*c_cos(alpha)
+    t_2 = e*t_1
+    t_3 = (u_max < abs(t_2))
+    return (e, bearing, alpha, ((0.0) if t_0 else (u)), ((0.0) if t_0 else (alpha*k + (alpha + bearing*h)*((c_div(((c_fmin(u_max, c_fmax(t_2, -u_max))) if t_3 else (t_2)), e)) if t_3 else (t_1))*((1 - 1/6*(alpha*alpha)) if (abs(alpha) < 0.0001) else (c_div(c_sin(alpha), alpha))))), ((2.0) if t_0 else (1.0) if t_3 else (0.0)),)

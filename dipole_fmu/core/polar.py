@@ -36,7 +36,6 @@ controller outputs (0, 0) (branch ``AT_GOAL``, as the dipole law).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
@@ -90,19 +89,18 @@ class PolarCommand(NamedTuple):
 
 def polar_state(x, y, theta, g: PolarGains):
     """``(e, bearing, alpha)`` of a world-frame pose (the law's coordinates)."""
-    e, bearing, alpha, _, _ = generated_formulas.polar_law(x, y, theta, g.x_goal, g.y_goal, g.theta_goal,
-                                                          g.gamma, g.k, g.h, g.u_max)
+    e, bearing, alpha, _, _, _ = generated_formulas.polar_law(x, y, theta, g.x_goal, g.y_goal, g.theta_goal,
+                                                             g.gamma, g.k, g.h, g.u_max, g.r_stop)
     return e, bearing, alpha
 
 
 def polar_law(x, y, theta, g: PolarGains, branch=UNSET):
     """The saturated polar law at a world-frame pose (see the module); memoryless (``branch``, the
-    previous one, is not used)."""
-    e, bearing, alpha, u1, u2 = generated_formulas.polar_law(x, y, theta, g.x_goal, g.y_goal, g.theta_goal,
-                                                            g.gamma, g.k, g.h, g.u_max)
-    if e <= g.r_stop:
-        return PolarCommand(0.0, 0.0, AT_GOAL)
-    return PolarCommand(u1, u2, SATURATED if abs(g.gamma * e * math.cos(alpha)) > g.u_max else REGULAR)
+    previous one, is not used). Its branch is computed with its formula (generated, as the native
+    FMU's): AT_GOAL within ``r_stop``, SATURATED where the forward speed is limited."""
+    _, _, _, u1, u2, branch = generated_formulas.polar_law(x, y, theta, g.x_goal, g.y_goal, g.theta_goal,
+                                                           g.gamma, g.k, g.h, g.u_max, g.r_stop)
+    return PolarCommand(u1, u2, int(branch))
 
 
 def lyapunov(e, bearing, alpha, h, lam=1.0):

@@ -314,3 +314,36 @@ def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET, previous_d=None, h
     else:
         u1 = u2 = 0.0
     return UnicycleCommand(u1, u2, h, d, branch)
+
+
+def switching_events(g: UnicycleGains, branch, q0):
+    """The switches out of ``branch`` for the continuous-time closed loop: a list of (event function
+    ``f(t, q)``, the direction in which its zero is crossed, the next branch as a function of the state).
+
+    The band is entered where ``|D| = epsilon``, left where ``|D| = epsilon_exit``, the turn in place
+    ends where the misalignment is ``align_tol``, and the goal is reached at ``r = r_stop``: the
+    switches of :func:`next_branch` located exactly (``scipy.integrate.solve_ivp`` events).
+    """
+
+    def geometry(q):  # (r, phi, theta, h, D, misalignment, u1) in the goal frame
+        return unicycle_geometry(*q, g)
+
+    def abs_d(q):
+        return abs(geometry(q)[4])
+
+    def r(t, q):
+        return geometry(q)[0] - g.r_stop
+
+    def after_turn(q):  # the turn ends: the law decides between band and regular
+        return BAND if abs_d(q) <= g.epsilon else REGULAR
+
+    events = [(r, -1, lambda q: AT_GOAL)]
+    if branch == REGULAR:
+        events.append((lambda t, q: abs_d(q) - g.epsilon, -1, lambda q: BAND))
+    elif branch == BAND:
+        events.append((lambda t, q: abs_d(q) - g.epsilon_exit, +1, lambda q: REGULAR))
+    elif branch == TURN:
+        def misalignment(t, q):
+            return abs(geometry(q)[5]) - g.align_tol
+        events.append((misalignment, -1, after_turn))
+    return events

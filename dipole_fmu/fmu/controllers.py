@@ -18,20 +18,61 @@ from .model import FmuModel, is_finite_number
 UNICYCLE_INPUTS = (real_input("x", "Robot position x (world frame)", "m"),
                    real_input("y", "Robot position y (world frame)", "m"),
                    real_input("theta", "Robot heading (world frame)", "rad"))
+#: the poses fmpy's Cross-Check reference runs feed a unicycle controller, one per segment
+POSES = ((1.0, 0.5, 0.0), (-0.6, 1.2, 2.0), (0.3, -0.8, -2.5), (-1.5, -0.4, 0.7))
+GOAL_POSE = ("x_goal", "y_goal", "theta_goal")
 
 
-class _ControllerModel(FmuModel):
-    """Shared part of the controllers: lazy evaluation of the law, latched branch."""
+class ControllerModel(FmuModel):
+    """A controller: a law of :mod:`dipole_fmu.core` evaluated lazily at its inputs, its branch latched.
 
+    The declaration of a controller (besides :class:`~dipole_fmu.fmu.model.FmuModel`'s) is: the law
+    (:attr:`law_module`, :attr:`law`, :attr:`command_type`, :attr:`remembers`), its parameters
+    (:attr:`gains_class`, :attr:`gain_names`, :attr:`problems`), :attr:`state_inputs`,
+    :attr:`goal_parameters`, :attr:`switching_events` and :attr:`flow_lines`.
+    """
+
+    role = "controller"
+    #: the module of the law (its BRANCH_NAMES and UNSET)
+    law_module = None
+    #: ``law(*state, gains, branch, **memory)``: a :attr:`command_type` (its Real outputs, then the branch)
     law = None
+    command_type = None
     gains_class = None
-    state_inputs = ()
+    gain_names = ()
+    #: ``problems(gains)``: the problems of a parameter set
     problems = None
+    #: the inputs: the plant's state, in the order the law takes it
+    state_inputs = ()
+    #: the parameters that give the goal state (none: the origin)
+    goal_parameters = ()
+    #: ``switching_events(gains, branch, q0)`` of :mod:`dipole_fmu.core` for the continuous-time
+    #: reference (None: the loop has no reference)
+    switching_events = None
+    #: the branch in which the loop stands still (the reference stops there), or None
+    stopped_branch = None
+    #: the figures draw the dipole field of its goal under the path
+    flow_lines = False
 
-    @staticmethod
-    def memory(command):
+    @classmethod
+    def branch_names(cls):
+        """The branches' names by number (the law's BRANCH_NAMES)."""
+        return cls.law_module.BRANCH_NAMES
+
+    @classmethod
+    def goal(cls, gains, size):
+        """The goal state (``size`` numbers) of a parameter set."""
+        if not cls.goal_parameters:
+            return (0.0,) * size
+        return tuple(float(getattr(gains, n)) for n in cls.goal_parameters)
+
+    #: the output of the committed evaluation the law takes at the next one (as ``previous_<name>``), or None
+    remembers = None
+
+    @classmethod
+    def memory(cls, command):
         """Keyword arguments the law takes from the previous evaluation (besides the branch)."""
-        return {}
+        return {f"previous_{cls.remembers}": getattr(command, cls.remembers)} if cls.remembers else {}
 
     def reset_internal(self):
         self.branch = self.law_module.UNSET
@@ -121,20 +162,23 @@ class _ControllerModel(FmuModel):
         self._evaluated = None if evaluated is None else self.command_type(*evaluated)
 
 
-class UnicycleControllerModel(_ControllerModel):
+class UnicycleControllerModel(ControllerModel):
     """Dipole law (12)/(13) for the unicycle, to a goal pose (see :mod:`dipole_fmu.core.unicycle`)."""
 
     model_name = "DipoleUnicycleController"
     description = ("Dipole-like vector field controller for the unicycle (Panagou, Tanner, "
                    "Kyriakopoulos, eq. 12/13 corrected, u1 = tanh r), to a goal pose")
     system = "unicycle"
+    c_sources = ("controller.c", "unicycle_controller.c")
+    check_inputs = (("x", "y", "theta"), POSES)
+    goal_parameters = GOAL_POSE
+    switching_events = unicycle.switching_events
+    stopped_branch = unicycle.AT_GOAL
+    flow_lines = True
     law_module = unicycle
     law = unicycle.unicycle_law
     command_type = unicycle.UnicycleCommand
-
-    @staticmethod
-    def memory(command):
-        return {"previous_d": command.d}  # detects D changing sign between two samples
+    remembers = "d"  # previous_d: detects D changing sign between two samples
     gains_class = unicycle.UnicycleGains
     gain_names = unicycle.UNICYCLE_GAIN_NAMES
     problems = unicycle.unicycle_gain_problems
@@ -167,13 +211,16 @@ class UnicycleControllerModel(_ControllerModel):
     )
 
 
-class BrockettControllerModel(_ControllerModel):
+class BrockettControllerModel(ControllerModel):
     """Dipole law (17) for Brockett's integrator (see :mod:`dipole_fmu.core.brockett`)."""
 
     model_name = "DipoleBrockettController"
     description = ("Dipole-like vector field switching controller (17) for Brockett's "
                    "nonholonomic integrator (Panagou, Tanner, Kyriakopoulos)")
     system = "brockett"
+    c_sources = ("controller.c", "brockett_controller.c")
+    check_inputs = (("x1", "x2", "x3"), ((1.0, 1.0, 1.0), (-0.5, 0.8, -0.3), (0.4, -1.2, 0.9), (1.5, 0.2, -1.1)))
+    switching_events = brockett.switching_events
     law_module = brockett
     law = brockett.brockett_law
     command_type = brockett.BrockettCommand
@@ -200,7 +247,7 @@ class BrockettControllerModel(_ControllerModel):
     )
 
 
-class PolarUnicycleControllerModel(_ControllerModel):
+class PolarUnicycleControllerModel(ControllerModel):
     """The classical baseline: Aicardi et al.'s polar-coordinates law, speed saturated (see
     :mod:`dipole_fmu.core.polar`); the same inputs as the dipole unicycle controller."""
 
@@ -208,6 +255,9 @@ class PolarUnicycleControllerModel(_ControllerModel):
     description = ("Polar-coordinates Lyapunov controller for the unicycle (Aicardi, Casalino, Bicchi, "
                    "Balestrino 1995), forward speed saturated at u_max, to a goal pose")
     system = "unicycle"
+    c_sources = ("controller.c", "polar_controller.c")
+    check_inputs = (("x", "y", "theta"), POSES)
+    goal_parameters = GOAL_POSE
     law_module = polar
     law = polar.polar_law
     command_type = polar.PolarCommand

@@ -33,19 +33,39 @@ def is_finite_number(value):
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
+#: the default experiment of an FMU (its modelDescription's DefaultExperiment) unless its model says otherwise
+DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}
+
+
 class FmuModel:
     """Base class: variable store, initialization, and the FMU state for get/setFMUstate.
 
-    Subclasses set :attr:`model_name`, :attr:`description`, :attr:`interface` and implement
-    :meth:`outputs` (dict of output values) and :meth:`advance`.
+    A model class is the model's **declaration**: the class attributes below (and those of its
+    role, :class:`~dipole_fmu.fmu.controllers.ControllerModel` or
+    :class:`~dipole_fmu.fmu.plants.PlantModel`) are everything the rest of the package derives
+    from it: the registry (:data:`dipole_fmu.fmu.models.MODELS`), both modelDescriptions, the
+    pythonfmu script, the native FMU's generated tables, the loops, figures and references.
+    Subclasses implement :meth:`outputs` (dict of output values) and :meth:`advance`.
     """
 
+    #: modelName, modelIdentifier and file name (both backends); a class without one is not a model
     model_name = ""
     description = ""
+    #: the variables (:class:`~dipole_fmu.fmu.interface.Variable`), in value-reference order
     interface = ()
-    #: the closed-loop system a controller or plant belongs to (a key of
-    #: :data:`dipole_fmu.analysis.reference.SYSTEMS`): a controller and a plant of the same system form a loop
+    #: ``"controller"`` or ``"plant"`` (set by the role's base class)
+    role = ""
+    #: the kinematics a controller steers or a plant follows (``"unicycle"``, ``"brockett"``): a
+    #: controller and a plant of the same system, connected both ways, form a loop
     system = ""
+    #: the DefaultExperiment of its modelDescription
+    default_experiment = DEFAULT_EXPERIMENT
+    #: built by ``dipole-fmu build`` without ``--fmu`` (the fault-injection plant is not)
+    built_by_default = True
+    #: its hand-written C in ``fmu_src/native/``, compiled beside the shared layer (native FMUs)
+    c_sources = ()
+    #: what fmpy's Cross-Check reference runs feed it: (input names, held values per segment)
+    check_inputs = ((), ())
 
     def __init__(self, log=None, fmi="fmi2"):
         #: ``log(message, status)`` of the pythonfmu slave (messages reach the host's FMI logger)

@@ -9,74 +9,132 @@ from __future__ import annotations
 
 import math
 
-from ..core.plants import brockett_step, unicycle_step
+from ..core.plants import brockett_rhs, brockett_step, unicycle_rhs, unicycle_step
 from ..core.problems import finite
 from .interface import FIXED, INTEGER, output, parameter, real_input
 from .model import FmuModel, is_finite_number
 
 
-class _PlantModel(FmuModel):
-    """Shared part of the plants: state = outputs, initial state from parameters."""
+#: the held inputs fmpy's Cross-Check reference runs feed a plant, one (u1, u2) per segment
+SPEEDS = ((0.5, 0.2), (-0.3, 1.0), (0.8, -0.6), (0.2, 0.0))
 
-    state_outputs = ()
+
+class PlantModel(FmuModel):
+    """A plant: its state is advanced exactly by :attr:`step` over each doStep with the inputs held.
+
+    The declaration of a plant (besides :class:`~dipole_fmu.fmu.model.FmuModel`'s) is:
+    :attr:`states`, :attr:`initial_parameters`, :attr:`inputs`, :attr:`step` and
+    :attr:`step_parameters`, :attr:`applied` and :attr:`applied_outputs`, :attr:`rhs`,
+    :attr:`problems`, :attr:`position` and :attr:`path_plot`.
+    """
+
+    role = "plant"
+    c_sources = ("plants.c",)
+    check_inputs = (("u1", "u2"), SPEEDS)
+    #: the state's outputs, in the order of :attr:`step`'s state arguments and results
+    states = ()
+    #: the parameters that give the initial state, in the same order
     initial_parameters = ()
+    #: the inputs :attr:`step` takes after the state
     inputs = ("u1", "u2")
+    #: the parameters :attr:`step` (and :attr:`applied`, :attr:`problems`) take after the inputs
+    step_parameters = ()
+    #: ``step(*state, *inputs, *step_parameters, dt)``: the state after ``dt`` with the inputs held,
+    #: a function of :mod:`dipole_fmu.core.plants`; the native FMU calls the C function of its name
     step = None
+    #: ``applied(*inputs, *step_parameters)``: what the plant applied of its inputs over a step (after
+    #: its limits), the values of :attr:`applied_outputs`, held from the end of that step (so no
+    #: output depends on an input directly); :attr:`applied_initial` before the first step; or None
+    applied = None
+    applied_outputs = ()
+    applied_initial = ()
+    #: ``problems(*step_parameters)``: the problems of the step parameters (the initial state's
+    #: parameters must be finite in any case), or None
+    problems = None
+    #: the C function doStep calls before its checks (the native FMU's :meth:`before_step`), or None
+    c_before_step = None
+    #: the continuous kinematics ``rhs(t, x, u, params)``, ``params`` the step parameters by name
+    #: (the continuous-time reference of a loop)
+    rhs = None
+    #: the states that make the position (the stop rule's position tolerance, the path)
+    position = ()
+    #: how a path is drawn: ``"plane"`` (the first two states, with the controller's goal and field)
+    #: or ``"state space"`` (every state, in 3-D)
+    path_plot = "state space"
 
     def reset_internal(self):
         self.state = [self.values[p] for p in self.initial_parameters]
+        self.applied_now = list(self.applied_initial)
 
     def changed(self, name):
         if name in self.initial_parameters and not self.initialized:
             self.state[self.initial_parameters.index(name)] = self.values[name]
 
+    def step_parameter_values(self):
+        return [self.values[p] for p in self.step_parameters]
+
     def parameter_problems(self):
-        return [p for name in self.initial_parameters for p in finite(name, self.values[name])]
+        problems = [p for name in self.initial_parameters for p in finite(name, self.values[name])]
+        if self.problems is not None:
+            problems += type(self).problems(*self.step_parameter_values())
+        return problems
 
     def outputs(self):
-        return dict(zip(self.state_outputs, self.state))
+        return {**dict(zip(self.states, self.state)), **dict(zip(self.applied_outputs, self.applied_now))}
 
     def get(self, name):
         if name in self.values:
             return self.values[name]
-        return self.state[self.state_outputs.index(name)]
+        if name in self.states:
+            return self.state[self.states.index(name)]
+        return self.applied_now[self.applied_outputs.index(name)]
 
     def advance(self, current_time, step_size):
-        u1, u2 = self.values["u1"], self.values["u2"]
+        inputs = [self.values[n] for n in self.inputs]
         try:
-            state = list(type(self).step(*self.state, u1, u2, step_size))
+            state = list(type(self).step(*self.state, *inputs, *self.step_parameter_values(), step_size))
         except (ValueError, OverflowError):  # math.sin(inf): "math domain error"; C gives nan
             state = [math.nan] * len(self.state)
         if not all(math.isfinite(v) for v in state):  # finite inputs, but the state overflows
+            held = ", ".join(f"{n} = {v!r}" for n, v in zip(self.inputs, inputs))
             return self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: the state would not be "
-                               f"finite ({state!r}) with u1 = {u1!r}, u2 = {u2!r} over {step_size!r} s; "
-                               f"kept {self.state!r}")
+                               f"finite ({state!r}) with {held} over {step_size!r} s; kept {self.state!r}")
         self.state = state
+        if self.applied is not None:
+            self.applied_now = list(type(self).applied(*inputs, *self.step_parameter_values()))
         return True
 
     def internal_state(self):
-        return {"state": list(self.state)}
+        return {"state": list(self.state), "applied": list(self.applied_now)}
 
     def internal_problems(self, internal):
         state = internal.get("state") if isinstance(internal, dict) else None
-        if not (isinstance(state, list) and len(state) == len(self.state_outputs)
+        if not (isinstance(state, list) and len(state) == len(self.states)
                 and all(is_finite_number(v) for v in state)):
-            return [f"the plant state {state!r} is not {len(self.state_outputs)} finite numbers"]
+            return [f"the plant state {state!r} is not {len(self.states)} finite numbers"]
+        applied = internal.get("applied", [])
+        if not (isinstance(applied, list) and len(applied) == len(self.applied_outputs)
+                and all(is_finite_number(v) for v in applied)):
+            return [f"the applied values {applied!r} are not {len(self.applied_outputs)} finite numbers"]
         return []
 
     def restore_internal(self, state):
         self.state = list(state["state"])
+        self.applied_now = list(state.get("applied", ()))
 
 
-class UnicyclePlantModel(_PlantModel):
+class UnicyclePlantModel(PlantModel):
     """Unicycle kinematics (9), integrated exactly under held inputs."""
 
     model_name = "UnicyclePlant"
     system = "unicycle"
     description = "Unicycle kinematics (9), solved exactly over each step with the inputs held"
-    state_outputs = ("x", "y", "theta")
+    states = ("x", "y", "theta")
     initial_parameters = ("x0", "y0", "theta0")
     step = unicycle_step
+    rhs = unicycle_rhs
+    position = ("x", "y")
+    path_plot = "plane"
     interface = (
         real_input("u1", "Forward speed", "m/s"),
         real_input("u2", "Turn rate", "rad/s"),
@@ -89,15 +147,17 @@ class UnicyclePlantModel(_PlantModel):
     )
 
 
-class BrockettPlantModel(_PlantModel):
+class BrockettPlantModel(PlantModel):
     """Brockett's nonholonomic integrator (14), integrated exactly under held inputs."""
 
     model_name = "BrockettPlant"
     system = "brockett"
     description = "Brockett's nonholonomic integrator (14), solved exactly over each step with the inputs held"
-    state_outputs = ("x1", "x2", "x3")
+    states = ("x1", "x2", "x3")
     initial_parameters = ("x1_0", "x2_0", "x3_0")
     step = brockett_step
+    rhs = brockett_rhs
+    position = ("x1", "x2", "x3")
     interface = (
         real_input("u1", "Input u1", "m/s"),
         real_input("u2", "Input u2", "m/s"),
@@ -120,6 +180,10 @@ class FaultyUnicyclePlantModel(UnicyclePlantModel):
     """
 
     model_name = "FaultyUnicyclePlant"
+    built_by_default = False
+    c_sources = ("plants.c", "fault_injection.c")
+    c_before_step = "fault_before_step"
+    check_inputs = ((), ())
     description = "Unicycle kinematics (9) that fails on purpose at fail_time (fault injection for tests)"
     interface = UnicyclePlantModel.interface + (
         parameter("fail_time", "Time at which doStep fails", "s", 1.0, FIXED),

@@ -26,13 +26,16 @@ import numpy as np
 from ..scenario.loader import scenario_from_dict
 from .points import SweepError
 
-#: the rules compared: name -> (folder, controller model, heading_mode, opposite heading accepted)
+#: the law of the scenario's controller, which the others are compared with
+COMPARED = "DipoleUnicycleController"
+#: the rules compared: name -> (folder, controller model (None: the scenario's, its parameters kept),
+#: the parameters set, opposite heading accepted); a rule of another model keeps only the scenario
+#: controller's goal (that model's goal parameters)
 RULES = {
-    "dipole, exact heading": ("dipole_exact", "DipoleUnicycleController", 1, False),
-    "polar (Aicardi et al.), exact heading": ("polar_exact", "PolarUnicycleController", None, False),
-    "dipole, paper's heading rule": ("dipole_paper", "DipoleUnicycleController", 0, True),
+    "dipole, exact heading": ("dipole_exact", None, {"heading_mode": 1}, False),
+    "polar (Aicardi et al.), exact heading": ("polar_exact", "PolarUnicycleController", {}, False),
+    "dipole, paper's heading rule": ("dipole_paper", None, {"heading_mode": 0}, True),
 }
-_GOAL = ("x_goal", "y_goal", "theta_goal")
 _KEPT_OUTPUTS = ("u1", "u2", "branch")
 
 
@@ -42,9 +45,9 @@ def versus_scenarios(path, fmus, backend, step=None, stop_time=None, sets=(), gr
     if path.suffix != ".toml":
         raise SweepError(f"--versus: {path}: needs a TOML scenario (an SSP is not rewritten)")
     raw = tomllib.loads(path.read_text())
-    controllers = [n for n, c in raw.get("components", {}).items() if c.get("fmu") == "DipoleUnicycleController"]
+    controllers = [n for n, c in raw.get("components", {}).items() if c.get("fmu") == COMPARED]
     if len(controllers) != 1:
-        raise SweepError(f"--versus: {path}: needs exactly one DipoleUnicycleController, found {len(controllers)}")
+        raise SweepError(f"--versus: {path}: needs exactly one {COMPARED}, found {len(controllers)}")
     ctrl = controllers[0]
     stop = raw.get("stop", {})
     if "heading_tolerance" not in stop:
@@ -54,14 +57,15 @@ def versus_scenarios(path, fmus, backend, step=None, stop_time=None, sets=(), gr
             raise SweepError(f"--versus: {name}: the controller's own values are not compared (they mean other "
                              "things to the two laws); sweep or set the plant's")
     out = {}
-    for rule, (folder, model, heading_mode, opposite) in RULES.items():
+    for rule, (folder, model, rule_parameters, opposite) in RULES.items():
         r = copy.deepcopy(raw)
         comp = r["components"][ctrl]
         params = dict(comp.get("parameters", {}))
-        if model == "DipoleUnicycleController":
-            params["heading_mode"] = heading_mode
+        if model is None:
+            params.update(rule_parameters)
         else:
-            params = {k: v for k, v in params.items() if k in _GOAL}
+            from ..fmu.models import MODELS
+            params = {k: v for k, v in params.items() if k in MODELS[model].goal_parameters}
             comp.clear()
             comp["fmu"] = model
             variables = r.get("output", {}).get("variables")

@@ -36,18 +36,17 @@ MAX_REF_BYTES = 1_000_000
 MAX_REF_VARIABLES = 10
 TOOLS = {"native": "dipole-fmu-native", "python": "dipole-fmu-pythonfmu"}
 
-#: the held input values of each model, one tuple per segment of SEGMENT seconds
+#: the held input values of each model, one tuple per segment of SEGMENT seconds (each model's
+#: declared ``check_inputs``; the models without are checked with their outputs alone)
 SEGMENT = 1.0
-POSES = ((1.0, 0.5, 0.0), (-0.6, 1.2, 2.0), (0.3, -0.8, -2.5), (-1.5, -0.4, 0.7))
-SPEEDS = ((0.5, 0.2), (-0.3, 1.0), (0.8, -0.6), (0.2, 0.0))
-INPUTS = {
-    "DipoleUnicycleController": (("x", "y", "theta"), POSES),
-    "PolarUnicycleController": (("x", "y", "theta"), POSES),
-    "DipoleBrockettController": (("x1", "x2", "x3"), ((1.0, 1.0, 1.0), (-0.5, 0.8, -0.3), (0.4, -1.2, 0.9),
-                                                      (1.5, 0.2, -1.1))),
-    "UnicyclePlant": (("u1", "u2"), SPEEDS),
-    "BrockettPlant": (("u1", "u2"), SPEEDS),
-}
+
+
+def _inputs():
+    from ..fmu.models import MODELS
+    return {name: m.check_inputs for name, m in MODELS.items() if m.check_inputs[0]}
+
+
+INPUTS = _inputs()
 
 #: what ``--check`` reads of a model folder at most: a run's communication steps, and the bytes of
 #: a CSV (the rules allow 1 MB); a folder asking for more is refused before anything is allocated

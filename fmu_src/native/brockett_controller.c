@@ -12,10 +12,9 @@
 #include "formulas.h"
 #include "controller.h"
 
-static Command evaluate(const ModelState *s) {
+Command law_evaluate(const ModelState *s) {
     const double *v = s->real;
     Command c;
-    c.value[3] = 0.0;
     c.branch = brockett_next_branch(s->internal.branch, v[VR_x1], v[VR_x3], v[VR_band]);
     if (c.branch == BROCKETT_REGULAR) brockett_regular(v[VR_x1], v[VR_x2], v[VR_x3], v[VR_k], v[VR_k1], c.value);
     else brockett_push_off(v[VR_x1], v[VR_x2], v[VR_x3], v[VR_k2], v[VR_k3], c.value);
@@ -34,5 +33,3 @@ void model_parameter_problems(const ModelState *s, Problems *p) {
         add_problem(p, BIT(VR_k) | BIT(VR_k1), "parameters k = %s, k1 = %s: k must be > 2*k1, otherwise x3/x1, u2 "
                     "and x2 grow like exp((2*k1 - k) t)", format_real(a, s->real[VR_k]), format_real(b, s->real[VR_k1]));
 }
-
-const ControllerLaw controller_law = {evaluate, 3, {VR_u1, VR_u2, VR_h, -1}, BROCKETT_PUSH_OFF, 0};

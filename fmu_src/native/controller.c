@@ -1,8 +1,9 @@
 /*
- * The controllers' part of the model interface (model.h), the same for both laws: outputs are
+ * The controllers' part of the model interface (model.h), the same for every law: outputs are
  * evaluated when read and remembered as the pending evaluation; doStep commits the branch (and
- * D) of the last outputs read since the previous doStep, or of the current values if none was
- * read (the memory rule, as dipole_fmu.fmu.controllers).
+ * the output the law remembers, COMMAND_MEMORY: the unicycle's D) of the last outputs read since
+ * the previous doStep, or of the current values if none was read (the memory rule, as
+ * dipole_fmu.fmu.controllers).
  */
 #include <math.h>
 #include <stdio.h>
@@ -11,11 +12,23 @@
 #include "branch_logic.h"
 #include "controller.h"
 
+static const int command_outputs[N_COMMAND] = COMMAND_OUTPUTS;
+
 void model_reset(ModelState *s) {
     s->internal.branch = BRANCH_UNSET;
     s->internal.has_previous = 0;
     s->internal.has_pending = 0;
     s->internal.fresh = 0;
+}
+
+void model_initialization_done(ModelState *s) {
+    /* outputs read in initialization mode are not committed: the importer may set the inputs
+       after it, and doStep decides on those */
+    s->internal.has_pending = 0;
+}
+
+void model_restored(ModelState *s) {
+    s->internal.fresh = 0; /* outputs are evaluated anew, not taken from the state */
 }
 
 void model_changed(ModelState *s, int vr) {
@@ -27,12 +40,12 @@ void model_outputs(ModelState *s, double *real, int *integer) {
     ModelInternal *in = &s->internal;
     int i;
     if (!(in->has_pending && in->fresh)) { /* else nothing was set since the last evaluation */
-        Command c = controller_law.evaluate(s);
+        Command c = law_evaluate(s);
         in->has_pending = in->fresh = 1; /* doStep commits the branch of the last outputs read */
         memcpy(in->pending, c.value, sizeof c.value);
         in->pending_branch = c.branch;
     }
-    for (i = 0; i < controller_law.n_outputs; i++) real[controller_law.outputs[i]] = in->pending[i];
+    for (i = 0; i < N_COMMAND; i++) real[command_outputs[i]] = in->pending[i];
     integer[VR_branch] = in->pending_branch;
 }
 
@@ -48,17 +61,17 @@ void model_advance(ModelState *s, double t, double h, StepResult *result) {
         memcpy(c.value, in->pending, sizeof c.value);
         c.branch = in->pending_branch;
     } else {
-        c = controller_law.evaluate(s);
+        c = law_evaluate(s);
     }
     in->branch = c.branch;
-    if (controller_law.remembers_d) {
-        in->previous_d = c.value[3];
-        in->has_previous = 1;
-    }
+#if COMMAND_MEMORY >= 0
+    in->previous = c.value[COMMAND_MEMORY];
+    in->has_previous = 1;
+#endif
     in->has_pending = in->fresh = 0;
 }
 
-static int valid_branch(int branch) { return branch >= BRANCH_UNSET && branch <= controller_law.last_branch; }
+static int valid_branch(int branch) { return branch >= BRANCH_UNSET && branch <= LAST_BRANCH; }
 
 void model_internal_problems(const ModelState *s, char *message, size_t size) {
     const ModelInternal *in = &s->internal;
@@ -66,14 +79,14 @@ void model_internal_problems(const ModelState *s, char *message, size_t size) {
     message[0] = '\0';
     if (!valid_branch(in->branch)) {
         snprintf(message, size, "no valid branch (%d)", in->branch);
-    } else if ((in->has_previous & ~1) || (in->has_previous && !isfinite(in->previous_d))) {
+    } else if ((in->has_previous & ~1) || (in->has_previous && !isfinite(in->previous))) {
         snprintf(message, size, "invalid memory of the previous evaluation");
     } else if (in->has_pending & ~1) {
         snprintf(message, size, "invalid pending evaluation");
     } else if (in->has_pending) {
-        for (i = 0; i < controller_law.n_outputs; i++)
+        for (i = 0; i < N_COMMAND; i++)
             if (!isfinite(in->pending[i])) break;
-        if (i < controller_law.n_outputs || !valid_branch(in->pending_branch) || in->pending_branch == BRANCH_UNSET)
+        if (i < N_COMMAND || !valid_branch(in->pending_branch) || in->pending_branch == BRANCH_UNSET)
             snprintf(message, size, "invalid pending evaluation");
     }
 }

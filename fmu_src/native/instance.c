@@ -217,9 +217,7 @@ Status instance_exit_initialization(Instance *c) {
     if (join_problems(&problems, 0, "", message, sizeof message)) return refuse(c, "%s", message);
     c->s.mode = MODE_STEP;
     c->s.parameters_unchecked = 0;
-    /* outputs read in initialization mode are not committed: the importer may set the inputs
-       after it, and doStep decides on those */
-    c->s.internal.has_pending = 0;
+    model_initialization_done(&c->s);
     return STATUS_OK;
 }
 
@@ -501,7 +499,7 @@ Status instance_set_state(Instance *c, const char *call, const void *state) {
     state_problems((const StoredState *)state, problems, sizeof problems);
     if (problems[0]) return refuse(c, "%s refused: %s", call, problems);
     c->s = ((const StoredState *)state)->s;
-    c->s.internal.fresh = 0; /* outputs are evaluated anew, not taken from the state */
+    model_restored(&c->s);
     return STATUS_OK;
 }
 

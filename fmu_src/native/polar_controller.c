@@ -1,8 +1,8 @@
 /*
  * PolarUnicycleController: the classical baseline, Aicardi et al.'s polar-coordinates law with the
  * forward speed saturated, as dipole_fmu.core.polar.polar_law, and its parameter checks; the memory
- * rule is controller.c's (the law itself remembers nothing). The formula is generated (formulas.c,
- * from dipole_fmu/build/codegen.py).
+ * rule is controller.c's (the law itself remembers nothing). The formula and its branch are generated
+ * (formulas.c, from dipole_fmu/build/codegen.py).
  */
 #include <math.h>
 #include <stdio.h>
@@ -10,25 +10,15 @@
 #include "formulas.h"
 #include "controller.h"
 
-#define POLAR_REGULAR 0
-#define POLAR_SATURATED 1
-#define POLAR_AT_GOAL 2
-
-static Command evaluate(const ModelState *s) {
+Command law_evaluate(const ModelState *s) {
     const double *v = s->real;
-    double law[5]; /* e, bearing, alpha, u1, u2 */
+    double law[6]; /* e, bearing, alpha, u1, u2, branch */
     Command c;
     polar_law(v[VR_x], v[VR_y], v[VR_theta], v[VR_x_goal], v[VR_y_goal], v[VR_theta_goal], v[VR_gamma], v[VR_k],
-              v[VR_h], v[VR_u_max], law);
-    c.value[2] = c.value[3] = 0.0;
-    if (law[0] <= v[VR_r_stop]) {
-        c.value[0] = c.value[1] = 0.0;
-        c.branch = POLAR_AT_GOAL;
-    } else {
-        c.value[0] = law[3];
-        c.value[1] = law[4];
-        c.branch = fabs(v[VR_gamma] * law[0] * cos(law[2])) > v[VR_u_max] ? POLAR_SATURATED : POLAR_REGULAR;
-    }
+              v[VR_h], v[VR_u_max], v[VR_r_stop], law);
+    c.value[0] = law[3];
+    c.value[1] = law[4];
+    c.branch = (int)law[5];
     return c;
 }
 
@@ -45,5 +35,3 @@ void model_parameter_problems(const ModelState *s, Problems *p) {
         add_problem(p, BIT(VR_r_stop), "parameter r_stop = %s must be a finite number >= 0",
                     format_real(a, s->real[VR_r_stop]));
 }
-
-const ControllerLaw controller_law = {evaluate, 2, {VR_u1, VR_u2}, POLAR_AT_GOAL, 0};

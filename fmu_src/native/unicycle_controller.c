@@ -12,7 +12,7 @@
 #include "formulas.h"
 #include "controller.h"
 
-static Command evaluate(const ModelState *s) {
+Command law_evaluate(const ModelState *s) {
     const double *v = s->real;
     UnicycleBranchParameters g;
     double geometry[7], u2[1]; /* r, phi, theta, h, D, theta_d - theta, tanh r (goal frame) */
@@ -26,7 +26,7 @@ static Command evaluate(const ModelState *s) {
     c.value[2] = geometry[3]; /* h */
     c.value[3] = geometry[4]; /* D */
     c.branch = unicycle_decide_branch(s->internal.branch, geometry[0], geometry[4], geometry[5],
-                                      s->internal.has_previous, s->internal.previous_d, &g);
+                                      s->internal.has_previous, s->internal.previous, &g);
     if (c.branch == UNICYCLE_REGULAR) {
         c.value[0] = geometry[6];
         unicycle_regular_u2(geometry[0], geometry[1], geometry[2], geometry[3], geometry[4], v[VR_k], u2);
@@ -66,5 +66,3 @@ void model_parameter_problems(const ModelState *s, Problems *p) {
     if (!(isfinite(v[VR_r_stop]) && v[VR_r_stop] >= 0.0))
         add_problem(p, BIT(VR_r_stop), "parameter r_stop = %s must be a finite number >= 0", format_real(a, v[VR_r_stop]));
 }
-
-const ControllerLaw controller_law = {evaluate, 4, {VR_u1, VR_u2, VR_h, VR_d}, UNICYCLE_AT_GOAL, 1};
