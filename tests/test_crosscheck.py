@@ -9,7 +9,7 @@ import pytest
 from conftest import cli_in_process
 from fmpy.util import read_ref_opt_file
 
-from dipole_fmu.build.backends import BuiltinFmus
+from dipole_fmu.build.backends import FMUS, BuiltinFmus
 from dipole_fmu.scenario import SCENARIO_DIR
 from dipole_fmu.sim.results import read_results
 from dipole_fmu.testing import compare_with_reference
@@ -40,8 +40,7 @@ def _folder(entries, backend, platform, fmi=2):
 
 def test_the_tree_has_every_shipped_fmu_for_every_platform_in_its_place(shipped_tree):
     out, entries = shipped_tree
-    models = {"DipoleUnicycleController", "UnicyclePlant", "DipoleBrockettController", "BrockettPlant",
-              "PolarUnicycleController"}
+    models = {f.model_name for f in FMUS if f.default}  # every model built by default
     for backend, platforms in (("native", ("linux64", "win64", "darwin64", "aarch64-linux")), ("python", ("linux64",))):
         for platform in platforms:
             assert {e.model_name for e in _folder(entries, backend, platform)} == models, (backend, platform)
@@ -66,13 +65,14 @@ def test_the_tree_has_every_shipped_fmu_for_every_platform_in_its_place(shipped_
 def test_every_folder_of_this_platform_validates_and_matches_its_reference(tree):
     out, entries = tree
     here = [e for e in entries if e.platform in ("linux64", "x86_64-linux")]
-    assert len(here) == 20
+    shipped = len([f for f in FMUS if f.default])
+    assert len(here) == shipped * 2 * 2  # both backends, both FMI versions
     for e in here:
         problems, comparison = check_folder(e.folder)  # fmpy's cross-check validation, then a standalone run
         assert problems == [] and comparison.ok, (e.folder, problems)
     # one reference a model and FMI version: the pythonfmu FMUs are checked against the native run
     refs = {(e.model_name, e.fmi, (e.folder / f"{e.model_name}_ref.csv").read_text()) for e in here}
-    assert len(refs) == 10
+    assert len(refs) == shipped * 2
 
 
 @pytest.mark.parametrize("backend", ["native", "python"])

@@ -25,13 +25,13 @@ from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 from dipole_fmu.sim.instance import FmuInstance
 from dipole_fmu.sim.master import MASTERS, GaussSeidelMaster, JacobiMaster, MasterError, RunStatus
 from dipole_fmu.sim.results import ResultWriter
+from dipole_fmu.fmu.models import MODELS
 from dipole_fmu.sim.system import Component, Connection
 
 NAMES = list(FMUS_BY_NAME)
 SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
-INPUTS = {"DipoleUnicycleController": ("x", "y", "theta"), "DipoleBrockettController": ("x1", "x2", "x3"),
-          "PolarUnicycleController": ("x", "y", "theta"), "UnicyclePlant": ("u1", "u2"),
-          "BrockettPlant": ("u1", "u2"), "FaultyUnicyclePlant": ("u1", "u2")}
+#: every model's inputs, from its declaration (a controller's are the plant state it reads)
+INPUTS = {name: m.state_inputs if m.role == "controller" else m.inputs for name, m in MODELS.items()}
 
 
 @pytest.fixture(params=BACKENDS)

@@ -40,7 +40,7 @@ def test_model_description_is_complete(fmu_of_each_backend, name):
         assert v.description
         if v.causality in ("input", "parameter"):
             assert v.start is not None
-        if v.type == "Real" and v.name not in ("h", "d", "epsilon", "epsilon_exit"):
+        if v.type == "Real" and v.name not in ("h", "d", "epsilon", "epsilon_exit", "s"):  # (dimensionless)
             assert v.unit is not None, v.name
     outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
     assert set(outputs) == {v.name for v in md.modelVariables if v.causality == "output"}

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from fmpy import extract, simulate_fmu
 
+from dipole_fmu.build.backends import FMUS_BY_NAME
+
 from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster
 from dipole_fmu.sim.results import ResultWriter
 from dipole_fmu.core.brockett import BrockettGains, brockett_law
@@ -264,8 +266,7 @@ def test_standalone_hosts_commit_the_branch_by_the_memory_rule(host, band_start_
         assert np.max(np.abs(theirs[col][1:] - ours_rows[:-1, i])) < 1e-12
 
 
-@pytest.mark.parametrize("name", ["DipoleUnicycleController", "UnicyclePlant", "DipoleBrockettController",
-                                  "BrockettPlant", "FaultyUnicyclePlant"])
+@pytest.mark.parametrize("name", list(FMUS_BY_NAME))
 def test_every_fmu_passes_the_compliance_checker_and_fmusim(name, fmu, fmi_tool, tmp_path):
     from dipole_fmu.interop.native_host import native_environment
     env = native_environment()

@@ -187,9 +187,8 @@ def input_files(tmp_path_factory):
     """An input file per FMU for the standalone checkers: smooth inputs over 0.5 s."""
     folder = tmp_path_factory.mktemp("inputs")
     files = {}
-    columns = {"DipoleUnicycleController": ("x", "y", "theta"), "DipoleBrockettController": ("x1", "x2", "x3"),
-               "PolarUnicycleController": ("x", "y", "theta"),
-               "UnicyclePlant": ("u1", "u2"), "BrockettPlant": ("u1", "u2"), "FaultyUnicyclePlant": ("u1", "u2")}
+    from dipole_fmu.fmu.models import MODELS
+    columns = {name: m.state_inputs if m.role == "controller" else m.inputs for name, m in MODELS.items()}
     for name, names in columns.items():
         rows = ["time," + ",".join(names)]
         for k in range(11):

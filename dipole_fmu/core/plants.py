@@ -1,4 +1,5 @@
-"""Plant kinematics (9) and (14), and their exact solutions under a held (zero-order-hold) input.
+"""Plant kinematics (9) and (14), and their exact solutions under a held (zero-order-hold) input;
+the differential-drive robot: (9) through two wheels with a speed limit.
 
 Right-hand sides follow python-control's ``(t, x, u, params)`` convention, so they can be
 handed to ``scipy.integrate.solve_ivp`` through a lambda.  The ``*_step`` functions advance the
@@ -10,6 +11,7 @@ from __future__ import annotations
 import math
 
 from . import generated_formulas
+from .problems import Problem, positive
 
 
 def unicycle_rhs(t, x, u, params=None):
@@ -81,3 +83,68 @@ def brockett_step(x1, x2, x3, u1, u2, dt):
     (x1, x2, x3) : tuple of float
     """
     return generated_formulas.brockett_step(x1, x2, x3, u1, u2, dt)
+
+
+#: ``saturation`` of the differential-drive plant: scale both wheels by one factor (the path kept),
+#: or clip each wheel on its own (the curvature changes)
+SCALE, CLIP = 0, 1
+
+
+def differential_drive_applied(u1, u2, r, b, w_max, saturation):
+    """What a differential-drive robot applies of a commanded (u1, u2) under its wheel-speed limit.
+
+    The wheels turn at ``w_R, w_L = (u1 +- u2 b / 2) / r`` (rad/s; wheel radius r, axle length b).
+    With ``s = min(1, w_max / max(|w_R|, |w_L|))`` (exactly 1.0 when no limit binds):
+    ``SCALE`` applies ``v = s u1, omega = s u2`` (the same curvature: in continuous time the same
+    path, traversed more slowly); ``CLIP`` clips each wheel to ``+-w_max`` on its own and applies the
+    (v, omega) of the clipped wheels, ``v = r (w_R + w_L) / 2``, ``omega = r (w_R - w_L) / b`` (the
+    curvature changes). The C of the native FMU (``fmu_src/native/differential_drive.c``) computes the
+    same operations in the same order (tested equal).
+
+    Returns
+    -------
+    (v, omega, s, w_R, w_L) : tuple of float
+        The applied speeds, the factor s (in both modes: how far the limit binds, 1.0 where it does
+        not) and the applied wheel speeds.
+    """
+    half_turn = u2 * b / 2.0
+    w_r = (u1 + half_turn) / r
+    w_l = (u1 - half_turn) / r
+    largest = abs(w_l) if abs(w_l) > abs(w_r) else abs(w_r)
+    s = 1.0 if largest <= w_max else w_max / largest
+    if saturation == SCALE:
+        return s * u1, s * u2, s, s * w_r, s * w_l
+    w_r = w_r if w_r < w_max else w_max
+    w_r = w_r if w_r > -w_max else -w_max
+    w_l = w_l if w_l < w_max else w_max
+    w_l = w_l if w_l > -w_max else -w_max
+    return r * (w_r + w_l) / 2.0, r * (w_r - w_l) / b, s, w_r, w_l
+
+
+def differential_drive_step(x, y, theta, u1, u2, r, b, w_max, saturation, dt):
+    """The pose after ``dt``: the applied (v, omega) of :func:`differential_drive_applied` held over
+    the step, the pose advanced by the exact arc of (9) (:func:`unicycle_step`).
+
+    Returns
+    -------
+    (x, y, theta) : tuple of float
+    """
+    v, omega = differential_drive_applied(u1, u2, r, b, w_max, saturation)[:2]
+    return unicycle_step(x, y, theta, v, omega, dt)
+
+
+def differential_drive_rhs(t, x, u, params):
+    """The continuous kinematics of the wheel-limited robot: (9) with the applied (v, omega).
+
+    ``params``: r, b, w_max and saturation by name (the plant's parameters)."""
+    v, omega = differential_drive_applied(u[0], u[1], params["r"], params["b"], params["w_max"],
+                                          params["saturation"])[:2]
+    return unicycle_rhs(t, x, (v, omega))
+
+
+def differential_drive_problems(r, b, w_max, saturation):
+    """The problems of the differential drive's parameters (an empty list if they are valid)."""
+    problems = positive("r", r) + positive("b", b) + positive("w_max", w_max)
+    if saturation not in (SCALE, CLIP):
+        problems.append(Problem(("saturation",), f"parameter saturation = {saturation!r} must be 0 (scale) or 1 (clip)"))
+    return problems

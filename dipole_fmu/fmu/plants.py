@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import math
 
-from ..core.plants import brockett_rhs, brockett_step, unicycle_rhs, unicycle_step
+from ..core.plants import (brockett_rhs, brockett_step, differential_drive_applied, differential_drive_problems,
+                           differential_drive_rhs, differential_drive_step, unicycle_rhs, unicycle_step)
 from ..core.problems import finite
-from .interface import FIXED, INTEGER, output, parameter, real_input
+from .interface import DISCRETE, FIXED, INTEGER, output, parameter, real_input
 from .model import FmuModel, is_finite_number
 
 
@@ -202,3 +203,46 @@ class FaultyUnicyclePlantModel(UnicyclePlantModel):
             self.log(message, mode)
             return mode
         return None
+
+
+class DifferentialDrivePlantModel(PlantModel):
+    """A differential-drive robot with a wheel-speed limit: the unicycle (9) driven through two
+    wheels (see :func:`dipole_fmu.core.plants.differential_drive_applied`)."""
+
+    model_name = "DifferentialDrivePlant"
+    system = "unicycle"
+    description = ("Differential-drive robot: the unicycle (9) through two wheels limited to w_max (scaled or "
+                   "clipped), solved exactly over each step with the applied speeds held")
+    c_sources = ("plants.c", "differential_drive.c")
+    states = ("x", "y", "theta")
+    initial_parameters = ("x0", "y0", "theta0")
+    step_parameters = ("r", "b", "w_max", "saturation")
+    step = differential_drive_step
+    applied = differential_drive_applied
+    applied_outputs = ("v", "omega", "s", "w_R", "w_L")
+    applied_initial = (0.0, 0.0, 1.0, 0.0, 0.0)
+    problems = differential_drive_problems
+    rhs = differential_drive_rhs
+    position = ("x", "y")
+    path_plot = "plane"
+    interface = (
+        real_input("u1", "Commanded forward speed", "m/s"),
+        real_input("u2", "Commanded turn rate", "rad/s"),
+        parameter("x0", "Initial position x", "m", 0.1, FIXED),
+        parameter("y0", "Initial position y", "m", 0.5, FIXED),
+        parameter("theta0", "Initial heading", "rad", -math.pi / 2, FIXED),
+        parameter("r", "Wheel radius", "m", 0.05, FIXED),
+        parameter("b", "Axle length (distance between the wheels)", "m", 0.3, FIXED),
+        parameter("w_max", "Largest wheel speed magnitude", "rad/s", 20.0, FIXED),
+        parameter("saturation", "0: scale both wheels by one factor (the path kept); 1: clip each wheel (the "
+                  "curvature changes)", None, 0, FIXED, INTEGER, 0, 1),
+        output("x", "Position x", "m", (), ("x0",)),
+        output("y", "Position y", "m", (), ("y0",)),
+        output("theta", "Heading (not wrapped)", "rad", (), ("theta0",)),
+        output("v", "Forward speed applied over the last step", "m/s", variability=DISCRETE),
+        output("omega", "Turn rate applied over the last step", "rad/s", variability=DISCRETE),
+        output("s", "Factor min(1, w_max / max(|w_R|, |w_L|)) of the commanded wheel speeds over the last step "
+               "(1: the limit did not bind)", None, variability=DISCRETE),
+        output("w_R", "Right wheel speed applied over the last step", "rad/s", variability=DISCRETE),
+        output("w_L", "Left wheel speed applied over the last step", "rad/s", variability=DISCRETE),
+    )
