@@ -125,7 +125,7 @@ def _sweep(args):
         runs = {None: (None, scenario.with_overrides(None, args.step, args.stop_time, args.set or ()))}
     first = next(iter(runs.values()))[1]
     out = args.out or Path("out") / f"sweep_{first.name if not args.versus else path.stem + '_versus_polar'}"
-    tables = {}
+    tables, extended = {}, {}
     for rule, (folder, scenario) in runs.items():
         axes = scenario_axes(scenario, args.grid or [])
         points = sweep_points(axes, args.samples, args.seed)
@@ -148,6 +148,20 @@ def _sweep(args):
         summary = run_sweep(scenario, axes, points, where, workers=args.workers, scheduler=args.scheduler,
                             batch_size=args.batch_size, retries=args.retries, timeout=args.timeout,
                             samples=args.samples, seed=args.seed, csv=args.csv, after=figures)
+        if args.versus and args.extend > 1 and rule in tables and not summary.get("interrupted_by"):
+            from .sweep.versus import not_converged
+            ids = not_converged(tables[rule])
+            extended[rule] = None  # (none to run again)
+            longer = scenario.with_overrides(None, None, scenario.stop_time * args.extend, ())
+            print(f"  {len(ids)} points not converged by {scenario.stop_time:g} s: run again to "
+                  f"{longer.stop_time:g} s (--extend {args.extend:g}) into {where / 'extended'}")
+
+            def keep(table, summary, rule=rule):
+                extended[rule] = table
+            if ids:
+                summary = run_sweep(longer, axes, [points[i] for i in ids], where / "extended", workers=args.workers,
+                                    scheduler=args.scheduler, batch_size=args.batch_size, retries=args.retries,
+                                    timeout=args.timeout * args.extend, csv=args.csv, after=keep, subset=ids)
         fraction = summary["fraction_converged"]
         if summary.get("resumed"):
             print(f"{summary['resumed']} of {summary['points']} points were done already (resumed from {where})")
@@ -162,7 +176,7 @@ def _sweep(args):
             return 128 + int(getattr(signal, summary["interrupted_by"]))
     if args.versus:
         from .sweep.versus import compare, plot_comparison, write_comparison
-        rows = compare(tables)
+        rows = compare(tables, extended if args.extend > 1 else None)
         write_comparison(out, rows)
         heading = next((a.name for a in axes if a.name.endswith(".theta0")), None)
         plot_comparison(out, tables, heading)
@@ -305,6 +319,7 @@ POSITIVE_COUNT = _number(int, 1, "must be a whole number >= 1")
 SEED = _number(int, 0, "must be a whole number >= 0")
 RETRIES = _number(int, 0, "must be a whole number >= 0")
 TIMEOUT = _number(float, 1e-9, "must be a number of seconds > 0, or inf for no limit", allow_inf=True)
+EXTEND = _number(float, 1.0, "must be a finite number >= 1")
 
 
 def make_parser():
@@ -398,6 +413,10 @@ def make_parser():
     w.add_argument("--versus", choices=["polar"],
                    help="also run the classical polar-coordinates law (Aicardi et al. 1995) over the same points "
                         "and write a side-by-side comparison (the same exact-heading rule for both)")
+    w.add_argument("--extend", type=EXTEND, default=10.0, metavar="X",
+                   help="with --versus: run the points that did not converge again with X times the stop time, "
+                        "to tell the slower than the stop time from those that do not converge (default 10; "
+                        "1: no second run)")
     fmu_options(w)
     backend_option(w, "the backend of the built-in FMUs (default: native where a C compiler is, else python)")
     fmi_option(w, None)

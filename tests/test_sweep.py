@@ -95,6 +95,24 @@ def test_a_point_row_has_what_the_summary_has(fig3):
     assert refused["status"] == "refused" and "parameter k = -1.0 must be a finite number > 0" in refused["message"]
 
 
+def test_a_wheel_limited_point_reports_the_largest_wheel_speed_commanded(fmu_dir, tmp_path):
+    # the row's peak from the plant's applied outputs equals the largest (|u1| + |u2| b/2)/r of the
+    # commands the plant was given (every recorded command but the last, after which no step is made)
+    from dipole_fmu.build.backends import BuiltinFmus
+    from dipole_fmu.testing.run import run_cosim
+    path = find_scenario("unicycle_wheel_limits")
+    sc = load_scenario(path, BuiltinFmus(fmu_dir), backend="native").with_overrides(stop_time=2.0)
+    for saturation in (0, 1):
+        row = run_point(local_scenario(SweepSpec.of(sc)), {"plant.saturation": saturation})
+        run = run_cosim(path, fmu_dir, tmp_path / str(saturation), backend="native", stop_time=2.0,
+                        sets={"plant.saturation": saturation})
+        u1, u2 = run.columns["controller.u1"][:-1], run.columns["controller.u2"][:-1]
+        commanded = np.max((np.abs(u1) + np.abs(u2) * 0.3 / 2) / 0.05)
+        assert commanded > 1000 and row["peak_wheel_speed"] == pytest.approx(commanded, rel=1e-12)
+    assert run_point(local_scenario(SweepSpec.of(load_scenario(find_scenario("fig3_unicycle"), BuiltinFmus(fmu_dir),
+                     backend="native").with_overrides(stop_time=1.0))), {})["peak_wheel_speed"] is None  # no wheels
+
+
 def _start_cluster(tmp_path, workers=2):
     """A Dask scheduler and ``workers`` single-threaded workers, each its own process."""
     file = tmp_path / "scheduler.json"
@@ -253,6 +271,32 @@ def test_versus_polar_runs_both_laws_over_the_same_points_by_the_same_rule(fmu_d
     r = _cli("sweep", "fig3_unicycle", "--grid", "controller.k=1:2:2", "--versus", "polar", "--out", tmp_path / "w",
              "--fmu-dir", fmu_dir, cwd=tmp_path)
     assert r.returncode == 2 and "the controller's own values are not compared" in r.stderr
+
+
+@pytest.mark.slow  # (over 5 s)
+def test_versus_tells_the_slower_than_the_stop_time_from_those_that_do_not_converge(fmu_dir, tmp_path):
+    # a stop time of 4 s: most points need longer; the points not converged run again to 40 s
+    import csv
+
+    import pyarrow.parquet as pq
+    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-2:2:3", "--grid", "plant.y0=0:0.5:2", "--stop-time", 4,
+             "--versus", "polar", "--backend", "native", "--workers", 1, "--out", tmp_path / "v", "--fmu-dir", fmu_dir,
+             cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = {row["rule"]: row for row in csv.DictReader(open(tmp_path / "v" / "versus.csv"))}
+    for folder, rule in zip(("dipole_exact", "polar_exact", "dipole_paper"), rows):
+        first = pq.read_table(tmp_path / "v" / folder / "points.parquet").to_pydict()
+        missed = [i for i, (s, c) in enumerate(zip(first["status"], first["converged"])) if s == "completed" and not c]
+        row = {k: float(v) for k, v in rows[rule].items() if k.startswith("fraction")}
+        assert sum(row.values()) == pytest.approx(1.0)  # every point counted once (all completed here)
+        if not missed:
+            assert row["fraction_slower_than_stop"] == row["fraction_not_converging"] == 0.0
+            continue
+        again = pq.read_table(tmp_path / "v" / folder / "extended" / "points.parquet").to_pydict()
+        assert [again[a] for a in ("plant.x0", "plant.y0")] == [[first[a][i] for i in missed] for a in ("plant.x0", "plant.y0")]
+        later = [t for t, c in zip(again["time_to_goal"], again["converged"]) if c]
+        assert row["fraction_slower_than_stop"] == pytest.approx(len(later) / 6) and all(4.0 < t <= 40.0 for t in later)
+    assert float(rows["dipole, exact heading"]["fraction_slower_than_stop"]) > 0  # the stop time cut some runs short
 
 
 @pytest.mark.slow  # (over 5 s)

@@ -148,3 +148,12 @@ def differential_drive_problems(r, b, w_max, saturation):
     if saturation not in (SCALE, CLIP):
         problems.append(Problem(("saturation",), f"parameter saturation = {saturation!r} must be 0 (scale) or 1 (clip)"))
     return problems
+
+
+def differential_drive_peak(extremes, parameters):
+    """The largest wheel speed commanded over a run, from the extremes of the applied outputs:
+    where the limit bound (s < 1), the command's largest wheel was ``w_max / s``; elsewhere the
+    applied wheels are the commanded ones."""
+    smallest = extremes["s"]["min"]
+    applied = max(extremes["w_R"]["max_abs"], extremes["w_L"]["max_abs"])
+    return max(applied, parameters["w_max"] / smallest) if smallest < 1.0 else applied

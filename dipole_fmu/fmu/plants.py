@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 
-from ..core.plants import (brockett_rhs, brockett_step, differential_drive_applied, differential_drive_problems,
-                           differential_drive_rhs, differential_drive_step, unicycle_rhs, unicycle_step)
+from ..core.plants import (brockett_rhs, brockett_step, differential_drive_applied, differential_drive_peak,
+                           differential_drive_problems, differential_drive_rhs, differential_drive_step, unicycle_rhs, unicycle_step)
 from ..core.problems import finite
 from .interface import DISCRETE, FIXED, INTEGER, output, parameter, real_input
 from .model import FmuModel, is_finite_number
@@ -52,6 +52,10 @@ class PlantModel(FmuModel):
     #: ``problems(*step_parameters)``: the problems of the step parameters (the initial state's
     #: parameters must be finite in any case), or None
     problems = None
+    #: ``peak_wheel_speed(extremes, parameters)``: the largest wheel speed the controller commanded in a
+    #: run, from the extremes of :attr:`applied_outputs` (``{name: {"min", "max", "max_abs"}}``) and the
+    #: plant's parameters by name; None for a plant without wheels
+    peak_wheel_speed = None
     #: the C function doStep calls before its checks (the native FMU's :meth:`before_step`), or None
     c_before_step = None
     #: the continuous kinematics ``rhs(t, x, u, params)``, ``params`` the step parameters by name
@@ -223,6 +227,7 @@ class DifferentialDrivePlantModel(PlantModel):
     applied_initial = (0.0, 0.0, 1.0, 0.0, 0.0)
     problems = differential_drive_problems
     rhs = differential_drive_rhs
+    peak_wheel_speed = differential_drive_peak
     position = ("x", "y")
     path_plot = "plane"
     interface = (

@@ -63,20 +63,23 @@ class RunStatistics:
     columns : list of str
     paths : dict or None
         ``{name: [column, ...]}``: the position columns of each path (for a unicycle ``x``, ``y``).
+    peaks : sequence of str
+        Other columns whose extremes are kept (:meth:`extremes`; a wheel-limited plant's wheel speeds).
     """
 
-    def __init__(self, columns, paths=None):
+    def __init__(self, columns, paths=None, peaks=()):
         self.columns = list(columns)
         self.rows = 0
         self.first_time = self.last_time = None
         self.last = None
-        self._extreme = [i for i, c in enumerate(self.columns) if c.endswith((".u1", ".u2"))]
+        self._inputs = [i for i, c in enumerate(self.columns) if c.endswith((".u1", ".u2"))]
+        self._extreme = self._inputs + [self.columns.index(c) for c in peaks if self.columns.index(c) not in self._inputs]
         self._switch = [i for i, c in enumerate(self.columns) if c.endswith(".branch")]
         self.minimum = {i: math.inf for i in self._extreme}
         self.maximum = {i: -math.inf for i in self._extreme}
         self.nan = set()  # input columns that held a NaN: their extremes are NaN
         self.switches = {i: 0 for i in self._switch}
-        self.effort = {i: 0.0 for i in self._extreme}
+        self.effort = {i: 0.0 for i in self._inputs}
         self.paths = {name: [self.columns.index(c) for c in cols] for name, cols in (paths or {}).items()}
         self.length = {name: 0.0 for name in self.paths}
 
@@ -90,7 +93,7 @@ class RunStatistics:
                 if values[i] != last[i]:
                     self.switches[i] += 1
             dt = t - self.last_time
-            for i in self._extreme:
+            for i in self._inputs:
                 self.effort[i] += (last[i] * last[i]) * dt
             for name, cols in self.paths.items():
                 d2 = 0.0
@@ -128,9 +131,10 @@ class RunStatistics:
         moved = block if self.rows else block[1:]
         for i in self._switch:
             self.switches[i] += int(np.count_nonzero(moved[:, i] != previous[:, i]))
-        for i in self._extreme:
+        for i in self._inputs:
             held = previous[:, i]
             self.effort[i] = _running_sum(self.effort[i], (held * held) * dt)
+        for i in self._extreme:
             column = block[:, i]
             nan = np.isnan(column)
             if nan.any():
@@ -157,6 +161,10 @@ class RunStatistics:
 
     def input_extremes(self):
         """``{column: {"min", "max", "max_abs"}}`` of the input columns."""
+        return {c: e for c, e in self.extremes().items() if self.columns.index(c) in self._inputs}
+
+    def extremes(self):
+        """``{column: {"min", "max", "max_abs"}}`` of the input columns and the peak columns."""
         out = {}
         for i in self._extreme if self.rows else ():
             low, high = (math.nan, math.nan) if i in self.nan else (self.minimum[i], self.maximum[i])
@@ -165,7 +173,7 @@ class RunStatistics:
 
     def control_effort(self):
         """``{column: integral of value^2 dt}`` of the input columns, up to the last row."""
-        return {self.columns[i]: self.effort[i] for i in self._extreme}
+        return {self.columns[i]: self.effort[i] for i in self._inputs}
 
     def path_lengths(self):
         """``{name: length}`` of the paths."""
@@ -375,9 +383,12 @@ class ResultWriter:
         Position columns of the paths whose lengths the statistics measure (:class:`RunStatistics`).
     unsigned : sequence of str
         The columns of UInt64 variables (Parquet stores them as uint64, every other integer as int64).
+    peaks : sequence of str
+        Columns whose extremes the statistics keep besides the inputs' (:class:`RunStatistics`).
     """
 
-    def __init__(self, path, columns, keep=None, flush_every=None, every=1, format=None, paths=None, unsigned=()):
+    def __init__(self, path, columns, keep=None, flush_every=None, every=1, format=None, paths=None, unsigned=(),
+                 peaks=()):
         self.columns = list(columns)
         self.every = int(every)
         self._seen = 0
@@ -389,7 +400,7 @@ class ResultWriter:
             raise ValueError(f"result format {format!r} is not one of {', '.join(FORMATS)}")
         self.format = format
         self.keep = path is None if keep is None else keep
-        self.stats = RunStatistics(self.columns, paths)
+        self.stats = RunStatistics(self.columns, paths, peaks)
         self._memory = _Memory() if self.keep else None
         self._file = None
         if self.path is not None:

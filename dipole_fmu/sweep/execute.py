@@ -66,15 +66,17 @@ def _digest(text):
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def sweep_identity(scenario, axes, samples, seed, spec):
-    """What makes two sweeps the same: compared when a folder is reused."""
+def sweep_identity(scenario, axes, samples, seed, spec, subset=None):
+    """What makes two sweeps the same: compared when a folder is reused (``subset``: the ids, in the
+    sweep they come from, of the points of a sweep over some of its points)."""
     source = Path(scenario.path)  # a TOML or an SSP archive: its bytes
     scenario_digest = hashlib.sha256(source.read_bytes()).hexdigest() if source.is_file() else _digest(str(source))
     return {"scenario": {"name": scenario.name, "file_sha256": scenario_digest, "master": scenario.master,
                          "step": scenario.step, "stop_time": scenario.stop_time,
                          "parameters": {c.name: {k: v for k, v in sorted(c.start_values.items())}
                                         for c in scenario.components}},
-            "grid": {"axes": [a.spec() for a in axes], "samples": samples, "seed": seed if samples else None},
+            "grid": {"axes": [a.spec() for a in axes], "samples": samples, "seed": seed if samples else None,
+                     **({"subset_sha256": _digest(json.dumps(list(subset)))} if subset is not None else {})},
             "fmus": dict(sorted(spec.digests.items())), "backend": scenario.backend,
             "point_timeout_s": spec.timeout if math.isfinite(spec.timeout) else None}
 
@@ -326,7 +328,7 @@ def _cancellation(future):
 
 
 def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, batch_size=None, retries=2,
-              timeout=60.0, samples=None, seed=0, csv=False, progress=None, after=None):
+              timeout=60.0, samples=None, seed=0, csv=False, progress=None, after=None, subset=None):
     """Run a sweep (see the module) and return its summary dict.
 
     Parameters
@@ -344,11 +346,14 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
         Times a task is sent again after its worker died.
     timeout : float
         A point's wall-time limit (s).
+    subset : list of int or None
+        For a sweep over some points of another (``points`` are those): their ids there, part of
+        the sweep's identity.
     """
     from distributed import KilledWorker, as_completed
     out_dir = Path(out_dir)
     spec = SweepSpec.of(scenario, timeout)
-    identity = sweep_identity(scenario, axes, samples, seed, spec)
+    identity = sweep_identity(scenario, axes, samples, seed, spec, subset)
     out_dir.mkdir(parents=True, exist_ok=True)
     stop = {}
     bar = None

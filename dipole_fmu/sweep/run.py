@@ -27,7 +27,8 @@ from ..sim.system import Component, SystemDefinitionError
 
 #: the row's columns after the overridden values, in order
 OUTCOME_COLUMNS = ("status", "converged", "time_to_goal", "distance", "heading_error", "path_length",
-                   "max_abs_u1", "max_abs_u2", "effort_u2", "branch_switches", "steps", "wall_time_s", "message")
+                   "max_abs_u1", "max_abs_u2", "peak_wheel_speed", "effort_u2", "branch_switches", "steps", "wall_time_s",
+                   "message")
 #: a point's time limit, in seconds of wall time (``--timeout``)
 DEFAULT_TIMEOUT = 60.0
 
@@ -88,6 +89,20 @@ def _number(value):
     return None if value is None else float(value)
 
 
+def _wheel_columns(loop, columns):
+    """The recorded applied outputs a loop's plant computes its peak wheel speed from (none: no row value)."""
+    if loop.plant_model.peak_wheel_speed is None:
+        return []
+    wanted = [f"{loop.plant}.{n}" for n in loop.plant_model.applied_outputs]
+    return wanted if all(c in columns for c in wanted) else []
+
+
+def _peak_wheel_speed(loop, extremes):
+    prefix = f"{loop.plant}."
+    mine = {c[len(prefix):]: e for c, e in extremes.items() if c.startswith(prefix)}
+    return _number(loop.plant_model.peak_wheel_speed(mine, loop.plant_parameters))
+
+
 def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
     """One co-simulation of ``scenario`` with ``values`` (``{"component.name": value}``) set; its
     outcome as a dict of :data:`OUTCOME_COLUMNS`. Never raises for the point's own problems."""
@@ -101,7 +116,8 @@ def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
     columns = [f"{c}.{v}" for c, v in sc.record]
     loops = find_loops(sc)
     stop = GoalTest(sc.stop, [columns.index(s) for s in sc.stop.state]) if sc.stop is not None else None
-    writer = ResultWriter(None, columns, keep=False, paths=path_columns(loops, columns))
+    peaks = _wheel_columns(loops[0], columns) if loops else []
+    writer = ResultWriter(None, columns, keep=False, paths=path_columns(loops, columns), peaks=peaks)
     master = MASTERS[sc.master](sc.components, sc.connections, sc.step, sc.stop_time, sc.start_time, sc.record,
                                 stop, progress=False)
     timer = None
@@ -134,6 +150,7 @@ def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
                    max_abs_u1=extremes.get(loop.column("u1"), {}).get("max_abs"),
                    max_abs_u2=extremes.get(loop.column("u2"), {}).get("max_abs"),
                    effort_u2=summary["control_effort"].get(loop.column("u2")),
+                   peak_wheel_speed=_peak_wheel_speed(loop, writer.stats.extremes()) if peaks else None,
                    branch_switches=summary["branch_switches"].get(loop.column("branch")))
     return row
 

@@ -80,41 +80,69 @@ def versus_scenarios(path, fmus, backend, step=None, stop_time=None, sets=(), gr
     return out
 
 
+#: a point that has not converged by the stop time runs again with this many times the stop time
+#: (``--extend``): it is then "slower than the stop time" if it converges, "does not converge" if not
+EXTENDED = 10.0
+
+
 def _median(values):
     return float(np.median(values)) if len(values) else None
 
 
-def compare(tables):
-    """One row a rule: ``{rule: {metric: value}}`` from each rule's table of points."""
+def not_converged(table):
+    """The ids of a sweep table's points that ran to the stop time without reaching the goal (status
+    ``completed``, not converged): those the extended pass runs again."""
+    d = table.to_pydict()
+    return [pid for pid, status, ok in zip(d["id"], d["status"], d["converged"]) if status == "completed" and not ok]
+
+
+def compare(tables, extended=None):
+    """One row a rule: ``{rule: {metric: value}}`` from each rule's table of points.
+
+    ``extended``: ``{rule: table or None}`` of the points that had not converged, run again with
+    :data:`EXTENDED` times the stop time (None: every point converged): a point that converges there
+    is **slower than the stop time**, one that still does not **does not converge**."""
     rows = {}
     for rule, table in tables.items():
         d = table.to_pydict()
         ok = [i for i, c in enumerate(d["converged"]) if c]
         ttg = [d["time_to_goal"][i] for i in ok]
         finite = lambda col: [v for v in d[col] if v is not None and math.isfinite(v)]  # noqa: E731
-        rows[rule] = {
-            "points": len(d["id"]), "fraction_converged": len(ok) / len(d["id"]) if d["id"] else None,
+        n = len(d["id"])
+        rows[rule] = {"points": n, "fraction_converged": len(ok) / n if n else None}
+        if extended is not None:
+            table = extended.get(rule)
+            e = table.to_pydict() if table is not None else {"time_to_goal": [], "converged": [], "status": []}
+            later = [t for t, c in zip(e["time_to_goal"], e["converged"]) if c]
+            never = sum(1 for status, c in zip(e["status"], e["converged"]) if status == "completed" and not c)
+            rows[rule].update(fraction_slower_than_stop=len(later) / n if n else None,
+                              fraction_not_converging=never / n if n else None,
+                              worst_time_to_goal_extended_s=max(later) if later else None)
+        rows[rule].update({
             "median_time_to_goal_s": _median(ttg), "worst_time_to_goal_s": max(ttg) if ttg else None,
             "median_path_length_m": _median([d["path_length"][i] for i in ok]),
             "median_effort_u2": _median([d["effort_u2"][i] for i in ok]),
             "max_abs_u1": max(finite("max_abs_u1"), default=None), "max_abs_u2": max(finite("max_abs_u2"), default=None),
             "median_peak_u2": _median(finite("max_abs_u2")),
-        }
+        })
+        wheels = finite("peak_wheel_speed") if "peak_wheel_speed" in d else []
+        if wheels:
+            rows[rule].update(peak_wheel_speed=max(wheels), median_peak_wheel_speed=_median(wheels))
     return rows
 
 
 def write_comparison(out_dir, rows):
     """``versus.csv`` and ``versus.md`` (one row a rule)."""
     import csv
-    names = list(next(iter(rows.values())))
+    names = list(dict.fromkeys(name for row in rows.values() for name in row))  # (a rule may lack some)
     with open(Path(out_dir) / "versus.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["rule"] + names)
         for rule, row in rows.items():
-            w.writerow([rule] + [row[n] for n in names])
+            w.writerow([rule] + [row.get(n) for n in names])
     fmt = lambda v: "" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))  # noqa: E731
     lines = ["| rule | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
-    lines += [f"| {rule} | " + " | ".join(fmt(row[n]) for n in names) + " |" for rule, row in rows.items()]
+    lines += [f"| {rule} | " + " | ".join(fmt(row.get(n)) for n in names) + " |" for rule, row in rows.items()]
     (Path(out_dir) / "versus.md").write_text("\n".join(lines) + "\n")
 
 
