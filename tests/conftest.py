@@ -60,13 +60,55 @@ def _build_fmus(out, fmi, platforms):
     build_all(out, list(FMUS_BY_NAME), "native", platforms, fmi=fmi)
 
 
+#: what the session's FMU folders are built by (name -> build(folder)), in the order they are wanted
+BUILDS = {"fmi2": lambda out: _build_fmus(out, 2, [HOST_PLATFORM[2]]),
+          "fmi3": lambda out: _build_fmus(out, 3, [HOST_PLATFORM[3]])}
+
+
+def _built_once(tmp_path_factory, name):
+    """The folder :data:`BUILDS` ``[name]`` fills, built once a test session: by the first pytest-xdist
+    worker that asks for it (the others wait on a lock, in the folder the workers share; one that would
+    wait builds another folder meanwhile, so that two workers build at once), then copied, so that
+    each worker's tests may change their own copy."""
+    import fcntl
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    root = tmp_path_factory.getbasetemp().parent if worker else tmp_path_factory.getbasetemp()
+
+    def build(which, wait):
+        shared = root / f"built-{which}"
+        with open(root / f"built-{which}.lock", "a") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except BlockingIOError:
+                return None  # another worker is building it
+            if not (shared / ".complete").is_file():
+                shutil.rmtree(shared, ignore_errors=True)
+                BUILDS[which](shared)
+                (shared / ".complete").touch()
+        return shared
+
+    shared = build(name, wait=False)
+    if shared is None:  # being built by another worker: build the next one meanwhile, then wait
+        for other in BUILDS:
+            if other != name and not (root / f"built-{other}" / ".complete").is_file():
+                build(other, wait=False)
+                break
+        shared = build(name, wait=True)
+    return shared
+
+
+def _copy_built(shared, out):
+    shutil.copytree(shared, out, dirs_exist_ok=True, ignore=shutil.ignore_patterns(".complete"))
+    return out
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
     """Directory with every FMI 2.0 FMU of both backends, freshly built for this machine's platform
-    (the test-support ones included): pythonfmu ones in it, native ones in its native/ subfolder."""
-    out = tmp_path_factory.mktemp("fmus")
-    _build_fmus(out, 2, [HOST_PLATFORM[2]])
-    return out
+    (the test-support ones included): pythonfmu ones in it, native ones in its native/ subfolder.
+    Built once a session (:func:`_built_once`), each worker's its own copy."""
+    shared = _built_once(tmp_path_factory, "fmi2")
+    return _copy_built(shared, tmp_path_factory.mktemp("fmus"))
 
 
 #: what the C of the native FMUs and of the formulas is compiled with
@@ -167,10 +209,10 @@ def fmu_of_each_backend(request, fmu_dir):
 
 
 @pytest.fixture(scope="session")
-def fmi3_dir(fmu_dir):
-    """``fmu_dir`` with the FMI 3.0 FMUs of both backends built too (under ``fmi3/``)."""
-    _build_fmus(fmu_dir, 3, [HOST_PLATFORM[3]])
-    return fmu_dir
+def fmi3_dir(fmu_dir, tmp_path_factory):
+    """``fmu_dir`` with the FMI 3.0 FMUs of both backends built too (under ``fmi3/``; once a session)."""
+    shared = _built_once(tmp_path_factory, "fmi3")
+    return _copy_built(shared, fmu_dir)
 
 
 @pytest.fixture(scope="session")

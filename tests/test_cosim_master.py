@@ -175,7 +175,7 @@ def test_decimation_records_every_nth_point_and_the_last_and_counts_all(n, every
     assert w.stats.rows == n and w.stats.last_time == 0.5 * (n - 1)  # the statistics saw every point
 
 
-@pytest.mark.parametrize("backend", ["native", "python"])
+@pytest.mark.parametrize("backend", [pytest.param("native", marks=pytest.mark.slow), "python"])  # (native: 4 s)
 @pytest.mark.parametrize("master", [GaussSeidelMaster, JacobiMaster])
 def test_compiled_loop_gives_the_python_loops_results_bit_for_bit(fmu_dir, backend, master):
     from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario

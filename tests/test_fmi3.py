@@ -121,7 +121,8 @@ def _run(fmu_dir, scenario_name, master, fmi, backend, loop, monkeypatch):
 
 
 @pytest.mark.parametrize("scenario_name", [pytest.param(s, marks=pytest.mark.slow) if s in ("two_robots", "unicycle_goal_pose",
-                                           "brockett_x1_zero") else s for s in SHIPPED])  # (over 4 s)
+                                           "brockett_x1_zero", "unicycle_wheel_limits", "fig3_unicycle") else s
+                                           for s in SHIPPED])  # (over 4 s)
 @pytest.mark.parametrize("master", list(MASTERS))
 def test_an_fmi3_scenario_gives_the_fmi2_trajectory(fmi3_dir, scenario_name, master, monkeypatch):
     for backend_name in BACKENDS:

@@ -198,3 +198,23 @@ def test_two_builds_of_one_fmu_from_different_sources_run_their_own_code(fmu, tm
     start = (0.1, 0.5, -math.pi / 2)
     assert finals[0] == finals[2] == unicycle_step(*start, 0.5, 0.2, 0.1)[0]
     assert finals[1] == unicycle_step(*start, 0.5, 0.2, 0.2)[0]
+
+
+@pytest.mark.slow  # (over 5 s)
+def test_a_process_that_ran_a_pythonfmu_fmu_still_builds_complete_ones(fmu, tmp_path):
+    # a pythonfmu FMU puts its copy of pythonfmu's modules on sys.path, so that `import pythonfmu`
+    # then finds that copy, whose builder has no binaries beside it: the build takes pythonfmu's
+    # binary from the installed distribution
+    code = textwrap.dedent(f"""
+        import sys, zipfile
+        from fmpy.validation import validate_fmu
+        from dipole_fmu.build.pythonfmu import build_fmu
+        from dipole_fmu.sim.instance import FmuInstance
+        p = FmuInstance({str(fmu("UnicyclePlant"))!r}, "p"); p.initialize(); p.free()
+        assert "resources" in sys.modules["pythonfmu"].__file__  # the FMU's copy
+        built = build_fmu("BrockettPlant", {str(tmp_path)!r})
+        names = zipfile.ZipFile(built).namelist()
+        assert "binaries/linux64/BrockettPlant.pythonfmu.so" in names and validate_fmu(str(built)) == []
+        """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]

@@ -28,6 +28,7 @@ def _long_fig3(tmp_path, stop_time):
     return path
 
 
+@pytest.mark.slow  # (about 4 s each)
 @pytest.mark.parametrize("backend", ["native", "python"])
 def test_csv_and_parquet_hold_the_same_run(fmu_dir, tmp_path, backend):
     runs = {}

@@ -458,6 +458,7 @@ def test_integer_values_beyond_32_bits_are_refused(fmu_dir, tmp_path):
         load_scenario(path, fmu_dir)
 
 
+@pytest.mark.slow  # (about 5 s)
 def test_output_interval_decimates_the_csv_and_the_summary_sees_every_step(fmu_dir, tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(FIG3.replace("[output]\n", "[output]\ninterval = 0.05\n").replace("stop_time = 30.0", "stop_time = 1.0"))

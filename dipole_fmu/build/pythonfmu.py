@@ -85,6 +85,26 @@ def source_digest(source: FmuSource, fmi=2):
     return h.hexdigest()
 
 
+def export_library(fmi=2):
+    """The installed pythonfmu's (pythonfmu3's) binary for this machine, which the status shim forwards to.
+
+    Taken from the installed distribution, not from the FMU its builder wrote: in a process that has
+    run a pythonfmu FMU, ``import pythonfmu`` may find the copy of its Python modules that every such
+    FMU carries (its binary puts the FMU's resources folder on ``sys.path``), whose builder then finds
+    no binaries beside itself and writes an FMU without any (seen in the tests' worker processes)."""
+    from importlib import metadata
+    package, version = VERSIONS[fmi].builder.split(".")[0], VERSIONS[fmi]
+    try:
+        path = Path(metadata.distribution(package).locate_file(
+            f"{package}/resources/binaries/{version.platform}/libpythonfmu-export.so"))
+    except metadata.PackageNotFoundError:
+        raise BuildError(f"FMI {fmi}.0 FMUs of the python backend are built with {package}, which is not installed "
+                         f"(pip install {package})") from None
+    if not path.is_file():
+        raise BuildError(f"{package} has no binary for {version.platform} ({path} is missing)")
+    return path
+
+
 def compile_shim(target, fmi=2):
     """Compile the status shim of FMI version ``fmi`` into ``target`` (a shared library)."""
     import fmpy
@@ -203,7 +223,7 @@ def build_fmu(model_name, out_dir, fmi=2):
         with zipfile.ZipFile(target) as z:
             xml = z.read("modelDescription.xml")
             linux = f"binaries/{version.platform}/{model_name}.so"
-            pythonfmu_binary = z.read(linux)
+            pythonfmu_binary = export_library(fmi).read_bytes()
             unshimmed = [n for n in z.namelist() if n.startswith("binaries/") and not
                          n.startswith(f"binaries/{version.platform}/")]
         replacements = {
