@@ -153,8 +153,9 @@ def _sweep(args):
             ids = not_converged(tables[rule])
             extended[rule] = None  # (none to run again)
             longer = scenario.with_overrides(None, None, scenario.stop_time * args.extend, ())
-            print(f"  {len(ids)} points not converged by {scenario.stop_time:g} s: run again to "
-                  f"{longer.stop_time:g} s (--extend {args.extend:g}) into {where / 'extended'}")
+            if ids:
+                print(f"  {len(ids)} points not converged by {scenario.stop_time:g} s: run again to "
+                      f"{longer.stop_time:g} s (--extend {args.extend:g}) into {where / 'extended'}")
 
             def keep(table, summary, rule=rule):
                 extended[rule] = table
