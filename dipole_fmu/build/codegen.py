@@ -65,7 +65,7 @@ def _brockett_step():
 
 
 def _saturate(value):
-    """``value`` limited to the finite doubles (:func:`dipole_fmu.core.problems.saturate`)."""
+    """``value`` limited to the finite doubles (a product or sum that would overflow gives the largest one)."""
     largest = sp.Float(1.7976931348623157e308)
     return sp.Min(sp.Max(value, -largest), largest)
 

@@ -68,7 +68,6 @@ VERSIONS = {
     3: PythonFmiVersion("pythonfmu3.builder", "fmu_script3.py.template", "fmi3_status_shim.c", "x86_64-linux",
                         "instantiationToken"),
 }
-SHIM_SOURCE = VERSIONS[2].shim
 SCRIPT_TEMPLATE = VERSIONS[2].template
 
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 from . import generated_formulas
-from .problems import finite, non_negative, positive, raise_problems
+from .problems import finite, non_negative, positive
 
 REGULAR, SATURATED, AT_GOAL = 0, 1, 2
 #: no branch decided yet (the law has no memory: the controller model's shared latch stays unused)
@@ -72,11 +72,6 @@ def polar_gain_problems(g: PolarGains):
         problems += finite(name, getattr(g, name))
     problems += non_negative("r_stop", g.r_stop)
     return problems
-
-
-def check_polar_gains(g: PolarGains):
-    """Raise :class:`~dipole_fmu.core.problems.ParameterError` naming each bad parameter."""
-    raise_problems("PolarUnicycleController", polar_gain_problems(g))
 
 
 class PolarCommand(NamedTuple):

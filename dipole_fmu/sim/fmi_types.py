@@ -21,13 +21,11 @@ REAL, INTEGER, BOOLEAN, STRING = "real", "integer", "boolean", "string"
 class FmiType:
     """How values of one variable type are read and written."""
 
-    __slots__ = ("name", "get", "set", "ctype", "kind", "sized", "range")
+    __slots__ = ("name", "get", "set", "ctype", "kind", "range")
 
     def __init__(self, prefix, name, call, ctype, kind, value_range=None):
         self.name, self.kind, self.ctype = name, kind, ctype
         self.get, self.set = f"{prefix}Get{call}", f"{prefix}Set{call}"
-        #: the calls take nValues after the values (FMI 3.0)
-        self.sized = prefix == "fmi3"
         #: (lowest, highest) value of an integer type
         self.range = value_range
 
@@ -84,11 +82,6 @@ TYPES = {2: FMI2_TYPES, 3: FMI3_TYPES}
 def fmi_version(model_description):
     """2 or 3, from a model description's ``fmiVersion``."""
     return 3 if str(model_description.fmiVersion).startswith("3") else 2
-
-
-def fmi_type(version, type_name):
-    """The :class:`FmiType` of a variable type of FMI ``version``, or None (Binary, Clock)."""
-    return TYPES[version].get(type_name)
 
 
 def lookup(type_name):

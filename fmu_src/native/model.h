@@ -93,6 +93,9 @@ const char *format_real(char buf[32], double value);
 void require_positive(Problems *p, const ModelState *s, int vr);
 void require_finite(Problems *p, const ModelState *s, int vr);
 #define BIT(vr) (1UL << (vr))
+/* a problem's variables are bits of an unsigned long, 32 bits on win64: every value reference must
+   fit (C99 has no static assertion: an array of negative size stops the build otherwise) */
+typedef char every_value_reference_fits_a_problem_mask[N_VARIABLES <= 32 ? 1 : -1];
 
 /* A refused model step: the message (the layer prefixes the model name and logs it). */
 typedef struct {
