@@ -128,6 +128,15 @@ class PlantModel(FmuModel):
         self.applied_now = list(state.get("applied", ()))
 
 
+#: a unicycle plant's initial pose (its parameters) and its pose (its outputs)
+POSE_START = (parameter("x0", "Initial position x", "m", 0.1, FIXED),
+              parameter("y0", "Initial position y", "m", 0.5, FIXED),
+              parameter("theta0", "Initial heading", "rad", -math.pi / 2, FIXED))
+POSE_OUTPUTS = (output("x", "Position x", "m", (), ("x0",)),
+                output("y", "Position y", "m", (), ("y0",)),
+                output("theta", "Heading (not wrapped)", "rad", (), ("theta0",)))
+
+
 class UnicyclePlantModel(PlantModel):
     """Unicycle kinematics (9), integrated exactly under held inputs."""
 
@@ -143,12 +152,8 @@ class UnicyclePlantModel(PlantModel):
     interface = (
         real_input("u1", "Forward speed", "m/s"),
         real_input("u2", "Turn rate", "rad/s"),
-        parameter("x0", "Initial position x", "m", 0.1, FIXED),
-        parameter("y0", "Initial position y", "m", 0.5, FIXED),
-        parameter("theta0", "Initial heading", "rad", -math.pi / 2, FIXED),
-        output("x", "Position x", "m", (), ("x0",)),
-        output("y", "Position y", "m", (), ("y0",)),
-        output("theta", "Heading (not wrapped)", "rad", (), ("theta0",)),
+        *POSE_START,
+        *POSE_OUTPUTS,
     )
 
 
@@ -233,17 +238,13 @@ class DifferentialDrivePlantModel(PlantModel):
     interface = (
         real_input("u1", "Commanded forward speed", "m/s"),
         real_input("u2", "Commanded turn rate", "rad/s"),
-        parameter("x0", "Initial position x", "m", 0.1, FIXED),
-        parameter("y0", "Initial position y", "m", 0.5, FIXED),
-        parameter("theta0", "Initial heading", "rad", -math.pi / 2, FIXED),
+        *POSE_START,
         parameter("r", "Wheel radius", "m", 0.05, FIXED),
         parameter("b", "Axle length (distance between the wheels)", "m", 0.3, FIXED),
         parameter("w_max", "Largest wheel speed magnitude", "rad/s", 20.0, FIXED),
         parameter("saturation", "0: scale both wheels by one factor (the path kept); 1: clip each wheel (the "
                   "curvature changes)", None, 0, FIXED, INTEGER, 0, 1),
-        output("x", "Position x", "m", (), ("x0",)),
-        output("y", "Position y", "m", (), ("y0",)),
-        output("theta", "Heading (not wrapped)", "rad", (), ("theta0",)),
+        *POSE_OUTPUTS,
         output("v", "Forward speed applied over the last step", "m/s", variability=DISCRETE),
         output("omega", "Turn rate applied over the last step", "rad/s", variability=DISCRETE),
         output("s", "Factor min(1, w_max / max(|w_R|, |w_L|)) of the commanded wheel speeds over the last step "
