@@ -13,9 +13,9 @@ __version__ = "0.1.0"
 
 
 def __getattr__(name):
-    """``dipole_fmu.read_results`` (:func:`dipole_fmu.sim.results.read_results`), imported on first use
+    """``dipole_fmu.read_results`` (:func:`dipole_fmu.sim.reading.read_results`), imported on first use
     so that ``import dipole_fmu`` stays light."""
     if name == "read_results":
-        from .sim.results import read_results
+        from .sim.reading import read_results
         return read_results
     raise AttributeError(f"module 'dipole_fmu' has no attribute {name!r}")

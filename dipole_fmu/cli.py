@@ -10,12 +10,9 @@ import math
 import os
 import sys
 from pathlib import Path
+from .errors import DipoleError, UsageError
 
 DEFAULT_FMU_DIR = Path("out") / "fmus"
-
-
-class UsageError(Exception):
-    """A problem with the user's input; printed as one line, exit status 2."""
 
 
 def _build(args):
@@ -91,10 +88,9 @@ def _run(args):
     _print_summary(summary, out)
     goal = summary.get("goal")
     if summary["status"] == "interrupted":
-        import signal
-        name = summary.get("interrupted_by", "SIGINT")
+        from .signals import exit_status
         print(f"dipole-fmu: {summary['message']}; results up to then are in {out}", file=sys.stderr)
-        return 128 + int(getattr(signal, name, signal.SIGINT))
+        return exit_status(summary.get("interrupted_by", "SIGINT"))
     if goal is not None and not goal["reached"]:
         print(f"dipole-fmu: goal not reached within {scenario.stop_time:g} s", file=sys.stderr)
         return 3
@@ -171,10 +167,10 @@ def _sweep(args):
               + (f"; {fraction:.1%} converged" if fraction is not None else ""))
         print(f"  results in {where}")
         if summary.get("interrupted_by"):
-            import signal
+            from .signals import exit_status
             print(f"dipole-fmu: interrupted by {summary['interrupted_by']}; the points done are in {out} "
                   "(run the same command again to resume)", file=sys.stderr)
-            return 128 + int(getattr(signal, summary["interrupted_by"]))
+            return exit_status(summary["interrupted_by"])
     if args.versus:
         from .sweep.versus import compare, plot_comparison, write_comparison
         rows = compare(tables, extended if args.extend > 1 else None)
@@ -198,7 +194,7 @@ def _export_ssp(args):
 
 
 def _compare(args):
-    from .sim.results import read_results
+    from .sim.reading import read_results
     from .testing.assertions import compare_with_reference, tolerance_problems
 
     problems = [f"--{p}" for p in tolerance_problems(args.rtol, args.atol)]
@@ -462,34 +458,19 @@ def make_parser():
 
 
 def _failure(args):
-    """Run the command; every failure the user can cause becomes one line and an exit status."""
-    from .sim.master import MasterError
-    from .sim.results import ResultWriteError
-    from .sim.system import SystemDefinitionError
-    from .build.backends import BuildError, FMUS_BY_NAME
-    from .sim.loaded import FmuLoadError
-    from .runner import OutputBusyError
-    from .scenario import ScenarioError
-    from .scenario.ssp import SspError
-    from .sweep.points import SweepError
-    from .testing.crosscheck import CrossCheckError
+    """Run the command; every failure the user can cause becomes one line and an exit status
+    (:mod:`dipole_fmu.errors`: each error class carries its exit code)."""
+    from .build.backends import FMUS_BY_NAME
 
     try:
         unknown = [n for n in getattr(args, "fmu", None) or () if n not in FMUS_BY_NAME]
         if unknown:
             raise UsageError(f"--fmu: unknown FMU {unknown[0]!r}; choose from {', '.join(FMUS_BY_NAME)}")
         return args.func(args), None
-    except (UsageError, ScenarioError, SystemDefinitionError, FmuLoadError, OutputBusyError, SspError,
-            SweepError, CrossCheckError) as exc:
-        return 2, f"error: {exc}"
-    except MasterError as exc:
-        return 1, f"run failed: {exc} (results up to the failure are on disk)"
+    except DipoleError as exc:
+        return exc.exit_code, exc.cli_message()
     except KeyboardInterrupt:
         return 130, ""
-    except ResultWriteError as exc:
-        return 4, f"error writing results: {exc}"
-    except BuildError as exc:
-        return 1, f"build error: {' '.join(str(exc).split())}"
     except OSError as exc:  # output paths: an existing file where a folder is wanted, no permission...
         where = f"{exc.filename}: " if exc.filename else ""
         return 2, f"error: {where}{exc.strerror or exc}"
@@ -500,23 +481,17 @@ def _failure(args):
 def main(argv=None):
     """Entry point of the ``dipole-fmu`` console script; returns the exit status."""
     import signal
+    from .signals import on_signals
     parser = make_parser()
     args = parser.parse_args(argv)
     interrupted = []
 
-    def on_sigint(signum, frame):  # as Python's own handler, but remembered: a KeyboardInterrupt
-        interrupted.append(signum)  # raised inside an FMU's embedded Python comes back as an error
+    def on_sigint(name):  # as Python's own handler, but remembered: a KeyboardInterrupt
+        interrupted.append(name)  # raised inside an FMU's embedded Python comes back as an error
         raise KeyboardInterrupt
 
-    try:
-        previous = signal.signal(signal.SIGINT, on_sigint)
-    except ValueError:  # not the main thread
-        previous = None
-    try:
+    with on_signals(on_sigint, (signal.SIGINT,)):
         code, message = _failure(args)
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
     if interrupted and code != 130:  # Ctrl-C outside a run (a run stops by itself, with 130)
         code, message = 130, ""
     if code == 130 and message == "":

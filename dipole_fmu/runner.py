@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -12,13 +11,19 @@ from typing import NamedTuple
 import numpy as np
 
 from .sim.master import MASTERS, MasterError, RunStatus
-from .sim.results import RESULT_NAMES, ResultWriteError, ResultWriter, RunStatistics, read_results, write_json
-from .analysis.loops import deviation, find_loops, loop_reference
+from .errors import ResultWriteError
+from .files import write_json
+from .sim.reading import read_results
+from .sim.results import RESULT_NAMES, ResultWriter
+from .sim.statistics import RunStatistics
+from .analysis.loops import deviation, find_loops, loop_reference, statistics_columns
+from .errors import OutputBusyError
+from .signals import on_signals
 
 
 def summarize(scenario, stats, status, message, wall):
     """The JSON summary of a run (see the README for the fields), from its running statistics
-    (:class:`~dipole_fmu.sim.results.RunStatistics`)."""
+    (:class:`~dipole_fmu.sim.statistics.RunStatistics`)."""
     final = stats.final()
     summary = {"scenario": scenario.name, "master": scenario.master, "step": scenario.step,
                "status": status, "message": message, "end_time": stats.last_time,
@@ -52,53 +57,39 @@ class GoalTest:
         return self.stop.reached([values[i] for i in self.columns])
 
 
-class OutputBusyError(RuntimeError):
-    """Another run is writing into the same output folder."""
-
-
 @contextmanager
 def output_lock(out_dir):
-    """Hold an exclusive lock on ``out_dir`` (``out_dir/.lock``) for a run; a second run into the
-    same folder is refused at once with :class:`OutputBusyError` instead of mixing its files."""
-    import fcntl
+    """Hold an exclusive lock on ``out_dir`` (``out_dir/.lock``, with the holder's process id) for a
+    run; a second run into the same folder is refused at once with :class:`OutputBusyError` instead
+    of mixing its files. The lock is the operating system's (``filelock``: POSIX and Windows alike)
+    and goes with the process that holds it."""
+    import filelock
     path = Path(out_dir) / ".lock"
-    with open(path, "a+") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.seek(0)
-            holder = f.read().strip()
-            raise OutputBusyError(f"{out_dir}: another run is writing into this folder"
-                                  + (f" (process {holder})" if holder else "")
-                                  + "; wait for it or choose another --out") from None
-        f.seek(0)
-        f.truncate()
-        f.write(f"{os.getpid()}\n")
-        f.flush()
-        try:
-            yield
-        finally:
-            f.seek(0)
-            f.truncate()
-            fcntl.flock(f, fcntl.LOCK_UN)
-
-
-@contextmanager
-def stop_on_signals(master, signals=(signal.SIGINT, signal.SIGTERM)):
-    """While active, SIGINT and SIGTERM ask ``master`` to stop after the current step (the
-    results so far stay valid); the previous handlers are restored afterwards."""
-    def request(signum, frame):
-        master.stop_requested = signal.Signals(signum).name
-
+    lock = filelock.FileLock(path, timeout=0, thread_local=False)
     try:
-        previous = {s: signal.signal(s, request) for s in signals}
-    except ValueError:  # not the main thread: no handlers, Ctrl-C raises as usual
-        previous = {}
+        lock.acquire()
+    except filelock.Timeout:
+        try:
+            holder = path.read_text().strip()
+        except OSError:
+            holder = ""
+        raise OutputBusyError(f"{out_dir}: another run is writing into this folder"
+                              + (f" (process {holder})" if holder else "")
+                              + "; wait for it or choose another --out") from None
     try:
+        path.write_text(f"{os.getpid()}\n")
         yield
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        try:
+            path.write_text("")
+        finally:
+            lock.release()
+
+
+def stop_on_signals(master):
+    """While active, SIGINT and SIGTERM ask ``master`` to stop after the current step (the results
+    so far stay valid; :func:`dipole_fmu.signals.on_signals`)."""
+    return on_signals(lambda name: setattr(master, "stop_requested", name))
 
 
 class RunResult(NamedTuple):
@@ -160,17 +151,6 @@ def run_scenario(scenario, out_dir, progress=None, reference=False, after=None):
 READ_BACK_ROWS = 200_000
 
 
-def path_columns(loops, columns):
-    """The position columns of each loop's plant (its declared position states), where recorded:
-    ``{plant: [x, y]}`` for a unicycle, the whole state for the Brockett integrator."""
-    paths = {}
-    for loop in loops:
-        position = loop.position
-        if all(c in columns for c in position):
-            paths[loop.plant] = list(position)
-    return paths
-
-
 def _run_locked(scenario, out_dir, progress, reference):
     columns = [f"{c}.{v}" for c, v in scenario.record]
     loops = find_loops(scenario)
@@ -199,7 +179,7 @@ def _run_locked(scenario, out_dir, progress, reference):
                 shutil.rmtree(other)
         unsigned = [f"{c}.{v}" for c, v in scenario.record if master.instances[c].fmi_type(v).name == "UInt64"]
         writer = ResultWriter(result_path, columns, every=scenario.record_every, format=scenario.output_format,
-                              paths=path_columns(loops, columns), unsigned=unsigned)
+                              unsigned=unsigned, statistics=statistics_columns(loops, columns))
         with stop_on_signals(master):
             status = master.run(writer)
         message = master.message

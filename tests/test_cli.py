@@ -116,7 +116,7 @@ def test_a_sweep_prints_no_dask_warnings(fmu_dir, tmp_path):
 
 def test_a_full_disk_during_a_sweep_names_the_file(monkeypatch, tmp_path):
     from dipole_fmu.sim import results
-    from dipole_fmu.sim.results import ResultWriteError
+    from dipole_fmu.errors import ResultWriteError
     from dipole_fmu.sweep import execute
     from dipole_fmu.sweep.points import Axis
 

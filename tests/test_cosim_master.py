@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster, RunStatus
-from dipole_fmu.sim.results import ResultWriter, RunStatistics
+from dipole_fmu.errors import SystemDefinitionError
+from dipole_fmu.sim.master import GET, MASTERS, SET, STEP, FixedStepMaster, GaussSeidelMaster, JacobiMaster, RunStatus
+from dipole_fmu.sim.results import ResultWriter
+from dipole_fmu.sim.statistics import RunStatistics
 from dipole_fmu.sim.system import Component, Connection
 from dipole_fmu.core.unicycle import UNSET, UnicycleGains, unicycle_law
 from dipole_fmu.core.plants import unicycle_step
@@ -155,8 +157,8 @@ def test_a_string_cannot_be_recorded(feedthrough_fmu):
 
 
 def test_run_statistics_report_nan_extremes():
-    from dipole_fmu.sim.results import RunStatistics
-    stats = RunStatistics(["c.u1", "c.u2", "c.branch"])
+    from dipole_fmu.sim.statistics import RunStatistics
+    stats = RunStatistics(["c.u1", "c.u2", "c.branch"], inputs=["c.u1", "c.u2"], branches=["c.branch"])
     for row in ([0.5, 1.0, 0], [math.nan, -2.0, 1], [0.25, 3.0, 1]):
         stats.add(0.0, row)
     extremes = stats.input_extremes()
@@ -272,7 +274,9 @@ def test_a_block_of_rows_is_written_and_counted_as_row_by_row(every, tmp_path):
     values[:, 2] = rng.integers(0, 3, size=n)
     rows = [[float(a), float(b), int(c), float(d)] for a, b, c, d in values]
     times = [0.01 * k for k in range(n)]
-    one, many = (ResultWriter(tmp_path / f"{name}.csv", columns, keep=True, every=every, paths={"p": ["p.x", "c.u2"]})
+    one, many = (ResultWriter(tmp_path / f"{name}.csv", columns, keep=True, every=every,
+                              statistics={"inputs": ["c.u1", "c.u2"], "branches": ["c.branch"],
+                                          "paths": {"p": ["p.x", "c.u2"]}})
                  for name in ("one", "many"))
     for t, row in zip(times, rows):
         one.row(t, row)
@@ -287,7 +291,8 @@ def test_a_block_of_rows_is_written_and_counted_as_row_by_row(every, tmp_path):
     a, b = one.stats, many.stats
     # sums added in the same order: the same bits (NaN made some; the finite ones are checked too)
     assert json.dumps([a.control_effort(), a.path_lengths()]) == json.dumps([b.control_effort(), b.path_lengths()])
-    finite = RunStatistics(columns, {"p": ["p.x", "c.u2"]}), RunStatistics(columns, {"p": ["p.x", "c.u2"]})
+    declared = {"inputs": ["c.u1", "c.u2"], "branches": ["c.branch"], "paths": {"p": ["p.x", "c.u2"]}}
+    finite = RunStatistics(columns, **declared), RunStatistics(columns, **declared)
     clean = np.nan_to_num(values[:300])
     for t, row in zip(times, clean.tolist()):
         finite[0].add(t, row)
@@ -310,3 +315,47 @@ def test_without_a_cache_to_write_the_python_loop_runs(fmu_dir, tmp_path, monkey
     sc = load_scenario(find_scenario("fig7_brockett"), fmu_dir, backend="native")
     m = GaussSeidelMaster(sc.components, sc.connections, sc.step, 0.5, record=sc.record)
     assert m.run(ResultWriter(None, ["x"] * len(sc.record))) == RunStatus.COMPLETED and m.loop == "python"
+
+
+class ReverseGaussSeidel(FixedStepMaster, listed=False):
+    """A master written as one class (a test's own): Gauss-Seidel against the stepping order."""
+
+    algorithm = "reverse-gauss-seidel"
+
+    def schedule(self, order, exchanges_into):
+        operations = []
+        for name in reversed(order):
+            for e in exchanges_into[name]:
+                operations += [(GET, e), (SET, e)]
+            operations.append((STEP, name))
+        return operations
+
+
+def test_a_master_written_as_one_class_runs_under_both_loops(fmu_of_each_backend):
+    fmu = fmu_of_each_backend
+    loops = {}
+    for compiled in (True, False):
+        comps, conns = _system(fmu)
+        w = ResultWriter(None, [f"{a}.{b}" for a, b in REC])
+        m = ReverseGaussSeidel(comps, conns, 1e-2, 2.0, record=REC, compiled=compiled)
+        assert m.run(w) == RunStatus.COMPLETED and m.loop == ("compiled" if compiled else "python")
+        loops[compiled] = np.array(w.times), np.array(w.rows)
+        assert m.order == ["plant", "controller"]  # (the schedule steps the controller first)
+    assert np.array_equal(loops[True][0], loops[False][0]) and np.array_equal(loops[True][1], loops[False][1])
+    assert "reverse-gauss-seidel" not in MASTERS
+    # controller first: it steps on x_k, which it was set at the end of the step before, and the plant
+    # then gets law(x_k): the plant's states are Gauss-Seidel's exactly, and the recorded command at
+    # t_k+1 is law(x_k), one row behind Gauss-Seidel's law(x_k+1)
+    _, _, gs = _run(GaussSeidelMaster, fmu, T=2.0)
+    rows = loops[True][1]
+    assert np.array_equal(rows[:, :3], gs[:, :3])
+    assert np.array_equal(rows[1:, 3:], gs[:-1, 3:]) and not np.array_equal(rows[:, 3:], gs[:, 3:])
+
+
+def test_a_schedule_that_skips_a_step_is_refused(fmu):
+    class Forgetful(FixedStepMaster, listed=False):
+        def schedule(self, order, exchanges_into):
+            return [op for op in GaussSeidelMaster.schedule(self, order, exchanges_into) if op != (STEP, "plant")]
+    comps, conns = _system(fmu)
+    with pytest.raises(SystemDefinitionError, match=r"schedule steps \['controller'\], not each of"):
+        Forgetful(comps, conns, 1e-2, 1.0, record=REC).run(ResultWriter(None, [f"{a}.{b}" for a, b in REC]))

@@ -11,7 +11,7 @@ from fmpy.util import read_ref_opt_file
 
 from dipole_fmu.build.backends import FMUS, BuiltinFmus
 from dipole_fmu.scenario import SCENARIO_DIR
-from dipole_fmu.sim.results import read_results
+from dipole_fmu.sim.reading import read_results
 from dipole_fmu.testing import compare_with_reference
 from dipole_fmu.testing.crosscheck import MAX_REF_BYTES, STEP, STOP, TOLERANCE, check_folder, decimated, write_tree
 from dipole_fmu.testing.references import ATOL, RTOL, reference_path

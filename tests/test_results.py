@@ -12,7 +12,8 @@ from conftest import cli_in_process
 
 import dipole_fmu
 from dipole_fmu.scenario import SCENARIO_DIR
-from dipole_fmu.sim.results import ResultWriter, read_results
+from dipole_fmu.sim.reading import read_results
+from dipole_fmu.sim.results import ResultWriter
 
 
 def _cli(*args, cwd):

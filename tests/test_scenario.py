@@ -292,7 +292,7 @@ def test_disk_full_ends_the_csv_on_a_whole_row_and_says_which_file(fmu_dir, tmp_
 
 
 def test_summary_is_written_atomically(tmp_path, monkeypatch):
-    from dipole_fmu.sim import results
+    from dipole_fmu import files as results
     path = tmp_path / "summary.json"
     results.write_json(path, {"status": "completed"})
 
@@ -421,7 +421,7 @@ def test_ctrl_c_during_the_first_use_build_is_one_line(tmp_path):
 def test_a_failed_final_summary_leaves_running_not_an_old_status(fmu_dir, tmp_path, monkeypatch):
     import dataclasses
     from dipole_fmu import runner
-    from dipole_fmu.sim.results import ResultWriteError
+    from dipole_fmu.errors import ResultWriteError
     out = tmp_path / "o"
     scenario = dataclasses.replace(load_scenario(SCENARIO_DIR / "fig3_unicycle.toml", fmu_dir), stop_time=0.2)
     runner.run_scenario(scenario, out)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import cli_in_process
 
-from dipole_fmu.sim.results import Results
+from dipole_fmu.sim.reading import Results
 from dipole_fmu.testing import (CosimAssertionError, assert_converges, assert_matches_reference, assert_order,
                                 compare_with_reference, run_cosim)
 

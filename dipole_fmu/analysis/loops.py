@@ -86,6 +86,26 @@ def find_loops(scenario):
     return loops
 
 
+def statistics_columns(loops, columns):
+    """Which recorded columns the run's statistics take, from the loops' declarations
+    (:class:`~dipole_fmu.sim.statistics.RunStatistics`' keyword arguments): ``inputs``, the commands
+    each plant is driven by (the controller's outputs of the plant's declared inputs); ``branches``,
+    the controllers' ``branch``; ``paths``, each plant's declared position states (``{plant: [x,
+    y]}`` for a unicycle, the whole state for the Brockett integrator); ``peaks``, the applied
+    outputs a wheel-limited plant computes its peak wheel speed from. Only what is recorded."""
+    inputs, branches, paths, peaks = [], [], {}, []
+    for loop in loops:
+        inputs += [c for c in (loop.column(v) for v in loop.plant_model.inputs) if c in columns]
+        if "branch" in {v.name for v in loop.controller_model.interface} and loop.column("branch") in columns:
+            branches.append(loop.column("branch"))
+        if all(c in columns for c in loop.position):
+            paths[loop.plant] = list(loop.position)
+        if loop.plant_model.peak_wheel_speed is not None:
+            wanted = [f"{loop.plant}.{n}" for n in loop.plant_model.applied_outputs]
+            peaks += wanted if all(c in columns for c in wanted) else []
+    return {"inputs": inputs, "branches": branches, "paths": paths, "peaks": peaks}
+
+
 @dataclass
 class LoopReference:
     """The continuous-time reference of a loop at the recorded times."""

@@ -7,6 +7,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..compiler import find_c_compiler
+from ..errors import BuildError
 
 #: the build record inside every FMU we build (model name, source digest, backend)
 BUILD_INFO = "resources/dipole_fmu_build.json"
@@ -30,10 +31,6 @@ def _fmus():
 #: every FMU, one a model (from the models' declarations)
 FMUS = _fmus()
 FMUS_BY_NAME = {f.model_name: f for f in FMUS}
-
-
-class BuildError(RuntimeError):
-    """An FMU could not be built or did not validate."""
 
 
 def fmu_source_dir():

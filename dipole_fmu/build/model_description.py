@@ -22,6 +22,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 from ..fmu.interface import INPUT, LOCAL, OUTPUT, PARAMETER, UNITS
+from ..errors import ModelDescriptionError
 
 #: Capability flags set on the CoSimulation element (the models implement their own state hooks),
 #: by FMI version
@@ -38,10 +39,6 @@ TIME_VARIABLE = lambda vr: {"name": "time", "valueReference": str(vr), "causalit
                             "variability": "continuous", "description": "Simulation time", "unit": "s"}
 #: the element of a variable type in FMI 3.0
 FMI3_TYPES = {"Real": "Float64", "Integer": "Int32"}
-
-
-class ModelDescriptionError(RuntimeError):
-    """pythonfmu's XML does not match the model's declaration."""
 
 
 def _number(value):

@@ -13,10 +13,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-
-
-class OMSimulatorError(RuntimeError):
-    """OMSimulator failed or warned; the message holds what it printed."""
+from ..errors import OMSimulatorError
 
 
 def read_result(mat_path, prefix):

@@ -15,11 +15,13 @@ from pathlib import Path
 
 from ..sim.fmi_types import BOOLEAN, INTEGER, STRING, fmi_version, lookup
 from ..sim.master import MASTERS
+from ..sim.time_grid import MAX_STEPS, time_grid_problems
 from ..sim.system import Component, Connection
 from ..sim.loaded import FmuLoadError, load_fmu
 from .ssp import ANNOTATION_TYPE
 
 from importlib import resources as _resources
+from ..errors import ScenarioError
 
 #: The shipped scenarios (``scenarios/``, installed as ``dipole_fmu.scenarios``).
 SCENARIO_DIR = Path(str(_resources.files("dipole_fmu.scenarios")))
@@ -33,10 +35,6 @@ STOP_KEYS = {"state", "goal", "position_tolerance", "heading_tolerance", "accept
 
 #: Component names: plain identifiers (they start CSV column names and ``--set COMPONENT.NAME``).
 COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
-
-
-class ScenarioError(ValueError):
-    """A scenario problem, as one line: ``file: key: what is wrong``."""
 
 
 @dataclass
@@ -239,7 +237,6 @@ def output_format_for(where, name):
 
 def record_every_for(where, interval, step):
     """How many steps an output interval is: a whole multiple of the step (to 1e-9), else refused."""
-    from ..sim.master import MAX_STEPS
     if not (math.isfinite(interval) and interval > 0):
         raise ScenarioError(f"{where}: the output interval {interval!r} must be a finite number > 0")
     if not interval / step <= MAX_STEPS:
@@ -274,21 +271,9 @@ def _check_not_driven(where, component, var, connections):
 
 
 def _check_times(where, step, start, stop, key):
-    from ..sim.master import MAX_STEPS, time_grid_problem
-    for name, value in (("step", step), ("start_time", start), ("stop_time", stop)):
-        if not math.isfinite(value):
-            raise ScenarioError(f"{where}: {key}: {name} must be finite, got {value!r}")
-    if not step > 0:
-        raise ScenarioError(f"{where}: {key}: step must be > 0, got {step!r}")
-    if not stop > start:
-        raise ScenarioError(f"{where}: {key}: stop_time {stop!r} must be after start_time {start!r}")
-    if step > stop - start:
-        raise ScenarioError(f"{where}: {key}: step {step!r} is longer than the run ({stop - start!r})")
-    if (stop - start) / step > MAX_STEPS:
-        raise ScenarioError(f"{where}: {key}: step {step!r} gives more than {MAX_STEPS:,} steps")
-    problem = time_grid_problem(step, start, stop)
-    if problem:
-        raise ScenarioError(f"{where}: {key}: {problem}")
+    problems = time_grid_problems(step, start, stop)
+    if problems:
+        raise ScenarioError(f"{where}: {key}: {problems[0]}")
 
 
 def resolve_fmu(spec, scenario_path, fmus, backend=None, fmi=2):

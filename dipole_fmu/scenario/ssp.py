@@ -27,6 +27,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from urllib.parse import urlparse
 from urllib.request import url2pathname
+from ..errors import SspError
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -49,10 +50,6 @@ for _prefix, _uri in NS.items():
 def _q(tag):
     prefix, name = tag.split(":")
     return f"{{{NS[prefix]}}}{name}"
-
-
-class SspError(ValueError):
-    """An SSP file cannot be read; one line naming the file and the element."""
 
 
 def _number(value):
@@ -210,7 +207,7 @@ def export_ssp(scenario, target):
     xml = ET.tostring(root, "UTF-8", xml_declaration=True)
     target.parent.mkdir(parents=True, exist_ok=True)
     # written beside the target and renamed over it: a failure never leaves half an archive
-    from ..sim.results import replaced_atomically
+    from ..files import replaced_atomically
     with replaced_atomically(target) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr(SSD, xml)
         for arcname, fmu in sources.items():

@@ -1,8 +1,8 @@
 """The compiled step loop of the masters (``native_loop.c``), and the plan it runs.
 
-The C makes every FMI call of a chunk of steps (exchanges, doStep, the recorded gets) on the
-FMUs' own function pointers, in the order of the Python loop of
-:meth:`~dipole_fmu.sim.master.FixedStepMaster.run`, and returns the recorded rows; Python keeps
+The C makes every FMI call of a chunk of steps on the FMUs' own function pointers: the master's
+schedule (:meth:`~dipole_fmu.sim.master.FixedStepMaster.schedule`, the same list of gets, sets and
+doSteps the Python loop runs) and the recorded gets, and returns the recorded rows; Python keeps
 everything around it (set-up, initialization, the rows' statistics and file, the stop test,
 errors, interrupts, progress). Both loops give the same results bit for bit (tested).
 
@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import re
 import subprocess
 import tempfile
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_void_p
@@ -25,32 +26,83 @@ from pathlib import Path
 import numpy as np
 
 from ..compiler import find_c_compiler
-from .results import as_rows
+from .exchange import GET, SET, STEP
+from .statistics import as_rows
 
 SOURCE = Path(__file__).with_name("native_loop.c")
 FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror")
 
 
-class Exchange(Structure):
-    _fields_ = [("get", c_void_p), ("set", c_void_p), ("get3", c_void_p), ("set3", c_void_p), ("src", c_void_p),
-                ("dst", c_void_p), ("src_vr", c_void_p), ("dst_vr", c_void_p), ("n", c_size_t), ("buf", c_void_p),
-                ("dst_buf", c_void_p), ("src_index", c_int), ("dst_index", c_int), ("get_call", c_int),
-                ("set_call", c_int), ("reuse", c_void_p), ("src_elem", c_int), ("dst_elem", c_int)]
-
-
-class Sampler(Structure):
-    _fields_ = [("get", c_void_p), ("get3", c_void_p), ("c", c_void_p), ("vr", c_void_p), ("n", c_size_t),
-                ("buf", c_void_p), ("elem", c_int), ("columns", c_void_p), ("index", c_int), ("get_call", c_int),
-                ("copy", c_void_p)]
-
-
-class Stepper(Structure):
-    _fields_ = [("do_step", c_void_p), ("do_step3", c_void_p), ("c", c_void_p), ("index", c_int),
-                ("event", c_void_p), ("terminate", c_void_p), ("early", c_void_p), ("last", c_void_p)]
-
-
+#: The loop's structs, defined once: (C declaration, ctypes type) of each field in order. The C
+#: typedefs are generated from these into ``native_loop.c`` (its ``@DEFINITIONS@`` line) and the ctypes
+#: mirrors made from them, so the two cannot disagree.
+STRUCTS = {
+    "Exchange": [  # a get from one component and a set into another
+        ("GetValues get", c_void_p), ("SetValues set", c_void_p),
+        ("GetValues3 get3", c_void_p), ("SetValues3 set3", c_void_p),  # FMI 3.0 (get or get3 is NULL, set or set3)
+        ("Component src", c_void_p), ("Component dst", c_void_p),
+        ("const unsigned int *src_vr", c_void_p), ("const unsigned int *dst_vr", c_void_p), ("size_t n", c_size_t),
+        ("void *buf", c_void_p),  # the values got (src_elem)
+        ("void *dst_buf", c_void_p),  # the values set (dst_elem): buf itself when the elements agree
+        ("int src_index", c_int), ("int dst_index", c_int),  # components, for the failure
+        ("int get_call", c_int), ("int set_call", c_int),  # indices of the calls' names, for the failure
+        ("const int *reuse", c_void_p),  # columns of the previous row holding the values (no get needed), or NULL
+        ("int src_elem", c_int), ("int dst_elem", c_int)],
+    "Sampler": [  # one get of recorded values
+        ("GetValues get", c_void_p), ("GetValues3 get3", c_void_p), ("Component c", c_void_p),
+        ("const unsigned int *vr", c_void_p), ("size_t n", c_size_t), ("void *buf", c_void_p), ("int elem", c_int),
+        ("const int *columns", c_void_p), ("int index", c_int), ("int get_call", c_int),
+        ("const void *const *copy", c_void_p)],  # where this step got each value already (no get needed), or NULL
+    "Stepper": [  # one component's doStep
+        ("DoStep do_step", c_void_p), ("DoStep3 do_step3", c_void_p), ("Component c", c_void_p), ("int index", c_int),
+        ("bool *event", c_void_p), ("bool *terminate", c_void_p), ("bool *early", c_void_p),  # FMI 3.0's out-arguments
+        ("double *last", c_void_p)],
+    "Operation": [  # one operation of the master's schedule
+        ("int code", c_int),  # OP_GET, OP_SET (an exchange) or OP_STEP (a stepper)
+        ("int index", c_int)],
+    "Plan": [
+        ("int n_operations", c_int), ("const Operation *operations", c_void_p),  # one step's schedule
+        ("const Stepper *steppers", c_void_p), ("const Exchange *exchanges", c_void_p),
+        ("int n_samplers", c_int), ("const Sampler *samplers", c_void_p), ("int n_columns", c_int),
+        ("double start", c_double), ("double step", c_double), ("double stop", c_double), ("double tail", c_double),
+        ("long n", c_long),  # steps of the run
+        ("const double *previous", c_void_p),  # the row recorded at t_k0 (what the first step's gets may reuse)
+        ("int n_near", c_int),  # the stop pre-test: columns, goal and squared tolerance (0 columns: none)
+        ("const int *near_columns", c_void_p), ("const double *near_goal", c_void_p),
+        ("double near_tolerance2", c_double)],
+    "Failure": [
+        ("int near", c_int),  # the last row returned may reach the goal: Python's exact test decides
+        ("int status", c_int),  # 0: no failure; -1: an FMI 3.0 doStep returned fmi3OK without completing its step
+        ("int component", c_int),  # index of the component
+        ("int call", c_int),  # index of the call's name (Python's list); -1: the doStep
+        ("double t", c_double)],
+}
+#: native_loop.c's OP_* codes of the schedule's operations
+OPERATION_CODES = {GET: 0, SET: 1, STEP: 2}
 #: the C elements of the loop's buffers (native_loop.c's ELEM_*): doubles, 32-bit ints, bytes
 ELEMENTS = {ctypes.c_double: 0, ctypes.c_int: 1, ctypes.c_int32: 1, ctypes.c_bool: 2}
+
+
+def _field_name(declaration):
+    return re.search(r"(\w+)$", declaration).group(1)
+
+
+def c_definitions():
+    """The C enums of :data:`ELEMENTS` and :data:`OPERATION_CODES` and the typedefs of :data:`STRUCTS`."""
+    elements = {"ELEM_DOUBLE": ELEMENTS[ctypes.c_double], "ELEM_INT32": ELEMENTS[ctypes.c_int32],
+                "ELEM_BOOL": ELEMENTS[ctypes.c_bool]}
+    operations = {f"OP_{code.upper()}": value for code, value in OPERATION_CODES.items()}
+    enums = [f"enum {{ {', '.join(f'{k} = {v}' for k, v in table.items())} }};" for table in (elements, operations)]
+    structs = ["typedef struct {\n" + "".join(f"    {d};\n" for d, _ in fields) + f"}} {name};"
+               for name, fields in STRUCTS.items()]
+    return "\n".join(enums) + "\n\n" + "\n\n".join(structs)
+
+
+def _ctypes_struct(name):
+    return type(name, (Structure,), {"_fields_": [(_field_name(d), t) for d, t in STRUCTS[name]]})
+
+
+Exchange, Sampler, Stepper, Operation, Plan, Failure = (_ctypes_struct(n) for n in STRUCTS)
 
 
 class NotCompilable(Exception):
@@ -65,16 +117,9 @@ def element(kind):
         raise NotCompilable(f"the compiled loop does not exchange {kind.name} values") from None
 
 
-class Plan(Structure):
-    _fields_ = [("jacobi", c_int), ("n_components", c_int), ("steppers", c_void_p), ("exchanges", c_void_p),
-                ("first", c_void_p), ("n_samplers", c_int), ("samplers", c_void_p), ("n_columns", c_int),
-                ("start", c_double), ("step", c_double), ("stop", c_double), ("tail", c_double), ("n", c_long),
-                ("previous", c_void_p), ("n_near", c_int), ("near_columns", c_void_p), ("near_goal", c_void_p),
-                ("near_tolerance2", c_double)]
-
-
-class Failure(Structure):
-    _fields_ = [("near", c_int), ("status", c_int), ("component", c_int), ("call", c_int), ("t", c_double)]
+def loop_source():
+    """native_loop.c with its definitions (:func:`c_definitions`) in place."""
+    return SOURCE.read_text().replace("@DEFINITIONS@", c_definitions())
 
 
 def cache_dir():
@@ -95,30 +140,33 @@ def native_loop():
     lib = None
     compiler = find_c_compiler()
     if compiler is not None:
-        source = SOURCE.read_bytes()
-        digest = hashlib.sha256(source + "\0".join(FLAGS).encode()).hexdigest()[:16]
+        source = loop_source()
+        digest = hashlib.sha256((source + "\0".join(FLAGS)).encode()).hexdigest()[:16]
         path = cache_dir() / f"native_loop-{digest}.so"
         try:
             if not path.is_file():
-                path.parent.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(prefix=".native_loop-", suffix=".so", dir=path.parent)
-                os.close(fd)
-                try:
-                    built = subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", tmp], capture_output=True, text=True)
-                    if built.returncode == 0:
-                        os.replace(tmp, path)  # atomic: a concurrent build renames the same bytes
-                finally:
-                    if os.path.exists(tmp):
-                        os.remove(tmp)
+                _compile(compiler, source, path)
             lib = ctypes.CDLL(str(path)) if path.is_file() else None
         except OSError:  # no cache to write (a read-only home...): the Python loop runs
             lib = None
         if lib is not None:
-            lib.run_steps.argtypes = [POINTER(Plan), c_long, c_long, POINTER(c_double), POINTER(c_double),
+            lib.run_steps.argtypes = [POINTER(Plan), c_long, c_long, POINTER(c_double), POINTER(c_double), c_long,
                                       POINTER(Failure)]
             lib.run_steps.restype = c_long
     _LIBRARY["lib"] = lib
     return lib
+
+
+def _compile(compiler, source, path):
+    """Compile the loop's source into ``path``: a temporary file renamed into place (atomic: a
+    concurrent build renames the same bytes)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".native_loop-", dir=path.parent) as folder:
+        c_file, library = Path(folder) / "native_loop.c", Path(folder) / path.name
+        c_file.write_text(source)
+        built = subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(library)], capture_output=True, text=True)
+        if built.returncode == 0:
+            os.replace(library, path)
 
 
 def function_address(fmu, name):
@@ -137,7 +185,8 @@ def _address(obj):
 
 
 class CompiledPlan:
-    """The C plan of a prepared master (its instances, exchanges and samplers), and the row buffer.
+    """The C plan of a prepared master (its instances, schedule, exchanges and samplers), and the
+    row buffer.
 
     ``calls`` names the FMI calls by index, for the failure; ``integer_columns`` are the recorded
     columns whose values are ints in the Python loop's rows.
@@ -148,15 +197,13 @@ class CompiledPlan:
         index = {name: i for i, name in enumerate(order)}
         self.names = list(order)
         self.calls = []
-        exchanges = [e for name in order for e in master.exchanges_into[name]]
-        first = [0]
-        for name in order:
-            first.append(first[-1] + len(master.exchanges_into[name]))
 
         def call(name):
             if name not in self.calls:
                 self.calls.append(name)
             return self.calls.index(name)
+        exchanges = master.all_exchanges
+        position = {id(e): i for i, e in enumerate(exchanges)}
         self.reuse = [None if e.reuse is None else (c_int * e.n)(*e.reuse) for e in exchanges]
         exchange = []
         for e, reuse in zip(exchanges, self.reuse):
@@ -166,7 +213,9 @@ class CompiledPlan:
                                      call(e.get_name), call(e.set_name), None if reuse is None else _address(reuse),
                                      element(e.src_kind), element(e.dst_kind)))
         self.exchanges = (Exchange * max(len(exchanges), 1))(*exchange)
-        self.first = (c_int * len(first))(*first)
+        self.operations = (Operation * len(master.operations))(*[
+            Operation(OPERATION_CODES[code], index[operand] if code == STEP else position[id(operand)])
+            for code, operand in master.operations])
         steppers = []
         for n in order:
             inst = master.instances[n]
@@ -185,9 +234,6 @@ class CompiledPlan:
             for s, cols, copy in zip(master.samplers, self.columns, self.copies)])
         self.integer_columns = [i for s in master.samplers if s.kind != "real" for i in s.columns]
         n_columns = len(master.record)
-        tail = times[-1] - times[-2]
-        if abs(tail - master.step) <= 1e-9 * master.step:
-            tail = master.step  # as the Python loop: the stop time is on the grid
         #: the row recorded at the first step of the next chunk (its exchanges may reuse it)
         self.previous = (c_double * max(n_columns, 1))()
         # the stop pre-test: rows farther than the tolerance (with a margin far above rounding) are
@@ -196,10 +242,10 @@ class CompiledPlan:
         columns, goal, tolerance = near if near is not None else ((), (), 0.0)
         self.near_columns, self.near_goal = (c_int * max(len(columns), 1))(*columns), (c_double * max(len(goal), 1))(*goal)
         self.tests_every_row = master.stop_condition is not None and near is None
-        self.plan = Plan(int(master.algorithm == "jacobi"), len(order), _address(self.steppers),
-                         _address(self.exchanges), _address(self.first), len(master.samplers), _address(self.samplers),
-                         n_columns, times.start, times.step, times.stop, tail, times.n, _address(self.previous),
-                         len(columns), _address(self.near_columns), _address(self.near_goal),
+        self.plan = Plan(len(master.operations), _address(self.operations), _address(self.steppers),
+                         _address(self.exchanges), len(master.samplers), _address(self.samplers),
+                         n_columns, times.start, times.step, times.stop, times.last_step, times.n,
+                         _address(self.previous), len(columns), _address(self.near_columns), _address(self.near_goal),
                          (tolerance * (1 + 1e-6)) ** 2)
         self.n_columns = n_columns
         self.chunk = chunk
@@ -212,7 +258,8 @@ class CompiledPlan:
     def run(self, lib, k0, k1):
         """Steps k0 .. k1 - 1, or up to a row near the goal: (steps done, their times and rows as
         float arrays (copies), the failure or None, whether the last row is near the goal)."""
-        done = lib.run_steps(ctypes.byref(self.plan), k0, k1, self.rows, self.times, ctypes.byref(self.failure))
+        done = lib.run_steps(ctypes.byref(self.plan), k0, k1, self.rows, self.times, self.chunk,
+                             ctypes.byref(self.failure))
         n = self.n_columns
         block = self._rows[:done * n].reshape(done, n).copy()
         return (done, self._times[:done].copy(), block, (self.failure if self.failure.status else None),

@@ -1,11 +1,14 @@
 """One co-simulation FMU instance through fmpy's ``FMU2Slave`` or ``FMU3Slave``, addressed by
-variable name.
+variable name: :class:`Fmi2Instance` and :class:`Fmi3Instance`, made by ``FmuInstance(path, name)``.
 
 A thin layer: the FMI calls keep the standard's names (``fmi2SetReal``, ``fmi3DoStep``, ...) and
-go straight to fmpy; this class adds a logger that keeps the FMU's messages (so that an error
-can be reported with what the FMU said), name -> value reference lookup, and the few calls whose
-form differs between FMI 2.0 and 3.0 (:meth:`FmuInstance.initialization_calls`,
-:meth:`FmuInstance.step_call`, :meth:`FmuInstance.value_args`). The types of both versions are in
+go straight to fmpy; this layer adds a logger that keeps the FMU's messages (so that an error
+can be reported with what the FMU said), name -> value reference lookup, and **one error path**:
+every call goes through :meth:`FmuInstance.call_function`, and any status but OK (Warning included)
+raises :class:`~dipole_fmu.errors.FmiCallError` naming the instance, the call, the status and the
+FMU's last message. What differs between the versions is in the two subclasses: the
+instantiation, the calls up to initialization mode, doStep's arguments and outcome, the value
+count of gets and sets, and fmpy's names of the FMU-state calls. The types of both versions are in
 :mod:`.fmi_types`.
 """
 from __future__ import annotations
@@ -13,21 +16,28 @@ from __future__ import annotations
 from ctypes import byref, c_bool, c_double, c_uint
 from pathlib import Path
 
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                        fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Slave
 
+from ..errors import FmiCallError, FmuLoadError
 from .fmi_types import TYPES, fmi_version
-from .loaded import FmuLoadError, load_fmu
+from .loaded import load_fmu
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+#: the status that allows no call but freeing the instance
+FATAL = 4
+
+
+def status_name(prefix, status):
+    """``fmi2Error`` and the like, for a status returned by an FMI call."""
+    return f"{prefix}{STATUS[status]}" if 0 <= status < len(STATUS) else f"{prefix} status {status}"
 
 
 # fmpy's logger proxy (which formats the FMU's printf-style messages) keeps ONE Python logger
 # for the whole process: the last one installed.  So there is one process-wide dispatcher, and
-# each instance's callbacks carry its own componentEnvironment, by which messages are routed.
+# each FMI 2.0 instance's callbacks carry its own componentEnvironment, by which messages are routed.
 _INSTANCES = {}
 _next_id = [1]
 
@@ -42,7 +52,8 @@ _DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)
 
 
 class FmuInstance:
-    """An instantiated FMU (FMI 2.0 or 3.0, co-simulation).
+    """An instantiated co-simulation FMU; ``FmuInstance(path, name)`` makes the instance class of
+    the FMU's version (:class:`Fmi2Instance` or :class:`Fmi3Instance`).
 
     Parameters
     ----------
@@ -58,6 +69,8 @@ class FmuInstance:
     model_description : fmpy.model_description.ModelDescription
     fmi_version : int
         2 or 3.
+    prefix : str
+        ``"fmi2"`` or ``"fmi3"``: the prefix of the version's function names.
     variables : dict
         ModelVariable by name.
     messages : list of (str, str, str)
@@ -66,126 +79,99 @@ class FmuInstance:
         The raw fmpy object, for calls this class does not wrap.
     """
 
+    fmi_version = 0
+    prefix = ""
+
+    def __new__(cls, fmu_path, instance_name, logging_on=True):
+        if cls is FmuInstance:
+            cls = Fmi3Instance if fmi_version(load_fmu(Path(fmu_path)).model_description) == 3 else Fmi2Instance
+        return super().__new__(cls)
+
     def __init__(self, fmu_path, instance_name, logging_on=True):
         self.path = Path(fmu_path)
         self.instance_name = instance_name
         loaded = load_fmu(self.path)  # extracted and loaded once per process (by content)
         self.model_description = loaded.model_description
-        self.fmi_version = fmi_version(self.model_description)
-        self.prefix = f"fmi{self.fmi_version}"
         self._types = TYPES[self.fmi_version]
         self.unzip_dir = loaded.unzip_dir
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.messages = []
         self._freed = True  # until instantiated
         self.failed_status = None
-        if self.fmi_version == 3:
-            self._instantiate3(loaded, instance_name, logging_on)
-            return
-        self._env_id = _next_id[0]
-        _next_id[0] += 1
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = _DISPATCH
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._callbacks.componentEnvironment = self._env_id
-        from fmpy.logging import addLoggerProxy
-        addLoggerProxy(byref(self._callbacks))
-        self.fmu = FMU2Slave(guid=self.model_description.guid, unzipDirectory=self.unzip_dir,
-                             modelIdentifier=self.model_description.coSimulation.modelIdentifier,
-                             instanceName=instance_name, libraryPath=loaded.library_path)
-        _INSTANCES[self._env_id] = self
-        try:
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
-        except Exception:  # fmpy: "Failed to instantiate FMU" (fmi2Instantiate returned NULL)
-            _INSTANCES.pop(self._env_id, None)
-            said = f": {' '.join(self.last_message().split())}" if self.messages else ""
-            raise FmuLoadError(f"{self.path}: fmi2Instantiate of {instance_name!r} failed{said}") from None
-        self._freed = False
-
-    def _instantiate3(self, loaded, instance_name, logging_on):
-        # FMU3Slave passes no instance environment; each instance has its own logger callback
         self._env_id = None
-        self.fmu = FMU3Slave(guid=self.model_description.instantiationToken, unzipDirectory=self.unzip_dir,
-                             modelIdentifier=self.model_description.coSimulation.modelIdentifier,
-                             instanceName=instance_name, libraryPath=loaded.library_path)
-        try:
-            self.fmu.instantiate(loggingOn=logging_on,
-                                 logMessage=lambda env, status, category, message: self._log(status, category, message))
-        except Exception:  # fmpy: "Failed to instantiate FMU" (NULL instance)
-            said = f": {' '.join(self.last_message().split())}" if self.messages else ""
-            raise FmuLoadError(f"{self.path}: fmi3InstantiateCoSimulation of {instance_name!r} failed{said}") from None
-        #: doStep's out-arguments (eventHandlingNeeded, terminateSimulation, earlyReturn,
-        #: lastSuccessfulTime), which the compiled loop writes too
-        self.step_flags = (c_bool(), c_bool(), c_bool(), c_double())
+        self.fmu = self._instantiate(loaded, logging_on)
         self._freed = False
 
-    # -- the calls whose form differs between FMI 2.0 and 3.0 ----------------------------
+    def _instantiate(self, loaded, logging_on):
+        raise NotImplementedError
+
+    def _refused(self, call):
+        """The FmuLoadError of an instantiation that returned NULL."""
+        said = f": {' '.join(self.last_message().split())}" if self.messages else ""
+        return FmuLoadError(f"{self.path}: {call} of {self.instance_name!r} failed{said}")
+
+    # -- the one error path ----------------------------------------------------------------
+    def call_function(self, fname, f, args, time=None):
+        """``f(*args)``, the FMI function ``fname``; any status but OK raises FmiCallError (fmpy
+        itself raises only above Warning). ``time``: the simulation time, for the message."""
+        try:
+            status = f(*args)
+        except FMICallException as exc:
+            status = exc.status
+        if status:
+            raise self.error(fname, status, time)
+
+    def error(self, call, status, time=None, problem=""):
+        """The :class:`~dipole_fmu.errors.FmiCallError` of a call that returned ``status`` (recorded:
+        after a fatal status :meth:`free` makes no call), or, with ``problem``, of a call that returned
+        OK without doing its job."""
+        if status:
+            self.failed_status = max(self.failed_status or 0, status)
+        said = "; ".join(p for p in (problem, self.last_message()) if p)
+        return FmiCallError(self.instance_name, call, status, said, time, status_name(self.prefix, status))
+
+    def call(self, fname, *args, time=None):
+        """One FMI call by its name (fmpy's function), on this instance."""
+        self.call_function(fname, getattr(self.fmu, fname), (self.fmu.component, *args), time)
+
+    # -- what differs between FMI 2.0 and 3.0 ------------------------------------------------
     def initialization_calls(self, start_time, stop_time):
-        """(call name, function, arguments after the instance) up to initialization mode:
-        fmi2SetupExperiment and fmi2EnterInitializationMode, or fmi3EnterInitializationMode."""
-        fmu, times = self.fmu, (False, 0.0, start_time, stop_time is not None, stop_time or 0.0)
-        if self.fmi_version == 3:
-            return [("fmi3EnterInitializationMode", fmu.fmi3EnterInitializationMode, times)]
-        return [("fmi2SetupExperiment", fmu.fmi2SetupExperiment, times),
-                ("fmi2EnterInitializationMode", fmu.fmi2EnterInitializationMode, ())]
+        """(call name, function, arguments after the instance) up to initialization mode."""
+        raise NotImplementedError
 
     def step_call(self):
-        """(call name, function, arguments after t and h) of doStep: ``f(instance, t, h, *after)``;
-        FMI 3.0's out-arguments are :meth:`step_outcome`'s."""
-        if self.fmi_version == 3:
-            return "fmi3DoStep", self.fmu.fmi3DoStep, (True, *(byref(flag) for flag in self.step_flags))
-        return "fmi2DoStep", self.fmu.fmi2DoStep, (1,)
+        """(call name, function, arguments after t and h) of doStep: ``f(instance, t, h, *after)``."""
+        raise NotImplementedError
 
     def step_outcome(self, t, h):
-        """Why an FMI 3.0 doStep that returned fmi3OK did not complete its step (None: it did):
-        the FMU asked to end the simulation, returned early, or asked for event handling."""
-        if self.fmi_version != 3:
-            return None
-        event, terminate, early, last = (flag.value for flag in self.step_flags)
-        if terminate:
-            return "the FMU asked to terminate the simulation (terminateSimulation)"
-        if early:
-            return f"it returned early, at t={last!r} (earlyReturn)"
-        if event:
-            return "it asked for event handling (eventHandlingNeeded), which this master has no event mode for"
+        """Why a doStep that returned OK did not complete its step (None: it did)."""
         return None
 
-    # -- the FMU state, by either version's calls (fmpy's names differ: FMUstate, FMUState) ----
+    def value_args(self, vr, n, buf):
+        """The arguments of a get or set after the instance."""
+        return (vr, n, buf)
+
+    # -- the FMU state (fmpy's names differ: FMUstate, FMUState) -----------------------------
     def get_state(self):
         """A new FMU state of the instance (fmi2GetFMUstate / fmi3GetFMUState)."""
-        return self.fmu.getFMUState() if self.fmi_version == 3 else self.fmu.getFMUstate()
+        return self.fmu.getFMUstate()
 
     def set_state(self, state):
         """Restore an FMU state; an error raises FMICallException."""
-        return self.fmu.setFMUState(state) if self.fmi_version == 3 else self.fmu.setFMUstate(state)
+        return self.fmu.setFMUstate(state)
 
     def free_state(self, state):
-        return self.fmu.freeFMUState(state) if self.fmi_version == 3 else self.fmu.freeFMUstate(state)
+        return self.fmu.freeFMUstate(state)
 
     def serialize_state(self, state):
         """The bytes of an FMU state."""
-        return bytes(self.fmu.serializeFMUState(state) if self.fmi_version == 3 else self.fmu.serializeFMUstate(state))
+        return bytes(self.fmu.serializeFMUstate(state))
 
     def deserialize_state(self, data):
         """An FMU state from bytes of :meth:`serialize_state`."""
-        return self.fmu.deserializeFMUState(data) if self.fmi_version == 3 else self.fmu.deSerializeFMUstate(data)
+        return self.fmu.deSerializeFMUstate(data)
 
-    def value_args(self, vr, n, buf):
-        """The arguments of a get or set after the instance: FMI 3.0 adds the count of values."""
-        return (vr, n, buf, n) if self.fmi_version == 3 else (vr, n, buf)
-
-    def failed(self, exc):
-        """Record a failed FMI call (fmpy's FMICallException); returns ``exc`` for re-raising.
-
-        After fmi2Fatal no FMI call is allowed (pythonfmu has released the Python object and
-        fmi2Terminate or fmi2FreeInstance would crash the process), so :meth:`free` then
-        makes none.
-        """
-        if isinstance(exc, FMICallException):
-            self.failed_status = max(self.failed_status or 0, exc.status)
-        return exc
-
+    # -- messages and variables ---------------------------------------------------------------
     def _log(self, status, category, message):
         self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
                               category.decode(errors="replace") if category else "",
@@ -216,22 +202,18 @@ class FmuInstance:
                            "exchanges or records")
         return kind
 
-    def call(self, fname, *args):
-        """One raw FMI call (fmpy's function of that name); any status but OK raises
-        FMICallException (fmpy itself raises only above Warning)."""
-        try:
-            status = getattr(self.fmu, fname)(self.fmu.component, *args)
-        except FMICallException as exc:
-            raise self.failed(exc)
-        if status:  # fmi2Warning: treated as a failure too
-            raise self.failed(FMICallException(fname, status))
-
+    # -- by name -------------------------------------------------------------------------------
     def set(self, **values):
         """Set variables by name, each with the call of its type (Real, Integer, Enumeration,
         Boolean, String; FMI 3.0's Float64, Int32, ...)."""
+        self.set_values(values)
+
+    def set_values(self, values, time=None):
+        """:meth:`set` of a dictionary; ``time``: the simulation time, for an error's message."""
         for name, value in values.items():
             kind = self.fmi_type(name)
-            self.call(kind.set, *self.value_args((c_uint * 1)(self.vr(name)), 1, (kind.ctype * 1)(kind.to_c(value))))
+            self.call(kind.set, *self.value_args((c_uint * 1)(self.vr(name)), 1, (kind.ctype * 1)(kind.to_c(value))),
+                      time=time)
 
     def get(self, *names):
         """Values of variables by name, in order (Integer and Enumeration as int, Boolean as bool,
@@ -247,29 +229,30 @@ class FmuInstance:
     def initialize(self, start_time=0.0, stop_time=None, **values):
         """(setupExperiment,) enterInitializationMode, set ``values``, exitInitializationMode."""
         for fname, _, args in self.initialization_calls(start_time, stop_time):
-            self.call(fname, *args)
-        self.set(**values)
-        self.call(f"{self.prefix}ExitInitializationMode")
+            self.call(fname, *args, time=start_time)
+        self.set_values(values, start_time)
+        self.call(f"{self.prefix}ExitInitializationMode", time=start_time)
 
     def doStep(self, current_time, step_size):
-        """fmi2DoStep or fmi3DoStep; any status but OK raises FMICallException."""
-        fname, _, after = self.step_call()
-        self.call(fname, current_time, step_size, *after)
+        """fmi2DoStep or fmi3DoStep; any status but OK, or a step not completed, raises FmiCallError."""
+        fname, f, after = self.step_call()
+        self.call_function(fname, f, (self.fmu.component, current_time, step_size, *after), current_time)
         problem = self.step_outcome(current_time, step_size)
         if problem:
-            raise RuntimeError(f"{self.instance_name}: {fname} at t={current_time!r}: {problem}")
+            raise self.error(fname, 0, current_time, problem)
 
     def free(self):
         """Terminate (if possible) and free the instance.
 
         The extracted files and the library stay for the next instance of the same FMU
-        (:mod:`dipole_fmu.sim.loaded`).
+        (:mod:`dipole_fmu.sim.loaded`). After a fatal status no FMI call is allowed but freeing
+        (pythonfmu has released the Python object: terminate would crash the process).
         """
         if self._freed:
             return
         self._freed = True
         try:
-            if self.failed_status is None or self.failed_status < 4:  # after fmiFatal only freeing is allowed
+            if self.failed_status is None or self.failed_status < FATAL:
                 try:
                     self.fmu.terminate()
                 except FMICallException:
@@ -285,3 +268,103 @@ class FmuInstance:
 
     def __exit__(self, *exc):
         self.free()
+
+
+class Fmi2Instance(FmuInstance):
+    """An FMI 2.0 co-simulation instance (fmpy's ``FMU2Slave``)."""
+
+    fmi_version = 2
+    prefix = "fmi2"
+
+    def _instantiate(self, loaded, logging_on):
+        self._env_id = _next_id[0]
+        _next_id[0] += 1
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = _DISPATCH
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks.componentEnvironment = self._env_id
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(byref(self._callbacks))
+        md = self.model_description
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName=self.instance_name, libraryPath=loaded.library_path)
+        _INSTANCES[self._env_id] = self
+        try:
+            fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        except Exception:  # fmpy: "Failed to instantiate FMU" (fmi2Instantiate returned NULL)
+            _INSTANCES.pop(self._env_id, None)
+            raise self._refused("fmi2Instantiate") from None
+        return fmu
+
+    def initialization_calls(self, start_time, stop_time):
+        """fmi2SetupExperiment and fmi2EnterInitializationMode."""
+        times = (False, 0.0, start_time, stop_time is not None, stop_time or 0.0)
+        return [("fmi2SetupExperiment", self.fmu.fmi2SetupExperiment, times),
+                ("fmi2EnterInitializationMode", self.fmu.fmi2EnterInitializationMode, ())]
+
+    def step_call(self):
+        return "fmi2DoStep", self.fmu.fmi2DoStep, (1,)
+
+
+class Fmi3Instance(FmuInstance):
+    """An FMI 3.0 co-simulation instance (fmpy's ``FMU3Slave``)."""
+
+    fmi_version = 3
+    prefix = "fmi3"
+
+    def _instantiate(self, loaded, logging_on):
+        # FMU3Slave passes no instance environment; each instance has its own logger callback
+        md = self.model_description
+        fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=self.unzip_dir,
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.instance_name,
+                        libraryPath=loaded.library_path)
+        try:
+            fmu.instantiate(loggingOn=logging_on,
+                            logMessage=lambda env, status, category, message: self._log(status, category, message))
+        except Exception:  # fmpy: "Failed to instantiate FMU" (NULL instance)
+            raise self._refused("fmi3InstantiateCoSimulation") from None
+        #: doStep's out-arguments (eventHandlingNeeded, terminateSimulation, earlyReturn,
+        #: lastSuccessfulTime), which the compiled loop writes too
+        self.step_flags = (c_bool(), c_bool(), c_bool(), c_double())
+        return fmu
+
+    def initialization_calls(self, start_time, stop_time):
+        """fmi3EnterInitializationMode with the start and stop time."""
+        times = (False, 0.0, start_time, stop_time is not None, stop_time or 0.0)
+        return [("fmi3EnterInitializationMode", self.fmu.fmi3EnterInitializationMode, times)]
+
+    def step_call(self):
+        """FMI 3.0's out-arguments are :meth:`step_outcome`'s."""
+        return "fmi3DoStep", self.fmu.fmi3DoStep, (True, *(byref(flag) for flag in self.step_flags))
+
+    def step_outcome(self, t, h):
+        """Why a doStep that returned fmi3OK did not complete its step (None: it did): the FMU asked
+        to end the simulation, returned early, or asked for event handling."""
+        event, terminate, early, last = (flag.value for flag in self.step_flags)
+        if terminate:
+            return "the FMU asked to terminate the simulation (terminateSimulation)"
+        if early:
+            return f"it returned early, at t={last!r} (earlyReturn)"
+        if event:
+            return "it asked for event handling (eventHandlingNeeded), which this master has no event mode for"
+        return None
+
+    def value_args(self, vr, n, buf):
+        """FMI 3.0's gets and sets take the count of values once more."""
+        return (vr, n, buf, n)
+
+    def get_state(self):
+        return self.fmu.getFMUState()
+
+    def set_state(self, state):
+        return self.fmu.setFMUState(state)
+
+    def free_state(self, state):
+        return self.fmu.freeFMUState(state)
+
+    def serialize_state(self, state):
+        return bytes(self.fmu.serializeFMUState(state))
+
+    def deserialize_state(self, data):
+        return self.fmu.deserializeFMUState(data)

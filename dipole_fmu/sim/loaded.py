@@ -25,10 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fmpy import extract, platform, platform_tuple, read_model_description, sharedLibraryExtension
-
-
-class FmuLoadError(ValueError):
-    """An FMU cannot be used here; one line naming the file and what is missing."""
+from ..errors import FmuLoadError
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,18 @@
-"""Fixed-step master algorithms on fmpy's FMU2Slave and FMU3Slave: Gauss-Seidel and Jacobi.
+"""Fixed-step master algorithms on fmpy's FMU2Slave and FMU3Slave: a master is a schedule.
 
-Both use communication points ``t_k = t0 + k h`` (no accumulated drift; the last step is
-shortened to land on the stop time) and the standard's initialization (FMI 2.0's setupExperiment
-and enter initialization mode, or FMI 3.0's enter initialization mode with the start and stop
-time; parameters and start values, propagation of the initial outputs in dependency order, exit
-initialization mode). A system may mix FMI 2.0 and 3.0 components: a connection joins variables of
-one kind (:mod:`.fmi_types`), and the values are converted between the two C types where they
-differ (an fmi2Boolean is an int, an fmi3Boolean a byte; an integer is checked against the range of
-a narrower destination type).
+Both loops (the Python one here and the compiled one, :mod:`.compiled`) run communication points
+``t_k = t0 + k h`` (:class:`~.time_grid.TimeGrid`: no accumulated drift, the last step shortened to
+land on the stop time) after the standard's initialization (FMI 2.0's setupExperiment and enter
+initialization mode, or FMI 3.0's enter initialization mode with the start and stop time;
+parameters and start values, propagation of the initial outputs in dependency order, exit
+initialization mode). A system may mix FMI 2.0 and 3.0 components: a connection joins variables
+of one kind (:mod:`.fmi_types`), converted between the two C types where they differ.
+
+An algorithm is one subclass of :class:`FixedStepMaster` with a name (:attr:`~FixedStepMaster.algorithm`,
+which scenarios and ``--master`` take) and a :meth:`~FixedStepMaster.schedule`: the ordered operations
+of one step, ``(GET, exchange)``, ``(SET, exchange)`` and ``(STEP, component)``. Both loops execute
+that list; which gets may take their values from the row just recorded (and which recorded values
+from a get just made) follows from it. The subclass is listed in :data:`MASTERS` by being defined.
 
 * :class:`GaussSeidelMaster` steps the components one after another in the order of their
   declared output dependencies (:func:`~dipole_fmu.sim.system.stepping_order`); each
@@ -18,141 +23,31 @@ a narrower destination type).
   every component: the controller's output seen by the plant is one step old
   (``x_{k+1} = Phi(x_k, law(x_{k-1}), h)`` for k >= 1).
 
-Everything is prepared before the step loop (value-reference arrays and buffers per pair of
-connected components); the loop makes only FMI calls.  Any FMI status other than OK (Warning
-included), and an FMI 3.0 doStep that did not complete its step (terminateSimulation, earlyReturn,
-eventHandlingNeeded), stops the run with a :class:`MasterError` naming the component, the time, the
+Any FMI status other than OK (Warning included), and an FMI 3.0 doStep that did not complete its
+step (terminateSimulation, earlyReturn, eventHandlingNeeded), stops the run with an
+:class:`~dipole_fmu.errors.FmiCallError` (:class:`MasterError`) naming the component, the time, the
 call and the FMU's last message; what was recorded up to then stays in the result writer.
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections import defaultdict
-from ctypes import c_float, c_uint
 
-from fmpy.fmi1 import FMICallException
+from ..errors import FmiCallError, SystemDefinitionError
+from .exchange import GET, SET, STEP, Exchange, Sampler
+from .instance import FmuInstance
+from .system import stepping_order
+from .time_grid import MAX_STEPS, TimeGrid, time_grid_problems
 
-from .instance import STATUS, FmuInstance
-from .system import SystemDefinitionError, stepping_order
+#: an FMI call failed during a run (the name the masters' callers know it by)
+MasterError = FmiCallError
 
+#: the masters by the name a scenario's ``simulation.master`` and ``--master`` take
+MASTERS = {}
 
-#: the largest finite Float32
-FLOAT32_MAX = 3.4028234663852886e38
-
-
-class MasterError(RuntimeError):
-    """An FMU returned a status other than OK; the message says who, when, what and why."""
-
-    def __init__(self, component, time, call, status, fmu_message):
-        self.component, self.time, self.call, self.status = component, time, call, status
-        self.fmu_message = fmu_message
-        one_line = " ".join(fmu_message.split())  # pythonfmu's messages span lines
-        detail = f": {one_line}" if one_line else ""
-        outcome = "was not called" if status is None else f"returned {status}"  # None: the master refused it
-        super().__init__(f"{component} at t={time:.9g}: {call} {outcome}{detail}")
-
-
-class _Exchange:
-    """Copy a group of values from one component's outputs to another's inputs, one get and one set
-    (of the source's and the destination's type: the values are converted between them where the
-    C types differ)."""
-
-    __slots__ = ("src", "dst", "get", "set", "src_c", "dst_c", "src_vr", "dst_vr", "n", "buf", "dst_buf", "src_name",
-                 "dst_name", "get_name", "set_name", "reuse", "get_args", "set_args", "src_kind",
-                 "dst_kind", "dst_vars")
-
-    def __init__(self, src, dst, pairs):
-        src_kind, dst_kind = src.fmi_type(pairs[0][0]), dst.fmi_type(pairs[0][1])
-        self.src, self.dst = src, dst
-        self.src_kind, self.dst_kind = src_kind, dst_kind
-        self.src_name, self.dst_name = src.instance_name, dst.instance_name
-        n = len(pairs)
-        self.n = n
-        self.dst_vars = [b for _, b in pairs]
-        self.src_vr = (c_uint * n)(*[src.vr(a) for a, _ in pairs])
-        self.dst_vr = (c_uint * n)(*[dst.vr(b) for _, b in pairs])
-        self.buf = (src_kind.ctype * n)()  # a String is passed on as the source's pointer, set at once
-        #: the values in the destination's C type (the same buffer when the types agree)
-        self.dst_buf = self.buf if dst_kind.ctype is src_kind.ctype else (dst_kind.ctype * n)()
-        self.get, self.set = getattr(src.fmu, src_kind.get), getattr(dst.fmu, dst_kind.set)
-        self.get_name, self.set_name = src_kind.get, dst_kind.set
-        self.src_c, self.dst_c = src.fmu.component, dst.fmu.component
-        self.get_args = (self.src_c, *src.value_args(self.src_vr, n, self.buf))
-        self.set_args = (self.dst_c, *dst.value_args(self.dst_vr, n, self.dst_buf))
-        #: columns of the recorded row that hold the values this exchange gets, when the source has
-        #: not been set or stepped since they were recorded (the get is then not needed); else None
-        self.reuse = None
-
-    def convert(self):
-        """The values got, into the destination's C type; why one does not fit (or None): an integer
-        outside the destination type's range, or a finite number a Float32 cannot hold (it would
-        arrive as an infinity)."""
-        low_high = self.dst_kind.range
-        single = self.dst_kind.ctype is c_float
-        for j in range(self.n):
-            value = self.buf[j]
-            if (low_high is not None and not low_high[0] <= value <= low_high[1]) or (
-                    single and math.isfinite(value) and abs(value) > FLOAT32_MAX):
-                return (f"{self.src_name} gives {value!r} for {self.dst_name}.{self.dst_vars[j]}, outside "
-                        f"the range of its type {self.dst_kind.name}")
-            self.dst_buf[j] = value
-        return None
-
-
-class _Sampler:
-    """One get of a group of recorded variables of one component and type."""
-
-    __slots__ = ("name", "get", "get_name", "component", "vr", "n", "buf", "columns", "kind", "copy", "args",
-                 "fmi_type")
-
-    def __init__(self, inst, items, kind):
-        self.name, self.component, self.kind, self.fmi_type = inst.instance_name, inst.fmu.component, kind.kind, kind
-        self.get, self.get_name = getattr(inst.fmu, kind.get), kind.get
-        self.n = len(items)
-        self.vr = (c_uint * self.n)(*[vr for _, vr in items])
-        self.buf = (kind.ctype * self.n)()  # Boolean values are recorded as 0 and 1
-        self.args = (self.component, *inst.value_args(self.vr, self.n, self.buf))
-        self.columns = [column for column, _ in items]  # positions in the recorded row
-        #: in the step loop, (exchange, index) holding each value already, got after the component's
-        #: step and untouched since (the get is then not needed); else None
-        self.copy = None
-
-
-#: Longest run accepted (communication steps); a longer one is almost surely a unit mistake.
-MAX_STEPS = 100_000_000
-
-
-def time_grid_problem(step, start, stop):
-    """Why ``t0 + k h`` cannot be represented up to ``stop`` to within 1e-6 h (or None): one ulp
-    of the largest time must be below 1e-6 of the step (start 1e14 with h = 1e-3 gave 500 rows
-    with 33 distinct times)."""
-    ulp = math.ulp(max(abs(start), abs(stop)))
-    if ulp > 1e-6 * step:
-        return (f"step {step!r} is too small for times up to {max(abs(start), abs(stop))!r}: doubles there are "
-                f"{ulp!r} apart, more than 1e-6 of the step (shift the start time towards 0)")
-    return None
-
-
-class TimeGrid:
-    """Communication points ``t_k = t0 + k h`` (no accumulated drift), the last one at the stop
-    time; each point is computed on demand, so the grid itself is not stored (the recorded rows
-    are, by the result writer)."""
-
-    def __init__(self, start, step, stop):
-        self.start, self.step, self.stop = start, step, stop
-        self.n = math.ceil((stop - start) / step - 1e-9)  # number of steps
-
-    def __len__(self):
-        return self.n + 1
-
-    def __getitem__(self, k):
-        if k < 0:
-            k += self.n + 1
-        if not 0 <= k <= self.n:
-            raise IndexError(k)
-        return self.stop if k == self.n else self.start + k * self.step
+__all__ = ["MAX_STEPS", "MASTERS", "GET", "SET", "STEP", "FixedStepMaster", "GaussSeidelMaster", "JacobiMaster",
+           "MasterError", "RunStatus", "TimeGrid"]
 
 
 class RunStatus:
@@ -162,7 +57,7 @@ class RunStatus:
 
 
 class FixedStepMaster:
-    """Base class of the fixed-step masters.
+    """Base class of the fixed-step masters: set-up, initialization and the step loop of a schedule.
 
     Parameters
     ----------
@@ -182,21 +77,42 @@ class FixedStepMaster:
     compiled : bool or None
         Run the step loop compiled (:mod:`dipole_fmu.sim.compiled`; the same calls and results as
         the Python loop); None: when it can be built here, else the Python loop.
+
+    A subclass defines :attr:`algorithm` and :meth:`schedule`; ``class X(FixedStepMaster,
+    listed=False)`` keeps it out of :data:`MASTERS` (a test's own algorithm).
     """
 
+    #: the algorithm's name (``simulation.master``, ``--master``)
     algorithm = ""
+
+    def __init_subclass__(cls, listed=True, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if listed and cls.algorithm:
+            MASTERS[cls.algorithm] = cls
+
+    def schedule(self, order, exchanges_into):
+        """The operations of one communication step, in the order they are made.
+
+        Parameters
+        ----------
+        order : list of str
+            The components in stepping order (their declared output dependencies).
+        exchanges_into : dict
+            Component name -> the :class:`~.exchange.Exchange` objects that set its inputs.
+
+        Returns
+        -------
+        list of (str, object)
+            ``(GET, exchange)``, ``(SET, exchange)``, ``(STEP, component name)``: every exchange got
+            once and then set once, every component stepped once.
+        """
+        raise NotImplementedError
 
     def __init__(self, components, connections, step, stop_time, start_time=0.0, record=(),
                  stop_condition=None, progress=None, compiled=None):
-        if not (math.isfinite(step) and step > 0):
-            raise SystemDefinitionError(f"step must be a finite number > 0, got {step!r}")
-        if not (math.isfinite(start_time) and math.isfinite(stop_time) and stop_time > start_time):
-            raise SystemDefinitionError(f"stop time {stop_time!r} must be finite and after the start time {start_time!r}")
-        if (stop_time - start_time) / step > MAX_STEPS:
-            raise SystemDefinitionError(f"step {step!r} gives more than {MAX_STEPS:,} steps up to {stop_time!r}")
-        problem = time_grid_problem(step, start_time, stop_time)
-        if problem:
-            raise SystemDefinitionError(problem)
+        problems = time_grid_problems(step, start_time, stop_time)
+        if problems:
+            raise SystemDefinitionError("; ".join(problems))
         self.components = list(components)
         self.connections = list(connections)
         self.step, self.start_time, self.stop_time = float(step), float(start_time), float(stop_time)
@@ -223,10 +139,10 @@ class FixedStepMaster:
 
     # -- preparation ---------------------------------------------------------------------
     def setup(self):
-        """Instantiate every FMU, find the stepping order and prepare the exchanges (no FMI call
-        beyond the instantiation); :meth:`run` calls it if it has not been called.  A problem here
-        (an FMU that does not instantiate, an algebraic loop) raises before anything is written.
-        On failure the instances made so far are freed."""
+        """Instantiate every FMU, find the stepping order and prepare the schedule's exchanges (no
+        FMI call beyond the instantiation); :meth:`run` calls it if it has not been called.  A
+        problem here (an FMU that does not instantiate, an algebraic loop) raises before anything
+        is written. On failure the instances made so far are freed."""
         if self._set_up:
             return
         try:
@@ -254,7 +170,7 @@ class FixedStepMaster:
                 if src_kind.kind != dst_kind.kind:
                     raise SystemDefinitionError(f"{c}: a {src_kind.name} cannot be connected to a {dst_kind.name}")
                 groups[(c.src, src_kind.get, dst_kind.set)].append((c.src_var, c.dst_var))
-        return [_Exchange(self.instances[src], dst, pairs) for (src, _, _), pairs in groups.items()]
+        return [Exchange(self.instances[src], dst, pairs) for (src, _, _), pairs in groups.items()]
 
     def _prepare(self):
         #: each component's doStep: (call name, function, instance, arguments after t and h)
@@ -265,7 +181,9 @@ class FixedStepMaster:
         self._checks_outcome = {name for name in self.order if self.instances[name].fmi_version == 3}
         self.exchanges_into = {name: self._exchanges(name) for name in self.order}
         self.all_exchanges = [e for name in self.order for e in self.exchanges_into[name]]
-        # recording: for each component one Real and one Integer get
+        self.operations = list(self.schedule(list(self.order), self.exchanges_into))
+        self._check_schedule(self.operations)
+        # recording: for each component one get per type
         self.samplers = []
         by_call = {}  # (component, get function) -> (type, [(column, value reference)])
         for i, (comp, var) in enumerate(self.record):
@@ -275,54 +193,76 @@ class FixedStepMaster:
                 raise SystemDefinitionError(f"{comp}.{var} is a String: it cannot be recorded (not a number)")
             by_call.setdefault((comp, kind.get), (kind, []))[1].append((i, inst.vr(var)))
         for (comp, _), (kind, items) in by_call.items():
-            self.samplers.append(_Sampler(self.instances[comp], items, kind))
-        # no FMI call that is not needed: an exchange whose values were all recorded at t_k, from a
-        # source not set or stepped since (every source under Jacobi, whose gets come first; under
-        # Gauss-Seidel a source that steps after the destination), takes them from the row
+            self.samplers.append(Sampler(self.instances[comp], items, kind))
+        self._share_values()
+        run = {GET: self._read, SET: self._write, STEP: self._do_step}
+        #: the schedule as (function, operand) pairs, each called ``function(operand, t, h)``
+        self._python_ops = [(run[code], operand) for code, operand in self.operations]
+
+    def _check_schedule(self, operations):
+        """Refuse a schedule that does not get and then set each exchange once and step each component once."""
+        where = f"the {self.algorithm or type(self).__name__} schedule"
+        gets, sets, steps = [], [], []
+        for code, operand in operations:
+            {GET: gets, SET: sets, STEP: steps}[code].append(operand)
+        if sorted(steps) != sorted(self.order):
+            raise SystemDefinitionError(f"{where} steps {steps}, not each of {list(self.order)} once")
+        for e in self.all_exchanges:
+            if [x is e for x in gets].count(True) != 1 or [x is e for x in sets].count(True) != 1:
+                raise SystemDefinitionError(f"{where} does not get and set {e.src_name} -> {e.dst_name} once")
+        if len(gets) != len(self.all_exchanges) or len(sets) != len(self.all_exchanges):
+            raise SystemDefinitionError(f"{where} has operations on exchanges not of this system")
+        for e in self.all_exchanges:
+            position = [i for i, (code, x) in enumerate(operations) if x is e]
+            if operations[position[0]][0] != GET:
+                raise SystemDefinitionError(f"{where} sets {e.src_name} -> {e.dst_name} before getting it")
+
+    def _share_values(self):
+        """No FMI call that is not needed, as the schedule allows:
+
+        * an exchange whose values were all recorded at t_k, from a source neither set nor stepped
+          before its get in the step, takes them from the recorded row (``Exchange.reuse``);
+        * a recording at t_k+1 takes the values an exchange got from a component after the
+          component's step when nothing sets or steps it after that get (``Sampler.copy``).
+        """
+        ops = self.operations
         recorded = {(s.name, s.get_name, vr): column for s in self.samplers for column, vr in zip(s.columns, s.vr)}
-        position = {name: i for i, name in enumerate(self.order)}
-        for name in self.order:
-            for e in self.exchanges_into[name]:
-                columns = [recorded.get((e.src_name, e.get_name, vr)) for vr in e.src_vr]
-                untouched = self.algorithm == "jacobi" or position[e.src_name] > position[name]
-                if untouched and None not in columns:
-                    e.reuse = columns
-        # ... and a recording at t_k+1 takes the values an exchange got from a component after its
-        # step to t_k+1 when nothing touched it since (Gauss-Seidel: it steps before the destination)
-        if self.algorithm == "gauss-seidel":
-            got = {(e.src_name, e.get_name, vr): (e, j) for name in self.order for e in self.exchanges_into[name]
-                   if e.reuse is None and position[e.src_name] < position[name] for j, vr in enumerate(e.src_vr)}
-            for s in self.samplers:
-                sources = [got.get((s.name, s.get_name, vr)) for vr in s.vr]
-                if None not in sources:
-                    s.copy = sources
 
-    # -- FMI calls with error reporting ---------------------------------------------------
-    def _fail(self, comp, t, exc):
-        inst = self.instances[comp]
-        inst.failed(exc)
-        label = STATUS[exc.status] if 0 <= exc.status < len(STATUS) else exc.status
-        call = getattr(exc, "function", None) or str(exc).split(" ")[0]
-        self.status = RunStatus.FAILED
-        raise MasterError(comp, t, call, f"{inst.prefix}{label}", inst.last_message()) from None
+        def touches(code, operand):  # the component whose outputs the operation may change
+            return operand.dst_name if code == SET else operand if code == STEP else None
+        touched = set()
+        for code, operand in ops:
+            if code == GET:
+                columns = [recorded.get((operand.src_name, operand.get_name, vr)) for vr in operand.src_vr]
+                if operand.src_name not in touched and None not in columns:
+                    operand.reuse = columns
+            touched.add(touches(code, operand))
+        touched_after = [set() for _ in ops]
+        later = set()
+        for p in range(len(ops) - 1, -1, -1):
+            touched_after[p] = set(later)
+            later.add(touches(*ops[p]))
+        got, stepped = {}, set()
+        for p, (code, operand) in enumerate(ops):
+            if code == STEP:
+                stepped.add(operand)
+            elif (code == GET and operand.reuse is None and operand.src_name in stepped
+                  and operand.src_name not in touched_after[p]):
+                for j, vr in enumerate(operand.src_vr):
+                    got[(operand.src_name, operand.get_name, vr)] = (operand, j)
+        for s in self.samplers:
+            sources = [got.get((s.name, s.get_name, vr)) for vr in s.vr]
+            if None not in sources:
+                s.copy = sources
 
-    def _fail_step(self, comp, t, call, problem):
-        """An FMI 3.0 doStep returned OK without completing its step."""
-        self.status = RunStatus.FAILED
-        raise MasterError(comp, t, call, "fmi3OK", f"{problem}; {self.instances[comp].last_message()}".strip("; "))
-
+    # -- FMI calls --------------------------------------------------------------------------
     def _call(self, comp, t, fname, f, *args):
-        """One FMI call; any status but OK stops the run (fmpy raises above Warning only)."""
-        try:
-            status = f(*args)
-        except FMICallException as exc:
-            self._fail(comp, t, exc)
-        if status:
-            self._fail(comp, t, FMICallException(fname, status))
+        """Every FMI call of the run: any status but OK stops it (:meth:`FmuInstance.call_function`)."""
+        self.instances[comp].call_function(fname, f, args, t)
 
-    def _read(self, e, t):
+    def _read(self, e, t, h=None):
         """The exchange's get: the source's outputs into its buffer (or, in the step loop, the same
-        values from the row recorded at t, see :meth:`_prepare`)."""
+        values from the row recorded at t, see :meth:`_share_values`)."""
         if e.reuse is not None and self._recorded is not None:
             row = self._recorded
             for j, column in enumerate(e.reuse):
@@ -330,13 +270,12 @@ class FixedStepMaster:
             return
         self._call(e.src_name, t, e.get_name, e.get, *e.get_args)
 
-    def _write(self, e, t):
+    def _write(self, e, t, h=None):
         """The exchange's set: its buffer (converted to the destination's type) into the destination's inputs."""
         if e.dst_buf is not e.buf:
             problem = e.convert()
             if problem:
-                self.status = RunStatus.FAILED
-                raise MasterError(e.dst_name, t, e.set_name, None, problem)
+                raise FmiCallError(e.dst_name, e.set_name, None, problem, t)
         self._call(e.dst_name, t, e.set_name, e.set, *e.set_args)
 
     def _transfer(self, e, t):
@@ -353,27 +292,21 @@ class FixedStepMaster:
             inst = self.instances[comp.name]
             for fname, f, args in inst.initialization_calls(t0, self.stop_time):
                 self._call(comp.name, t0, fname, f, inst.fmu.component, *args)
-            try:
-                inst.set(**comp.start_values)
-            except FMICallException as exc:
-                self._fail(comp.name, t0, exc)
+            inst.set_values(comp.start_values, t0)
         self._propagate(t0)
         for name in self.order:
-            inst = self.instances[name]
-            fname = f"{inst.prefix}ExitInitializationMode"
-            self._call(name, t0, fname, getattr(inst.fmu, fname), inst.fmu.component)
+            self.instances[name].call(f"{self.instances[name].prefix}ExitInitializationMode", time=t0)
         self._propagate(t0)
 
     def _sample(self, t, in_loop=False):
         """The recorded row at t (in the step loop, after a step: values exchanges got may be reused)."""
         row = [0.0] * len(self.record)
-        call = self._call
         for s in self.samplers:
             if in_loop and s.copy is not None:
                 for (e, j), i in zip(s.copy, s.columns):
                     row[i] = e.buf[j]
                 continue
-            call(s.name, t, s.get_name, s.get, *s.args)
+            self._call(s.name, t, s.get_name, s.get, *s.args)
             for j, i in enumerate(s.columns):
                 row[i] = s.buf[j]
         return row
@@ -382,13 +315,15 @@ class FixedStepMaster:
         fname, f, component, after = self.step_calls[name]
         self._call(name, t, fname, f, component, t, h, *after)
         if name in self._checks_outcome:
-            problem = self.instances[name].step_outcome(t, h)
+            inst = self.instances[name]
+            problem = inst.step_outcome(t, h)
             if problem:
-                self._fail_step(name, t, fname, problem)
+                raise inst.error(fname, 0, t, problem)
 
     def step_once(self, t, h):
-        """Advance every component from t to t + h (the algorithm's one step)."""
-        raise NotImplementedError
+        """Advance every component from t to t + h: the schedule's operations, in order."""
+        for function, operand in self._python_ops:
+            function(operand, t, h)
 
     # -- the run --------------------------------------------------------------------------
     def times(self):
@@ -427,11 +362,6 @@ class FixedStepMaster:
                 from tqdm import tqdm
                 bar = tqdm(total=len(times) - 1, unit="step", file=sys.stderr, leave=False, mininterval=0.5)
             stop = self.stop_condition
-            h = self.step
-            last = len(times) - 2
-            tail = times[-1] - times[-2]
-            if abs(tail - h) <= 1e-9 * h:
-                tail = h  # the stop time is on the grid: every step is exactly h
             lib = None
             if self.compiled is not False:
                 from .compiled import native_loop
@@ -445,12 +375,10 @@ class FixedStepMaster:
                 return self._run_compiled(lib, plan, times, writer, bar, values)
             for k in range(len(times) - 1):
                 if self.stop_requested is not None:
-                    self.status = RunStatus.INTERRUPTED
-                    self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
-                    return self.status
+                    return self._interrupted(times[k])
                 t, t_next = times[k], times[k + 1]
                 self._recorded = values
-                self.step_once(t, h if k < last else tail)
+                self.step_once(t, times.step_at(k))
                 self.steps_done = k + 1
                 values = self._sample(t_next, in_loop=True)
                 writer.row(t_next, values)
@@ -462,6 +390,9 @@ class FixedStepMaster:
                     return self.status
             self.status = RunStatus.COMPLETED
             return self.status
+        except FmiCallError:
+            self.status = RunStatus.FAILED
+            raise
         except KeyboardInterrupt:
             self.status = RunStatus.INTERRUPTED
             self.message = f"interrupted (KeyboardInterrupt) at t={self.last_time!r}"
@@ -474,6 +405,11 @@ class FixedStepMaster:
                 bar.update(self.steps_done - bar.n)  # the steps since the last update
                 bar.close()
             self.free()
+
+    def _interrupted(self, t):
+        self.status = RunStatus.INTERRUPTED
+        self.message = f"interrupted ({self.stop_requested}) at t={t:.9g}"
+        return self.status
 
     #: the compiled loop comes back to Python about this often (interrupts, progress, the rows
     #: handed over): a chunk's steps follow the measured speed, from FIRST_CHUNK steps, within
@@ -507,9 +443,7 @@ class FixedStepMaster:
         k = 0
         while k < n:
             if self.stop_requested is not None:
-                self.status = RunStatus.INTERRUPTED
-                self.message = f"interrupted ({self.stop_requested}) at t={times[k]:.9g}"
-                return self.status
+                return self._interrupted(times[k])
             asked = min(k + chunk, n) - k
             started = time.perf_counter()
             done, chunk_times, block, failure, near = plan.run(lib, k, k + asked)
@@ -536,17 +470,22 @@ class FixedStepMaster:
             if bar is not None:
                 bar.update(k + done - bar.n)
             if failure is not None:
-                name = plan.names[failure.component]
-                call = plan.calls[failure.call] if failure.call >= 0 else self.step_calls[name][0]
-                if failure.status < 0:  # an FMI 3.0 doStep returned OK without completing its step
-                    self._fail_step(name, failure.t, call, self.instances[name].step_outcome(failure.t, self.step))
-                if failure.call >= 0 and any(s.get_name == call and s.name == plan.names[failure.component]
-                                             for s in self.samplers) and failure.t == times[k + done + 1]:
-                    self.steps_done = k + done + 1  # the step was done; its values could not be read
-                self._fail(plan.names[failure.component], failure.t, FMICallException(call, failure.status))
+                self._compiled_failure(plan, failure, times, k + done)
             k += done
         self.status = RunStatus.COMPLETED
         return self.status
+
+    def _compiled_failure(self, plan, failure, times, k):
+        """Raise the FmiCallError of a call that failed in the compiled loop at step k."""
+        name = plan.names[failure.component]
+        inst = self.instances[name]
+        call = plan.calls[failure.call] if failure.call >= 0 else self.step_calls[name][0]
+        if failure.status < 0:  # an FMI 3.0 doStep returned OK without completing its step
+            raise inst.error(call, 0, failure.t, inst.step_outcome(failure.t, self.step))
+        if failure.call >= 0 and failure.t == times[k + 1] and any(
+                s.get_name == call and s.name == name for s in self.samplers):
+            self.steps_done = k + 1  # the step was done; its values could not be read
+        raise inst.error(call, failure.status, failure.t)
 
     def free(self):
         """Terminate and free every instance (none after a fatal status); a later :meth:`run` starts
@@ -562,12 +501,14 @@ class GaussSeidelMaster(FixedStepMaster):
 
     algorithm = "gauss-seidel"
 
-    def step_once(self, t, h):
-        transfer, do_step = self._transfer, self._do_step
-        for name in self.order:
-            for e in self.exchanges_into[name]:
-                transfer(e, t)
-            do_step(name, t, h)
+    def schedule(self, order, exchanges_into):
+        """Each component in stepping order: its inputs from the newest outputs, then its step."""
+        operations = []
+        for name in order:
+            for e in exchanges_into[name]:
+                operations += [(GET, e), (SET, e)]
+            operations.append((STEP, name))
+        return operations
 
 
 class JacobiMaster(FixedStepMaster):
@@ -575,13 +516,7 @@ class JacobiMaster(FixedStepMaster):
 
     algorithm = "jacobi"
 
-    def step_once(self, t, h):
-        for e in self.all_exchanges:
-            self._read(e, t)
-        for e in self.all_exchanges:
-            self._write(e, t)
-        for name in self.order:
-            self._do_step(name, t, h)
-
-
-MASTERS = {m.algorithm: m for m in (GaussSeidelMaster, JacobiMaster)}
+    def schedule(self, order, exchanges_into):
+        """Every output got at t_k, then every input set, then every component stepped."""
+        exchanges = [e for name in order for e in exchanges_into[name]]
+        return [(GET, e) for e in exchanges] + [(SET, e) for e in exchanges] + [(STEP, name) for name in order]

@@ -1,7 +1,8 @@
 /*
- * The masters' step loop in C (dipole_fmu.sim.compiled): the same FMI calls, in the same order,
- * as FixedStepMaster.run's Python loop, on the FMUs' own function pointers. Python prepares the
- * plan (value references, buffers, function pointers), calls run_steps for a chunk of steps, and
+ * The masters' step loop in C (dipole_fmu.sim.compiled): the master's schedule (the list of gets,
+ * sets and doSteps of one step that FixedStepMaster.run's Python loop runs too) and the recorded
+ * gets, on the FMUs' own function pointers. Python prepares the plan (the schedule, value
+ * references, buffers, function pointers), calls run_steps for a chunk of steps, and
  * hands the rows it returns to the result writer; a status other than fmi2OK ends the chunk with
  * the step, the component and the call, which Python turns into its usual MasterError.
  *
@@ -23,71 +24,9 @@ typedef int (*SetValues3)(Component, const unsigned int *, size_t, const void *,
 typedef int (*DoStep)(Component, double, double, int);
 typedef int (*DoStep3)(Component, double, double, bool, bool *, bool *, bool *, double *);
 
-enum { ELEM_DOUBLE, ELEM_INT32, ELEM_BOOL }; /* a buffer's element */
-
-typedef struct {
-    GetValues get;
-    SetValues set;
-    GetValues3 get3; /* FMI 3.0 (get or get3 is NULL, set or set3) */
-    SetValues3 set3;
-    Component src, dst;
-    const unsigned int *src_vr, *dst_vr;
-    size_t n;
-    void *buf;     /* the values got (src_elem) */
-    void *dst_buf; /* the values set (dst_elem): buf itself when the elements agree */
-    int src_index, dst_index; /* components, for the failure */
-    int get_call, set_call;   /* indices of the calls' names, for the failure */
-    const int *reuse;         /* columns of the previous row holding the values (no get needed), or NULL */
-    int src_elem, dst_elem;
-} Exchange;
-
-typedef struct {
-    GetValues get;
-    GetValues3 get3;
-    Component c;
-    const unsigned int *vr;
-    size_t n;
-    void *buf;
-    int elem;
-    const int *columns;
-    int index, get_call;
-    const void *const *copy; /* where an exchange of this step got each value already (no get needed), or NULL */
-} Sampler;
-
-typedef struct {
-    DoStep do_step;
-    DoStep3 do_step3;
-    Component c;
-    int index;
-    bool *event, *terminate, *early; /* FMI 3.0's out-arguments (Python reads them after a failure) */
-    double *last;
-} Stepper;
-
-typedef struct {
-    int jacobi;
-    int n_components;
-    const Stepper *steppers;  /* in stepping order */
-    const Exchange *exchanges; /* the exchanges into each component, in stepping order */
-    const int *first;          /* exchanges into steppers[i]: first[i] .. first[i + 1] - 1 */
-    int n_samplers;
-    const Sampler *samplers;
-    int n_columns;
-    double start, step, stop, tail;
-    long n;                 /* steps of the run */
-    const double *previous; /* the row recorded at t_k0 (what the first step's exchanges may reuse) */
-    int n_near;             /* the stop pre-test: columns, goal and squared tolerance (0 columns: none) */
-    const int *near_columns;
-    const double *near_goal;
-    double near_tolerance2;
-} Plan;
-
-typedef struct {
-    int near;      /* the last row returned may reach the goal: Python's exact test decides */
-    int status;    /* 0: no failure; -1: an FMI 3.0 doStep returned fmi3OK without completing its step */
-    int component; /* index of the component */
-    int call;      /* index of the call's name (Python's list); -1: the doStep */
-    double t;
-} Failure;
+/* Generated from compiled.py (one definition for C and ctypes): a buffer's element (ELEMENTS), a
+   schedule's operations (OPERATION_CODES) and the structs (STRUCTS). */
+@DEFINITIONS@
 
 #define FAIL(st, comp, which, time)                                                                          \
     do {                                                                                                     \
@@ -112,7 +51,7 @@ static void set_element(void *buf, int elem, size_t v, double value) {
     else ((bool *)buf)[v] = value != 0.0;
 }
 
-/* the exchange's get, or the same values from the row recorded at t (see FixedStepMaster._prepare) */
+/* the exchange's get, or the same values from the row recorded at t (see FixedStepMaster._share_values) */
 static int get_values(const Exchange *e, const double *recorded) {
     size_t v;
     if (!e->reuse) return e->get3 ? e->get3(e->src, e->src_vr, e->n, e->buf, e->n) : e->get(e->src, e->src_vr, e->n, e->buf);
@@ -141,44 +80,33 @@ static int get_samples(const Sampler *s) {
     return s->get3 ? s->get3(s->c, s->vr, s->n, s->buf, s->n) : s->get(s->c, s->vr, s->n, s->buf);
 }
 
-/* Steps k0 .. k1 - 1: row i of `rows` (n_columns doubles) gets the values at t_{k0 + i + 1}, and
-   times[i] that time. Returns the steps completed; on a failure, failure->status says which call of
-   step k0 + done. */
-long run_steps(const Plan *p, long k0, long k1, double *rows, double *times, Failure *failure) {
+/* Steps k0 .. k1 - 1 (at most `capacity`, the rows `rows` and `times` hold): row i of `rows`
+   (n_columns doubles) gets the values at t_{k0 + i + 1}, and times[i] that time. Returns the steps
+   completed; on a failure, failure->status says which call of step k0 + done. */
+long run_steps(const Plan *p, long k0, long k1, double *rows, double *times, long capacity, Failure *failure) {
     long done = 0, k;
-    int i, j, status;
+    int i, status;
     size_t v;
     failure->status = 0;
     failure->near = 0;
+    if (k1 - k0 > capacity) k1 = k0 + capacity; /* never past the row buffer */
     for (k = k0; k < k1; k++, done++) {
         double t = time_at(p, k), t_next = time_at(p, k + 1);
         double h = k < p->n - 1 ? p->step : p->tail;
         double *row = rows + (size_t)done * (size_t)p->n_columns;
         const double *recorded = done ? row - p->n_columns : p->previous;
         times[done] = t_next;
-        if (p->jacobi) {
-            int n = p->first[p->n_components];
-            for (i = 0; i < n; i++) {
-                const Exchange *e = &p->exchanges[i];
+        for (i = 0; i < p->n_operations; i++) { /* the master's schedule */
+            const Operation *op = &p->operations[i];
+            if (op->code == OP_STEP) {
+                const Stepper *s = &p->steppers[op->index];
+                if ((status = do_step(s, t, h))) FAIL(status, s->index, -1, t);
+            } else if (op->code == OP_GET) {
+                const Exchange *e = &p->exchanges[op->index];
                 if ((status = get_values(e, recorded))) FAIL(status, e->src_index, e->get_call, t);
-            }
-            for (i = 0; i < n; i++) {
-                const Exchange *e = &p->exchanges[i];
+            } else {
+                const Exchange *e = &p->exchanges[op->index];
                 if ((status = set_values(e))) FAIL(status, e->dst_index, e->set_call, t);
-            }
-            for (i = 0; i < p->n_components; i++) {
-                const Stepper *s = &p->steppers[i];
-                if ((status = do_step(s, t, h))) FAIL(status, s->index, -1, t);
-            }
-        } else {
-            for (i = 0; i < p->n_components; i++) {
-                const Stepper *s = &p->steppers[i];
-                for (j = p->first[i]; j < p->first[i + 1]; j++) {
-                    const Exchange *e = &p->exchanges[j];
-                    if ((status = get_values(e, recorded))) FAIL(status, e->src_index, e->get_call, t);
-                    if ((status = set_values(e))) FAIL(status, e->dst_index, e->set_call, t);
-                }
-                if ((status = do_step(s, t, h))) FAIL(status, s->index, -1, t);
             }
         }
         for (i = 0; i < p->n_samplers; i++) {

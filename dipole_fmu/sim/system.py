@@ -4,10 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
-
-
-class SystemDefinitionError(ValueError):
-    """The system is inconsistent (unknown variable, unit or causality mismatch, algebraic loop)."""
+from ..errors import SystemDefinitionError
 
 
 @dataclass(frozen=True)

@@ -24,14 +24,15 @@ import hashlib
 import json
 import math
 import os
-import signal
 import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
 
 from ..runner import output_lock
-from ..sim.results import ResultWriteError, replaced_atomically, write_json
+from ..errors import ResultWriteError
+from ..files import replaced_atomically, write_json
+from ..signals import on_signals
 from .points import SweepError, parse_axis
 from .run import OUTCOME_COLUMNS, SweepSpec, run_batch
 
@@ -174,22 +175,9 @@ def read_parts(folder, total=None):
     return table.take(pa.array(sorted(last.values(), key=lambda i: ids[i])))  # by point id
 
 
-@contextmanager
 def _stopping(flag):
     """SIGINT and SIGTERM set ``flag["signal"]``: the client stops sending, keeps what is written."""
-    def request(signum, frame):
-        flag["signal"] = signal.Signals(signum).name
-    previous = {}
-    try:
-        for s in (signal.SIGINT, signal.SIGTERM):
-            previous[s] = signal.signal(s, request)
-    except ValueError:  # not the main thread
-        pass
-    try:
-        yield
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    return on_signals(lambda name: flag.__setitem__("signal", name))
 
 
 #: the protocols of a Dask scheduler address a sweep connects to (inproc is one process's own)

@@ -13,16 +13,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from ..errors import SweepError
 
 #: how close to 2 pi a range of an angle must be to be a full turn
 FULL_TURN_TOLERANCE = 1e-4
 #: the most points a sweep has (a grid's product of counts, or --samples): about 2 hours of fig3 points
 #: on 2 cores, and the point list in memory a few hundred MB; refused beyond, before anything is allocated
 MAX_POINTS = 1_000_000
-
-
-class SweepError(ValueError):
-    """A sweep that cannot be run as asked: one line naming the option or the value."""
 
 
 @dataclass(frozen=True)

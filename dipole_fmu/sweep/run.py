@@ -18,8 +18,8 @@ import threading
 import time
 from pathlib import Path
 
-from ..analysis.loops import find_loops
-from ..runner import GoalTest, path_columns, summarize
+from ..analysis.loops import find_loops, statistics_columns
+from ..runner import GoalTest, summarize
 from ..scenario.loader import ScenarioError
 from ..sim.master import MASTERS, MasterError, RunStatus
 from ..sim.results import ResultWriter
@@ -89,14 +89,6 @@ def _number(value):
     return None if value is None else float(value)
 
 
-def _wheel_columns(loop, columns):
-    """The recorded applied outputs a loop's plant computes its peak wheel speed from (none: no row value)."""
-    if loop.plant_model.peak_wheel_speed is None:
-        return []
-    wanted = [f"{loop.plant}.{n}" for n in loop.plant_model.applied_outputs]
-    return wanted if all(c in columns for c in wanted) else []
-
-
 def _peak_wheel_speed(loop, extremes):
     prefix = f"{loop.plant}."
     mine = {c[len(prefix):]: e for c, e in extremes.items() if c.startswith(prefix)}
@@ -116,8 +108,8 @@ def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
     columns = [f"{c}.{v}" for c, v in sc.record]
     loops = find_loops(sc)
     stop = GoalTest(sc.stop, [columns.index(s) for s in sc.stop.state]) if sc.stop is not None else None
-    peaks = _wheel_columns(loops[0], columns) if loops else []
-    writer = ResultWriter(None, columns, keep=False, paths=path_columns(loops, columns), peaks=peaks)
+    peaks = statistics_columns(loops[:1], columns)["peaks"]  # (the point's peak wheel speed: its first loop's)
+    writer = ResultWriter(None, columns, keep=False, statistics=statistics_columns(loops, columns))
     master = MASTERS[sc.master](sc.components, sc.connections, sc.step, sc.stop_time, sc.start_time, sc.record,
                                 stop, progress=False)
     timer = None

@@ -48,7 +48,7 @@ def _columns(result):
     """(time, columns) of a result: a :class:`~dipole_fmu.testing.run.CosimResult`, a
     :class:`~dipole_fmu.sim.results.Results` (``read_results``), or a path to a result file."""
     if not (hasattr(result, "time") and hasattr(result, "columns")):
-        from ..sim.results import read_results
+        from ..sim.reading import read_results
         result = read_results(result)
     columns = {"time": result.time, **result.columns}
     numbers = {}

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from ..errors import CrossCheckError
 
 #: the run of every reference: StartTime, StopTime, StepSize and the RelTol the rules ask for
 #: (a co-simulation FMU here has no solver: RelTol is the tolerance our check applies)
@@ -52,11 +53,6 @@ INPUTS = _inputs()
 #: a CSV (the rules allow 1 MB); a folder asking for more is refused before anything is allocated
 MAX_CHECK_STEPS = 1_000_000
 MAX_CSV_BYTES = 64_000_000
-
-
-class CrossCheckError(ValueError):
-    """A cross-check tree that cannot be written, or a model folder that cannot be checked: one line
-    naming the file."""
 
 
 #: the tolerance of the check against ``_ref.csv``, by backend and platform: the references are
@@ -209,7 +205,7 @@ def safe_folder(root, folder):
 def write_file(path, data):
     """Write one file of the tree atomically, replacing only a file of that name (never through a
     symbolic link; other files in the folder stay)."""
-    from ..sim.results import replaced_atomically
+    from ..files import replaced_atomically
     if path.is_symlink() or (path.exists() and not path.is_file()):
         raise CrossCheckError(f"{path}: is a symbolic link or not a file; the tree does not write through it")
     try:
@@ -304,7 +300,7 @@ def _read_text(path):
 
 def _read_csv_file(path, what):
     """A cross-check CSV (time first, a header row, at least one row) as Results."""
-    from ..sim.results import read_results
+    from ..sim.reading import read_results
     _read_text(path)  # (exists, size)
     try:
         read = read_results(path)
@@ -345,7 +341,7 @@ def check_folder(folder, fmu_path=None):
     tolerance. Returns (problems, :class:`~dipole_fmu.testing.assertions.Comparison` or None);
     a folder that cannot be checked raises CrossCheckError naming the file."""
     from ..sim.loaded import FmuLoadError, load_fmu
-    from ..sim.results import Results
+    from ..sim.reading import Results
     from .assertions import compare_with_reference
 
     folder = Path(folder)

@@ -55,7 +55,8 @@ def run_cosim(scenario, fmu_dir, out_dir, backend=None, fmi=None, master=None, s
     from ..build.backends import BuiltinFmus
     from ..runner import run_scenario
     from ..scenario.loader import find_scenario, load_scenario, scenario_from_dict
-    from ..sim.results import RESULT_NAMES, read_results
+    from ..sim.reading import read_results
+    from ..sim.results import RESULT_NAMES
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
