@@ -360,7 +360,8 @@ def make_parser():
     b.set_defaults(func=_build)
     r = sub.add_parser("run", help="co-simulate a scenario (default: the paper's Fig. 3 unicycle run)")
     r.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")
-    r.add_argument("--master", choices=["gauss-seidel", "jacobi"], help="override the scenario's master")
+    r.add_argument("--master", metavar="NAME", help="override the scenario's master: gauss-seidel or jacobi "
+                   "(checked against dipole_fmu.sim.master.MASTERS)")
     r.add_argument("--step", type=float, help="override the communication step (s)")
     r.add_argument("--stop-time", type=float, help="override the stop time (s)")
     r.add_argument("--output-interval", type=float, metavar="S",

@@ -19,8 +19,6 @@ package: the Python FMUs carry ``core/`` and nothing else of the package.
 """
 from __future__ import annotations
 
-from fmpy.fmi1 import FMICallException
-
 
 class DipoleError(Exception):
     """Base class: a failure reported on one line, with its exit status."""
@@ -74,30 +72,6 @@ class CrossCheckError(InputError):
     naming the file."""
 
 
-class FmiCallError(DipoleError, FMICallException):
-    """An FMI call returned a status other than OK (or was refused before it was made): the message
-    says which instance, when (the time, where known), which call and what the FMU said.
-
-    It is fmpy's :class:`~fmpy.fmi1.FMICallException` too (``function``, ``status``: the integer
-    status, or None for a call the master refused), so code written against fmpy catches it.
-    """
-
-    label = "run failed"
-
-    def __init__(self, component, call, status, fmu_message="", time=None, status_name=None):
-        self.component, self.time, self.call, self.function = component, time, call, call
-        self.status = status
-        self.fmu_message = fmu_message
-        one_line = " ".join(fmu_message.split())  # pythonfmu's messages span lines
-        detail = f": {one_line}" if one_line else ""
-        outcome = "was not called" if status_name is None and status is None else f"returned {status_name or status}"
-        when = "" if time is None else f" at t={time:.9g}"
-        Exception.__init__(self, f"{component}{when}: {call} {outcome}{detail}")
-
-    def cli_message(self):
-        return f"{self.label}: {self} (results up to the failure are on disk)"
-
-
 class ResultWriteError(DipoleError):
     """A result file could not be written (disk full, no permission); one line naming the file and
     the time reached."""
@@ -121,3 +95,42 @@ class ModelDescriptionError(BuildError):
 
 class OMSimulatorError(DipoleError):
     """OMSimulator failed or warned; the message holds what it printed."""
+
+
+def _fmi_call_error():
+    """:class:`FmiCallError`, made on first use: it is fmpy's ``FMICallException`` too, and fmpy is
+    imported only by what makes FMI calls (the command line starts without it)."""
+    from fmpy.fmi1 import FMICallException
+
+    class FmiCallError(DipoleError, FMICallException):
+        """An FMI call returned a status other than OK (or was refused before it was made): the message
+        says which instance, when (the time, where known), which call and what the FMU said.
+
+        It is fmpy's :class:`~fmpy.fmi1.FMICallException` too (``function``, ``status``: the integer
+        status, or None for a call the master refused), so code written against fmpy catches it.
+        """
+
+        label = "run failed"
+
+        def __init__(self, component, call, status, fmu_message="", time=None, status_name=None):
+            self.component, self.time, self.call, self.function = component, time, call, call
+            self.status = status
+            self.fmu_message = fmu_message
+            one_line = " ".join(fmu_message.split())  # pythonfmu's messages span lines
+            detail = f": {one_line}" if one_line else ""
+            outcome = "was not called" if status_name is None and status is None else f"returned {status_name or status}"
+            when = "" if time is None else f" at t={time:.9g}"
+            Exception.__init__(self, f"{component}{when}: {call} {outcome}{detail}")
+
+        def cli_message(self):
+            return f"{self.label}: {self} (results up to the failure are on disk)"
+
+    FmiCallError.__module__, FmiCallError.__qualname__ = __name__, "FmiCallError"
+    return FmiCallError
+
+
+def __getattr__(name):
+    if name == "FmiCallError":
+        globals()[name] = _fmi_call_error()
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

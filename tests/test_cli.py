@@ -145,3 +145,14 @@ def test_an_output_interval_beyond_the_step_limit_is_one_line(fmu_dir, tmp_path)
         r = _cli("run", "fig3_unicycle", "--output-interval", interval, "--fmu-dir", str(fmu_dir), "--out",
                  str(tmp_path / "o"), cwd=tmp_path)
         assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_the_run_help_names_every_master_and_an_unknown_one_is_one_line(fmu_dir, tmp_path):
+    from dipole_fmu.cli import make_parser
+    from dipole_fmu.sim.master import MASTERS
+    run_help = next(a for a in make_parser()._subparsers._group_actions[0].choices["run"]._actions
+                    if "--master" in a.option_strings).help
+    assert all(name in run_help for name in MASTERS)
+    r = cli_in_process("run", "fig3_unicycle", "--master", "newton", "--fmu-dir", str(fmu_dir), "--out", tmp_path / "o")
+    assert r.returncode == 2 and r.stderr == ("dipole-fmu: error: --master: unknown master 'newton'; choose from "
+                                              "gauss-seidel, jacobi\n"), r.stderr
