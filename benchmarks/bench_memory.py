@@ -67,7 +67,7 @@ def growth_per_sweep_point(points, fmu_dir, backend="native"):
     """A sweep worker's memory: ``points`` fig3 points (varied initial poses, 60 s at most, stop at
     the goal) through :func:`dipole_fmu.sweep.run.run_batch` in this process, as a Dask worker runs
     them; (bytes per point, seconds per point, RSS kB after a tenth, at the end)."""
-    from dipole_fmu.build.backends import BuiltinFmus
+    from dipole_fmu.packaging.backends import BuiltinFmus
     from dipole_fmu.scenario import find_scenario, load_scenario
     from dipole_fmu.sweep.points import Axis, sweep_points
     from dipole_fmu.sweep.run import SweepSpec, run_batch

@@ -2,7 +2,7 @@
 
 Panagou, Tanner, Kyriakopoulos, "Dipole-like fields for stabilization of systems with Pfaffian
 constraints".  The math is in :mod:`dipole_fmu.core` (formulas, laws, plant steps; standard
-library only); :mod:`dipole_fmu.fmu` puts it behind FMI, :mod:`dipole_fmu.build` makes the FMUs
+library only); :mod:`dipole_fmu.fmu` puts it behind FMI, :mod:`dipole_fmu.packaging` makes the FMUs
 (pythonfmu and native C), :mod:`dipole_fmu.sim` runs them, :mod:`dipole_fmu.scenario` reads
 scenarios and SSP archives, :mod:`dipole_fmu.analysis` compares and draws, :mod:`dipole_fmu.testing`
 (with the pytest plugin :mod:`dipole_fmu.pytest_plugin`) serves co-simulation tests.

@@ -16,9 +16,9 @@ DEFAULT_FMU_DIR = Path("out") / "fmus"
 
 
 def _build(args):
-    from .build.backends import build_all
+    from .packaging.backends import build_all
 
-    from .build.platforms import PLATFORMS_BY_FMI
+    from .packaging.platforms import PLATFORMS_BY_FMI
 
     if args.platforms and args.backend != "native":
         raise UsageError("--platforms: only the native backend builds for other platforms (add --backend native)")
@@ -62,7 +62,7 @@ def _print_summary(summary, out):
 
 def _run(args):
     from .sim.system import SystemDefinitionError
-    from .build.backends import BuiltinFmus
+    from .packaging.backends import BuiltinFmus
     from .runner import run_scenario
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
 
@@ -98,7 +98,7 @@ def _run(args):
 
 
 def _sweep(args):
-    from .build.backends import BuiltinFmus
+    from .packaging.backends import BuiltinFmus
     from .compiler import find_c_compiler
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
     from .sweep.execute import run_sweep, scenario_axes
@@ -183,7 +183,7 @@ def _sweep(args):
 
 
 def _export_ssp(args):
-    from .build.backends import BuiltinFmus
+    from .packaging.backends import BuiltinFmus
     from .scenario import find_scenario, load_scenario
     from .scenario.ssp import export_ssp
 
@@ -252,7 +252,7 @@ def check_figure_path(path, option):
 
 
 def _cross_check(args):
-    from .build.backends import BuiltinFmus
+    from .packaging.backends import BuiltinFmus
     from .testing.crosscheck import check_folder, model_folders, write_tree
 
     if args.check:
@@ -264,7 +264,7 @@ def _cross_check(args):
             raise UsageError("--fmu: give it with --check (the FMU to check against one model folder)")
         write_tree(args.dir, BuiltinFmus(args.fmu_dir), args.backend or ("native", "python"), args.fmi or (2, 3),
                    report=print)
-        from .build.platforms import HOST_PLATFORM
+        from .packaging.platforms import HOST_PLATFORM
         here = set(HOST_PLATFORM.values())
         folders = [f for f in model_folders(args.dir) if f.parts[-4] in here]  # <platform>/<tool>/<version>/<model>
     failed = 0
@@ -325,8 +325,8 @@ def make_parser():
     parser = OneLineParser(
         prog="dipole-fmu",
         description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 and 3.0 FMUs.")
-    from .build.backends import BACKENDS, FMUS_BY_NAME
-    from .build.platforms import FMI3_PLATFORMS, PLATFORMS
+    from .packaging.backends import BACKENDS, FMUS_BY_NAME
+    from .packaging.platforms import FMI3_PLATFORMS, PLATFORMS
     from .sweep.points import MAX_POINTS
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -461,7 +461,7 @@ def make_parser():
 def _failure(args):
     """Run the command; every failure the user can cause becomes one line and an exit status
     (:mod:`dipole_fmu.errors`: each error class carries its exit code)."""
-    from .build.backends import FMUS_BY_NAME
+    from .packaging.backends import FMUS_BY_NAME
 
     try:
         unknown = [n for n in getattr(args, "fmu", None) or () if n not in FMUS_BY_NAME]

@@ -1,4 +1,4 @@
-"""The machine's C compiler, for the native builds (:mod:`dipole_fmu.build`) and the compiled step
+"""The machine's C compiler, for the native builds (:mod:`dipole_fmu.packaging`) and the compiled step
 loop (:mod:`dipole_fmu.sim.compiled`); depends on nothing of the package."""
 from __future__ import annotations
 

@@ -69,7 +69,7 @@ class DipoleFmus:
     """The built-in FMUs of one backend and FMI version, built on first use."""
 
     def __init__(self, folder, backend, fmi):
-        from dipole_fmu.build.backends import FMUS_BY_NAME, BuiltinFmus
+        from dipole_fmu.packaging.backends import FMUS_BY_NAME, BuiltinFmus
         self.folder, self.backend, self.fmi = folder, backend, fmi
         self.names = tuple(FMUS_BY_NAME)
         self._fmus = BuiltinFmus(folder)

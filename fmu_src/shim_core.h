@@ -40,7 +40,7 @@ static int resource_file(const char *location, const char *name, char *path, siz
     return snprintf(path + n, size - n, "/%s", name) < (int)(size - n);
 }
 
-/* resources/dipole_shim.txt, written by the build (dipole_fmu.build.pythonfmu): the instantiation
+/* resources/dipole_shim.txt, written by the build (dipole_fmu.packaging.pythonfmu): the instantiation
    token (FMI 2.0: GUID), the model name, the value reference of FMI 3.0's time (-1 in FMI 2.0), the
    number of variables and then one line per value reference: its type (as the standard names it)
    and its name */

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from dipole_fmu.build.backends import BACKENDS, FMUS_BY_NAME, build_all, fmu_path
-from dipole_fmu.build.platforms import HOST_PLATFORM
+from dipole_fmu.packaging.backends import BACKENDS, FMUS_BY_NAME, build_all, fmu_path
+from dipole_fmu.packaging.platforms import HOST_PLATFORM
 
 pytest_plugins = ["pytester"]  # the pytest plugin's own tests run pytest in pytest
 
@@ -224,8 +224,8 @@ def cross_dir(tmp_path_factory):
     built, and made again when either changes (the cache holds the newest only)."""
     import hashlib
     import tempfile
-    from dipole_fmu.build.backends import current_digest
-    from dipole_fmu.build.platforms import PLATFORMS
+    from dipole_fmu.packaging.backends import current_digest
+    from dipole_fmu.packaging.platforms import PLATFORMS
     here = sorted(name for name, p in PLATFORMS.items() if p.missing() is None)
     key = hashlib.sha256(repr((here, [current_digest(name, backend, fmi) for fmi in (2, 3) for backend in BACKENDS
                                       for name in sorted(FMUS_BY_NAME)])).encode()).hexdigest()[:16]

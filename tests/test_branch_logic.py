@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from dipole_fmu.build.common import fmu_source_dir
+from dipole_fmu.packaging.common import fmu_source_dir
 from dipole_fmu.core import brockett, unicycle
 
 

@@ -5,13 +5,13 @@ import random
 
 import pytest
 
-from dipole_fmu.build import codegen
+from dipole_fmu.packaging import codegen
 
 from dipole_fmu.core import generated_formulas
 
 
 def test_committed_python_is_what_the_generator_writes():
-    assert codegen.GENERATED_PY.read_text() == codegen.python_source(), "run python -m dipole_fmu.build.codegen"
+    assert codegen.GENERATED_PY.read_text() == codegen.python_source(), "run python -m dipole_fmu.packaging.codegen"
 
 
 @pytest.fixture(scope="module")

@@ -207,7 +207,7 @@ def test_compiled_loop_gives_the_python_loops_results_bit_for_bit(fmu_dir, backe
 
 
 def test_compiled_loop_reports_a_failure_like_the_python_loop(fmu_dir):
-    from dipole_fmu.build.backends import fmu_path
+    from dipole_fmu.packaging.backends import fmu_path
     from dipole_fmu.sim.master import MasterError
     said = []
     for compiled in (False, True):

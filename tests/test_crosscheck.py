@@ -9,7 +9,7 @@ import pytest
 from conftest import cli_in_process
 from fmpy.util import read_ref_opt_file
 
-from dipole_fmu.build.backends import FMUS, BuiltinFmus
+from dipole_fmu.packaging.backends import FMUS, BuiltinFmus
 from dipole_fmu.scenario import SCENARIO_DIR
 from dipole_fmu.sim.reading import read_results
 from dipole_fmu.testing import compare_with_reference

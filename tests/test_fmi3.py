@@ -20,7 +20,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from dipole_fmu.build.backends import BACKENDS, FMUS_BY_NAME, BuiltinFmus, fmu_path
+from dipole_fmu.packaging.backends import BACKENDS, FMUS_BY_NAME, BuiltinFmus, fmu_path
 from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 from dipole_fmu.sim.instance import FmuInstance
 from dipole_fmu.sim.master import MASTERS, GaussSeidelMaster, JacobiMaster, MasterError, RunStatus

@@ -11,8 +11,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from dipole_fmu.build.backends import FMUS_BY_NAME, is_stale
-from dipole_fmu.build.pythonfmu import bundle_name, script_module, source_digest
+from dipole_fmu.packaging.backends import FMUS_BY_NAME, is_stale
+from dipole_fmu.packaging.pythonfmu import bundle_name, script_module, source_digest
 from dipole_fmu.core.plants import brockett_step, unicycle_step
 
 NAMES = list(FMUS_BY_NAME)
@@ -160,7 +160,7 @@ def test_readme_documents_every_variable_with_its_unit():
 
 @pytest.mark.parametrize("backend", ["native", "python"])
 def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu_dir, backend, tmp_path):
-    from dipole_fmu.build.backends import fmu_path
+    from dipole_fmu.packaging.backends import fmu_path
     fmu = lambda name: fmu_path(fmu_dir, name, backend)  # noqa: E731
     from pathlib import Path
     readme = (Path(__file__).parents[1] / "README.md").read_text()
@@ -177,7 +177,7 @@ def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu_dir, back
 
 def test_two_builds_of_one_fmu_from_different_sources_run_their_own_code(fmu, tmp_path, monkeypatch):
     # Python caches modules by name: the second build must not be served the first one's script
-    from dipole_fmu.build import pythonfmu as build
+    from dipole_fmu.packaging import pythonfmu as build
     from dipole_fmu.sim.instance import FmuInstance
     variant = tmp_path / "src"
     shutil.copytree(build.fmu_source_dir(), variant)
@@ -208,7 +208,7 @@ def test_a_process_that_ran_a_pythonfmu_fmu_still_builds_complete_ones(fmu, tmp_
     code = textwrap.dedent(f"""
         import sys, zipfile
         from fmpy.validation import validate_fmu
-        from dipole_fmu.build.pythonfmu import build_fmu
+        from dipole_fmu.packaging.pythonfmu import build_fmu
         from dipole_fmu.sim.instance import FmuInstance
         p = FmuInstance({str(fmu("UnicyclePlant"))!r}, "p"); p.initialize(); p.free()
         assert "resources" in sys.modules["pythonfmu"].__file__  # the FMU's copy

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from dipole_fmu.build.backends import BACKENDS, FMUS_BY_NAME, fmu_path
+from dipole_fmu.packaging.backends import BACKENDS, FMUS_BY_NAME, fmu_path
 
 RUNNER = Path(__file__).with_name("fmi_sequences.py")
 KINDS = [(backend, fmi) for fmi in (2, 3) for backend in BACKENDS]

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from fmpy import extract, simulate_fmu
 
-from dipole_fmu.build.backends import FMUS_BY_NAME
+from dipole_fmu.packaging.backends import FMUS_BY_NAME
 
 from dipole_fmu.sim.master import GaussSeidelMaster, JacobiMaster
 from dipole_fmu.sim.results import ResultWriter

@@ -19,7 +19,7 @@ from fmpy.fmi1 import FMICallException
 from conftest import compile_c, driven_outputs, edited_fmu
 from dipole_fmu.sim.master import MASTERS
 from dipole_fmu.sim.results import ResultWriter
-from dipole_fmu.build.backends import FMUS_BY_NAME
+from dipole_fmu.packaging.backends import FMUS_BY_NAME
 from dipole_fmu.sim.instance import FmuInstance
 from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 

@@ -15,8 +15,8 @@ from fmpy import extract
 from fmpy.validation import validate_fmu
 
 from conftest import compile_c
-from dipole_fmu.build.backends import fmu_path
-from dipole_fmu.build.platforms import PLATFORMS, llvm_lipo
+from dipole_fmu.packaging.backends import fmu_path
+from dipole_fmu.packaging.platforms import PLATFORMS, llvm_lipo
 from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 from test_native import FMI2_FUNCTIONS, NAMES
 

@@ -505,7 +505,7 @@ def test_a_step_whose_arithmetic_overflows_is_an_error_in_every_kind(fmu_of_each
 
 
 def test_no_fmu_has_an_error_reporting_variable_and_nan_inputs_are_errors(fmu_of_each_kind):
-    from dipole_fmu.build.backends import FMUS_BY_NAME
+    from dipole_fmu.packaging.backends import FMUS_BY_NAME
     for name in FMUS_BY_NAME:
         with FmuInstance(fmu_of_each_kind(name), name) as f:
             assert "error_reporting" not in f.variables, name

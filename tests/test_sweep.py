@@ -65,7 +65,7 @@ def test_command_line_refusals_are_one_line(fmu_dir, tmp_path):
 
 @pytest.fixture(scope="module")
 def fig3(fmu_dir):
-    from dipole_fmu.build.backends import BuiltinFmus
+    from dipole_fmu.packaging.backends import BuiltinFmus
     sc = load_scenario(find_scenario("fig3_unicycle"), BuiltinFmus(fmu_dir), backend="native")
     return sc.with_overrides(stop_time=10.0)
 
@@ -98,7 +98,7 @@ def test_a_point_row_has_what_the_summary_has(fig3):
 def test_a_wheel_limited_point_reports_the_largest_wheel_speed_commanded(fmu_dir, tmp_path):
     # the row's peak from the plant's applied outputs equals the largest (|u1| + |u2| b/2)/r of the
     # commands the plant was given (every recorded command but the last, after which no step is made)
-    from dipole_fmu.build.backends import BuiltinFmus
+    from dipole_fmu.packaging.backends import BuiltinFmus
     from dipole_fmu.testing.run import run_cosim
     path = find_scenario("unicycle_wheel_limits")
     sc = load_scenario(path, BuiltinFmus(fmu_dir), backend="native").with_overrides(stop_time=2.0)
@@ -243,7 +243,7 @@ def test_versus_polar_runs_both_laws_over_the_same_points_by_the_same_rule(fmu_d
     import csv
 
     import pyarrow.parquet as pq
-    from dipole_fmu.build.backends import BuiltinFmus
+    from dipole_fmu.packaging.backends import BuiltinFmus
     from dipole_fmu.sweep.versus import versus_scenarios
     runs = versus_scenarios(find_scenario("fig3_unicycle"), BuiltinFmus(fmu_dir), "native", stop_time=20.0,
                             grid=["plant.x0"])
@@ -482,7 +482,7 @@ def test_a_resume_with_another_time_limit_computes_the_timed_out_points_again(fm
 
 def test_the_worker_cache_takes_an_fmu_only_by_its_digest(fig3, fmu_dir):
     import hashlib
-    from dipole_fmu.build.backends import fmu_path
+    from dipole_fmu.packaging.backends import fmu_path
     from dipole_fmu.sweep import run
     spec = SweepSpec.of(fig3)
     digest = spec.digests["plant"]

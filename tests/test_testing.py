@@ -38,7 +38,7 @@ def test_a_users_test_file_passes_and_a_changed_gain_fails_naming_the_variable_a
 
 def test_the_plugin_is_loaded_and_imports_nothing_heavy():
     code = ("import sys, dipole_fmu.pytest_plugin; "
-            "print(sorted(m for m in ('numpy', 'fmpy', 'dipole_fmu.sim', 'dipole_fmu.testing', 'dipole_fmu.build') "
+            "print(sorted(m for m in ('numpy', 'fmpy', 'dipole_fmu.sim', 'dipole_fmu.testing', 'dipole_fmu.packaging') "
             "if m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"

@@ -153,7 +153,7 @@ def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET, hold=False):
     """
     if not hold:
         branch = next_branch(branch, x1, x3, g.band)
-    # the formulas come from dipole_fmu.build.codegen (the native FMUs run the same graph in C); each
+    # the formulas come from dipole_fmu.packaging.codegen (the native FMUs run the same graph in C); each
     # product saturates at the largest double instead of overflowing, and so does each sum
     if branch == REGULAR:
         u1, u2, h = generated_formulas.brockett_regular(x1, x2, x3, g.k, g.k1)

@@ -41,7 +41,7 @@ def unicycle_step(x, y, theta, u1, u2, dt):
 
     The robot moves on a circular arc: with ``a = u2 dt / 2`` the chord has length
     ``u1 dt sin(a)/a`` (``1 - a^2/6`` near 0) and direction ``theta + a``; a straight line when
-    u2 = 0.  Evaluated by the code generated from :mod:`dipole_fmu.build.codegen` (the native FMUs
+    u2 = 0.  Evaluated by the code generated from :mod:`dipole_fmu.packaging.codegen` (the native FMUs
     run the same graph in C).
 
     Returns

@@ -75,15 +75,15 @@ def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1,
     every : int
         Print every ``every``-th communication point (and the last).
     platform : str or None
-        Whose binaries the host loads (:data:`dipole_fmu.build.platforms.PLATFORMS`, for FMI 3.0
-        FMUs :data:`~dipole_fmu.build.platforms.FMI3_PLATFORMS`; the host built for that platform;
+        Whose binaries the host loads (:data:`dipole_fmu.packaging.platforms.PLATFORMS`, for FMI 3.0
+        FMUs :data:`~dipole_fmu.packaging.platforms.FMI3_PLATFORMS`; the host built for that platform;
         default: this machine's). Every FMU of the system must be of one FMI version (the host's).
 
     Returns
     -------
     str
     """
-    from ..build.platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
+    from ..packaging.platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
     from ..sim.fmi_types import fmi_version
     versions = {fmi_version(scenario.descriptions[n]) for n in order}
     if len(versions) != 1:

@@ -219,11 +219,11 @@ def _check_model_parameters(where, fmus, md, values):
 def fmu_provider(fmus):
     """The loader's source of built-in FMUs: ``fmus`` itself (an object with ``names``,
     ``backends``, ``default_backend``, ``path(name, backend)`` and ``parameter_problems(model,
-    values)``, as :class:`dipole_fmu.build.backends.BuiltinFmus`), or for a folder the built-in FMUs
+    values)``, as :class:`dipole_fmu.packaging.backends.BuiltinFmus`), or for a folder the built-in FMUs
     there. The loader builds nothing itself; the provider does, when asked for an FMU."""
     if hasattr(fmus, "path"):
         return fmus
-    from ..build.backends import BuiltinFmus
+    from ..packaging.backends import BuiltinFmus
     return BuiltinFmus(fmus)
 
 

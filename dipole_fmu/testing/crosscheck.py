@@ -217,10 +217,10 @@ def write_file(path, data):
 
 def write_tree(out_dir, fmus, backends=("native", "python"), fmi_versions=(2, 3), report=None):
     """Write the cross-check tree of the built-in FMUs under ``out_dir`` (``fmus``: a
-    :class:`~dipole_fmu.build.backends.BuiltinFmus`, building what is missing); returns the
+    :class:`~dipole_fmu.packaging.backends.BuiltinFmus`, building what is missing); returns the
     :class:`TreeEntry` of every model folder written."""
     from .. import __version__
-    from ..build.backends import FMUS, backend_dir
+    from ..packaging.backends import FMUS, backend_dir
     from ..sim.loaded import load_fmu
 
     out_dir = Path(out_dir)

@@ -52,7 +52,7 @@ def run_cosim(scenario, fmu_dir, out_dir, backend=None, fmi=None, master=None, s
     A run that fails (an FMU error) raises :class:`~dipole_fmu.sim.master.MasterError`, its rows
     written to ``out_dir``.
     """
-    from ..build.backends import BuiltinFmus
+    from ..packaging.backends import BuiltinFmus
     from ..runner import run_scenario
     from ..scenario.loader import find_scenario, load_scenario, scenario_from_dict
     from ..sim.reading import read_results

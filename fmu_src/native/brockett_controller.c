@@ -1,7 +1,7 @@
 /*
  * DipoleBrockettController: the switching law (17) with the latched band around x1 = 0, as
  * dipole_fmu.core.brockett.brockett_law, and its parameter checks; the memory rule is
- * controller.c's. The formulas are generated (formulas.c, from dipole_fmu/build/codegen.py); the
+ * controller.c's. The formulas are generated (formulas.c, from dipole_fmu/packaging/codegen.py); the
  * branch decision is branch_logic.c.
  */
 #include <math.h>

@@ -3,7 +3,7 @@
  * initial-state parameters and is advanced by the plant's exact step with the inputs held.
  * model_config.h, generated from the plant's declaration, names the initial-state parameters
  * (PLANT_INITIAL), the state outputs (PLANT_STATES), the inputs (PLANT_INPUTS), the step
- * (PLANT_STEP: a formula generated from dipole_fmu/build/codegen.py, or the plant's own C) and,
+ * (PLANT_STEP: a formula generated from dipole_fmu/packaging/codegen.py, or the plant's own C) and,
  * where the plant declares them, what it applied of its inputs over the last step (PLANT_APPLIED,
  * held outputs) and the checks of its step parameters (PLANT_PROBLEMS); a model with fail_time and fail_mode
  * parameters injects the fault of FaultyUnicyclePlantModel.

@@ -2,7 +2,7 @@
  * PolarUnicycleController: the classical baseline, Aicardi et al.'s polar-coordinates law with the
  * forward speed saturated, as dipole_fmu.core.polar.polar_law, and its parameter checks; the memory
  * rule is controller.c's (the law itself remembers nothing). The formula and its branch are generated
- * (formulas.c, from dipole_fmu/build/codegen.py).
+ * (formulas.c, from dipole_fmu/packaging/codegen.py).
  */
 #include <math.h>
 #include <stdio.h>

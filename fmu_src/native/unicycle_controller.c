@@ -1,7 +1,7 @@
 /*
  * DipoleUnicycleController: the dipole law (12)/(13) for the unicycle, as
  * dipole_fmu.core.unicycle.unicycle_law, and its parameter checks; the memory rule is
- * controller.c's. The formulas are generated (formulas.c, from dipole_fmu/build/codegen.py); the
+ * controller.c's. The formulas are generated (formulas.c, from dipole_fmu/packaging/codegen.py); the
  * branch decision is branch_logic.c.
  */
 #include <math.h>

@@ -247,4 +247,4 @@ def build_fmu(model_name, out_dir, fmi=2):
 
 
 #: The backends an FMU is built with: ``python`` (pythonfmu, the default) and ``native`` (C, no
-#: Python inside: :mod:`dipole_fmu.build.native`).
+#: Python inside: :mod:`dipole_fmu.packaging.native`).
