@@ -19,6 +19,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -44,6 +45,7 @@ typedef struct {
 } Shim;
 
 static void *lib = NULL;
+static pthread_mutex_t shim_load_lock = PTHREAD_MUTEX_INITIALIZER;
 static char lib_error[1024] = "";
 
 /* the FMI 2.0 functions of the inner binary the shim calls, listed once */
@@ -56,21 +58,34 @@ static char lib_error[1024] = "";
 #define INNER(name) static name##TYPE *p_##name = NULL;
 FMI2_FUNCTIONS(INNER)
 
-#define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name); if (!p_##name) return #name;
+#define LOAD(name) \
+    if (!(p_##name = (name##TYPE *)dlsym(handle, #name))) return #name; /* (not closed: unloading pythonfmu's binary is unsafe) */
 
-static const char *load_inner(void) {
+static const char *load_inner_locked(void) {
     Dl_info info;
     char path[4096];
+    void *handle;
     if (lib) return NULL;
-    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) return "dladdr";
+    if (!dladdr((void *)&load_inner_locked, &info) || !info.dli_fname) return "dladdr";
     snprintf(path, sizeof path, "%s", info.dli_fname);
     char *dot = strrchr(path, '.');
     if (!dot || strcmp(dot, ".so")) return "own file name";
     snprintf(dot, sizeof path - (size_t)(dot - path), ".pythonfmu.so");
-    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) { snprintf(lib_error, sizeof lib_error, "%s", dlerror()); return lib_error; }
+    handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!handle) { snprintf(lib_error, sizeof lib_error, "%s", dlerror()); return lib_error; }
     FMI2_FUNCTIONS(LOAD)
+    lib = handle; /* (only once every function is there) */
     return NULL;
+}
+
+/* the inner binary, loaded at the first instantiation; two hosts' threads instantiating at once
+   load it once (the lock), and a load that failed midway leaves nothing half set */
+static const char *load_inner(void) {
+    const char *err;
+    pthread_mutex_lock(&shim_load_lock);
+    err = load_inner_locked();
+    pthread_mutex_unlock(&shim_load_lock);
+    return err;
 }
 
 static const char *CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
@@ -117,6 +132,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     const char *err = load_inner(), *refusal = NULL;
+    char inner_location[4096];
     ShimInfo info;
     if (err) {
         if (functions && functions->logger)
@@ -130,6 +146,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     else if (fmuType != fmi2CoSimulation) refusal = "this FMU implements co-simulation only";
     else if (!fmuGUID || strcmp(info.token, fmuGUID)) refusal = "the GUID does not match this FMU's modelDescription.xml";
     else if (!script_present(fmuResourceLocation)) refusal = "no Python script in the resources (fmuResourceLocation wrong?)";
+    else if (!inner_resource_uri(fmuResourceLocation, inner_location, sizeof inner_location))
+        refusal = "fmuResourceLocation is longer than 4,096 characters";
     if (refusal) {
         if (functions->logger)
             functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
@@ -149,7 +167,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->name = strdup(instanceName ? instanceName : "");
     s->host_logging = loggingOn;
     /* the inner binary always logs: pythonfmu drops every message otherwise, errors included */
-    s->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->own, visible, fmi2True);
+    s->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, inner_location, &s->own, visible, fmi2True);
     if (!s->inner) { free(s->name); free(s); return NULL; }
     s->pending = fmi2OK;
     return s;

@@ -15,6 +15,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -45,6 +46,7 @@ typedef struct {
 } Shim;
 
 static void *lib = NULL;
+static pthread_mutex_t shim_load_lock = PTHREAD_MUTEX_INITIALIZER;
 static char lib_error[1024] = "";
 
 /* the FMI 3.0 functions of the inner binary the shim calls, listed once */
@@ -57,21 +59,34 @@ static char lib_error[1024] = "";
 #define INNER(name) static name##TYPE *p_##name = NULL;
 FMI3_FUNCTIONS(INNER)
 
-#define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name); if (!p_##name) return #name;
+#define LOAD(name) \
+    if (!(p_##name = (name##TYPE *)dlsym(handle, #name))) return #name; /* (not closed: unloading pythonfmu's binary is unsafe) */
 
-static const char *load_inner(void) {
+static const char *load_inner_locked(void) {
     Dl_info info;
     char path[4096], *dot;
+    void *handle;
     if (lib) return NULL;
-    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) return "dladdr";
+    if (!dladdr((void *)&load_inner_locked, &info) || !info.dli_fname) return "dladdr";
     snprintf(path, sizeof path, "%s", info.dli_fname);
     dot = strrchr(path, '.');
     if (!dot || strcmp(dot, ".so")) return "own file name";
     snprintf(dot, sizeof path - (size_t)(dot - path), ".pythonfmu.so");
-    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) { snprintf(lib_error, sizeof lib_error, "%s", dlerror()); return lib_error; }
+    handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!handle) { snprintf(lib_error, sizeof lib_error, "%s", dlerror()); return lib_error; }
     FMI3_FUNCTIONS(LOAD)
+    lib = handle; /* (only once every function is there) */
     return NULL;
+}
+
+/* the inner binary, loaded at the first instantiation; two hosts' threads instantiating at once
+   load it once (the lock), and a load that failed midway leaves nothing half set */
+static const char *load_inner(void) {
+    const char *err;
+    pthread_mutex_lock(&shim_load_lock);
+    err = load_inner_locked();
+    pthread_mutex_unlock(&shim_load_lock);
+    return err;
 }
 
 static const char *CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",

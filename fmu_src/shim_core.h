@@ -12,7 +12,7 @@
  * - the messages of what the shim refuses are those of the native FMUs (the same model name, call
  *   names and variable table).
  *
- * The resource location is FMI 2.0's resource URI (file:///..., percent-encoded) or FMI 3.0's
+ * The resource location is FMI 2.0's resource URI (file:///..., file:/..., percent-encoded) or FMI 3.0's
  * resource path (a directory path).
  */
 #ifndef DIPOLE_SHIM_CORE_H
@@ -24,20 +24,42 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* the path of a file in the resources folder; returns 0 if it does not fit */
-static int resource_file(const char *location, const char *name, char *path, size_t size) {
+/* the resources folder of a resource location, decoded, without a trailing separator; returns 0 if
+   it does not fit. A URI is file:///path, file://localhost/path or file:/path (RFC 8089's forms; FMI
+   2.0 hosts pass each), percent-encoded; anything else is taken as a path (FMI 3.0's resourcePath) */
+static int resource_dir(const char *location, char *dir, size_t size) {
     const char *p = location ? location : "";
     size_t n = 0;
-    int uri = !strncmp(p, "file://", 7);
-    if (uri) p += 7;
-    if (uri && !strncmp(p, "localhost/", 10)) p += 9;
-    for (; *p && n + 1 < size; p++) { /* percent-decoding of a URI */
-        if (uri && *p == '%' && p[1] && p[2]) { char hex[3] = {p[1], p[2], 0}; path[n++] = (char)strtol(hex, NULL, 16); p += 2; }
-        else path[n++] = *p;
+    int uri = !strncmp(p, "file:", 5);
+    if (uri) p += 5;
+    if (uri && !strncmp(p, "//", 2)) {
+        p += 2;
+        if (!strncmp(p, "localhost/", 10)) p += 9;
     }
-    path[n] = 0;
-    if (n && path[n - 1] == '/') path[--n] = 0;
+    for (; *p; p++) { /* percent-decoding of a URI */
+        if (n + 1 >= size) return 0;
+        if (uri && *p == '%' && p[1] && p[2]) { char hex[3] = {p[1], p[2], 0}; dir[n++] = (char)strtol(hex, NULL, 16); p += 2; }
+        else dir[n++] = *p;
+    }
+    dir[n] = 0;
+    if (n && dir[n - 1] == '/') dir[--n] = 0;
+    return 1;
+}
+
+/* the path of a file in the resources folder; returns 0 if it does not fit */
+static int resource_file(const char *location, const char *name, char *path, size_t size) {
+    size_t n;
+    if (!resource_dir(location, path, size)) return 0;
+    n = strlen(path);
     return snprintf(path + n, size - n, "/%s", name) < (int)(size - n);
+}
+
+/* the location as pythonfmu's binary reads it: "file://" and the decoded folder (it strips those 7
+   characters and neither decodes nor knows file:/ or file://localhost/) */
+static int inner_resource_uri(const char *location, char *uri, size_t size) {
+    if (size < 8) return 0;
+    memcpy(uri, "file://", 8);
+    return resource_dir(location, uri + 7, size - 7);
 }
 
 /* resources/dipole_shim.txt, written by the build (dipole_fmu.packaging.pythonfmu): the instantiation

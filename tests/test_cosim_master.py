@@ -311,10 +311,13 @@ def test_without_a_cache_to_write_the_python_loop_runs(fmu_dir, tmp_path, monkey
     blocked = tmp_path / "a_file"
     blocked.write_text("not a folder")
     monkeypatch.setenv("DIPOLE_FMU_CACHE", str(blocked / "cache"))
-    monkeypatch.setattr(compiled, "_LIBRARY", {})
-    sc = load_scenario(find_scenario("fig7_brockett"), fmu_dir, backend="native")
-    m = GaussSeidelMaster(sc.components, sc.connections, sc.step, 0.5, record=sc.record)
-    assert m.run(ResultWriter(None, ["x"] * len(sc.record))) == RunStatus.COMPLETED and m.loop == "python"
+    compiled._native_loop.cache_clear()
+    try:
+        sc = load_scenario(find_scenario("fig7_brockett"), fmu_dir, backend="native")
+        m = GaussSeidelMaster(sc.components, sc.connections, sc.step, 0.5, record=sc.record)
+        assert m.run(ResultWriter(None, ["x"] * len(sc.record))) == RunStatus.COMPLETED and m.loop == "python"
+    finally:
+        compiled._native_loop.cache_clear()  # (the next test finds the loop in the real cache)
 
 
 class ReverseGaussSeidel(FixedStepMaster, listed=False):

@@ -268,3 +268,45 @@ def test_state_round_trip_keeps_the_read_not_yet_committed(instance):
     c.set_state(c.deserialize_state(state))
     c.doStep(0.0, 1e-3)
     assert c.get("branch") == [1]
+
+
+@pytest.mark.parametrize("form", ["file:///", "file://localhost/", "file:/"])
+def test_the_python_fmu_takes_every_form_of_a_resource_uri(fmu_dir, tmp_path, form):
+    # RFC 8089's forms of a file URI, percent-encoded (the folder has a space and a '%'); pythonfmu's
+    # binary itself strips "file://" only and decodes nothing: the shim hands it the folder decoded
+    import shutil
+    import urllib.parse
+    import zipfile
+    from ctypes import byref
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave, fmi2CoSimulation
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+        fmi2CallbackFreeMemoryTYPE
+    from fmpy.fmi1 import calloc, free
+    folder = tmp_path / "an FMU 100%"
+    with zipfile.ZipFile(fmu_dir / "UnicyclePlant.fmu") as z:
+        z.extractall(folder)
+    md = read_model_description(folder)
+    said = []
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: said.append(message))
+    callbacks.allocateMemory, callbacks.freeMemory = fmi2CallbackAllocateMemoryTYPE(calloc), fmi2CallbackFreeMemoryTYPE(free)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(folder), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="p")
+    uri = form + urllib.parse.quote(str(folder / "resources").lstrip("/"))
+    fmu.component = fmu.fmi2Instantiate(b"p", fmi2CoSimulation, md.guid.encode(), uri.encode(), byref(callbacks),
+                                        False, False)
+    assert fmu.component is not None, said
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    start = {v.name: float(v.start) for v in md.modelVariables if v.name in ("x0", "y0", "theta0")}
+    fmu.setReal([vr["u1"], vr["u2"]], [1.0, 0.25])
+    fmu.doStep(0.0, 0.5)
+    assert fmu.getReal([vr["x"], vr["y"], vr["theta"]]) == list(
+        unicycle_step(start["x0"], start["y0"], start["theta0"], 1.0, 0.25, 0.5))  # (the model ran)
+    fmu.terminate()
+    fmu.freeInstance()
+    shutil.rmtree(folder)
+

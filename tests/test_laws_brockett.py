@@ -8,9 +8,10 @@ from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 
 from dipole_fmu.core.brockett import (PUSH_OFF, REGULAR, UNSET, BrockettGains, brockett_gain_problems,
-                                      brockett_law, check_brockett_gains, printed_u2_eq17b,
+                                      brockett_law, check_brockett_gains,
                                       regular_closed_loop)
 from dipole_fmu.core.problems import ParameterError
+from printed_laws import printed_u2_eq17b
 from dipole_fmu.core.plants import brockett_rhs, brockett_step
 
 FIG7_START = (1.0, 1.0, 1.0)

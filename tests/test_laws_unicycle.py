@@ -11,9 +11,10 @@ from dipole_fmu.core.fields import point_dipole_field
 from dipole_fmu.core.problems import ParameterError
 from dipole_fmu.core.unicycle import (AT_GOAL, BAND, EXACT_HEADING, REGULAR, TURN, UNSET, UnicycleGains,
                                       check_unicycle_gains, dipole_denominator, dipole_output,
-                                      printed_u2_eq12, printed_u2_eq13, regular_u2,
+                                      regular_u2,
                                       to_goal_frame, unicycle_gain_problems, unicycle_law)
 from dipole_fmu.core.plants import unicycle_rhs, unicycle_step
+from printed_laws import printed_u2_eq12, printed_u2_eq13
 
 FIG3_START = (0.1, 0.5, -math.pi / 2)
 poses = st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-7, 7))

@@ -100,11 +100,6 @@ def check_brockett_gains(g: BrockettGains):
     raise_problems("DipoleBrockettController", brockett_gain_problems(g))
 
 
-def printed_u2_eq17b(x1, x2, x3, k, u1):
-    """The printed upper branch of (17b), for any u1 (reference for the tests)."""
-    return -k * x3 / x1 - (x3 - x2 * x1) / (x1 * x1) * u1
-
-
 def needs_push_off(x1, x3, band):
     """Whether the state lies in the band where the regular branch is not used."""
     return abs(x1) <= band and abs(x3) >= band * abs(x1)

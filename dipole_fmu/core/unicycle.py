@@ -16,8 +16,8 @@ Derivation, and where it departs from the printed equations
       u2 = [2 k h + 6 u1 (x sin theta - y cos theta) cos(2 phi - theta) / r^2] / D.
 
   The printed (12) has a minus sign on the second term, and the upper branch of (13) in
-  addition divides the whole fraction by r^2; neither regulates h (see the tests, which
-  evaluate :func:`printed_u2_eq12` and :func:`printed_u2_eq13` against ``dh/dt = -k h``).
+  addition divides the whole fraction by r^2; neither regulates h (the tests evaluate both,
+  ``tests/printed_laws.py``, against ``dh/dt = -k h``).
   Since ``x sin theta - y cos theta = r sin(theta - phi)`` the second term is
   ``6 (u1 / r) sin(theta - phi) cos(2 phi - theta)``; with ``u1 = tanh r`` the factor
   ``tanh(r) / r`` tends to 1 at r = 0, so the law is finite at the goal.
@@ -193,25 +193,6 @@ def regular_u2(x, y, theta, k):
     """
     r, phi, th, h, d, _, _ = generated_formulas.unicycle_geometry(x, y, theta, 0.0, 0.0, 0.0)
     return generated_formulas.unicycle_regular_u2(r, phi, th, h, d, k)[0]
-
-
-def printed_u2_eq12(x, y, theta, k, u1):
-    """The literal printed (12), kept only to document (in tests) that it does not regulate h."""
-    phi = math.atan2(y, x)
-    r2 = x * x + y * y
-    d = 3.0 * math.cos(2.0 * phi - theta) + math.cos(theta)
-    return (2.0 * k * dipole_output(x, y, theta) / d
-            - 6.0 * u1 * (x * math.sin(theta) - y * math.cos(theta)) * math.cos(2.0 * phi - theta) / (r2 * d))
-
-
-def printed_u2_eq13(x, y, theta, k, u1):
-    """The literal upper branch of the printed (13) (documentation only, see the tests)."""
-    phi = math.atan2(y, x)
-    r2 = x * x + y * y
-    d = 3.0 * math.cos(2.0 * phi - theta) + math.cos(theta)
-    num = (2.0 * k * dipole_output(x, y, theta)
-           - 6.0 * u1 / r2 * (x * math.sin(theta) - y * math.cos(theta)) * math.cos(2.0 * phi - theta))
-    return num / (r2 * d)
 
 
 def next_branch(branch, r, d, misalignment, g: UnicycleGains):

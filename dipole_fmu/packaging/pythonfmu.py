@@ -111,7 +111,7 @@ def compile_shim(target, fmi=2):
     compiler = c_compiler()
     headers = Path(fmpy.__file__).parent / "c-code"
     cmd = [compiler, "-shared", "-fPIC", "-O2", "-I", str(headers), str(fmu_source_dir() / VERSIONS[fmi].shim),
-           "-ldl", "-o", str(target)]
+           "-ldl", "-pthread", "-o", str(target)]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
         raise BuildError(f"compiling the status shim failed: {result.stderr.strip()}")

@@ -15,6 +15,7 @@ the Python loop runs.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import re
@@ -127,16 +128,17 @@ def cache_dir():
     return Path(os.environ.get("DIPOLE_FMU_CACHE") or Path.home() / ".cache" / "dipole-fmu")
 
 
-_LIBRARY = {}
-
-
 def native_loop():
     """The compiled loop (a ctypes library), built on first use; None where it cannot be (no C
     compiler, or ``DIPOLE_FMU_PYTHON_LOOP=1``): the masters then run their Python loop."""
     if os.environ.get("DIPOLE_FMU_PYTHON_LOOP") == "1":
         return None
-    if "lib" in _LIBRARY:
-        return _LIBRARY["lib"]
+    return _native_loop()
+
+
+@functools.cache
+def _native_loop():
+    """:func:`native_loop`, once a process."""
     lib = None
     compiler = find_c_compiler()
     if compiler is not None:
@@ -153,7 +155,6 @@ def native_loop():
             lib.run_steps.argtypes = [POINTER(Plan), c_long, c_long, POINTER(c_double), POINTER(c_double), c_long,
                                       POINTER(Failure)]
             lib.run_steps.restype = c_long
-    _LIBRARY["lib"] = lib
     return lib
 
 

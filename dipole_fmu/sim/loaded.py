@@ -50,11 +50,8 @@ MAX_FMU_UNPACKED_BYTES = 1 << 30
 
 def file_digest(path):
     """SHA-256 of a file, in hex."""
-    h = hashlib.sha256()
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 #: extraction folders: <temp>/dipole_fmu_<process id>_<digest>_<random>

@@ -42,7 +42,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)visible;
     memset(&probe, 0, sizeof probe);
     probe.core.instance_name = (char *)name;
-    probe.core.fmi = "fmi2";
+    probe.core.version = 2;
+    probe.core.fmi = fmi_prefix(2);
     probe.core.log = fmi2_log;
     if (functions) probe.callbacks = *functions;
     if (fmuType != fmi2CoSimulation) {
@@ -54,7 +55,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                     "modelDescription.xml (GUID given: %s, this binary's: %s)", fmuGUID ? fmuGUID : "none", MODEL_GUID);
         return NULL;
     }
-    c = (Fmi2Instance *)instance_new(sizeof *c, name, "fmi2", fmi2_log, loggingOn);
+    c = (Fmi2Instance *)instance_new(sizeof *c, name, 2, fmi2_log, loggingOn);
     if (!c) {
         log_message(&probe.core, STATUS_ERROR, "fmi2Instantiate: out of memory");
         return NULL;

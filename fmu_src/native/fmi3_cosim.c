@@ -59,7 +59,8 @@ static void log_refusal(fmi3String name, fmi3InstanceEnvironment environment, fm
     Fmi3Instance probe;
     memset(&probe, 0, sizeof probe);
     probe.core.instance_name = (char *)(name ? name : "");
-    probe.core.fmi = "fmi3";
+    probe.core.version = 3;
+    probe.core.fmi = fmi_prefix(3);
     probe.core.log = fmi3_log;
     probe.environment = environment;
     probe.log_message = log;
@@ -95,7 +96,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                     "intermediate variables required, but this FMU provides no intermediate update");
         return NULL;
     }
-    c = (Fmi3Instance *)instance_new(sizeof *c, instanceName ? instanceName : "", "fmi3", fmi3_log, loggingOn);
+    c = (Fmi3Instance *)instance_new(sizeof *c, instanceName ? instanceName : "", 3, fmi3_log, loggingOn);
     if (!c) {
         log_refusal(instanceName, instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: out of memory");
         return NULL;

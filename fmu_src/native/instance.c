@@ -136,7 +136,7 @@ int instance_allows(Instance *c, Call call, const char *name) {
         MODE_BIT(MODE_STEP) | MODE_BIT(MODE_TERMINATED), /* status (FMI 2.0) */
     };
     unsigned mask = masks[call];
-    if (call == CALL_GET && c->fmi[3] == '2') mask &= ~MODE_BIT(MODE_INSTANTIATED); /* FMI 2.0: not before initialization */
+    if (call == CALL_GET && c->version == 2) mask &= ~MODE_BIT(MODE_INSTANTIATED); /* FMI 2.0: not before initialization */
     if (mask & MODE_BIT(c->s.mode)) return 1;
     refuse(c, "%s: not allowed in %s", name, MODE_NAMES[c->s.mode]);
     return 0;
@@ -161,7 +161,9 @@ static void reset_state(ModelState *s) {
     model_reset(s);
 }
 
-Instance *instance_new(size_t size, const char *name, const char *fmi, LogFunction log, int logging_on) {
+const char *fmi_prefix(int version) { return version == 3 ? "fmi3" : "fmi2"; }
+
+Instance *instance_new(size_t size, const char *name, int version, LogFunction log, int logging_on) {
     Instance *c = (Instance *)calloc(1, size);
     if (c) c->instance_name = (char *)malloc(strlen(name) + 1);
     if (!c || !c->instance_name) {
@@ -169,7 +171,8 @@ Instance *instance_new(size_t size, const char *name, const char *fmi, LogFuncti
         return NULL;
     }
     strcpy(c->instance_name, name);
-    c->fmi = fmi;
+    c->version = version;
+    c->fmi = fmi_prefix(version);
     c->log = log;
     c->logging_on = logging_on ? 1 : 0;
     reset_state(&c->s);
@@ -233,7 +236,7 @@ void instance_reset(Instance *c) { reset_state(&c->s); }
 /* the name of a variable's type in the standard's words */
 static const char *type_name(const Instance *c, int vr) {
     int integer = model_variables[vr].type == TYPE_INTEGER;
-    if (c->fmi[3] == '3') return integer ? "Int32" : "Float64";
+    if (c->version == 3) return integer ? "Int32" : "Float64";
     return integer ? "Integer" : "Real";
 }
 
@@ -244,7 +247,7 @@ static int check_reference(Instance *c, const char *call, unsigned int vr, int w
     if (vr < N_VARIABLES)
         log_message(c, STATUS_ERROR, "%s: value reference %u is %s (%s), not %s", call, vr, type_name(c, (int)vr),
                     model_variables[vr].name, want);
-    else if (vr == N_VARIABLES && c->fmi[3] == '3') /* modelDescription.xml's independent variable */
+    else if (vr == N_VARIABLES && c->version == 3) /* modelDescription.xml's independent variable */
         log_message(c, STATUS_ERROR, "%s: value reference %u is time, the independent variable (read with "
                     "fmi3GetFloat64, never set), not %s", call, vr, want);
     else
@@ -265,7 +268,7 @@ static int all_references(Instance *c, const char *call, const unsigned int vr[]
     int ok = 1;
     size_t i;
     for (i = 0; i < nvr; i++) {
-        if (time_readable && vr[i] == N_VARIABLES && c->fmi[3] == '3') continue; /* time (never set) */
+        if (time_readable && vr[i] == N_VARIABLES && c->version == 3) continue; /* time (never set) */
         if (!check_reference(c, call, vr[i], want_integer, type)) ok = 0;
     }
     return ok;

@@ -27,6 +27,7 @@ typedef void (*LogFunction)(Instance *c, Status status, const char *category, co
 
 struct Instance {
     char *instance_name;
+    int version;     /* the FMI version of the layer: 2 or 3 (what differs between them is decided by it) */
     const char *fmi; /* "fmi2" or "fmi3": the prefix of the call names in messages */
     LogFunction log;
     int logging_on;
@@ -44,7 +45,9 @@ int instance_allows(Instance *c, Call call, const char *name);
 
 /* A new instance of `size` bytes (an FMI layer's own struct, whose first member is the Instance),
    zeroed, with its name copied and its values at their starts; NULL if out of memory. */
-Instance *instance_new(size_t size, const char *name, const char *fmi, LogFunction log, int logging_on);
+Instance *instance_new(size_t size, const char *name, int version, LogFunction log, int logging_on);
+/* the prefix of an FMI version's call names: "fmi2" or "fmi3" */
+const char *fmi_prefix(int version);
 void instance_free(Instance *c);
 
 /* a message to the host (OK messages only with logging on); the model name comes first */
