@@ -138,6 +138,7 @@ def run_scenario(scenario, out_dir, progress=None, reference=False, after=None):
         A failed run still writes both files (with what was computed) before
         :class:`MasterError` propagates.
     """
+    scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with output_lock(out_dir):

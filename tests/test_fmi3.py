@@ -381,11 +381,11 @@ def test_the_fmi3_sources_build_by_their_build_description_into_an_fmu_that_runs
 def test_64_bit_integers_a_double_cannot_hold_arrive_and_are_recorded_exactly(feedthrough3_fmu, tmp_path):
     import pyarrow.parquet as pq
     from types import SimpleNamespace
-    from dipole_fmu.scenario.loader import _typed
+    from dipole_fmu.scenario.values import typed
     big = {"UInt64_input": 2 ** 64 - 1, "Int64_input": 2 ** 53 + 1}
     for name, value in big.items():  # from a TOML file (an int) and from the command line (its text)
         var = SimpleNamespace(name=name, type=name.split("_")[0])
-        assert _typed("s.toml", var, value) == value and _typed("--set", var, str(value), from_text=True) == value
+        assert typed("s.toml", var, value) == value and typed("--set", var, str(value), from_text=True) == value
     record = [("b", "UInt64_output"), ("b", "Int64_output")]
     m = GaussSeidelMaster([Component("b", feedthrough3_fmu, big)], [], 0.1, 0.3, record=record)
     w = ResultWriter(tmp_path / "r.parquet", ["b.UInt64_output", "b.Int64_output"], format="parquet",

@@ -503,3 +503,41 @@ def test_output_format_from_the_file_and_a_bad_one_named(fmu_dir, tmp_path):
     r = _cli("run", str(bad), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 2 and r.stderr.count("\n") == 1
     assert "output.format: unknown result format 'hdf5'; choose from csv, parquet" in r.stderr
+
+
+def test_loading_builds_nothing_and_a_run_builds_what_it_needs(tmp_path):
+    from dipole_fmu.scenario import find_scenario, load_scenario
+    empty = tmp_path / "fmus"
+    scenario = load_scenario(find_scenario("fig7_brockett"), empty, backend="native")
+    assert not empty.exists()  # no FMU built, no folder made
+    assert not scenario.is_resolved and [scenario.descriptions[c].guid for c in ("controller", "plant")] == \
+        ["declared", "declared"]
+    resolved = scenario.resolved()
+    assert resolved.is_resolved and resolved.resolved() is resolved
+    assert sorted(p.name for p in (empty / "native").glob("*.fmu")) == ["BrockettPlant.fmu", "DipoleBrockettController.fmu"]
+    assert [c.fmu for c in resolved.components] == [c.fmu for c in scenario.components]  # where loading said
+    assert all(resolved.descriptions[c].guid != "declared" for c in ("controller", "plant"))
+
+
+def _interface(md):
+    """What a scenario is checked against: the variables, the model's name and version, the outputs'
+    dependencies and the default experiment."""
+    variables = [(v.name, v.valueReference, v.causality, v.variability, v.type, v.unit, v.start, v.description,
+                  v.initial) for v in md.modelVariables]
+    outputs = [(u.variable.name, sorted(d.name for d in (u.dependencies or ()))) for u in md.outputs]
+    experiment = md.defaultExperiment
+    return (md.modelName, md.fmiVersion, md.coSimulation.modelIdentifier, variables, outputs,
+            None if experiment is None else (experiment.startTime, experiment.stopTime, experiment.stepSize))
+
+
+def test_the_declared_descriptions_equal_the_built_ones(fmi3_dir):
+    from dipole_fmu.packaging.backends import BACKENDS, FMUS_BY_NAME, declared_description, fmu_path
+    from fmpy import read_model_description
+    compared = 0
+    for name in FMUS_BY_NAME:
+        for fmi in (2, 3):
+            for backend in BACKENDS:
+                built = read_model_description(str(fmu_path(fmi3_dir, name, backend, fmi)))
+                assert _interface(declared_description(name, fmi)) == _interface(built), (name, backend, fmi)
+                compared += 1
+    assert compared == 4 * len(FMUS_BY_NAME)

@@ -170,14 +170,14 @@ def test_boolean_and_string_parameter_values_round_trip(fig3_ssp, tmp_path):
 
 def test_start_values_take_the_variable_type():
     from types import SimpleNamespace
-    from dipole_fmu.scenario.loader import _typed
+    from dipole_fmu.scenario.values import typed
     boolean, string, enum = (SimpleNamespace(type=t, name="v") for t in ("Boolean", "String", "Enumeration"))
-    assert _typed("w", boolean, True) is True and _typed("w", boolean, "false", from_text=True) is False
-    assert _typed("w", string, "text") == "text" and _typed("w", enum, 3.0) == 3
+    assert typed("w", boolean, True) is True and typed("w", boolean, "false", from_text=True) is False
+    assert typed("w", string, "text") == "text" and typed("w", enum, 3.0) == 3
     for var, value, message in [(boolean, 0.5, "is a Boolean"), (string, 1.0, "is a String"),
                                 (enum, 1.5, "is an Enumeration"), (boolean, "yes", "is a Boolean")]:
         with pytest.raises(ScenarioError, match=message):
-            _typed("w", var, value, from_text=True)
+            typed("w", var, value, from_text=True)
 
 
 def test_an_unknown_xml_encoding_is_a_one_line_error(fig3_ssp, fmu_dir, tmp_path):

@@ -24,6 +24,7 @@ def output_name(component, variable):
 
 def container_description(scenario, step, sequential):
     """The fmucontainer JSON description (a dict) for ``scenario``."""
+    scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
     order = stepping_order([c.name for c in scenario.components], scenario.connections, scenario.descriptions)
     file_of = {c.name: f"{c.name}.fmu" for c in scenario.components}
     return {
@@ -58,6 +59,7 @@ def build_container(scenario, out_dir, step, sequential=False):
     RuntimeError
         With the tool's output if it fails.
     """
+    scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for comp in scenario.components:

@@ -36,6 +36,7 @@ def load_ecospy():
 def ecos_simulation(scenario, step, ssp_path=None):
     """An ecos simulation of ``scenario`` (its structure API, or ``ssp_path``) and the arguments of
     its ``init``."""
+    scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
     ecospy = load_ecospy()
     if ssp_path is not None:
         return ecospy.EcosSimulation(ssp_path=os.fspath(ssp_path), step_size=step), {}

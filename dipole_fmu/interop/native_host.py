@@ -83,6 +83,7 @@ def system_description(scenario, order, unzip_dirs, algorithm, n_steps, every=1,
     -------
     str
     """
+    scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
     from ..packaging.platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
     from ..sim.fmi_types import fmi_version
     versions = {fmi_version(scenario.descriptions[n]) for n in order}

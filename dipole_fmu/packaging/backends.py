@@ -10,6 +10,8 @@ and for FMI 3.0 the same under ``D/fmi3/``.
 """
 from __future__ import annotations
 
+import functools
+import io
 import json
 import zipfile
 from pathlib import Path
@@ -17,7 +19,7 @@ from pathlib import Path
 from .common import BUILD_INFO, FMUS, FMUS_BY_NAME, BuildError
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "FMI_VERSIONS", "BuildError", "BuiltinFmus", "FMUS", "FMUS_BY_NAME",
-           "backend_dir", "build", "build_all", "built_digest", "built_info", "current_digest", "fmu_path", "is_stale"]
+           "backend_dir", "declared_description", "build", "build_all", "built_digest", "built_info", "current_digest", "fmu_path", "is_stale"]
 from .native import FMI_VERSIONS, build_native_fmu, native_source_digest
 from .platforms import HOST_PLATFORM
 from .pythonfmu import build_fmu, source_digest
@@ -100,9 +102,32 @@ def is_stale(model_name, fmu_path, backend=DEFAULT_BACKEND, fmi=2):
     return built_digest(fmu_path) != current_digest(model_name, backend, fmi)
 
 
+@functools.cache
+def declared_description(model_name, fmi=2):
+    """The modelDescription of built-in model ``model_name`` and FMI version ``fmi`` (an fmpy
+    ``ModelDescription``) made from its declaration as the builds make it, without building: the
+    variables, value references, types, units, starts, default experiment and ModelStructure of
+    every backend's FMU (what the scenario loader checks a scenario against; tested equal to the
+    built ones). Its GUID (instantiation token) is ``"declared"``: a built FMU's is its sources' digest."""
+    from fmpy import read_model_description
+
+    from .model_description import complete_model_description
+    from .native import description_header
+    from ..fmu.models import MODELS
+    xml = complete_model_description(description_header(model_name, "declared", [], check_fmi_version(fmi)),
+                                     MODELS[model_name], FMUS_BY_NAME[model_name].default_experiment)
+    archive = io.BytesIO()
+    with zipfile.ZipFile(archive, "w") as z:
+        z.writestr("modelDescription.xml", xml)
+    archive.seek(0)
+    return read_model_description(archive)
+
+
 class BuiltinFmus:
-    """The built-in FMUs under ``fmu_dir``, as a scenario loader asks for them: :meth:`path` gives an
-    FMU of a backend, built on first use and again when its sources changed; :meth:`parameter_problems`
+    """The built-in FMUs under ``fmu_dir``, as a scenario loader and a runner ask for them:
+    :meth:`description` and :meth:`location` answer without building (loading a scenario is pure),
+    :meth:`path` gives an FMU of a backend, built on first use and again when its sources changed
+    (the runner asks for it, :meth:`dipole_fmu.scenario.Scenario.resolved`); :meth:`parameter_problems`
     checks values with the model's own analysis."""
 
     names = tuple(FMUS_BY_NAME)
@@ -113,8 +138,19 @@ class BuiltinFmus:
     def __init__(self, fmu_dir):
         self.fmu_dir = Path(fmu_dir)
 
+    def location(self, name, backend=DEFAULT_BACKEND, fmi=2):
+        """Where the FMU file of built-in model ``name``, ``backend`` and FMI version ``fmi`` is (or
+        will be, once :meth:`path` built it)."""
+        return fmu_path(self.fmu_dir, name, backend, fmi)
+
+    @staticmethod
+    def description(name, backend=DEFAULT_BACKEND, fmi=2):
+        """The modelDescription of that FMU, from the declaration (:func:`declared_description`)."""
+        return declared_description(name, fmi)
+
     def path(self, name, backend=DEFAULT_BACKEND, fmi=2):
-        """The FMU file of built-in model ``name``, ``backend`` and FMI version ``fmi``."""
+        """The FMU file of built-in model ``name``, ``backend`` and FMI version ``fmi``, built here
+        when it is missing or stale."""
         path = fmu_path(self.fmu_dir, name, backend, fmi)
         native, host = backend == "native", HOST_PLATFORM[check_fmi_version(fmi)]
         if is_stale(name, path, backend, fmi) or (native and host not in built_info(path).get("platforms", [])):

@@ -208,7 +208,7 @@ def stage_sources(model_name, sources: Path, model_guid, fmi=2):
     return c_files
 
 
-def _description_header(model_name, model_guid, c_files, fmi=2):
+def description_header(model_name, model_guid, c_files, fmi=2):
     """The modelDescription's header: what pythonfmu (pythonfmu3) writes for its FMUs, for the native
     binary (FMI 2.0: with its SourceFiles; FMI 3.0: an instantiation token, the sources are listed in
     sources/buildDescription.xml)."""
@@ -220,10 +220,12 @@ def _description_header(model_name, model_guid, c_files, fmi=2):
         ET.SubElement(root, "CoSimulation", cosim)
     else:
         root = ET.Element("fmiModelDescription", {**version, "guid": model_guid, "numberOfEventIndicators": "0"})
-        files = ET.SubElement(ET.SubElement(root, "CoSimulation", {
-            **cosim, "canInterpolateInputs": "false", "canNotUseMemoryManagementFunctions": "true"}), "SourceFiles")
-        for name in c_files:
-            ET.SubElement(files, "File", {"name": name})
+        element = ET.SubElement(root, "CoSimulation", {
+            **cosim, "canInterpolateInputs": "false", "canNotUseMemoryManagementFunctions": "true"})
+        if c_files:  # (none: a description made from the declaration alone, no FMU's)
+            files = ET.SubElement(element, "SourceFiles")
+            for name in c_files:
+                ET.SubElement(files, "File", {"name": name})
     categories = ET.SubElement(root, "LogCategories")
     for status in ("Warning", "Discard", "Error", "Fatal"):
         ET.SubElement(categories, "Category", {"name": f"logStatus{status}",
@@ -312,7 +314,7 @@ def _package(model_name, model_guid, digest, sources, c_files, binaries, folder,
         target = stage / "binaries" / platform.folder / f"{model_name}{platform.suffix}"
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(binary, target)
-    xml = complete_model_description(_description_header(model_name, model_guid, c_files, fmi), MODELS[model_name],
+    xml = complete_model_description(description_header(model_name, model_guid, c_files, fmi), MODELS[model_name],
                                      FMUS_BY_NAME[model_name].default_experiment, description)
     (stage / "modelDescription.xml").write_bytes(xml)
     info = {"model_name": model_name, "source_digest": digest, "backend": "native", "fmi_version": f"{fmi}.0",

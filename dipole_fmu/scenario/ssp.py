@@ -145,6 +145,7 @@ def export_ssp(scenario, target):
     -------
     pathlib.Path
     """
+    scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
     target = Path(target)
     if target.is_dir():
         raise IsADirectoryError(21, "is a directory, not an .ssp file to write", str(target))

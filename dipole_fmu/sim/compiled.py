@@ -170,14 +170,15 @@ def _compile(compiler, source, path):
             os.replace(library, path)
 
 
-def function_address(fmu, name):
-    """The address of an FMU's FMI function (fmpy's ctypes pointer, not its checking wrapper)."""
-    return ctypes.cast(fmu._functions[name], c_void_p).value
+def function_address(instance, name):
+    """The address of an FMU's FMI function: the symbol of the library the instance runs (the
+    process maps it once, :mod:`.loaded`), not fmpy's checking wrapper."""
+    return ctypes.cast(getattr(instance.library, name), c_void_p).value
 
 
-def by_version(fmu, name):
+def by_version(instance, name):
     """(FMI 2.0 pointer, FMI 3.0 pointer) of a function, the other None: the loop calls the one set."""
-    address = function_address(fmu, name)
+    address = function_address(instance, name)
     return (None, address) if name.startswith("fmi3") else (address, None)
 
 
@@ -208,7 +209,7 @@ class CompiledPlan:
         self.reuse = [None if e.reuse is None else (c_int * e.n)(*e.reuse) for e in exchanges]
         exchange = []
         for e, reuse in zip(exchanges, self.reuse):
-            (get, get3), (set_, set3) = by_version(e.src.fmu, e.get_name), by_version(e.dst.fmu, e.set_name)
+            (get, get3), (set_, set3) = by_version(e.src, e.get_name), by_version(e.dst, e.set_name)
             exchange.append(Exchange(get, set_, get3, set3, e.src_c, e.dst_c, _address(e.src_vr), _address(e.dst_vr), e.n,
                                      _address(e.buf), _address(e.dst_buf), index[e.src_name], index[e.dst_name],
                                      call(e.get_name), call(e.set_name), None if reuse is None else _address(reuse),
@@ -220,7 +221,7 @@ class CompiledPlan:
         steppers = []
         for n in order:
             inst = master.instances[n]
-            do_step, do_step3 = by_version(inst.fmu, master.step_calls[n][0])
+            do_step, do_step3 = by_version(inst, master.step_calls[n][0])
             flags = [ctypes.addressof(f) for f in inst.step_flags] if do_step3 else [None] * 4
             steppers.append(Stepper(do_step, do_step3, inst.fmu.component, index[n], *flags))
         self.steppers = (Stepper * len(order))(*steppers)
@@ -229,7 +230,7 @@ class CompiledPlan:
                        (c_void_p * s.n)(*[_address(e.buf) + j * ctypes.sizeof(e.buf._type_) for e, j in s.copy])
                        for s in master.samplers]
         self.samplers = (Sampler * max(len(master.samplers), 1))(*[
-            Sampler(*by_version(master.instances[s.name].fmu, s.get_name), s.component, _address(s.vr), s.n,
+            Sampler(*by_version(master.instances[s.name], s.get_name), s.component, _address(s.vr), s.n,
                     _address(s.buf), element(s.fmi_type), _address(cols), index[s.name], call(s.get_name),
                     None if copy is None else _address(copy))
             for s, cols, copy in zip(master.samplers, self.columns, self.copies)])

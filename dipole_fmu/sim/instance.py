@@ -94,6 +94,8 @@ class FmuInstance:
         self.model_description = loaded.model_description
         self._types = TYPES[self.fmi_version]
         self.unzip_dir = loaded.unzip_dir
+        #: the FMU's library (ctypes), the one fmpy calls: the compiled loop takes its functions from it
+        self.library = loaded.library
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.messages = []
         self._freed = True  # until instantiated

@@ -44,7 +44,8 @@ DEFAULT_BATCH = 64
 def scenario_axes(scenario, texts):
     """``--grid`` texts as axes over ``scenario``'s parameters and start values: each name must be
     a component's parameter, or an input no connection drives (one line naming it, else)."""
-    from ..scenario.loader import ScenarioError, _check_not_driven, _check_settable
+    from ..errors import ScenarioError
+    from ..scenario.checks import check_not_driven, check_settable
 
     def unit_of(name):
         comp, _, var = name.partition(".")
@@ -53,8 +54,8 @@ def scenario_axes(scenario, texts):
                              f"{', '.join(scenario.descriptions)}")
         md_vars = {v.name: v for v in scenario.descriptions[comp].modelVariables}
         try:
-            _check_settable(f"--grid {name}", var, md_vars)
-            _check_not_driven(f"--grid {name}", comp, var, scenario.connections)
+            check_settable(f"--grid {name}", var, md_vars)
+            check_not_driven(f"--grid {name}", comp, var, scenario.connections)
         except ScenarioError as exc:
             raise SweepError(str(exc)) from None
         if md_vars[var].type not in ("Real", "Float64"):
@@ -340,6 +341,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
     """
     from distributed import KilledWorker, as_completed
     out_dir = Path(out_dir)
+    scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
     spec = SweepSpec.of(scenario, timeout)
     identity = sweep_identity(scenario, axes, samples, seed, spec, subset)
     out_dir.mkdir(parents=True, exist_ok=True)
