@@ -117,7 +117,7 @@ def test_a_sweep_prints_no_dask_warnings(fmu_dir, tmp_path):
 def test_a_full_disk_during_a_sweep_names_the_file(monkeypatch, tmp_path):
     from dipole_fmu.sim import results
     from dipole_fmu.errors import ResultWriteError
-    from dipole_fmu.sweep import execute
+    from dipole_fmu.sweep import execute, folder
     from dipole_fmu.sweep.points import Axis
 
     class Full:
@@ -129,10 +129,10 @@ def test_a_full_disk_during_a_sweep_names_the_file(monkeypatch, tmp_path):
 
         def __exit__(self, *exc):
             return False
-    monkeypatch.setattr(execute, "replaced_atomically", Full)
+    monkeypatch.setattr(folder, "replaced_atomically", Full)
     axes = [Axis("plant.x0", 0.0, 1.0, 2)]
     try:
-        execute.write_part(tmp_path, axes, [{"plant.x0": 0.0}], [(0, dict.fromkeys(execute.OUTCOME_COLUMNS))])
+        folder.write_part(tmp_path, axes, [{"plant.x0": 0.0}], [(0, dict.fromkeys(execute.OUTCOME_COLUMNS))])
     except ResultWriteError as exc:
         assert str(exc) == f"{tmp_path / 'part-00000000-00000000.parquet'}: cannot write: No space left on device"
     else:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from dipole_fmu.errors import SystemDefinitionError
-from dipole_fmu.sim.master import GET, MASTERS, SET, STEP, FixedStepMaster, GaussSeidelMaster, JacobiMaster, RunStatus
+from dipole_fmu.sim.master import MASTERS, FixedStepMaster, GaussSeidelMaster, JacobiMaster, RunStatus
+from dipole_fmu.sim.schedule import GET, SET, STEP
 from dipole_fmu.sim.results import ResultWriter
 from dipole_fmu.sim.statistics import RunStatistics
 from dipole_fmu.sim.system import Component, Connection

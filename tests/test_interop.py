@@ -20,7 +20,7 @@ from dipole_fmu.sim.results import ResultWriter
 from dipole_fmu.core.brockett import BrockettGains, brockett_law
 from dipole_fmu.core.unicycle import UnicycleGains, unicycle_law
 from dipole_fmu.scenario import find_scenario, load_scenario
-from dipole_fmu.scenario.ssp import export_ssp
+from dipole_fmu.scenario.ssp_export import export_ssp
 
 H, T = 1e-2, 2.0
 TOL = 1e-9

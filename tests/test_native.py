@@ -263,7 +263,7 @@ def test_c_host_runs_the_native_loop_with_no_python_at_all(native_scenario, c_ho
 
 def test_omsimulator_runs_our_ssp_with_native_fmus_with_an_empty_environment(native_scenario, fmi_tool, tmp_path):
     from dipole_fmu.interop.omsimulator import run_omsimulator
-    from dipole_fmu.scenario.ssp import export_ssp
+    from dipole_fmu.scenario.ssp_export import export_ssp
     sc = native_scenario
     ssp = export_ssp(sc, tmp_path / "system.ssp")
     with zipfile.ZipFile(ssp) as z:  # the archive holds the native FMUs

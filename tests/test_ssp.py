@@ -9,7 +9,8 @@ import pytest
 from conftest import cli_in_process
 
 from dipole_fmu.scenario import ScenarioError, find_scenario, load_scenario
-from dipole_fmu.scenario.ssp import MAX_SSD_BYTES, SSD, export_ssp, read_ssp
+from dipole_fmu.scenario.ssp import MAX_SSD_BYTES, SSD, read_ssp
+from dipole_fmu.scenario.ssp_export import export_ssp
 
 
 @pytest.fixture(scope="module")
@@ -158,8 +159,8 @@ def test_different_fmus_with_one_file_name_stay_apart(fmu_dir, tmp_path):
 
 
 def test_boolean_and_string_parameter_values_round_trip(fig3_ssp, tmp_path):
-    from dipole_fmu.scenario.ssp import _ssv_value
-    assert [_ssv_value(t, v) for t, v in [("Boolean", True), ("String", "a b"), ("Enumeration", 2), ("Real", 0.5)]] == [
+    from dipole_fmu.scenario.ssp_export import ssv_value
+    assert [ssv_value(t, v) for t, v in [("Boolean", True), ("String", "a b"), ("Enumeration", 2), ("Real", 0.5)]] == [
         ("Boolean", "true"), ("String", "a b"), ("Integer", "2"), ("Real", "0.5")]
     ssp = rewritten(fig3_ssp, tmp_path / "types.ssp", lambda t: t.replace(
         "</ssv:Parameters>", '<ssv:Parameter name="flag"><ssv:Boolean value="true" /></ssv:Parameter>'

@@ -2,7 +2,7 @@
 
 OMSimulator is a C++ host: our pythonfmu FMUs need the environment of
 :func:`~dipole_fmu.interop.native_host.native_environment`.  It takes the system type and the
-step from the ``org.openmodelica`` annotation that :func:`~dipole_fmu.scenario.ssp.export_ssp` writes
+step from the ``org.openmodelica`` annotation that :func:`~dipole_fmu.scenario.ssp_export.export_ssp` writes
 (``oms:FixedStepMaster``; the ``--stepSize`` option does not apply to such a system).  Its result
 file holds each time point twice, before and after the exchange; :func:`read_result` keeps the
 last row of each time.
@@ -58,7 +58,7 @@ def run_omsimulator(binary, ssp_path, name, stop_time, out_dir, env):
     binary : path-like
         The ``OMSimulator`` executable.
     ssp_path : path-like
-        An archive written by :func:`~dipole_fmu.scenario.ssp.export_ssp`.
+        An archive written by :func:`~dipole_fmu.scenario.ssp_export.export_ssp`.
     name : str
         Its scenario name (the SSD's model and system name).
     stop_time : float

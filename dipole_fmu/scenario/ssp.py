@@ -1,4 +1,5 @@
-"""SSP 1.0 (System Structure and Parameterization): export a scenario, and read one back.
+"""SSP 1.0 (System Structure and Parameterization): the format's names, and reading an archive back
+into a scenario's structure (:func:`read_ssp`); writing one is :mod:`.ssp_export`'s.
 
 An exported ``.ssp`` is a zip with ``SystemStructure.ssd`` and the FMUs under ``resources/``.
 The SSD holds the components, their connectors (inputs, outputs, parameters with types and
@@ -19,7 +20,6 @@ from __future__ import annotations
 
 import atexit
 import math
-import os
 import shutil
 import tempfile
 import zipfile
@@ -47,53 +47,9 @@ for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 
-def _q(tag):
+def qualified(tag):
     prefix, name = tag.split(":")
     return f"{{{NS[prefix]}}}{name}"
-
-
-def _number(value):
-    return repr(float(value)) if isinstance(value, float) else str(value)
-
-
-def _base_unit(unit):
-    """The SSP ``ssc:BaseUnit`` attributes of an FMU's unit definition (fmpy's ``Unit``)."""
-    base = unit.baseUnit
-    if base is None:
-        return {}
-    attrib = {k: str(getattr(base, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad") if getattr(base, k)}
-    if base.factor != 1.0:
-        attrib["factor"] = _number(float(base.factor))
-    if base.offset != 0.0:
-        attrib["offset"] = _number(float(base.offset))
-    return attrib
-
-
-def _run_annotations(annotations, scenario):
-    """Append OMSimulator's annotation (first) and ours to a system's ``ssd:Annotations``."""
-    oms = ET.SubElement(ET.SubElement(annotations, _q("ssc:Annotation"), {"type": OMS_ANNOTATION_TYPE}),
-                        _q("oms:Annotations"))
-    ET.SubElement(ET.SubElement(oms, _q("oms:SimulationInformation")), _q("oms:FixedStepMaster"),
-                  {"description": "oms-ma", "stepSize": _number(float(scenario.step)), "relativeTolerance": "0.0001"})
-    attrib = {"master": scenario.master, "step": _number(float(scenario.step)), "description": scenario.description}
-    if scenario.record_every > 1:
-        attrib["outputInterval"] = _number(float(scenario.record_every * scenario.step))
-    if scenario.output_format != "csv":
-        attrib["outputFormat"] = scenario.output_format
-    run = ET.SubElement(ET.SubElement(annotations, _q("ssc:Annotation"), {"type": ANNOTATION_TYPE}), _q("dfmu:Run"),
-                        attrib)
-    for comp, var in scenario.record:
-        ET.SubElement(run, _q("dfmu:Output"), {"variable": f"{comp}.{var}"})
-    for comp in scenario.components:  # the FMI version of each component's FMU (checked when read)
-        ET.SubElement(run, _q("dfmu:Component"), {"name": comp.name,
-                                                  "fmiVersion": scenario.descriptions[comp.name].fmiVersion})
-    stop = scenario.stop
-    if stop is not None:
-        attrib = {k: _number(float(getattr(stop, k))) for k in STOP_TOLERANCES if getattr(stop, k) is not None}
-        attrib["accept_opposite_heading"] = "true" if stop.accept_opposite_heading else "false"
-        el = ET.SubElement(run, _q("dfmu:Stop"), attrib)
-        for variable, goal in zip(stop.state, stop.goal):
-            ET.SubElement(el, _q("dfmu:State"), {"variable": variable, "goal": _number(float(goal))})
 
 
 def _read_run_annotation(run, where):
@@ -109,149 +65,26 @@ def _read_run_annotation(run, where):
         sim["step"] = number(run, "step")
     if run.get("description") is not None:
         raw["description"] = run.get("description")
-    versions = {el.get("name"): el.get("fmiVersion") for el in run.iterfind(_q("dfmu:Component"))}
+    versions = {el.get("name"): el.get("fmiVersion") for el in run.iterfind(qualified("dfmu:Component"))}
     for name, version in versions.items():
         if version not in ("2.0", "3.0"):
             raise SspError(f"{where}: {SSD}: dfmu:Component {name!r}: fmiVersion must be 2.0 or 3.0, got {version!r}")
     if versions:
         raw["fmi_versions"] = versions
-    outputs = [el.get("variable") for el in run.iterfind(_q("dfmu:Output"))]
+    outputs = [el.get("variable") for el in run.iterfind(qualified("dfmu:Output"))]
     if outputs:
         raw["output"] = {"variables": outputs}
     if run.get("outputInterval") is not None:
         raw.setdefault("output", {})["interval"] = number(run, "outputInterval")
     if run.get("outputFormat") is not None:
         raw.setdefault("output", {})["format"] = run.get("outputFormat")
-    stop = run.find(_q("dfmu:Stop"))
+    stop = run.find(qualified("dfmu:Stop"))
     if stop is not None:
-        states = list(stop.iterfind(_q("dfmu:State")))
+        states = list(stop.iterfind(qualified("dfmu:State")))
         raw["stop"] = {"state": [el.get("variable") for el in states], "goal": [number(el, "goal") for el in states],
                        "accept_opposite_heading": stop.get("accept_opposite_heading") == "true"}
         raw["stop"].update({k: number(stop, k) for k in STOP_TOLERANCES if stop.get(k) is not None})
     return sim, raw
-
-
-def export_ssp(scenario, target):
-    """Write ``scenario`` as an SSP 1.0 archive.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        A validated scenario (its FMUs built).
-    target : path-like
-        The ``.ssp`` file to write.
-
-    Returns
-    -------
-    pathlib.Path
-    """
-    scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
-    target = Path(target)
-    if target.is_dir():
-        raise IsADirectoryError(21, "is a directory, not an .ssp file to write", str(target))
-    root = ET.Element(_q("ssd:SystemStructureDescription"), {"version": "1.0", "name": scenario.name})
-    system = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name, "description": scenario.description})
-    elements = ET.SubElement(system, _q("ssd:Elements"))
-    for comp in scenario.components:
-        if target.exists() and Path(comp.fmu).exists() and os.path.samefile(target, comp.fmu):
-            raise SspError(f"{target}: is the FMU of component {comp.name}; write the SSP somewhere else")
-    units, sources, by_digest = {}, {}, {}
-    for comp in scenario.components:
-        md = scenario.descriptions[comp.name]
-        base_units = {u.name: _base_unit(u) for u in md.unitDefinitions}
-        source = _archive_name(comp.fmu, sources, by_digest)
-        el = ET.SubElement(elements, _q("ssd:Component"),
-                           {"name": comp.name, "source": source, "type": "application/x-fmu-sharedlibrary"})
-        connectors = ET.SubElement(el, _q("ssd:Connectors"))
-        types = {}
-        for v in md.modelVariables:
-            if v.causality not in ("input", "output", "parameter"):
-                continue
-            ssp_type = ssp_type_of(v.type)
-            types[v.name] = ssp_type
-            c = ET.SubElement(connectors, _q("ssd:Connector"), {"name": v.name, "kind": v.causality})
-            attrib = {}
-            if ssp_type == "Real" and v.unit:
-                attrib["unit"] = v.unit
-                units[v.unit] = base_units.get(v.unit, {})
-            if ssp_type == "Enumeration":
-                attrib["name"] = v.declaredType.name if v.declaredType is not None else v.name
-            ET.SubElement(c, _q(f"ssc:{ssp_type}"), attrib)
-        if comp.start_values:
-            bindings = ET.SubElement(el, _q("ssd:ParameterBindings"))
-            binding = ET.SubElement(bindings, _q("ssd:ParameterBinding"))
-            values = ET.SubElement(binding, _q("ssd:ParameterValues"))
-            pset = ET.SubElement(values, _q("ssv:ParameterSet"), {"version": "1.0", "name": comp.name})
-            params = ET.SubElement(pset, _q("ssv:Parameters"))
-            for name, value in comp.start_values.items():
-                p = ET.SubElement(params, _q("ssv:Parameter"), {"name": name})
-                kind, text = _ssv_value(types[name], value)
-                ET.SubElement(p, _q(f"ssv:{kind}"), {"value": text})
-    connections = ET.SubElement(system, _q("ssd:Connections"))
-    for c in scenario.connections:
-        ET.SubElement(connections, _q("ssd:Connection"), {"startElement": c.src, "startConnector": c.src_var,
-                                                         "endElement": c.dst, "endConnector": c.dst_var})
-    _run_annotations(ET.SubElement(system, _q("ssd:Annotations")), scenario)
-    if units:
-        unit_defs = ET.SubElement(root, _q("ssd:Units"))
-        for name in sorted(units):
-            u = ET.SubElement(unit_defs, _q("ssc:Unit"), {"name": name})
-            ET.SubElement(u, _q("ssc:BaseUnit"), units[name])
-    experiment = ET.SubElement(root, _q("ssd:DefaultExperiment"), {"startTime": _number(float(scenario.start_time)),
-                                                                   "stopTime": _number(float(scenario.stop_time))})
-    # OMSimulator warns ("wrong/deprecated content") about a DefaultExperiment without its annotation
-    oms = ET.SubElement(ET.SubElement(ET.SubElement(experiment, _q("ssd:Annotations")), _q("ssc:Annotation"),
-                                      {"type": OMS_ANNOTATION_TYPE}), _q("oms:Annotations"))
-    ET.SubElement(oms, _q("oms:SimulationInformation"),
-                  {"resultFile": f"{scenario.name}_res.mat", "loggingInterval": "0", "bufferSize": "1"})
-    ET.indent(root)
-    xml = ET.tostring(root, "UTF-8", xml_declaration=True)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    # written beside the target and renamed over it: a failure never leaves half an archive
-    from ..files import replaced_atomically
-    with replaced_atomically(target) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr(SSD, xml)
-        for arcname, fmu in sources.items():
-            z.write(fmu, arcname)
-    return target
-
-
-def ssp_type_of(fmi_type):
-    """The SSP 1.0 type of a variable type of FMI 2.0 or 3.0 (SSP 1.0 knows FMI 2.0's: an FMI 3.0
-    Float64 is a Real, an Int32 an Integer, ...)."""
-    from ..sim.fmi_types import lookup
-    if fmi_type in ("Real", "Integer", "Boolean", "String", "Enumeration"):
-        return fmi_type
-    kind = lookup(fmi_type)
-    if kind is None:
-        raise SspError(f"an FMI {fmi_type} variable has no SSP 1.0 type")
-    return {"real": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String"}[kind.kind]
-
-
-def _ssv_value(fmi_type, value):
-    """(ssv element, value text) of a parameter value of an FMI type.  An Enumeration's value is
-    written as its FMI value, an ``ssv:Integer`` (our reader and the FMU take the number)."""
-    if fmi_type == "Boolean":
-        return "Boolean", "true" if value else "false"
-    if fmi_type == "String":
-        return "String", str(value)
-    if fmi_type in ("Integer", "Enumeration"):
-        return "Integer", str(int(value))
-    return "Real", _number(float(value))
-
-
-def _archive_name(fmu, sources, by_digest):
-    """The archive member of an FMU: ``resources/<file name>``, shared by components that use the
-    same file content, and made unique (``<stem>_<digest>``) for different FMUs with one name."""
-    from ..sim.loaded import file_digest
-    digest = file_digest(fmu)
-    if digest in by_digest:
-        return by_digest[digest]
-    name = f"resources/{Path(fmu).name}"
-    if name in sources:
-        name = f"resources/{Path(fmu).stem}_{digest[:12]}{Path(fmu).suffix}"
-    sources[name], by_digest[digest] = fmu, name
-    return name
 
 
 #: What reading an SSP may cost at the most: the SSD, one FMU, and all that is extracted.
@@ -344,13 +177,13 @@ class _Reader:
     def parameters(self, component, element):
         """Parameter values of a component's bindings: inline ``ssv:ParameterSet`` or ``.ssv`` files."""
         values = {}
-        for binding in element.iterfind(f"{_q('ssd:ParameterBindings')}/{_q('ssd:ParameterBinding')}"):
-            if binding.find(_q("ssd:ParameterMapping")) is not None:
+        for binding in element.iterfind(f"{qualified('ssd:ParameterBindings')}/{qualified('ssd:ParameterBinding')}"):
+            if binding.find(qualified("ssd:ParameterMapping")) is not None:
                 raise SspError(f"{self.where}: {SSD}: component {component}: parameter mappings (ssm) are not "
                                "supported; give the values directly")
             source = binding.get("source")
             if source is None:
-                sets = binding.iterfind(f"{_q('ssd:ParameterValues')}/{_q('ssv:ParameterSet')}")
+                sets = binding.iterfind(f"{qualified('ssd:ParameterValues')}/{qualified('ssv:ParameterSet')}")
             else:  # an .ssv file in the archive
                 info = _member(self.archive, source, f"{self.where}: component {component}")
                 if info is None:
@@ -362,7 +195,7 @@ class _Reader:
                     raise SspError(f"{self.where}: {source}: invalid XML: {exc}") from None
             prefix = binding.get("prefix", "")
             for pset in sets:
-                for p in pset.iterfind(f"{_q('ssv:Parameters')}/{_q('ssv:Parameter')}"):
+                for p in pset.iterfind(f"{qualified('ssv:Parameters')}/{qualified('ssv:Parameter')}"):
                     name = p.get("name", "")
                     what = f"parameter {component}.{name}"
                     value = next(iter(p), None)
@@ -422,18 +255,18 @@ def _read(reader):
         root = ET.fromstring(_read_member(reader.archive, info, MAX_SSD_BYTES, where))
     except (ET.ParseError, LookupError, ValueError) as exc:  # LookupError: an unknown encoding
         raise SspError(f"{where}: {SSD}: invalid XML: {exc}") from None
-    system = root.find(_q("ssd:System"))
+    system = root.find(qualified("ssd:System"))
     if system is None:
         raise SspError(f"{where}: {SSD}: no ssd:System")
     raw = {"name": root.get("name", reader.path.stem), "components": {}, "connections": []}
-    for comp in system.iterfind(f"{_q('ssd:Elements')}/{_q('ssd:Component')}"):
+    for comp in system.iterfind(f"{qualified('ssd:Elements')}/{qualified('ssd:Component')}"):
         name, source = comp.get("name"), comp.get("source")
         if not name or not source:
             raise SspError(f"{where}: {SSD}: ssd:Component needs 'name' and 'source'")
         if name in raw["components"]:
             raise SspError(f"{where}: {SSD}: component name {name!r} is used twice")
         raw["components"][name] = {"fmu": str(reader.fmu(name, source)), "parameters": reader.parameters(name, comp)}
-    for i, c in enumerate(system.iterfind(f"{_q('ssd:Connections')}/{_q('ssd:Connection')}")):
+    for i, c in enumerate(system.iterfind(f"{qualified('ssd:Connections')}/{qualified('ssd:Connection')}")):
         missing = [k for k in ("startElement", "startConnector", "endElement", "endConnector") if not c.get(k)]
         if missing:  # a connection to the system's own connectors has no element: not supported
             raise SspError(f"{where}: {SSD}: connection {i}: no {missing[0]} (connections to the system's own "
@@ -441,13 +274,13 @@ def _read(reader):
         raw["connections"].append({"from": f"{c.get('startElement')}.{c.get('startConnector')}",
                                    "to": f"{c.get('endElement')}.{c.get('endConnector')}"})
     sim = {}
-    experiment = root.find(_q("ssd:DefaultExperiment"))
+    experiment = root.find(qualified("ssd:DefaultExperiment"))
     if experiment is not None:
         for attr, key in (("startTime", "start_time"), ("stopTime", "stop_time")):
             if experiment.get(attr) is not None:
                 sim[key] = reader.number(experiment.get(attr), f"ssd:DefaultExperiment {attr}")
-    for annotation in system.iterfind(f"{_q('ssd:Annotations')}/{_q('ssc:Annotation')}"):
-        run = annotation.find(_q("dfmu:Run"))
+    for annotation in system.iterfind(f"{qualified('ssd:Annotations')}/{qualified('ssc:Annotation')}"):
+        run = annotation.find(qualified("dfmu:Run"))
         if annotation.get("type") == ANNOTATION_TYPE and run is not None:
             run_sim, run_raw = _read_run_annotation(run, where)
             sim.update(run_sim)

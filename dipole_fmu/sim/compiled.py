@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..compiler import find_c_compiler
-from .exchange import GET, SET, STEP
+from .schedule import GET, SET, STEP
 from .statistics import as_rows
 
 SOURCE = Path(__file__).with_name("native_loop.c")
@@ -266,6 +266,19 @@ class CompiledPlan:
         block = self._rows[:done * n].reshape(done, n).copy()
         return (done, self._times[:done].copy(), block, (self.failure if self.failure.status else None),
                 bool(self.failure.near))
+
+    def error(self, master, failure, times, k):
+        """The :class:`~dipole_fmu.errors.FmiCallError` of a call that failed in the loop at step k
+        (the master's ``steps_done`` counts the step when only its recording failed)."""
+        name = self.names[failure.component]
+        inst = master.instances[name]
+        call = self.calls[failure.call] if failure.call >= 0 else master.step_calls[name][0]
+        if failure.status < 0:  # an FMI 3.0 doStep returned OK without completing its step
+            return inst.error(call, 0, failure.t, inst.step_outcome(failure.t, master.step))
+        if failure.call >= 0 and failure.t == times[k + 1] and any(
+                s.get_name == call and s.name == name for s in master.samplers):
+            master.steps_done = k + 1  # the step was done; its values could not be read
+        return inst.error(call, failure.status, failure.t)
 
     def as_rows(self, block):
         """A block's rows as lists in the Python loop's types (ints in the Integer columns)."""

@@ -9,9 +9,6 @@ from __future__ import annotations
 import math
 from ctypes import c_float, c_uint
 
-#: the operations of a master's schedule: an exchange's get, an exchange's set, a component's doStep
-GET, SET, STEP = "get", "set", "step"
-
 #: the largest finite Float32
 FLOAT32_MAX = 3.4028234663852886e38
 

@@ -10,9 +10,9 @@ of one kind (:mod:`.fmi_types`), converted between the two C types where they di
 
 An algorithm is one subclass of :class:`FixedStepMaster` with a name (:attr:`~FixedStepMaster.algorithm`,
 which scenarios and ``--master`` take) and a :meth:`~FixedStepMaster.schedule`: the ordered operations
-of one step, ``(GET, exchange)``, ``(SET, exchange)`` and ``(STEP, component)``. Both loops execute
-that list; which gets may take their values from the row just recorded (and which recorded values
-from a get just made) follows from it. The subclass is listed in :data:`MASTERS` by being defined.
+of one step, ``(GET, exchange)``, ``(SET, exchange)`` and ``(STEP, component)`` (:mod:`.schedule`).
+Both loops execute that list; which gets may take their values from the row just recorded (and which
+recorded values from a get just made) follows from it. The subclass is listed in :data:`MASTERS` by being defined.
 
 * :class:`GaussSeidelMaster` steps the components one after another in the order of their
   declared output dependencies (:func:`~dipole_fmu.sim.system.stepping_order`); each
@@ -35,7 +35,8 @@ import time
 from collections import defaultdict
 
 from ..errors import FmiCallError, SystemDefinitionError
-from .exchange import GET, SET, STEP, Exchange, Sampler
+from .exchange import Exchange, Sampler
+from .schedule import GET, SET, STEP, check_schedule, share_values
 from .instance import FmuInstance
 from .system import stepping_order
 from .time_grid import MAX_STEPS, TimeGrid, time_grid_problems
@@ -46,7 +47,7 @@ MasterError = FmiCallError
 #: the masters by the name a scenario's ``simulation.master`` and ``--master`` take
 MASTERS = {}
 
-__all__ = ["MAX_STEPS", "MASTERS", "GET", "SET", "STEP", "FixedStepMaster", "GaussSeidelMaster", "JacobiMaster",
+__all__ = ["MAX_STEPS", "MASTERS", "FixedStepMaster", "GaussSeidelMaster", "JacobiMaster",
            "MasterError", "RunStatus", "TimeGrid"]
 
 
@@ -182,7 +183,7 @@ class FixedStepMaster:
         self.exchanges_into = {name: self._exchanges(name) for name in self.order}
         self.all_exchanges = [e for name in self.order for e in self.exchanges_into[name]]
         self.operations = list(self.schedule(list(self.order), self.exchanges_into))
-        self._check_schedule(self.operations)
+        check_schedule(self.operations, self.order, self.all_exchanges, self.algorithm or type(self).__name__)
         # recording: for each component one get per type
         self.samplers = []
         by_call = {}  # (component, get function) -> (type, [(column, value reference)])
@@ -194,66 +195,10 @@ class FixedStepMaster:
             by_call.setdefault((comp, kind.get), (kind, []))[1].append((i, inst.vr(var)))
         for (comp, _), (kind, items) in by_call.items():
             self.samplers.append(Sampler(self.instances[comp], items, kind))
-        self._share_values()
+        share_values(self.operations, self.samplers)
         run = {GET: self._read, SET: self._write, STEP: self._do_step}
         #: the schedule as (function, operand) pairs, each called ``function(operand, t, h)``
         self._python_ops = [(run[code], operand) for code, operand in self.operations]
-
-    def _check_schedule(self, operations):
-        """Refuse a schedule that does not get and then set each exchange once and step each component once."""
-        where = f"the {self.algorithm or type(self).__name__} schedule"
-        gets, sets, steps = [], [], []
-        for code, operand in operations:
-            {GET: gets, SET: sets, STEP: steps}[code].append(operand)
-        if sorted(steps) != sorted(self.order):
-            raise SystemDefinitionError(f"{where} steps {steps}, not each of {list(self.order)} once")
-        for e in self.all_exchanges:
-            if [x is e for x in gets].count(True) != 1 or [x is e for x in sets].count(True) != 1:
-                raise SystemDefinitionError(f"{where} does not get and set {e.src_name} -> {e.dst_name} once")
-        if len(gets) != len(self.all_exchanges) or len(sets) != len(self.all_exchanges):
-            raise SystemDefinitionError(f"{where} has operations on exchanges not of this system")
-        for e in self.all_exchanges:
-            position = [i for i, (code, x) in enumerate(operations) if x is e]
-            if operations[position[0]][0] != GET:
-                raise SystemDefinitionError(f"{where} sets {e.src_name} -> {e.dst_name} before getting it")
-
-    def _share_values(self):
-        """No FMI call that is not needed, as the schedule allows:
-
-        * an exchange whose values were all recorded at t_k, from a source neither set nor stepped
-          before its get in the step, takes them from the recorded row (``Exchange.reuse``);
-        * a recording at t_k+1 takes the values an exchange got from a component after the
-          component's step when nothing sets or steps it after that get (``Sampler.copy``).
-        """
-        ops = self.operations
-        recorded = {(s.name, s.get_name, vr): column for s in self.samplers for column, vr in zip(s.columns, s.vr)}
-
-        def touches(code, operand):  # the component whose outputs the operation may change
-            return operand.dst_name if code == SET else operand if code == STEP else None
-        touched = set()
-        for code, operand in ops:
-            if code == GET:
-                columns = [recorded.get((operand.src_name, operand.get_name, vr)) for vr in operand.src_vr]
-                if operand.src_name not in touched and None not in columns:
-                    operand.reuse = columns
-            touched.add(touches(code, operand))
-        touched_after = [set() for _ in ops]
-        later = set()
-        for p in range(len(ops) - 1, -1, -1):
-            touched_after[p] = set(later)
-            later.add(touches(*ops[p]))
-        got, stepped = {}, set()
-        for p, (code, operand) in enumerate(ops):
-            if code == STEP:
-                stepped.add(operand)
-            elif (code == GET and operand.reuse is None and operand.src_name in stepped
-                  and operand.src_name not in touched_after[p]):
-                for j, vr in enumerate(operand.src_vr):
-                    got[(operand.src_name, operand.get_name, vr)] = (operand, j)
-        for s in self.samplers:
-            sources = [got.get((s.name, s.get_name, vr)) for vr in s.vr]
-            if None not in sources:
-                s.copy = sources
 
     # -- FMI calls --------------------------------------------------------------------------
     def _call(self, comp, t, fname, f, *args):
@@ -262,7 +207,7 @@ class FixedStepMaster:
 
     def _read(self, e, t, h=None):
         """The exchange's get: the source's outputs into its buffer (or, in the step loop, the same
-        values from the row recorded at t, see :meth:`_share_values`)."""
+        values from the row recorded at t, see :func:`~.schedule.share_values`)."""
         if e.reuse is not None and self._recorded is not None:
             row = self._recorded
             for j, column in enumerate(e.reuse):
@@ -470,22 +415,10 @@ class FixedStepMaster:
             if bar is not None:
                 bar.update(k + done - bar.n)
             if failure is not None:
-                self._compiled_failure(plan, failure, times, k + done)
+                raise plan.error(self, failure, times, k + done)
             k += done
         self.status = RunStatus.COMPLETED
         return self.status
-
-    def _compiled_failure(self, plan, failure, times, k):
-        """Raise the FmiCallError of a call that failed in the compiled loop at step k."""
-        name = plan.names[failure.component]
-        inst = self.instances[name]
-        call = plan.calls[failure.call] if failure.call >= 0 else self.step_calls[name][0]
-        if failure.status < 0:  # an FMI 3.0 doStep returned OK without completing its step
-            raise inst.error(call, 0, failure.t, inst.step_outcome(failure.t, self.step))
-        if failure.call >= 0 and failure.t == times[k + 1] and any(
-                s.get_name == call and s.name == name for s in self.samplers):
-            self.steps_done = k + 1  # the step was done; its values could not be read
-        raise inst.error(call, failure.status, failure.t)
 
     def free(self):
         """Terminate and free every instance (none after a fatal status); a later :meth:`run` starts

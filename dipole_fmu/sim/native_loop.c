@@ -51,7 +51,7 @@ static void set_element(void *buf, int elem, size_t v, double value) {
     else ((bool *)buf)[v] = value != 0.0;
 }
 
-/* the exchange's get, or the same values from the row recorded at t (see FixedStepMaster._share_values) */
+/* the exchange's get, or the same values from the row recorded at t (see schedule.py: share_values) */
 static int get_values(const Exchange *e, const double *recorded) {
     size_t v;
     if (!e->reuse) return e->get3 ? e->get3(e->src, e->src_vr, e->n, e->buf, e->n) : e->get(e->src, e->src_vr, e->n, e->buf);

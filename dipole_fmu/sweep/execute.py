@@ -20,19 +20,18 @@ Batches run in the order of their points.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 from ..runner import output_lock
-from ..errors import ResultWriteError
-from ..files import replaced_atomically, write_json
+from ..files import write_json
 from ..signals import on_signals
+from .cluster import dask_client
+from .folder import check_identity, digest, read_parts, sweep_identity, write_atomically, write_part
 from .points import SweepError, parse_axis
 from .run import OUTCOME_COLUMNS, SweepSpec, run_batch
 
@@ -64,237 +63,9 @@ def scenario_axes(scenario, texts):
     return [parse_axis(text, unit_of) for text in texts]
 
 
-def _digest(text):
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def sweep_identity(scenario, axes, samples, seed, spec, subset=None):
-    """What makes two sweeps the same: compared when a folder is reused (``subset``: the ids, in the
-    sweep they come from, of the points of a sweep over some of its points)."""
-    source = Path(scenario.path)  # a TOML or an SSP archive: its bytes
-    scenario_digest = hashlib.sha256(source.read_bytes()).hexdigest() if source.is_file() else _digest(str(source))
-    return {"scenario": {"name": scenario.name, "file_sha256": scenario_digest, "master": scenario.master,
-                         "step": scenario.step, "stop_time": scenario.stop_time,
-                         "parameters": {c.name: {k: v for k, v in sorted(c.start_values.items())}
-                                        for c in scenario.components}},
-            "grid": {"axes": [a.spec() for a in axes], "samples": samples, "seed": seed if samples else None,
-                     **({"subset_sha256": _digest(json.dumps(list(subset)))} if subset is not None else {})},
-            "fmus": dict(sorted(spec.digests.items())), "backend": scenario.backend,
-            "point_timeout_s": spec.timeout if math.isfinite(spec.timeout) else None}
-
-
-def check_identity(path, identity):
-    """Write ``sweep.json`` for a new sweep (or for a resumed one whose point time limit changed),
-    or refuse a folder holding a different one; returns the record found (None for a new sweep)."""
-    old = None
-    if path.exists():
-        try:
-            old = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise SweepError(f"{path}: not a sweep record ({' '.join(str(exc).split())}); choose another --out") \
-                from None
-        if not isinstance(old, dict):
-            raise SweepError(f"{path}: not a sweep record (it holds a JSON {type(old).__name__}, not an object); "
-                             "choose another --out")
-        changed = [key for key in ("scenario", "grid", "fmus", "backend") if old.get(key) != identity[key]]
-        if changed:
-            raise SweepError(f"{path}: this folder holds another sweep (its {', '.join(changed)} changed); "
-                             "choose another --out or remove the folder")
-        if old.get("point_timeout_s") == identity["point_timeout_s"]:
-            return old
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with replaced_atomically(path, "w", encoding="utf-8") as f:
-        json.dump(identity, f, indent=2)
-    return old
-
-
-def _schema(axes):
-    import pyarrow as pa
-    types = {"status": pa.string(), "converged": pa.bool_(), "branch_switches": pa.int64(), "steps": pa.int64(),
-             "message": pa.string()}
-    fields = [pa.field("id", pa.int64())] + [pa.field(a.name, pa.float64()) for a in axes]
-    return pa.schema(fields + [pa.field(c, types.get(c, pa.float64())) for c in OUTCOME_COLUMNS])
-
-
-def write_part(folder, axes, points, rows):
-    """The rows of finished points (``(id, row)``) as one Parquet file, named by their ids."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-    records = [{"id": pid, **points[pid], **row} for pid, row in rows]
-    table = pa.Table.from_pylist(records, schema=_schema(axes))
-    ids = [pid for pid, _ in rows]
-    _write(folder / f"part-{min(ids):08d}-{max(ids):08d}.parquet", lambda f: pq.write_table(table, f))
-
-
-def _write(path, write):
-    """``write(file)`` into ``path`` atomically; a failure (a full disk) names the file."""
-    try:
-        with replaced_atomically(path) as f:
-            write(f)
-    except OSError as exc:
-        raise ResultWriteError(f"{path}: cannot write: {exc.strerror or exc}") from None
-
-
-def read_parts(folder, total=None):
-    """Every row written so far, one per point id (the file written last wins): a pyarrow Table by
-    point id, or None.
-
-    With ``total`` (the sweep's number of points) a part that is not the sweep's (unreadable,
-    another schema, ids missing or outside 0 .. total - 1) raises SweepError naming the file."""
-    import pyarrow as pa
-    import pyarrow.compute  # noqa: F401 (pa.compute)
-    import pyarrow.parquet as pq
-    folder = Path(folder)
-    files = sorted(folder.glob("part-*.parquet"), key=lambda f: (f.stat().st_mtime_ns, f.name)) \
-        if folder.is_dir() else []
-    if not files:
-        return None
-    tables = []
-    for f in files:
-        try:
-            if not f.is_file():
-                raise ValueError("not a file")
-            table = pq.read_table(f)
-        except (OSError, ValueError, pa.ArrowException) as exc:
-            raise SweepError(f"{f}: not a part of this sweep ({' '.join(str(exc).split())[:200]}); remove it to "
-                             "compute its points again") from None
-        if tables and table.schema != tables[0].schema:
-            raise SweepError(f"{f}: not a part of this sweep (its columns differ from {files[0].name}'s); remove it "
-                             "to compute its points again")
-        ids = table.column("id") if "id" in table.column_names else None
-        if ids is None or not pa.types.is_integer(ids.type) or ids.null_count:
-            raise SweepError(f"{f}: not a part of this sweep (no whole-number point id in every row); remove it to "
-                             "compute its points again")
-        if total is not None and len(ids) and not (0 <= pa.compute.min(ids).as_py() and
-                                                   pa.compute.max(ids).as_py() < total):
-            raise SweepError(f"{f}: holds point ids outside this sweep's 0 .. {total - 1}; remove it to compute its "
-                             "points again")
-        tables.append(table)
-    table = pa.concat_tables(tables)
-    ids = table.column("id").to_pylist()
-    last = {pid: i for i, pid in enumerate(ids)}
-    return table.take(pa.array(sorted(last.values(), key=lambda i: ids[i])))  # by point id
-
-
 def _stopping(flag):
     """SIGINT and SIGTERM set ``flag["signal"]``: the client stops sending, keeps what is written."""
     return on_signals(lambda name: flag.__setitem__("signal", name))
-
-
-#: the protocols of a Dask scheduler address a sweep connects to (inproc is one process's own)
-SCHEDULER_PROTOCOLS = ("tcp", "tls", "ws", "wss", "ucx")
-
-
-def scheduler_target(scheduler):
-    """The keyword arguments of ``distributed.Client`` for ``--scheduler``: an address
-    (``tcp://host:port``) or a scheduler file (JSON with an ``address``); SweepError otherwise."""
-    from distributed.comm.addressing import parse_address, parse_host_port
-    text = str(scheduler)
-    where = f"--scheduler {text!r}"
-    path = Path(text)
-    if not text.strip():
-        raise SweepError("--scheduler: empty; give a scheduler's address (tcp://host:port) or its scheduler file")
-    if "://" in text:
-        protocol, _, location = text.partition("://")
-        if protocol not in SCHEDULER_PROTOCOLS:
-            raise SweepError(f"{where}: the protocol {protocol!r} is not one a sweep connects to "
-                             f"({', '.join(SCHEDULER_PROTOCOLS)})")
-        try:
-            parse_address(text)
-            parse_host_port(location)
-        except (ValueError, TypeError) as exc:
-            raise SweepError(f"{where}: not an address (tcp://host:port): {exc}") from None
-        return {"address": text}
-    if path.is_dir():
-        raise SweepError(f"{where}: is a directory, not a scheduler file")
-    if not path.is_file():
-        raise SweepError(f"{where}: no such scheduler file, and not an address (tcp://host:port)")
-    try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise SweepError(f"{where}: not a scheduler file (JSON with an address): {exc}") from None
-    address = info.get("address") if isinstance(info, dict) else None
-    if not isinstance(address, str) or "://" not in address:
-        raise SweepError(f"{where}: not a scheduler file (it has no \"address\": \"tcp://host:port\")")
-    return scheduler_target(address)
-
-
-def _end_local_workers(cluster):
-    """End a LocalCluster's worker processes at once (a point may run for minutes in C, and its
-    batch is computed again on resume): SIGKILL, then wait for them (1 s at most)."""
-    import psutil
-    processes = []
-    for nanny in list(cluster.workers.values()):
-        pid = getattr(getattr(getattr(nanny, "process", None), "process", None), "pid", None)
-        try:
-            if pid:
-                process = psutil.Process(pid)
-                processes += [process, *process.children(recursive=True)]
-        except psutil.Error:
-            pass
-    for process in processes:
-        try:
-            process.kill()
-        except psutil.Error:
-            pass
-    psutil.wait_procs(processes, timeout=1.0)
-
-
-@contextmanager
-def dask_client(workers=None, scheduler=None, retries=2, stop=None):
-    """A Dask client: on an existing scheduler (``ADDRESS`` or a scheduler file), else on a
-    LocalCluster of ``workers`` single-threaded worker processes. When ``stop`` (a dict) is set on
-    leaving, the local workers are ended at once instead of finishing their tasks."""
-    import dask
-    import logging
-    from distributed import Client, LocalCluster
-    # Dask logs a dying worker with tracebacks (the nanny's and the comms'); the sweep records the
-    # points it cost ("worker lost") and says how many: its own logging stays quiet
-    for name in list(logging.root.manager.loggerDict):
-        if name.split(".")[0] in ("distributed", "asyncio", "tornado"):
-            logging.getLogger(name).setLevel(logging.CRITICAL)
-    if scheduler is not None:
-        target = scheduler_target(scheduler)
-        try:
-            client = Client(timeout="20s", **target)
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            raise SweepError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(exc).split())}") from None
-        try:
-            yield client
-        finally:
-            client.close(timeout=2 if stop else None)
-        return
-    # a worker holds only the task it runs (saturation 1): when a point takes its process down, no
-    # other task on that worker is counted as involved in the death
-    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")  # the worker processes' logging too
-    # workers ended on a signal leave their semaphores to multiprocessing's resource tracker, which
-    # cleans them up at exit and warns: the tracker process, started with the workers, is quiet
-    warnings_before = os.environ.get("PYTHONWARNINGS")
-    os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [warnings_before,
-                                                           "ignore::UserWarning:multiprocessing.resource_tracker"]))
-    with dask.config.set({"distributed.scheduler.allowed-failures": retries, "distributed.worker.daemon": False,
-                          "distributed.scheduler.worker-saturation": 1.0}):
-        # (the scheduler's HTTP server on a free port: Dask's 8787 may be taken, and it warns then)
-        try:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0")
-        finally:
-            if warnings_before is None:
-                os.environ.pop("PYTHONWARNINGS", None)
-            else:
-                os.environ["PYTHONWARNINGS"] = warnings_before
-        client = Client(cluster)
-        try:
-            yield client
-        finally:
-            if stop:
-                _end_local_workers(cluster)
-            try:
-                client.close(timeout=1 if stop else None)
-                cluster.close(timeout=1 if stop else None)
-            except Exception:  # noqa: BLE001 (its workers are ended: what is left is Dask's own cleanup)
-                if not stop:
-                    raise
 
 
 #: times a batch is sent again after Dask cancelled it (not an error of its points: it gets no
@@ -368,7 +139,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
             if show:
                 from tqdm import tqdm
                 bar = tqdm(total=len(points), initial=len(done), unit="point", file=sys.stderr, mininterval=0.5)
-            token = _digest(json.dumps(identity, sort_keys=True))[:12]
+            token = digest(json.dumps(identity, sort_keys=True))[:12]
             # the spec as a task, not scattered data: a worker that dies with it does not lose it (the
             # scheduler computes it again); the workers get it once from each other
             specs = [client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}-0")]
@@ -437,9 +208,9 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
         if table is not None:
             import pyarrow.csv as pacsv
             import pyarrow.parquet as pq
-            _write(out_dir / "points.parquet", lambda f: pq.write_table(table, f))
+            write_atomically(out_dir / "points.parquet", lambda f: pq.write_table(table, f))
             if csv:
-                _write(out_dir / "points.csv", lambda f: pacsv.write_csv(table, f))
+                write_atomically(out_dir / "points.csv", lambda f: pacsv.write_csv(table, f))
         write_json(out_dir / "summary.json", summary)
         if after is not None and table is not None and not stop:
             after(table, summary)

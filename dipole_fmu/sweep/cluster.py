@@ -1,0 +1,126 @@
+"""The Dask cluster of a sweep: a local one of worker processes, or a running scheduler by its
+address; its workers ended (and their semaphores released) when the sweep ends or is stopped."""
+from __future__ import annotations
+
+import json
+import os
+from contextlib import contextmanager
+from pathlib import Path
+
+from .points import SweepError
+
+
+#: the protocols of a Dask scheduler address a sweep connects to (inproc is one process's own)
+SCHEDULER_PROTOCOLS = ("tcp", "tls", "ws", "wss", "ucx")
+
+
+def scheduler_target(scheduler):
+    """The keyword arguments of ``distributed.Client`` for ``--scheduler``: an address
+    (``tcp://host:port``) or a scheduler file (JSON with an ``address``); SweepError otherwise."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    text = str(scheduler)
+    where = f"--scheduler {text!r}"
+    path = Path(text)
+    if not text.strip():
+        raise SweepError("--scheduler: empty; give a scheduler's address (tcp://host:port) or its scheduler file")
+    if "://" in text:
+        protocol, _, location = text.partition("://")
+        if protocol not in SCHEDULER_PROTOCOLS:
+            raise SweepError(f"{where}: the protocol {protocol!r} is not one a sweep connects to "
+                             f"({', '.join(SCHEDULER_PROTOCOLS)})")
+        try:
+            parse_address(text)
+            parse_host_port(location)
+        except (ValueError, TypeError) as exc:
+            raise SweepError(f"{where}: not an address (tcp://host:port): {exc}") from None
+        return {"address": text}
+    if path.is_dir():
+        raise SweepError(f"{where}: is a directory, not a scheduler file")
+    if not path.is_file():
+        raise SweepError(f"{where}: no such scheduler file, and not an address (tcp://host:port)")
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise SweepError(f"{where}: not a scheduler file (JSON with an address): {exc}") from None
+    address = info.get("address") if isinstance(info, dict) else None
+    if not isinstance(address, str) or "://" not in address:
+        raise SweepError(f"{where}: not a scheduler file (it has no \"address\": \"tcp://host:port\")")
+    return scheduler_target(address)
+
+
+def _end_local_workers(cluster):
+    """End a LocalCluster's worker processes at once (a point may run for minutes in C, and its
+    batch is computed again on resume): SIGKILL, then wait for them (1 s at most)."""
+    import psutil
+    processes = []
+    for nanny in list(cluster.workers.values()):
+        pid = getattr(getattr(getattr(nanny, "process", None), "process", None), "pid", None)
+        try:
+            if pid:
+                process = psutil.Process(pid)
+                processes += [process, *process.children(recursive=True)]
+        except psutil.Error:
+            pass
+    for process in processes:
+        try:
+            process.kill()
+        except psutil.Error:
+            pass
+    psutil.wait_procs(processes, timeout=1.0)
+
+
+@contextmanager
+def dask_client(workers=None, scheduler=None, retries=2, stop=None):
+    """A Dask client: on an existing scheduler (``ADDRESS`` or a scheduler file), else on a
+    LocalCluster of ``workers`` single-threaded worker processes. When ``stop`` (a dict) is set on
+    leaving, the local workers are ended at once instead of finishing their tasks."""
+    import dask
+    import logging
+    from distributed import Client, LocalCluster
+    # Dask logs a dying worker with tracebacks (the nanny's and the comms'); the sweep records the
+    # points it cost ("worker lost") and says how many: its own logging stays quiet
+    for name in list(logging.root.manager.loggerDict):
+        if name.split(".")[0] in ("distributed", "asyncio", "tornado"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+    if scheduler is not None:
+        target = scheduler_target(scheduler)
+        try:
+            client = Client(timeout="20s", **target)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise SweepError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(exc).split())}") from None
+        try:
+            yield client
+        finally:
+            client.close(timeout=2 if stop else None)
+        return
+    # a worker holds only the task it runs (saturation 1): when a point takes its process down, no
+    # other task on that worker is counted as involved in the death
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")  # the worker processes' logging too
+    # workers ended on a signal leave their semaphores to multiprocessing's resource tracker, which
+    # cleans them up at exit and warns: the tracker process, started with the workers, is quiet
+    warnings_before = os.environ.get("PYTHONWARNINGS")
+    os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [warnings_before,
+                                                           "ignore::UserWarning:multiprocessing.resource_tracker"]))
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries, "distributed.worker.daemon": False,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        # (the scheduler's HTTP server on a free port: Dask's 8787 may be taken, and it warns then)
+        try:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0")
+        finally:
+            if warnings_before is None:
+                os.environ.pop("PYTHONWARNINGS", None)
+            else:
+                os.environ["PYTHONWARNINGS"] = warnings_before
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            if stop:
+                _end_local_workers(cluster)
+            try:
+                client.close(timeout=1 if stop else None)
+                cluster.close(timeout=1 if stop else None)
+            except Exception:  # noqa: BLE001 (its workers are ended: what is left is Dask's own cleanup)
+                if not stop:
+                    raise

@@ -1,0 +1,126 @@
+"""The files of a sweep's output folder: ``sweep.json`` (what the sweep is: a folder holding another
+sweep is refused, naming what changed) and ``points/part-<first>-<last>.parquet`` (the rows of the
+finished points, each file written beside and renamed into place), read back by point id."""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+from ..errors import ResultWriteError
+from ..files import replaced_atomically
+from .points import SweepError
+from .run import OUTCOME_COLUMNS
+
+
+def digest(text):
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def sweep_identity(scenario, axes, samples, seed, spec, subset=None):
+    """What makes two sweeps the same: compared when a folder is reused (``subset``: the ids, in the
+    sweep they come from, of the points of a sweep over some of its points)."""
+    source = Path(scenario.path)  # a TOML or an SSP archive: its bytes
+    scenario_digest = hashlib.sha256(source.read_bytes()).hexdigest() if source.is_file() else digest(str(source))
+    return {"scenario": {"name": scenario.name, "file_sha256": scenario_digest, "master": scenario.master,
+                         "step": scenario.step, "stop_time": scenario.stop_time,
+                         "parameters": {c.name: {k: v for k, v in sorted(c.start_values.items())}
+                                        for c in scenario.components}},
+            "grid": {"axes": [a.spec() for a in axes], "samples": samples, "seed": seed if samples else None,
+                     **({"subset_sha256": digest(json.dumps(list(subset)))} if subset is not None else {})},
+            "fmus": dict(sorted(spec.digests.items())), "backend": scenario.backend,
+            "point_timeout_s": spec.timeout if math.isfinite(spec.timeout) else None}
+
+
+def check_identity(path, identity):
+    """Write ``sweep.json`` for a new sweep (or for a resumed one whose point time limit changed),
+    or refuse a folder holding a different one; returns the record found (None for a new sweep)."""
+    old = None
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise SweepError(f"{path}: not a sweep record ({' '.join(str(exc).split())}); choose another --out") \
+                from None
+        if not isinstance(old, dict):
+            raise SweepError(f"{path}: not a sweep record (it holds a JSON {type(old).__name__}, not an object); "
+                             "choose another --out")
+        changed = [key for key in ("scenario", "grid", "fmus", "backend") if old.get(key) != identity[key]]
+        if changed:
+            raise SweepError(f"{path}: this folder holds another sweep (its {', '.join(changed)} changed); "
+                             "choose another --out or remove the folder")
+        if old.get("point_timeout_s") == identity["point_timeout_s"]:
+            return old
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with replaced_atomically(path, "w", encoding="utf-8") as f:
+        json.dump(identity, f, indent=2)
+    return old
+
+
+def _schema(axes):
+    import pyarrow as pa
+    types = {"status": pa.string(), "converged": pa.bool_(), "branch_switches": pa.int64(), "steps": pa.int64(),
+             "message": pa.string()}
+    fields = [pa.field("id", pa.int64())] + [pa.field(a.name, pa.float64()) for a in axes]
+    return pa.schema(fields + [pa.field(c, types.get(c, pa.float64())) for c in OUTCOME_COLUMNS])
+
+
+def write_part(folder, axes, points, rows):
+    """The rows of finished points (``(id, row)``) as one Parquet file, named by their ids."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    records = [{"id": pid, **points[pid], **row} for pid, row in rows]
+    table = pa.Table.from_pylist(records, schema=_schema(axes))
+    ids = [pid for pid, _ in rows]
+    write_atomically(folder / f"part-{min(ids):08d}-{max(ids):08d}.parquet", lambda f: pq.write_table(table, f))
+
+
+def write_atomically(path, write):
+    """``write(file)`` into ``path`` atomically; a failure (a full disk) names the file."""
+    try:
+        with replaced_atomically(path) as f:
+            write(f)
+    except OSError as exc:
+        raise ResultWriteError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+def read_parts(folder, total=None):
+    """Every row written so far, one per point id (the file written last wins): a pyarrow Table by
+    point id, or None.
+
+    With ``total`` (the sweep's number of points) a part that is not the sweep's (unreadable,
+    another schema, ids missing or outside 0 .. total - 1) raises SweepError naming the file."""
+    import pyarrow as pa
+    import pyarrow.compute  # noqa: F401 (pa.compute)
+    import pyarrow.parquet as pq
+    folder = Path(folder)
+    files = sorted(folder.glob("part-*.parquet"), key=lambda f: (f.stat().st_mtime_ns, f.name)) \
+        if folder.is_dir() else []
+    if not files:
+        return None
+    tables = []
+    for f in files:
+        try:
+            if not f.is_file():
+                raise ValueError("not a file")
+            table = pq.read_table(f)
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            raise SweepError(f"{f}: not a part of this sweep ({' '.join(str(exc).split())[:200]}); remove it to "
+                             "compute its points again") from None
+        if tables and table.schema != tables[0].schema:
+            raise SweepError(f"{f}: not a part of this sweep (its columns differ from {files[0].name}'s); remove it "
+                             "to compute its points again")
+        ids = table.column("id") if "id" in table.column_names else None
+        if ids is None or not pa.types.is_integer(ids.type) or ids.null_count:
+            raise SweepError(f"{f}: not a part of this sweep (no whole-number point id in every row); remove it to "
+                             "compute its points again")
+        if total is not None and len(ids) and not (0 <= pa.compute.min(ids).as_py() and
+                                                   pa.compute.max(ids).as_py() < total):
+            raise SweepError(f"{f}: holds point ids outside this sweep's 0 .. {total - 1}; remove it to compute its "
+                             "points again")
+        tables.append(table)
+    table = pa.concat_tables(tables)
+    ids = table.column("id").to_pylist()
+    last = {pid: i for i, pid in enumerate(ids)}
+    return table.take(pa.array(sorted(last.values(), key=lambda i: ids[i])))  # by point id
