@@ -14,8 +14,10 @@ exit code   what failed
 130         an interrupt (Ctrl-C, SIGTERM): not an error class, see :mod:`dipole_fmu.signals`
 ==========  =====================================================================================
 
-The model's own parameter error (:class:`dipole_fmu.core.problems.ParameterError`) stays in the core
-package: the Python FMUs carry ``core/`` and nothing else of the package.
+Besides those, :class:`NotCompilable` (no failure: the Python loop runs instead) and
+:class:`CosimAssertionError` (an ``AssertionError`` of the testing API). The model's own parameter
+error (:class:`dipole_fmu.core.problems.ParameterError`) stays in the core package: the Python FMUs
+carry ``core/`` and ``fmu/`` and nothing else of the package.
 """
 from __future__ import annotations
 
@@ -95,6 +97,16 @@ class ModelDescriptionError(BuildError):
 
 class OMSimulatorError(DipoleError):
     """OMSimulator failed or warned; the message holds what it printed."""
+
+
+class NotCompilable(Exception):
+    """The system has a value type the compiled loop does not exchange (not a failure: the Python
+    loop runs it, unless the compiled one was asked for)."""
+
+
+class CosimAssertionError(AssertionError):
+    """A co-simulation result is not what the test asked for (:mod:`dipole_fmu.testing`); the message
+    says why. An AssertionError, as pytest reports one."""
 
 
 def _fmi_call_error():

@@ -1,5 +1,7 @@
 """The FMUs through fmpy's FMU2Slave and FMU3Slave: equal to the library, exact plants, isolation, state."""
 import math
+import os
+from pathlib import Path
 
 import pytest
 from fmpy.fmi1 import FMICallException
@@ -310,3 +312,44 @@ def test_the_python_fmu_takes_every_form_of_a_resource_uri(fmu_dir, tmp_path, fo
     fmu.freeInstance()
     shutil.rmtree(folder)
 
+
+
+def test_a_host_without_callbacks_gets_an_instance_or_a_null_never_a_crash(fmu_of_each_kind):
+    # FMI 2.0 requires the callbacks and FMI 3.0 allows no logger: the native FMUs run without
+    # either (they allocate with the C library and log to no one); the pythonfmu FMU 2.0 needs the
+    # callbacks to hand pythonfmu, and refuses the instance (NULL) instead of calling through NULL
+    from dipole_fmu.sim.loaded import load_fmu
+    path = fmu_of_each_kind("UnicyclePlant")
+    loaded = load_fmu(path)
+    md = loaded.model_description
+    fmi3, native = md.fmiVersion.startswith("3"), "/native/" in str(path)
+    if fmi3:
+        from fmpy.fmi3 import FMU3Slave, fmi3InstanceEnvironment, fmi3IntermediateUpdateCallback, \
+            fmi3LogMessageCallback
+        fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=loaded.unzip_dir,
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p",
+                        libraryPath=loaded.library_path)
+        resources = os.path.join(loaded.unzip_dir, "resources") + os.sep
+        fmu.component = fmu.fmi3InstantiateCoSimulation(b"p", md.instantiationToken.encode(), resources.encode(),
+                                                        False, False, False, False, None, 0, fmi3InstanceEnvironment(),
+                                                        fmi3LogMessageCallback(), fmi3IntermediateUpdateCallback())
+    else:
+        from fmpy.fmi2 import FMU2Slave, fmi2CoSimulation
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=loaded.unzip_dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="p", libraryPath=loaded.library_path)
+        uri = Path(loaded.unzip_dir, "resources").as_uri()
+        fmu.component = fmu.fmi2Instantiate(b"p", fmi2CoSimulation, md.guid.encode(), uri.encode(), None, False, False)
+    if not fmi3 and not native:
+        assert not fmu.component
+        return
+    assert fmu.component
+    if not fmi3:
+        fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.doStep(0.0, 0.1)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    with pytest.raises(FMICallException):  # a refusal still returns its status, logged to no one
+        (fmu.setFloat64 if fmi3 else fmu.setReal)([vr["u1"]], [math.nan])
+    fmu.terminate()
+    fmu.freeInstance()

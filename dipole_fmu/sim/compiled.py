@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..compiler import find_c_compiler
+from ..errors import NotCompilable
 from .schedule import GET, SET, STEP
 from .statistics import as_rows
 
@@ -104,10 +105,6 @@ def _ctypes_struct(name):
 
 
 Exchange, Sampler, Stepper, Operation, Plan, Failure = (_ctypes_struct(n) for n in STRUCTS)
-
-
-class NotCompilable(Exception):
-    """The system has a value type the compiled loop does not exchange (the Python loop runs it)."""
 
 
 def element(kind):

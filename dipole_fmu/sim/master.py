@@ -34,7 +34,7 @@ import sys
 import time
 from collections import defaultdict
 
-from ..errors import FmiCallError, SystemDefinitionError
+from ..errors import FmiCallError, NotCompilable, SystemDefinitionError
 from .exchange import Exchange, Sampler
 from .schedule import GET, SET, STEP, check_schedule, share_values
 from .instance import FmuInstance
@@ -366,7 +366,7 @@ class FixedStepMaster:
     def _compiled_plan(self, times, n_columns):
         """The compiled loop's plan, or None where the system has a type it does not exchange (then the
         Python loop runs, unless the compiled one was asked for)."""
-        from .compiled import CompiledPlan, NotCompilable
+        from .compiled import CompiledPlan
         largest = max(self.MIN_CHUNK, min(self.MAX_CHUNK, self.CHUNK_VALUES // max(n_columns, 1)))
         try:
             return CompiledPlan(self, times, largest)

@@ -11,10 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-
-class CosimAssertionError(AssertionError):
-    """A co-simulation result is not what the test asked for; the message says why."""
+from ..errors import CosimAssertionError
 
 
 @dataclass
