@@ -15,7 +15,6 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
-#include <pthread.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -46,7 +45,6 @@ typedef struct {
 } Shim;
 
 static void *lib = NULL;
-static pthread_mutex_t shim_load_lock = PTHREAD_MUTEX_INITIALIZER;
 static char lib_error[1024] = "";
 
 /* the FMI 3.0 functions of the inner binary the shim calls, listed once */
@@ -79,15 +77,8 @@ static const char *load_inner_locked(void) {
     return NULL;
 }
 
-/* the inner binary, loaded at the first instantiation; two hosts' threads instantiating at once
-   load it once (the lock), and a load that failed midway leaves nothing half set */
-static const char *load_inner(void) {
-    const char *err;
-    pthread_mutex_lock(&shim_load_lock);
-    err = load_inner_locked();
-    pthread_mutex_unlock(&shim_load_lock);
-    return err;
-}
+/* the inner binary, loaded at the first instantiation */
+static const char *load_inner(void) { return shim_load_once(load_inner_locked); }
 
 static const char *CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
                                    "logStatusFatal"};

@@ -18,11 +18,23 @@
 #ifndef DIPOLE_SHIM_CORE_H
 #define DIPOLE_SHIM_CORE_H
 
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+/* load(), the inner binary's load, once and under a lock: two hosts' threads instantiating at once
+   load it once (load leaves nothing half set when it fails) */
+static const char *shim_load_once(const char *(*load)(void)) {
+    static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
+    const char *err;
+    pthread_mutex_lock(&lock);
+    err = load();
+    pthread_mutex_unlock(&lock);
+    return err;
+}
 
 /* the resources folder of a resource location, decoded, without a trailing separator; returns 0 if
    it does not fit. A URI is file:///path, file://localhost/path or file:/path (RFC 8089's forms; FMI

@@ -154,24 +154,27 @@ class FmuInstance:
         return (vr, n, buf)
 
     # -- the FMU state (fmpy's names differ: FMUstate, FMUState) -----------------------------
+    #: fmpy's names of the FMU-state calls: get, set, free, serialize, deserialize
+    state_calls = ("getFMUstate", "setFMUstate", "freeFMUstate", "serializeFMUstate", "deSerializeFMUstate")
+
     def get_state(self):
         """A new FMU state of the instance (fmi2GetFMUstate / fmi3GetFMUState)."""
-        return self.fmu.getFMUstate()
+        return getattr(self.fmu, self.state_calls[0])()
 
     def set_state(self, state):
         """Restore an FMU state; an error raises FMICallException."""
-        return self.fmu.setFMUstate(state)
+        return getattr(self.fmu, self.state_calls[1])(state)
 
     def free_state(self, state):
-        return self.fmu.freeFMUstate(state)
+        return getattr(self.fmu, self.state_calls[2])(state)
 
     def serialize_state(self, state):
         """The bytes of an FMU state."""
-        return bytes(self.fmu.serializeFMUstate(state))
+        return bytes(getattr(self.fmu, self.state_calls[3])(state))
 
     def deserialize_state(self, data):
         """An FMU state from bytes of :meth:`serialize_state`."""
-        return self.fmu.deSerializeFMUstate(data)
+        return getattr(self.fmu, self.state_calls[4])(data)
 
     # -- messages and variables ---------------------------------------------------------------
     def _log(self, status, category, message):
@@ -314,6 +317,7 @@ class Fmi3Instance(FmuInstance):
 
     fmi_version = 3
     prefix = "fmi3"
+    state_calls = ("getFMUState", "setFMUState", "freeFMUState", "serializeFMUState", "deserializeFMUState")
 
     def _instantiate(self, loaded, logging_on):
         # FMU3Slave passes no instance environment; each instance has its own logger callback
@@ -355,18 +359,3 @@ class Fmi3Instance(FmuInstance):
     def value_args(self, vr, n, buf):
         """FMI 3.0's gets and sets take the count of values once more."""
         return (vr, n, buf, n)
-
-    def get_state(self):
-        return self.fmu.getFMUState()
-
-    def set_state(self, state):
-        return self.fmu.setFMUState(state)
-
-    def free_state(self, state):
-        return self.fmu.freeFMUState(state)
-
-    def serialize_state(self, state):
-        return bytes(self.fmu.serializeFMUState(state))
-
-    def deserialize_state(self, data):
-        return self.fmu.deserializeFMUState(data)
