@@ -81,6 +81,8 @@ class FmuInstance:
 
     fmi_version = 0
     prefix = ""
+    #: doStep reports whether it completed its step besides its status (:meth:`step_outcome`)
+    step_has_outcome = False
 
     def __new__(cls, fmu_path, instance_name, logging_on=True):
         if cls is FmuInstance:
@@ -317,6 +319,7 @@ class Fmi3Instance(FmuInstance):
 
     fmi_version = 3
     prefix = "fmi3"
+    step_has_outcome = True
     state_calls = ("getFMUState", "setFMUState", "freeFMUState", "serializeFMUState", "deserializeFMUState")
 
     def _instantiate(self, loaded, logging_on):

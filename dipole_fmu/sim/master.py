@@ -179,7 +179,7 @@ class FixedStepMaster:
         for name in self.order:
             fname, f, after = self.instances[name].step_call()
             self.step_calls[name] = (fname, f, self.instances[name].fmu.component, after)
-        self._checks_outcome = {name for name in self.order if self.instances[name].fmi_version == 3}
+        self._checks_outcome = {name for name in self.order if self.instances[name].step_has_outcome}
         self.exchanges_into = {name: self._exchanges(name) for name in self.order}
         self.all_exchanges = [e for name in self.order for e in self.exchanges_into[name]]
         self.operations = list(self.schedule(list(self.order), self.exchanges_into))
