@@ -63,3 +63,13 @@ def test_the_import_graph_has_no_cycle_and_the_layers_point_one_way():
     graphlib.TopologicalSorter(packages).prepare()
     for layer, allowed in LAYERS.items():
         assert packages[layer] <= allowed, (layer, packages[layer] - allowed)
+
+
+def test_no_module_imports_another_modules_private_names():
+    modules = _modules()
+    found = []
+    for name, path in modules.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("dipole_fmu")):
+                found += [f"{name}: {a.name}" for a in node.names if a.name.startswith("_") and a.name != "__version__"]
+    assert found == []
