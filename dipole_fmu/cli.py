@@ -52,16 +52,16 @@ def make_parser():
     parser = OneLineParser(
         prog="dipole-fmu",
         description="Dipole-like vector field controllers and nonholonomic plants as FMI 2.0 and 3.0 FMUs.")
-    from .packaging.backends import BACKENDS, FMUS_BY_NAME
+    from .packaging.backends import BACKENDS, DEFAULT_BACKEND, FMUS_BY_NAME
     from .packaging.platforms import FMI3_PLATFORMS, PLATFORMS
     from .sweep.points import MAX_POINTS
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
 
     def backend_option(p, what):
-        p.add_argument("--backend", choices=BACKENDS, default=None if what else "python",
-                       help=what or "python: pythonfmu FMUs, embedding CPython (default); native: C, no Python "
-                                    "inside (into <out>/native/)")
+        p.add_argument("--backend", choices=BACKENDS, default=None if what else DEFAULT_BACKEND,
+                       help=what or "native: C, no Python inside (default; into <out>/native/); python: pythonfmu "
+                                    "FMUs, embedding CPython")
     def fmi_option(p, default):
         p.add_argument("--fmi", type=int, choices=[2, 3], default=default,
                        help="the FMI version of the built-in FMUs: 2 or 3 (FMI 3.0 FMUs go into <fmu dir>/fmi3/)"
@@ -143,7 +143,8 @@ def make_parser():
                         "to tell the slower than the stop time from those that do not converge (default 10; "
                         "1: no second run)")
     fmu_options(w)
-    backend_option(w, "the backend of the built-in FMUs (default: native where a C compiler is, else python)")
+    backend_option(w, "the backend of the built-in FMUs, instead of the scenario's simulation.backend "
+                      f"(default {DEFAULT_BACKEND})")
     fmi_option(w, None)
     w.set_defaults(func=sweep_command)
     x = sub.add_parser("cross-check", help="write the FMI Cross-Check tree of the built FMUs (inputs, references, "
@@ -154,7 +155,8 @@ def make_parser():
     x.add_argument("--fmu", type=Path, dest="check_fmu",
                    help="with --check: the FMU to check (default: the folder's own)")
     x.add_argument("--backend", choices=BACKENDS, action="append",
-                   help="only this backend's FMUs (repeatable; default both)")
+                   help=f"this backend's FMUs (repeatable: --backend native --backend python for both; default "
+                        f"{DEFAULT_BACKEND})")
     x.add_argument("--fmi", type=int, choices=[2, 3], action="append",
                    help="only this FMI version's FMUs (repeatable; default both)")
     x.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,

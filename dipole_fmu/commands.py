@@ -96,13 +96,11 @@ def run_command(args):
 
 def sweep_command(args):
     from .packaging.backends import BuiltinFmus
-    from .compiler import find_c_compiler
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
     from .sweep.execute import run_sweep, scenario_axes
     from .sweep.points import sweep_points
 
-    # the fastest backend that can be built here (the native FMUs need a C compiler)
-    backend = args.backend or ("native" if find_c_compiler() else "python")
+    backend = args.backend  # (None: the scenario's simulation.backend, native by default)
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
     fmus = BuiltinFmus(args.fmu_dir)
     if args.versus:
@@ -129,7 +127,8 @@ def sweep_command(args):
                     print(f"{axis.name}: a full turn, {axis.count} values without repeating its end")
         label = f" ({rule})" if rule else ""
         host = f"scheduler {args.scheduler}" if args.scheduler else f"{args.workers or os.cpu_count()} local workers"
-        print(f"sweep of {scenario.name}{label}: {len(points)} points on {host}, backend {backend}, into {where}")
+        print(f"sweep of {scenario.name}{label}: {len(points)} points on {host}, backend {scenario.backend}, "
+              f"into {where}")
 
         def figures(table, summary, scenario=scenario, axes=axes, where=where):
             try:
@@ -249,7 +248,7 @@ def check_figure_path(path, option):
 
 
 def cross_check_command(args):
-    from .packaging.backends import BuiltinFmus
+    from .packaging.backends import DEFAULT_BACKEND, BuiltinFmus
     from .testing.crosscheck import check_folder, model_folders, write_tree
 
     if args.check:
@@ -259,7 +258,7 @@ def cross_check_command(args):
     else:
         if args.check_fmu:
             raise UsageError("--fmu: give it with --check (the FMU to check against one model folder)")
-        write_tree(args.dir, BuiltinFmus(args.fmu_dir), args.backend or ("native", "python"), args.fmi or (2, 3),
+        write_tree(args.dir, BuiltinFmus(args.fmu_dir), args.backend or (DEFAULT_BACKEND,), args.fmi or (2, 3),
                    report=print)
         from .packaging.platforms import HOST_PLATFORM
         here = set(HOST_PLATFORM.values())

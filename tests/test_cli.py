@@ -11,11 +11,12 @@ def _cli(*args, cwd=None):
 
 
 def test_build_writes_valid_fmus(tmp_path):
-    r = _cli("build", "--out", str(tmp_path / "fmus"), "--fmu", "BrockettPlant", "--fmu", "UnicyclePlant")
+    r = _cli("build", "--out", str(tmp_path / "fmus"), "--fmu", "BrockettPlant", "--fmu", "UnicyclePlant",
+             "--platforms", "linux64")
     assert r.returncode == 0, r.stderr
-    built = sorted(p.name for p in (tmp_path / "fmus").iterdir())
-    assert built == ["BrockettPlant.fmu", "UnicyclePlant.fmu"]
-    assert all(validate_fmu(str(p)) == [] for p in (tmp_path / "fmus").iterdir())
+    built = sorted(p.relative_to(tmp_path / "fmus").as_posix() for p in (tmp_path / "fmus").rglob("*.fmu"))
+    assert built == ["native/BrockettPlant.fmu", "native/UnicyclePlant.fmu"]  # (native: the default backend)
+    assert all(validate_fmu(str(p)) == [] for p in (tmp_path / "fmus").rglob("*.fmu"))
 
 
 def test_build_native_writes_valid_fmus_into_native(tmp_path):

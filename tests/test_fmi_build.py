@@ -142,7 +142,7 @@ def test_bundle_and_script_module_are_content_addressed(fmu):
         assert z.read("resources/slavemodule.txt").decode().strip() == module
     assert any(n.startswith(f"resources/{bundle_name(digest)}/") for n in names)
     assert "dipole_fmu" not in script and f"from {bundle_name(digest)}.fmu import models, slave" in script
-    assert not is_stale("UnicyclePlant", fmu("UnicyclePlant"))
+    assert not is_stale("UnicyclePlant", fmu("UnicyclePlant"), "python")
 
 
 def test_readme_documents_every_variable_with_its_unit():

@@ -28,8 +28,8 @@ HERE = Path(__file__).parent
 
 
 @pytest.fixture(scope="module", params=["fig3_unicycle", "fig7_brockett"])
-def scenario(fmu_dir, request):
-    return load_scenario(find_scenario(request.param), fmu_dir)
+def scenario(fmu_dir, request):  # (the pythonfmu FMUs: what C hosts need an environment for)
+    return load_scenario(find_scenario(request.param), fmu_dir, backend="python")
 
 
 def law_at(scenario, state):

@@ -284,7 +284,7 @@ def test_disk_full_ends_the_csv_on_a_whole_row_and_says_which_file(fmu_dir, tmp_
     assert r.returncode == 4 and r.stderr.count("\n") == 1, r.stderr
     assert f"{out / 'results.csv'}: cannot write after t = " in r.stderr
     text = (out / "results.csv").read_text()
-    assert text.endswith("\n") and 1_000_000 < len(text) <= 1_500_000
+    assert text.endswith("\n") and 500_000 < len(text) <= 1_500_000  # (the blocks follow the loop's speed)
     widths = {len(line.split(",")) for line in text.splitlines()}
     assert widths == {13}  # time and 12 variables on every line, the last one whole
     summary = json.loads((out / "summary.json").read_text())

@@ -129,11 +129,11 @@ def test_export_onto_one_of_its_own_fmus_is_refused(fmu_dir, tmp_path):
     import shutil
     fmus = tmp_path / "fmus"
     shutil.copytree(fmu_dir, fmus)
-    before = (fmus / "UnicyclePlant.fmu").read_bytes()
-    r = _cli("export-ssp", "fig3_unicycle", "-o", str(fmus / "UnicyclePlant.fmu"), "--fmu-dir", str(fmus),
-             cwd=tmp_path)
+    own = fmus / "native" / "UnicyclePlant.fmu"  # (native: the default backend)
+    before = own.read_bytes()
+    r = _cli("export-ssp", "fig3_unicycle", "-o", str(own), "--fmu-dir", str(fmus), cwd=tmp_path)
     assert r.returncode == 2 and "is the FMU of component plant" in r.stderr, r.stderr
-    assert (fmus / "UnicyclePlant.fmu").read_bytes() == before
+    assert own.read_bytes() == before
     assert sorted(p.name for p in fmus.iterdir()) == sorted(p.name for p in fmu_dir.iterdir())
 
 

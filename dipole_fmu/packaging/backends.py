@@ -25,7 +25,9 @@ from .platforms import HOST_PLATFORM
 from .pythonfmu import build_fmu, source_digest
 
 BACKENDS = ("python", "native")
-DEFAULT_BACKEND = "python"
+#: the backend every command, the library entry points and the pytest plugin use unless told
+#: otherwise: C, no Python inside (both backends compile C: the python one its status shim)
+DEFAULT_BACKEND = "native"
 
 
 def check_fmi_version(fmi):

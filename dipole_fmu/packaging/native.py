@@ -278,7 +278,7 @@ def build_native_fmu(model_name, out_dir, platforms=None, report=None, fmi=2):
     model_guid = guid(digest)
     out_dir = Path(out_dir)
     written = []
-    with tempfile.TemporaryDirectory(prefix="dipole_fmu_native_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="dipole_fmu_build_native_") as tmp:
         sources = Path(tmp) / "sources"
         c_files = stage_sources(model_name, sources, model_guid, fmi)
         binaries = {}
