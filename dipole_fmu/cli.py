@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from .commands import (DEFAULT_FMU_DIR, build_command, compare_command, cross_check_command, export_ssp_command,
-                       native_env_command, run_command, sweep_command)
+                       list_command, native_env_command, run_command, sweep_command)
 from .errors import DipoleError, UsageError
 
 class OneLineParser(argparse.ArgumentParser):
@@ -84,6 +84,7 @@ def make_parser():
                    help="native: build for these platforms only (FMI 2.0: " + ", ".join(PLATFORMS) + "; FMI 3.0: "
                         + ", ".join(FMI3_PLATFORMS) + "); default: every platform whose toolchain is here (the "
                         "build says which it skipped and why)")
+    b.add_argument("--force", action="store_true", help="build even the FMUs that are up to date")
     b.set_defaults(func=build_command)
     r = sub.add_parser("run", help="co-simulate a scenario (default: the paper's Fig. 3 unicycle run)")
     r.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")
@@ -100,6 +101,7 @@ def make_parser():
     r.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter or start value (repeatable)")
     r.add_argument("--out", type=Path, help="output directory (default out/<scenario name>)")
+    r.add_argument("--no-figures", action="store_true", help="write no figures (results and summary only)")
     r.add_argument("--reference", action="store_true",
                    help="integrate the continuous-time closed loop (solve_ivp), overlay it on the figures "
                         "and add the largest deviation from it to the summary")
@@ -184,6 +186,8 @@ def make_parser():
     e.set_defaults(func=export_ssp_command)
     n = sub.add_parser("native-env", help="print the environment a non-Python FMI host needs for our FMUs")
     n.set_defaults(func=native_env_command)
+    ls = sub.add_parser("list", help="list the shipped scenarios and the built-in models")
+    ls.set_defaults(func=list_command)
     return parser
 
 
@@ -252,8 +256,42 @@ def exit_without_finalization(code):
     os._exit(code)
 
 
+class _ClosedPipeTolerant:
+    """stdout that goes quiet once its reader is gone (``dipole-fmu run | head -1``): the command goes
+    on and ends with its own status, what it prints after that goes nowhere."""
+
+    def __init__(self, stream):
+        self._stream, self.closed_pipe = stream, False
+
+    def write(self, text):
+        if not self.closed_pipe:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._close()
+        return len(text)
+
+    def flush(self):
+        if not self.closed_pipe:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._close()
+
+    def _close(self):
+        self.closed_pipe = True
+        try:  # no later flush of the dead pipe (Python's own at exit would say "Broken pipe")
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+        except (OSError, ValueError):
+            pass
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def console_main():
     """The ``dipole-fmu`` console script: :func:`main`, then exit without finalization."""
+    sys.stdout = _ClosedPipeTolerant(sys.stdout)
     exit_without_finalization(main())
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from pathlib import Path
 
 from .errors import UsageError
@@ -12,8 +13,13 @@ from .errors import UsageError
 DEFAULT_FMU_DIR = Path("out") / "fmus"
 
 
+def say(line):
+    """A line about what the command does besides its work (a first use's build), on stderr."""
+    print(f"dipole-fmu: {line}", file=sys.stderr)
+
+
 def build_command(args):
-    from .packaging.backends import build_all
+    from .packaging.backends import backend_dir, build_all
 
     from .packaging.platforms import PLATFORMS_BY_FMI
 
@@ -23,7 +29,22 @@ def build_command(args):
     for name in args.platforms or ():
         if name not in known:
             raise UsageError(f"--platforms: {name} is no FMI {args.fmi}.0 platform; choose from {', '.join(known)}")
-    build_all(args.out, args.fmu or None, args.backend, args.platforms, report=print, fmi=args.fmi)
+    started = time.perf_counter()
+    lines = []
+
+    def report(line):
+        lines.append(line)
+        if not line.startswith("up to date"):
+            print(line)
+    written = build_all(args.out, args.fmu or None, args.backend, args.platforms, report=report, fmi=args.fmi,
+                        force=args.force)
+    fresh = sum(line.startswith("up to date") for line in lines)
+    if not written:
+        print(f"up to date: {fresh} {args.backend} FMI {args.fmi}.0 FMU{'s' if fresh != 1 else ''} in "
+              f"{backend_dir(args.out, args.backend, args.fmi)} (--force rebuilds them)")
+    else:
+        print(f"built {len(written)} FMU{'s' if len(written) != 1 else ''} in {time.perf_counter() - started:.1f} s"
+              + (f"; {fresh} up to date" if fresh else ""))
     return 0
 
 
@@ -64,13 +85,14 @@ def run_command(args):
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
 
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
-    scenario = load_scenario(path, BuiltinFmus(args.fmu_dir), check_parameters=False,  # checked with the overrides
+    scenario = load_scenario(path, BuiltinFmus(args.fmu_dir, report=say), check_parameters=False,  # checked with the overrides
                              allow_external_fmus=args.allow_external_fmus,
                              simulation_defaults={"step": args.step, "stop_time": args.stop_time},
                              backend=args.backend, fmi=args.fmi)
     scenario = scenario.with_overrides(args.master, args.step, args.stop_time, args.set or (), args.output_interval,
                                        args.format)
     out = args.out or Path("out") / scenario.name
+
     def figures(result):  # written while the output folder is still locked
         try:
             from .analysis.plots import plot_run
@@ -78,7 +100,7 @@ def run_command(args):
         except Exception as exc:  # results and summary are already on disk; say why figures are missing
             print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
     try:
-        result = run_scenario(scenario, out, reference=args.reference, after=figures)
+        result = run_scenario(scenario, out, reference=args.reference, after=None if args.no_figures else figures)
     except SystemDefinitionError as exc:  # an algebraic loop, found when the FMUs are instantiated
         raise UsageError(f"{path}: {exc}") from None
     summary = result.summary
@@ -102,7 +124,7 @@ def sweep_command(args):
 
     backend = args.backend  # (None: the scenario's simulation.backend, native by default)
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
-    fmus = BuiltinFmus(args.fmu_dir)
+    fmus = BuiltinFmus(args.fmu_dir, report=say)
     if args.versus:
         from .sweep.versus import versus_scenarios
         if args.fmi is not None:
@@ -183,7 +205,7 @@ def export_ssp_command(args):
     from .scenario import find_scenario, load_scenario
     from .scenario.ssp_export import export_ssp
 
-    scenario = load_scenario(find_scenario(args.scenario), BuiltinFmus(args.fmu_dir), backend=args.backend,
+    scenario = load_scenario(find_scenario(args.scenario), BuiltinFmus(args.fmu_dir, report=say), backend=args.backend,
                              fmi=args.fmi)
     print(f"wrote {export_ssp(scenario, args.output)}")
     return 0
@@ -258,7 +280,7 @@ def cross_check_command(args):
     else:
         if args.check_fmu:
             raise UsageError("--fmu: give it with --check (the FMU to check against one model folder)")
-        write_tree(args.dir, BuiltinFmus(args.fmu_dir), args.backend or (DEFAULT_BACKEND,), args.fmi or (2, 3),
+        write_tree(args.dir, BuiltinFmus(args.fmu_dir, report=say), args.backend or (DEFAULT_BACKEND,), args.fmi or (2, 3),
                    report=print)
         from .packaging.platforms import HOST_PLATFORM
         here = set(HOST_PLATFORM.values())
@@ -274,6 +296,25 @@ def cross_check_command(args):
     print(f"{len(folders) - failed} of {len(folders)} model folders match their references"
           + ("" if args.check else " (this platform's; the others' binaries are not run here)"))
     return 1 if failed else 0
+
+
+def list_command(args):
+    """The shipped scenarios (name, description) and the built-in models (role, inputs, outputs)."""
+    import tomllib
+
+    from .fmu.models import MODELS
+    from .scenario import SCENARIO_DIR
+    print("scenarios (dipole-fmu run NAME):")
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        description = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
+        print(f"  {path.stem:24} {description}")
+    print("models (the built-in FMUs, a scenario's components.NAME.fmu):")
+    for name, model in MODELS.items():
+        inputs = [v.name for v in model.interface if v.causality == "input"]
+        outputs = [v.name for v in model.interface if v.causality == "output"]
+        built = "" if model.built_by_default else " (the tests' own: built when named)"
+        print(f"  {name:26} {model.role:10} inputs {', '.join(inputs) or '-'}; outputs {', '.join(outputs)}{built}")
+    return 0
 
 
 def native_env_command(args):

@@ -1,6 +1,8 @@
 """The dipole-fmu command line."""
 import subprocess
 import sys
+import zipfile
+from pathlib import Path
 
 from conftest import cli_in_process
 from fmpy.validation import validate_fmu
@@ -23,8 +25,9 @@ def test_build_native_writes_valid_fmus_into_native(tmp_path):
     r = _cli("build", "--backend", "native", "--out", str(tmp_path / "fmus"), "--fmu", "DipoleBrockettController")
     assert r.returncode == 0, r.stderr
     built = tmp_path / "fmus" / "native" / "DipoleBrockettController.fmu"
-    assert r.stdout.splitlines()[0] == f"built {built}" and validate_fmu(str(built)) == []
+    assert r.stdout.splitlines()[0].startswith(f"built {built} (linux64") and validate_fmu(str(built)) == []
     assert all(line.startswith(("built ", "skipped DipoleBrockettController for ")) for line in r.stdout.splitlines())
+    assert r.stdout.splitlines()[-1].startswith("built ") and " FMU" in r.stdout.splitlines()[-1]  # (the count, the time)
 
 
 def test_unknown_fmu_is_one_line_and_exit_2(tmp_path):
@@ -157,3 +160,53 @@ def test_the_run_help_names_every_master_and_an_unknown_one_is_one_line(fmu_dir,
     r = cli_in_process("run", "fig3_unicycle", "--master", "newton", "--fmu-dir", str(fmu_dir), "--out", tmp_path / "o")
     assert r.returncode == 2 and r.stderr == ("dipole-fmu: error: --master: unknown master 'newton'; choose from "
                                               "gauss-seidel, jacobi\n"), r.stderr
+
+
+def test_list_names_every_shipped_scenario_and_model():
+    from dipole_fmu.fmu.models import MODELS
+    from dipole_fmu.scenario import SCENARIO_DIR
+    r = _cli("list")
+    assert r.returncode == 0 and r.stderr == ""
+    lines = r.stdout.splitlines()
+    for path in SCENARIO_DIR.glob("*.toml"):
+        assert any(line.split()[0] == path.stem and len(line.split()) > 3 for line in lines), path.stem
+    for name, model in MODELS.items():
+        line = next(line for line in lines if line.split()[0] == name)
+        assert model.role in line and "inputs" in line and "outputs" in line
+
+
+def test_a_closed_stdout_ends_quietly_with_the_commands_own_status():
+    # `dipole-fmu list | true`: the reader is gone before the first line (without the console
+    # script's stdout this ended in "dipole-fmu: error: Broken pipe" and status 2)
+    import shutil
+    cli = shutil.which("dipole-fmu") or str(Path(sys.executable).with_name("dipole-fmu"))
+    p = subprocess.Popen([cli, "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait() == 0 and err == ""
+
+
+def test_no_figures_writes_the_results_and_the_summary_only(fmu_dir, tmp_path):
+    r = _cli("run", "fig7_brockett", "--stop-time", "0.5", "--no-figures", "--fmu-dir", fmu_dir, "--out", tmp_path / "o")
+    assert r.returncode == 3, r.stderr  # (the goal is not reached in 0.5 s)
+    assert sorted(p.name for p in (tmp_path / "o").iterdir() if not p.name.startswith(".")) == ["results.csv",
+                                                                                               "summary.json"]
+
+
+def test_a_build_with_nothing_to_do_says_up_to_date_and_rewrites_nothing(tmp_path):
+    out = tmp_path / "fmus"
+    r = _cli("build", "--out", out, "--fmu", "UnicyclePlant", "--platforms", "linux64")
+    assert r.returncode == 0 and r.stdout.splitlines()[0] == f"built {out / 'native' / 'UnicyclePlant.fmu'} (linux64)"
+    fmu = out / "native" / "UnicyclePlant.fmu"
+    before = (fmu.stat().st_mtime_ns, fmu.read_bytes())
+    r = _cli("build", "--out", out, "--fmu", "UnicyclePlant", "--platforms", "linux64")
+    assert r.returncode == 0 and r.stdout == f"up to date: 1 native FMI 2.0 FMU in {out / 'native'} (--force rebuilds them)\n"
+    assert (fmu.stat().st_mtime_ns, fmu.read_bytes()) == before
+    # --platforms adds to what the FMU holds (it once replaced a five-platform FMU with a one-platform one)
+    r = _cli("build", "--out", out, "--fmu", "UnicyclePlant", "--platforms", "win64")
+    assert r.returncode == 0 and r.stdout.splitlines()[0] == f"built {fmu} (linux64, win64)", r.stdout
+    with zipfile.ZipFile(fmu) as z:
+        assert sorted(n for n in z.namelist() if n.startswith("binaries/") and not n.endswith("/")) == [
+            "binaries/linux64/UnicyclePlant.so", "binaries/win64/UnicyclePlant.dll"]
+    r = _cli("build", "--out", out, "--fmu", "UnicyclePlant", "--platforms", "linux64", "--force")
+    assert r.returncode == 0 and r.stdout.splitlines()[0] == f"built {fmu} (linux64, win64)"  # (still both)

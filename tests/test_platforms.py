@@ -76,7 +76,7 @@ def test_a_missing_toolchain_is_skipped_by_default_and_fatal_when_asked_for(tmp_
                        capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
-    assert lines[0] == f"built {tmp_path / 'o' / 'native' / 'BrockettPlant.fmu'}"
+    assert lines[0] == f"built {tmp_path / 'o' / 'native' / 'BrockettPlant.fmu'} (linux64)"
     assert "skipped BrockettPlant for win64: no x86_64-w64-mingw32-gcc (Debian: apt-get install gcc-mingw-w64-x86-64)" in lines
     assert "skipped BrockettPlant for darwin64: no zig (pip install ziglang)" in lines
     assert any(line.startswith("skipped BrockettPlant for aarch64-linux: no aarch64-linux-gnu-gcc") for line in lines)

@@ -413,7 +413,8 @@ def test_ctrl_c_during_the_first_use_build_is_one_line(tmp_path):
         time.sleep(0.01)  # until the first FMU build has started
     proc.send_signal(signal.SIGINT)  # wherever it lands before the run (build, instantiation): one line
     err = proc.communicate(timeout=120)[1]
-    assert proc.returncode == 130 and err.count("\n") == 1 and "Traceback" not in err, err
+    said = [line for line in err.splitlines() if not line.startswith("dipole-fmu: building ")]  # (the first use says so)
+    assert proc.returncode == 130 and len(said) == 1 and "Traceback" not in err, err
     assert "interrupted" in err
     assert not [p for p in (tmp_path / "fmus").glob("*") if p.suffix != ".fmu"]  # nothing half-built
 

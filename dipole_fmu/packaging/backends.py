@@ -51,31 +51,67 @@ def fmu_path(fmu_dir, model_name, backend=DEFAULT_BACKEND, fmi=2):
     return backend_dir(fmu_dir, backend, fmi) / f"{model_name}.fmu"
 
 
-def build(model_name, fmu_dir, backend=DEFAULT_BACKEND, platforms=None, report=None, fmi=2):
+def held_platforms(model_name, fmu_dir, backend=DEFAULT_BACKEND, fmi=2):
+    """The platforms the built FMU files of a model hold and that are current (built from today's
+    sources): FMI 2.0's native aarch64-linux FMU is a file of its own (``aarch64-linux/``)."""
+    digest = current_digest(model_name, backend, fmi)
+    path = fmu_path(fmu_dir, model_name, backend, fmi)
+    held = []
+    for candidate in (path, path.parent / "aarch64-linux" / path.name) if backend == "native" else (path,):
+        info = built_info(candidate)
+        if info and info.get("source_digest") == digest:
+            held += info.get("platforms", [HOST_PLATFORM[fmi]])
+    return held
+
+
+def build(model_name, fmu_dir, backend=DEFAULT_BACKEND, platforms=None, report=None, fmi=2, force=False):
     """Build one FMU of ``backend`` and FMI version ``fmi`` (2 or 3) into its place under
-    ``fmu_dir`` (:func:`fmu_path`).
+    ``fmu_dir`` (:func:`fmu_path`), unless it is there already, current and for those platforms
+    (``force``: build anyway).
 
     ``platforms`` (native only): the platforms to build (:mod:`.platforms`; default: every one whose
-    toolchain is here); ``report(line)`` hears what was built and skipped. Returns the FMUs written.
+    toolchain is here), added to those the FMU holds (a held platform whose toolchain is not here
+    any more is removed, and said); ``report(line)`` hears what was built for which platforms, what
+    was up to date, skipped or removed. Returns the FMUs written (none: it was up to date).
     """
     if backend not in BACKENDS:
         raise BuildError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
     fmi = check_fmi_version(fmi)
+    report = report or (lambda line: None)
+    held = held_platforms(model_name, fmu_dir, backend, fmi)
+    where = fmu_path(fmu_dir, model_name, backend, fmi)
     if backend == "native":
-        return build_native_fmu(model_name, backend_dir(fmu_dir, backend, fmi), platforms, report, fmi)
+        from .native import choose_platforms
+        from .platforms import PLATFORMS_BY_FMI
+        wanted, skipped = choose_platforms(platforms, fmi)
+        if set(wanted) <= set(held) and not force:
+            report(f"up to date: {where} ({', '.join(held)})")
+            return []
+        known = PLATFORMS_BY_FMI[fmi]
+        kept = [p for p in held if not known[p].missing()]
+        for gone in (p for p in held if p not in kept):
+            report(f"removes {gone} from {where}: {known[gone].missing()}")
+        chosen = [p for p in known if p in wanted or p in kept]  # (the platforms' own order)
+        written = build_native_fmu(model_name, backend_dir(fmu_dir, backend, fmi), chosen, report, fmi)
+        for name, why in skipped.items():
+            if name not in kept:
+                report(f"skipped {model_name} for {name}: {why}")
+        return written
     if platforms is not None and list(platforms) != [HOST_PLATFORM[fmi]]:
         raise BuildError(f"--platforms is for the native backend: the pythonfmu FMUs are built for {HOST_PLATFORM[fmi]}")
+    if held and not force:
+        report(f"up to date: {where} ({HOST_PLATFORM[fmi]})")
+        return []
     path = build_fmu(model_name, backend_dir(fmu_dir, backend, fmi), fmi)
-    if report is not None:
-        report(f"built {path}")
+    report(f"built {path} ({HOST_PLATFORM[fmi]})")
     return [path]
 
 
-def build_all(fmu_dir, names=None, backend=DEFAULT_BACKEND, platforms=None, report=None, fmi=2):
+def build_all(fmu_dir, names=None, backend=DEFAULT_BACKEND, platforms=None, report=None, fmi=2, force=False):
     """Build the default FMUs (or the named ones) of ``backend`` and FMI version ``fmi`` under
-    ``fmu_dir``; returns their paths."""
+    ``fmu_dir`` where they are not up to date (:func:`build`); returns the paths written."""
     names = names or [f.model_name for f in FMUS if f.default]
-    return [path for name in names for path in build(name, fmu_dir, backend, platforms, report, fmi)]
+    return [path for name in names for path in build(name, fmu_dir, backend, platforms, report, fmi, force)]
 
 
 def built_info(fmu_path):
@@ -137,8 +173,10 @@ class BuiltinFmus:
     default_backend = DEFAULT_BACKEND
     fmi_versions = FMI_VERSIONS
 
-    def __init__(self, fmu_dir):
+    def __init__(self, fmu_dir, report=None):
         self.fmu_dir = Path(fmu_dir)
+        #: ``report(line)`` hears what a first use builds (the command line says it on stderr)
+        self.report = report
 
     def location(self, name, backend=DEFAULT_BACKEND, fmi=2):
         """Where the FMU file of built-in model ``name``, ``backend`` and FMI version ``fmi`` is (or
@@ -156,6 +194,8 @@ class BuiltinFmus:
         path = fmu_path(self.fmu_dir, name, backend, fmi)
         native, host = backend == "native", HOST_PLATFORM[check_fmi_version(fmi)]
         if is_stale(name, path, backend, fmi) or (native and host not in built_info(path).get("platforms", [])):
+            if self.report is not None:
+                self.report(f"building {name} ({backend}, FMI {fmi}.0) for {host} into {path.parent}")
             build(name, self.fmu_dir, backend, [host] if native else None, fmi=fmi)  # what a run needs here
         return path
 

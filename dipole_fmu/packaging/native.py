@@ -293,8 +293,8 @@ def build_native_fmu(model_name, out_dir, platforms=None, report=None, fmi=2):
             written.append(_package(model_name, model_guid, digest, sources, c_files,
                                     {n: binaries[n] for n in names}, folder, Path(tmp), fmi))
     if report is not None:
-        for path in written:
-            report(f"built {path}")
+        for path, names in zip(written, [names for names, _ in groups]):
+            report(f"built {path} ({', '.join(names)})")
         for name, why in skipped.items():
             report(f"skipped {model_name} for {name}: {why}")
     return written
