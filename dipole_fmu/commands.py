@@ -56,7 +56,7 @@ def _print_summary(summary, out):
     if goal:
         heading = ""
         if goal["heading_error"] is not None:
-            heading = f", heading error {goal['heading_error']:.3g} rad ({goal['heading_reached']} heading)"
+            heading = f", heading error {goal['heading_error']:.3g} rad ({goal['nearest_heading']} heading)"
         reached = "reached" if goal["reached"] else "NOT reached"
         when = f" at t = {goal['time_to_tolerance']:.6g} s" if goal["time_to_tolerance"] is not None else ""
         print(f"  goal {reached}{when}: distance {goal['distance']:.3g}{heading}")

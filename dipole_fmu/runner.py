@@ -38,8 +38,15 @@ def summarize(scenario, stats, status, message, wall):
         reached = stop.reached([final[s] for s in stop.state])
         summary["goal"] = {"goal": stop.goal, "reached": bool(reached),
                            "time_to_tolerance": stats.last_time if reached else None,
-                           "distance": pos, "heading_error": head, "heading_reached": which}
+                           "distance": pos, "heading_error": head, "heading_reached": which if reached else None,
+                           "nearest_heading": which}
+        if status == RunStatus.COMPLETED and not reached:  # it ran to its stop time without reaching the goal
+            summary["status"] = NOT_CONVERGED
     return summary
+
+
+#: a run with a goal that reached its stop time without reaching it (the summary's and a sweep point's status)
+NOT_CONVERGED = "not converged"
 
 
 class GoalTest:

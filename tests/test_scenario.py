@@ -40,6 +40,10 @@ def test_unreached_goal_says_so_and_exits_non_zero(fmu_dir, tmp_path):
     r = _cli("run", "fig3_unicycle", "--stop-time", "1", "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir),
              cwd=tmp_path)
     assert r.returncode == 3 and "NOT reached" in r.stdout and "goal not reached" in r.stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())  # (it said "completed" and "goal")
+    assert summary["status"] == "not converged" and summary["goal"]["reached"] is False
+    assert summary["goal"]["heading_reached"] is None and summary["goal"]["nearest_heading"] in ("goal", "opposite")
+    assert "not converged" in r.stdout.splitlines()[0]
 
 
 def test_bad_set_override_is_one_line(fmu_dir, tmp_path):
@@ -426,7 +430,7 @@ def test_a_failed_final_summary_leaves_running_not_an_old_status(fmu_dir, tmp_pa
     out = tmp_path / "o"
     scenario = dataclasses.replace(load_scenario(SCENARIO_DIR / "fig3_unicycle.toml", fmu_dir), stop_time=0.2)
     runner.run_scenario(scenario, out)
-    assert json.loads((out / "summary.json").read_text())["status"] == "completed"
+    assert json.loads((out / "summary.json").read_text())["status"] == "not converged"  # (0.2 s: far from the goal)
     real, calls = runner.write_json, []
 
     def failing_second(path, summary):

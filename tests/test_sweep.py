@@ -180,7 +180,7 @@ def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(fig3, fmu_dir, t
     assert 5 <= at_kill < 60  # the kill came mid-sweep (75 batches of 3)
     rows = pq.read_table(out / "points.parquet").to_pylist()
     assert [r["id"] for r in rows] == list(range(225))
-    assert {r["status"] for r in rows} <= {"goal reached", "completed"}
+    assert {r["status"] for r in rows} <= {"goal reached", "not converged"}
     parts = [pq.read_table(p).column("id").to_pylist() for p in sorted((out / "points").glob("part-*"))]
     assert sorted(i for part in parts for i in part) == list(range(225))  # each point in one part only
 
@@ -211,7 +211,7 @@ def test_a_point_that_crashes_its_worker_fails_alone(fmu_dir, tmp_path):
         if crashes:
             assert "KilledWorker" in row["message"]
         else:
-            assert row["status"] == "completed" and row["steps"] == 2000, (row["id"], row["status"], row["message"])
+            assert row["status"] == "not converged" and row["steps"] == 2000, (row["id"], row["status"], row["message"])
 
 
 @pytest.mark.slow  # (over 5 s)
@@ -286,7 +286,7 @@ def test_versus_tells_the_slower_than_the_stop_time_from_those_that_do_not_conve
     rows = {row["rule"]: row for row in csv.DictReader(open(tmp_path / "v" / "versus.csv"))}
     for folder, rule in zip(("dipole_exact", "polar_exact", "dipole_paper"), rows):
         first = pq.read_table(tmp_path / "v" / folder / "points.parquet").to_pydict()
-        missed = [i for i, (s, c) in enumerate(zip(first["status"], first["converged"])) if s == "completed" and not c]
+        missed = [i for i, (s, c) in enumerate(zip(first["status"], first["converged"])) if s == "not converged"]
         row = {k: float(v) for k, v in rows[rule].items() if k.startswith("fraction")}
         assert sum(row.values()) == pytest.approx(1.0)  # every point counted once (all completed here)
         if not missed:
@@ -309,7 +309,7 @@ def test_an_fmu_error_and_a_time_limit_are_a_points_status_not_the_sweeps(fmu_di
              "--out", tmp_path / "d", "--fmu-dir", fmu_dir, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     rows = pq.read_table(tmp_path / "d" / "points.parquet").to_pylist()
-    assert [row["status"] for row in rows] == ["failed", "failed", "completed", "completed", "completed"]
+    assert [row["status"] for row in rows] == ["failed", "failed", "not converged", "not converged", "not converged"]
     assert "fmi2DoStep returned fmi2Discard" in rows[0]["message"] and "t=0.5" in rows[0]["message"]
     # a time limit far below a point's run (on the +x axis facing away: it never converges): status
     # "timeout", the sweep goes on
@@ -477,7 +477,7 @@ def test_a_resume_with_another_time_limit_computes_the_timed_out_points_again(fm
     r = _cli(*base, "--timeout", "inf", cwd=tmp_path, timeout=300)
     assert r.returncode == 0 and "Traceback" not in r.stderr and "Exception" not in r.stderr, r.stderr
     rows = pq.read_table(out / "points.parquet").to_pylist()
-    assert [row["status"] for row in rows] == ["failed", "completed"] and rows[1]["steps"] == 20000
+    assert [row["status"] for row in rows] == ["failed", "completed"] and rows[1]["steps"] == 20000  # (no goal)
 
 
 def test_the_worker_cache_takes_an_fmu_only_by_its_digest(fig3, fmu_dir):

@@ -131,7 +131,7 @@ def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
         status, message = "timeout", f"the point's time limit of {timeout:g} s was reached at t = {master.last_time!r}"
     summary = summarize(sc, writer.stats, status, message, time.perf_counter() - started)
     goal = summary.get("goal") or {}
-    row.update(status=status, message=message, steps=summary["steps"], wall_time_s=summary["wall_time_s"],
+    row.update(status=summary["status"], message=message, steps=summary["steps"], wall_time_s=summary["wall_time_s"],
                converged=bool(goal.get("reached")) if goal else None,
                time_to_goal=_number(goal.get("time_to_tolerance")), distance=_number(goal.get("distance")),
                heading_error=_number(goal.get("heading_error")))

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..runner import NOT_CONVERGED
 from ..scenario.loader import scenario_from_dict
 from .points import SweepError
 
@@ -91,9 +92,9 @@ def _median(values):
 
 def not_converged(table):
     """The ids of a sweep table's points that ran to the stop time without reaching the goal (status
-    ``completed``, not converged): those the extended pass runs again."""
+    ``not converged``): those the extended pass runs again."""
     d = table.to_pydict()
-    return [pid for pid, status, ok in zip(d["id"], d["status"], d["converged"]) if status == "completed" and not ok]
+    return [pid for pid, status, ok in zip(d["id"], d["status"], d["converged"]) if status == NOT_CONVERGED and not ok]
 
 
 def compare(tables, extended=None):
@@ -114,7 +115,7 @@ def compare(tables, extended=None):
             table = extended.get(rule)
             e = table.to_pydict() if table is not None else {"time_to_goal": [], "converged": [], "status": []}
             later = [t for t, c in zip(e["time_to_goal"], e["converged"]) if c]
-            never = sum(1 for status, c in zip(e["status"], e["converged"]) if status == "completed" and not c)
+            never = sum(1 for status, c in zip(e["status"], e["converged"]) if status == NOT_CONVERGED and not c)
             rows[rule].update(fraction_slower_than_stop=len(later) / n if n else None,
                               fraction_not_converging=never / n if n else None,
                               worst_time_to_goal_extended_s=max(later) if later else None)
