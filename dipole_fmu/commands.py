@@ -110,6 +110,9 @@ def run_command(args):
         from .signals import exit_status
         print(f"dipole-fmu: {summary['message']}; results up to then are in {out}", file=sys.stderr)
         return exit_status(summary.get("interrupted_by", "SIGINT"))
+    if summary["status"] == "stalled":
+        print(f"dipole-fmu: {summary['message']}; goal not reached", file=sys.stderr)
+        return 3
     if goal is not None and not goal["reached"]:
         print(f"dipole-fmu: goal not reached within {scenario.stop_time:g} s", file=sys.stderr)
         return 3

@@ -546,3 +546,20 @@ def test_the_declared_descriptions_equal_the_built_ones(fmi3_dir):
                 assert _interface(declared_description(name, fmi)) == _interface(built), (name, backend, fmi)
                 compared += 1
     assert compared == 4 * len(FMUS_BY_NAME)
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_a_run_that_cannot_move_stops_at_once_as_stalled(fmu_dir, tmp_path, monkeypatch, loop):
+    # at the goal position with the wrong heading the law gives u = 0 (r = 0): such a start never
+    # moves; it ran to its stop time saying nothing (and, in the compiled loop, row by row in Python)
+    if loop == "python":
+        monkeypatch.setenv("DIPOLE_FMU_PYTHON_LOOP", "1")
+    r = _cli("run", "fig3_unicycle", "--set", "plant.x0=0", "--set", "plant.y0=0", "--set",
+             "plant.theta0=1.5707963267948966", "--no-figures", "--fmu-dir", fmu_dir, "--out", tmp_path / "o",
+             cwd=tmp_path)
+    assert r.returncode == 3 and r.stderr.count("\n") == 1 and "stalled at t=0.1: the inputs have been 0" in r.stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["status"] == "stalled" and summary["steps"] == 100 and summary["goal"]["reached"] is False
+    # a start that moves is no stall, even where its inputs pass through 0
+    r = _cli("run", "fig3_unicycle", "--no-figures", "--fmu-dir", fmu_dir, "--out", tmp_path / "p", cwd=tmp_path)
+    assert r.returncode == 0 and json.loads((tmp_path / "p" / "summary.json").read_text())["status"] == "goal reached"

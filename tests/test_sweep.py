@@ -493,3 +493,15 @@ def test_the_worker_cache_takes_an_fmu_only_by_its_digest(fig3, fmu_dir):
     scenario = local_scenario(spec)
     assert hashlib.sha256(planted.read_bytes()).hexdigest() == digest
     assert scenario.component("plant").fmu == planted
+
+
+def test_points_at_the_goal_position_are_stalled_not_timed_out(fmu_dir, tmp_path):
+    import pyarrow.parquet as pq
+    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=0:0.5:2", "--grid", "plant.y0=0:0.5:2", "--grid",
+             "plant.theta0=1.5707963267948966:1.5707963267948966:1", "--stop-time", "60", "--timeout", "60",
+             "--workers", 1, "--out", tmp_path / "s", "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = {(row["plant.x0"], row["plant.y0"]): row for row in pq.read_table(tmp_path / "s" / "points.parquet").to_pylist()}
+    assert rows[(0.0, 0.0)]["status"] == "stalled" and rows[(0.0, 0.0)]["steps"] == 100
+    assert rows[(0.0, 0.0)]["converged"] is False
+    assert all(row["status"] == "goal reached" for key, row in rows.items() if key != (0.0, 0.0))

@@ -55,6 +55,8 @@ class RunStatus:
     """Why a run ended."""
 
     COMPLETED, GOAL_REACHED, FAILED, INTERRUPTED = "completed", "goal reached", "failed", "interrupted"
+    #: the stop condition said the run cannot move any more (its inputs zero, its state unchanged)
+    STALLED = "stalled"
 
 
 class FixedStepMaster:
@@ -71,8 +73,10 @@ class FixedStepMaster:
     record : list of (str, str)
         (component, variable) pairs to record at every communication point.
     stop_condition : callable or None
-        ``stop_condition(t, values) -> bool`` called after each recorded point with the
-        recorded values (a list in the order of ``record``); True ends the run.
+        ``stop_condition(t, values)`` called after each recorded point with the recorded values (a
+        list in the order of ``record``): True ends the run as the goal reached, a
+        :class:`RunStatus` string (``STALLED``) ends it with that status and the condition's
+        ``message``; anything false goes on.
     progress : bool or None
         Show a progress bar (default: when stderr is a terminal and the run is long).
     compiled : bool or None
@@ -299,9 +303,8 @@ class FixedStepMaster:
             values = self._sample(t)
             writer.row(t, values)
             self.last_time = t
-            if self.stop_condition is not None and self.stop_condition(t, values):
-                self.status = RunStatus.GOAL_REACHED
-                return self.status
+            if self.stop_condition is not None and (outcome := self.stop_condition(t, values)):
+                return self._stopped(outcome)
             show = self.progress if self.progress is not None else (sys.stderr.isatty() and len(times) > 20000)
             if show:
                 from tqdm import tqdm
@@ -330,9 +333,8 @@ class FixedStepMaster:
                 self.last_time = t_next
                 if bar is not None and k % 1000 == 999:
                     bar.update(self.steps_done - bar.n)
-                if stop is not None and stop(t_next, values):
-                    self.status = RunStatus.GOAL_REACHED
-                    return self.status
+                if stop is not None and (outcome := stop(t_next, values)):
+                    return self._stopped(outcome)
             self.status = RunStatus.COMPLETED
             return self.status
         except FmiCallError:
@@ -350,6 +352,14 @@ class FixedStepMaster:
                 bar.update(self.steps_done - bar.n)  # the steps since the last update
                 bar.close()
             self.free()
+
+    def _stopped(self, outcome):
+        """The run ends on its stop condition: ``True`` is the goal reached, a string a
+        :class:`RunStatus` of its own (``STALLED``), with the condition's ``message``."""
+        self.status = RunStatus.GOAL_REACHED if outcome is True else outcome
+        if self.status != RunStatus.GOAL_REACHED:
+            self.message = getattr(self.stop_condition, "message", "") or self.message
+        return self.status
 
     def _interrupted(self, t):
         self.status = RunStatus.INTERRUPTED
@@ -400,18 +410,16 @@ class FixedStepMaster:
             if done and not plan.tests_every_row and blocks:  # the whole chunk at once
                 writer.block(chunk_times, block, plan.integer_columns)
                 self.steps_done, self.last_time = k + done, times[k + done]
-                if near and stop(times[k + done], plan.as_rows(block[-1:])[0]):  # no earlier row of the chunk was near
-                    self.status = RunStatus.GOAL_REACHED
-                    return self.status
+                if near and (outcome := stop(times[k + done], plan.as_rows(block[-1:])[0])):  # (no earlier row was near)
+                    return self._stopped(outcome)
             elif done:
                 for i, values in enumerate(plan.as_rows(block)):
                     t_next = times[k + i + 1]
                     self.steps_done = k + i + 1
                     writer.row(t_next, values)
                     self.last_time = t_next
-                    if stop is not None and stop(t_next, values):  # (the C may have stepped beyond: not recorded)
-                        self.status = RunStatus.GOAL_REACHED
-                        return self.status
+                    if stop is not None and (outcome := stop(t_next, values)):  # (the C may have stepped beyond)
+                        return self._stopped(outcome)
             if bar is not None:
                 bar.update(k + done - bar.n)
             if failure is not None:

@@ -107,9 +107,11 @@ def run_point(scenario, values, timeout=DEFAULT_TIMEOUT):
         return row
     columns = [f"{c}.{v}" for c, v in sc.record]
     loops = find_loops(sc)
-    stop = GoalTest(sc.stop, [columns.index(s) for s in sc.stop.state]) if sc.stop is not None else None
+    statistics = statistics_columns(loops, columns)
+    stop = (GoalTest(sc.stop, [columns.index(s) for s in sc.stop.state], [columns.index(c) for c in statistics["inputs"]])
+            if sc.stop is not None else None)
     peaks = statistics_columns(loops[:1], columns)["peaks"]  # (the point's peak wheel speed: its first loop's)
-    writer = ResultWriter(None, columns, keep=False, statistics=statistics_columns(loops, columns))
+    writer = ResultWriter(None, columns, keep=False, statistics=statistics)
     master = MASTERS[sc.master](sc.components, sc.connections, sc.step, sc.stop_time, sc.start_time, sc.record,
                                 stop, progress=False)
     timer = None
