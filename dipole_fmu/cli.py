@@ -170,8 +170,8 @@ def make_parser():
     c.add_argument("result", type=Path, help="results.csv (or results.parquet) of a run")
     c.add_argument("reference", type=Path, help="the reference result (CSV with time first, e.g. an FMI Cross-Check "
                                                 "<Model>_ref.csv, or a Parquet folder)")
-    c.add_argument("--rtol", type=float, default=1e-9, help="relative tolerance (default 1e-9)")
-    c.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default 1e-12)")
+    c.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-9, the testing API's)")
+    c.add_argument("--atol", type=float, default=None, help="absolute tolerance (default 1e-12, the testing API's)")
     c.add_argument("--method", choices=["pointwise", "band"], default="pointwise",
                    help="pointwise: |result - reference| <= atol + rtol |reference| at every reference time (the "
                         "default); band: fmpy's validate_result band around the reference")

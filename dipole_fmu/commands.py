@@ -216,8 +216,10 @@ def export_ssp_command(args):
 
 def compare_command(args):
     from .sim.reading import read_results
-    from .testing.assertions import compare_with_reference, tolerance_problems
+    from .testing.assertions import ATOL, RTOL, compare_with_reference, tolerance_problems
 
+    args.rtol = RTOL if args.rtol is None else args.rtol
+    args.atol = ATOL if args.atol is None else args.atol
     problems = [f"--{p}" for p in tolerance_problems(args.rtol, args.atol)]
     if problems:
         raise UsageError("; ".join(problems))

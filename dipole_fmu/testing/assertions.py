@@ -69,6 +69,12 @@ def _matching_rows(time, ref_time):
     return nearest, np.abs(time[nearest] - ref_time) <= tolerance
 
 
+#: the tolerance of a result against its reference, for `dipole-fmu compare` and the testing API alike:
+#: the references are our own runs on x86_64 Linux (bit for bit there); another libm (wine's) moved
+#: the closed loop by up to 3.7e-15, and a reference written as text keeps 17 digits
+RTOL, ATOL = 1e-9, 1e-12
+
+
 def tolerance_problems(rtol, atol):
     """Why ``rtol`` and ``atol`` are no tolerances (each must be a finite number >= 0); a list."""
     problems = []
@@ -79,7 +85,7 @@ def tolerance_problems(rtol, atol):
     return problems
 
 
-def compare_with_reference(result, reference, rtol=1e-9, atol=1e-12, variables=None, method="pointwise"):
+def compare_with_reference(result, reference, rtol=RTOL, atol=ATOL, variables=None, method="pointwise"):
     """Compare a result with a reference result, variable by variable.
 
     Parameters
@@ -201,7 +207,7 @@ def _band(time, columns, ref_time, ref_columns, names):
                              f"({worst[first][0]:.1%} of its points outside)", first, failing[first], worst, failing)
 
 
-def assert_matches_reference(result, reference, rtol=1e-9, atol=1e-12, variables=None, method="pointwise"):
+def assert_matches_reference(result, reference, rtol=RTOL, atol=ATOL, variables=None, method="pointwise"):
     """Assert that ``result`` matches ``reference`` (:func:`compare_with_reference`); the failure
     names the variable that leaves the band first and when."""
     comparison = compare_with_reference(result, reference, rtol, atol, variables, method)
