@@ -180,7 +180,7 @@ def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(fig3, fmu_dir, t
     assert 5 <= at_kill < 60  # the kill came mid-sweep (75 batches of 3)
     rows = pq.read_table(out / "points.parquet").to_pylist()
     assert [r["id"] for r in rows] == list(range(225))
-    assert {r["status"] for r in rows} <= {"goal reached", "not converged"}
+    assert {r["status"] for r in rows} <= {"goal reached", "not converged", "stalled"}
     parts = [pq.read_table(p).column("id").to_pylist() for p in sorted((out / "points").glob("part-*"))]
     assert sorted(i for part in parts for i in part) == list(range(225))  # each point in one part only
 
@@ -288,9 +288,10 @@ def test_versus_tells_the_slower_than_the_stop_time_from_those_that_do_not_conve
         first = pq.read_table(tmp_path / "v" / folder / "points.parquet").to_pydict()
         missed = [i for i, (s, c) in enumerate(zip(first["status"], first["converged"])) if s == "not converged"]
         row = {k: float(v) for k, v in rows[rule].items() if k.startswith("fraction")}
-        assert sum(row.values()) == pytest.approx(1.0)  # every point counted once (all completed here)
+        assert sum(row.values()) == pytest.approx(1.0)  # every point counted once (a stalled one: not converging)
+        stalled = first["status"].count("stalled")  # (the dipole laws at (0, 0): u = 0)
         if not missed:
-            assert row["fraction_slower_than_stop"] == row["fraction_not_converging"] == 0.0
+            assert row["fraction_slower_than_stop"] == 0.0 and row["fraction_not_converging"] == stalled / 6
             continue
         again = pq.read_table(tmp_path / "v" / folder / "extended" / "points.parquet").to_pydict()
         assert [again[a] for a in ("plant.x0", "plant.y0")] == [[first[a][i] for i in missed] for a in ("plant.x0", "plant.y0")]

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..runner import NOT_CONVERGED
+from ..sim.master import RunStatus
 from ..scenario.loader import scenario_from_dict
 from .points import SweepError
 
@@ -102,7 +103,8 @@ def compare(tables, extended=None):
 
     ``extended``: ``{rule: table or None}`` of the points that had not converged, run again with
     :data:`EXTENDED` times the stop time (None: every point converged): a point that converges there
-    is **slower than the stop time**, one that still does not **does not converge**."""
+    is **slower than the stop time**, one that still does not **does not converge**, and so does a
+    point that stalled (its commands 0 and its state unchanged: more time changes nothing)."""
     rows = {}
     for rule, table in tables.items():
         d = table.to_pydict()
@@ -115,7 +117,8 @@ def compare(tables, extended=None):
             table = extended.get(rule)
             e = table.to_pydict() if table is not None else {"time_to_goal": [], "converged": [], "status": []}
             later = [t for t, c in zip(e["time_to_goal"], e["converged"]) if c]
-            never = sum(1 for status, c in zip(e["status"], e["converged"]) if status == NOT_CONVERGED and not c)
+            never = (sum(1 for status, c in zip(e["status"], e["converged"]) if status == NOT_CONVERGED and not c)
+                     + sum(1 for status in d["status"] if status == RunStatus.STALLED))
             rows[rule].update(fraction_slower_than_stop=len(later) / n if n else None,
                               fraction_not_converging=never / n if n else None,
                               worst_time_to_goal_extended_s=max(later) if later else None)
