@@ -36,8 +36,6 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmpy.validation import validate_fmu
-
 from ..fmu.interface import INTEGER, REAL
 from ..fmu.models import MODELS
 from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, FmuSource, c_compiler, fmu_source_dir
@@ -238,6 +236,7 @@ def build_fmu(model_name, out_dir, fmi=2):
                 "bundle": bundle_name(digest), "status_shim": True}
         replacements[BUILD_INFO] = json.dumps(info, indent=2)
         _rewrite_zip(target, replacements, drop=unshimmed)
+        from fmpy.validation import validate_fmu  # (here: a command that builds nothing starts without fmpy)
         problems = validate_fmu(str(target))
         if problems:
             raise BuildError(f"{model_name}: the built FMU does not validate: " + "; ".join(problems))
