@@ -20,8 +20,8 @@ from .common import BUILD_INFO, FMUS, FMUS_BY_NAME, BuildError
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "FMI_VERSIONS", "BuildError", "BuiltinFmus", "FMUS", "FMUS_BY_NAME",
            "backend_dir", "declared_description", "build", "build_all", "built_digest", "built_info", "current_digest", "fmu_path", "is_stale"]
-from .native import FMI_VERSIONS, build_native_fmu, native_source_digest
-from .platforms import HOST_PLATFORM
+from .native import FMI_VERSIONS, build_native_fmu, choose_platforms, native_source_digest
+from .platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
 from .pythonfmu import build_fmu, source_digest
 
 BACKENDS = ("python", "native")
@@ -81,8 +81,6 @@ def build(model_name, fmu_dir, backend=DEFAULT_BACKEND, platforms=None, report=N
     held = held_platforms(model_name, fmu_dir, backend, fmi)
     where = fmu_path(fmu_dir, model_name, backend, fmi)
     if backend == "native":
-        from .native import choose_platforms
-        from .platforms import PLATFORMS_BY_FMI
         wanted, skipped = choose_platforms(platforms, fmi)
         if set(wanted) <= set(held) and not force:
             report(f"up to date: {where} ({', '.join(held)})")

@@ -356,7 +356,7 @@ class FixedStepMaster:
     def _stopped(self, outcome):
         """The run ends on its stop condition: ``True`` is the goal reached, a string a
         :class:`RunStatus` of its own (``STALLED``), with the condition's ``message``."""
-        self.status = RunStatus.GOAL_REACHED if outcome is True else outcome
+        self.status = outcome if isinstance(outcome, str) else RunStatus.GOAL_REACHED  # (any true value: the goal)
         if self.status != RunStatus.GOAL_REACHED:
             self.message = getattr(self.stop_condition, "message", "") or self.message
         return self.status
