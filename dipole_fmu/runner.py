@@ -11,6 +11,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .sim.master import MASTERS, MasterError, RunStatus
+from .sim.stop import GoalTest
 from .errors import ResultWriteError
 from .files import write_json
 from .sim.reading import read_results
@@ -47,39 +48,6 @@ def summarize(scenario, stats, status, message, wall):
 
 #: a run with a goal that reached its stop time without reaching it (the summary's and a sweep point's status)
 NOT_CONVERGED = "not converged"
-
-
-class GoalTest:
-    """The stop condition on a recorded row: ``test(t, values)``, True when the goal is reached, and
-    :data:`~dipole_fmu.sim.master.RunStatus.STALLED` when the inputs (``inputs``, the columns of the
-    commands) have been zero and the state unchanged for :attr:`STALL_STEPS` rows in a row: such a run
-    cannot move any more (at r = 0 the dipole laws give u = 0) and would go on to its stop time.
-    ``prefilter`` tells the compiled loop which columns hold the position (or the whole state), the
-    goal and the tolerance, so that it hands over only rows close enough to be worth the exact test
-    (which stays this one; a stall away from the goal is found by the Python loop only)."""
-
-    #: rows of zero inputs and an unchanged state after which a run is stalled
-    STALL_STEPS = 100
-
-    def __init__(self, stop, columns, inputs=()):
-        self.stop, self.columns, self.inputs = stop, columns, list(inputs)
-        pose = stop.heading_tolerance is not None
-        used = columns[:2] if pose else columns
-        self.prefilter = (used, stop.goal[:len(used)], stop.position_tolerance if pose else stop.tolerance)
-        self._still, self._last, self.message = 0, None, ""
-
-    def __call__(self, t, values):
-        state = [values[i] for i in self.columns]
-        if self.stop.reached(state):
-            return True
-        if self.inputs:
-            still = state == self._last and all(values[i] == 0 for i in self.inputs)
-            self._still, self._last = (self._still + 1 if still else 0), state
-            if self._still >= self.STALL_STEPS:
-                self.message = (f"stalled at t={t:.9g}: the inputs have been 0 and the state unchanged for "
-                                f"{self.STALL_STEPS} steps, short of the goal")
-                return RunStatus.STALLED
-        return False
 
 
 @contextmanager

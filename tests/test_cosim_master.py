@@ -184,7 +184,7 @@ def test_compiled_loop_gives_the_python_loops_results_bit_for_bit(fmu_dir, backe
     from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
     names = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")) if backend == "native" else ["fig3_unicycle",
                                                                                                "two_robots"]
-    from dipole_fmu.runner import GoalTest
+    from dipole_fmu.sim.stop import GoalTest
     reached = []
     for name in names:
         sc = load_scenario(find_scenario(name), fmu_dir, backend=backend)
@@ -205,6 +205,66 @@ def test_compiled_loop_gives_the_python_loops_results_bit_for_bit(fmu_dir, backe
         assert [type(v) for v in r0[-1]] == [type(v) for v in r1[-1]]  # ints stay ints (the branch)
     if backend == "native":  # the goal tests were exercised: runs that end at their goal
         assert reached.count(RunStatus.GOAL_REACHED) >= 3, reached
+
+
+@pytest.mark.parametrize("start,status", [((0.0, 0.0, math.pi / 2), RunStatus.STALLED),  # r = 0: u = 0
+                                          ((5e-4, 0.0, math.pi / 2), RunStatus.GOAL_REACHED),  # near, wrong heading
+                                          ((5e-4, 0.0, math.pi - 0.05), RunStatus.GOAL_REACHED),  # the opposite rule
+                                          ((-1.0, 0.5, 0.0), RunStatus.GOAL_REACHED)])
+@pytest.mark.parametrize("master", [GaussSeidelMaster, JacobiMaster])
+def test_compiled_loop_tests_the_goal_in_c_and_gives_the_same_rows_and_end(fmu_dir, start, status, master):
+    # a start inside the position tolerance but outside the heading tolerance ran every row through
+    # Python in the compiled loop; the C now tests position and heading (and the opposite heading),
+    # and a stall among the rows it hands over in blocks is found in one pass (GoalTest.scan)
+    from dipole_fmu.scenario import find_scenario, load_scenario
+    from dipole_fmu.sim.stop import GoalTest
+    sc = load_scenario(find_scenario("fig3_unicycle"), fmu_dir, backend="native").with_overrides(
+        sets=[f"plant.{v}0={x!r}" for v, x in zip(("x", "y", "theta"), start)], stop_time=8.0)
+    columns = [f"{c}.{v}" for c, v in sc.record]
+    runs = []
+    for compiled in (False, True):
+        goal = GoalTest(sc.stop, [columns.index(s) for s in sc.stop.state],
+                        [columns.index(c) for c in ("controller.u1", "controller.u2")])
+        calls = []
+
+        def counted(t, values, goal=goal):
+            calls.append(t)
+            return goal(t, values)
+        counted.prefilter, counted.scan = goal.prefilter, goal.scan
+        counted.message = ""
+        w = ResultWriter(None, columns)
+        m = master(sc.components, sc.connections, sc.step, sc.stop_time, sc.start_time, sc.record, counted,
+                   compiled=compiled)
+        runs.append((m.run(w), m.steps_done, w.times, w.rows, goal.message, len(calls)))
+    (s0, n0, t0, r0, msg0, calls0), (s1, n1, t1, r1, msg1, calls1) = runs
+    assert s0 == s1 == status and n0 == n1 and t0 == t1 and r0 == r1 and msg0 == msg1
+    assert calls0 == n0 + 1 and calls1 <= 3, (calls0, calls1)  # the compiled loop: the start and the last rows
+    if status == RunStatus.STALLED:
+        assert n0 == GoalTest.STALL_STEPS
+
+
+def test_the_stall_scan_counts_like_the_test_row_by_row():
+    from dipole_fmu.scenario.model import StopCondition
+    from dipole_fmu.sim.stop import GoalTest
+    rng = np.random.default_rng(5)
+    stop = StopCondition(state=["x"], goal=[0.0], tolerance=1e-9)
+    for trial in range(40):  # runs of still rows of random lengths, cut into blocks at random
+        rows = []
+        for _ in range(8):
+            value, length = rng.normal(), int(rng.integers(1, 2 * GoalTest.STALL_STEPS // 3))
+            rows += [[value, 0.0 if rng.random() < 0.8 else 1.0] for _ in range(length)]
+        by_row, by_block = GoalTest(stop, [0], [1]), GoalTest(stop, [0], [1])
+        ends = [i for i, row in enumerate(rows) if by_row(float(i), row)]
+        first = ends[0] if ends else None
+        block, start, found = np.array(rows), 0, None
+        while start < len(rows) and found is None:
+            end = min(len(rows), start + int(rng.integers(1, 150)))
+            j = by_block.scan(block[start:end])
+            if j is not None:
+                found = start + j
+                assert by_block(float(found), rows[found]) == RunStatus.STALLED
+            start = end
+        assert found == first, trial
 
 
 def test_compiled_loop_reports_a_failure_like_the_python_loop(fmu_dir):

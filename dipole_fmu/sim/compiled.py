@@ -29,6 +29,7 @@ import numpy as np
 from ..compiler import find_c_compiler
 from ..errors import NotCompilable
 from .schedule import GET, SET, STEP
+from .stop import GoalPrefilter
 from .statistics import as_rows
 
 SOURCE = Path(__file__).with_name("native_loop.c")
@@ -71,7 +72,10 @@ STRUCTS = {
         ("const double *previous", c_void_p),  # the row recorded at t_k0 (what the first step's gets may reuse)
         ("int n_near", c_int),  # the stop pre-test: columns, goal and squared tolerance (0 columns: none)
         ("const int *near_columns", c_void_p), ("const double *near_goal", c_void_p),
-        ("double near_tolerance2", c_double)],
+        ("double near_tolerance2", c_double),
+        ("int near_heading", c_int),  # the heading's column (-1: none), its goal and tolerance
+        ("double near_heading_goal", c_double), ("double near_heading_tolerance", c_double),
+        ("int near_opposite", c_int)],  # the opposite heading is accepted too
     "Failure": [
         ("int near", c_int),  # the last row returned may reach the goal: Python's exact test decides
         ("int status", c_int),  # 0: no failure; -1: an FMI 3.0 doStep returned fmi3OK without completing its step
@@ -162,7 +166,7 @@ def _compile(compiler, source, path):
     with tempfile.TemporaryDirectory(prefix=".native_loop-", dir=path.parent) as folder:
         c_file, library = Path(folder) / "native_loop.c", Path(folder) / path.name
         c_file.write_text(source)
-        built = subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(library)], capture_output=True, text=True)
+        built = subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(library), "-lm"], capture_output=True, text=True)
         if built.returncode == 0:
             os.replace(library, path)
 
@@ -235,17 +239,20 @@ class CompiledPlan:
         n_columns = len(master.record)
         #: the row recorded at the first step of the next chunk (its exchanges may reuse it)
         self.previous = (c_double * max(n_columns, 1))()
-        # the stop pre-test: rows farther than the tolerance (with a margin far above rounding) are
-        # not handed to the exact test; without a prefilter every row is
+        # the stop pre-test (:class:`~.master.GoalPrefilter`): rows farther than the tolerances (with
+        # a margin far above rounding) are not handed to the exact test; without one every row is
         near = getattr(master.stop_condition, "prefilter", None)
-        columns, goal, tolerance = near if near is not None else ((), (), 0.0)
-        self.near_columns, self.near_goal = (c_int * max(len(columns), 1))(*columns), (c_double * max(len(goal), 1))(*goal)
         self.tests_every_row = master.stop_condition is not None and near is None
+        near = near or GoalPrefilter((), (), 0.0)
+        columns, goal = near.columns, near.goal
+        self.near_columns, self.near_goal = (c_int * max(len(columns), 1))(*columns), (c_double * max(len(goal), 1))(*goal)
+        heading = -1 if near.heading is None else near.heading
         self.plan = Plan(len(master.operations), _address(self.operations), _address(self.steppers),
                          _address(self.exchanges), len(master.samplers), _address(self.samplers),
                          n_columns, times.start, times.step, times.stop, times.last_step, times.n,
                          _address(self.previous), len(columns), _address(self.near_columns), _address(self.near_goal),
-                         (tolerance * (1 + 1e-6)) ** 2)
+                         (near.tolerance * (1 + 1e-6)) ** 2, heading, near.heading_goal,
+                         near.heading_tolerance * (1 + 1e-6) + 1e-12, near.opposite)
         self.n_columns = n_columns
         self.chunk = chunk
         self.rows = (c_double * max(chunk * n_columns, 1))()

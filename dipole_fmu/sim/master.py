@@ -37,6 +37,7 @@ from collections import defaultdict
 from ..errors import FmiCallError, NotCompilable, SystemDefinitionError
 from .exchange import Exchange, Sampler
 from .schedule import GET, SET, STEP, check_schedule, share_values
+from .stop import RunStatus
 from .instance import FmuInstance
 from .system import stepping_order
 from .time_grid import MAX_STEPS, TimeGrid, time_grid_problems
@@ -49,14 +50,6 @@ MASTERS = {}
 
 __all__ = ["MAX_STEPS", "MASTERS", "FixedStepMaster", "GaussSeidelMaster", "JacobiMaster",
            "MasterError", "RunStatus", "TimeGrid"]
-
-
-class RunStatus:
-    """Why a run ended."""
-
-    COMPLETED, GOAL_REACHED, FAILED, INTERRUPTED = "completed", "goal reached", "failed", "interrupted"
-    #: the stop condition said the run cannot move any more (its inputs zero, its state unchanged)
-    STALLED = "stalled"
 
 
 class FixedStepMaster:
@@ -76,7 +69,8 @@ class FixedStepMaster:
         ``stop_condition(t, values)`` called after each recorded point with the recorded values (a
         list in the order of ``record``): True ends the run as the goal reached, a
         :class:`RunStatus` string (``STALLED``) ends it with that status and the condition's
-        ``message``; anything false goes on.
+        ``message``; anything false goes on. Its ``prefilter`` and ``scan`` (:mod:`.stop`) let the
+        compiled loop call it only on the rows that matter.
     progress : bool or None
         Show a progress bar (default: when stderr is a terminal and the run is long).
     compiled : bool or None
@@ -408,10 +402,8 @@ class FixedStepMaster:
             if done:
                 plan.previous[:n_columns] = block[-1]
             if done and not plan.tests_every_row and blocks:  # the whole chunk at once
-                writer.block(chunk_times, block, plan.integer_columns)
-                self.steps_done, self.last_time = k + done, times[k + done]
-                if near and (outcome := stop(times[k + done], plan.as_rows(block[-1:])[0])):  # (no earlier row was near)
-                    return self._stopped(outcome)
+                if (outcome := self._hand_over(plan, writer, times, k, chunk_times, block, near)):
+                    return self._stopped(outcome)  # (the C may have stepped beyond)
             elif done:
                 for i, values in enumerate(plan.as_rows(block)):
                     t_next = times[k + i + 1]
@@ -427,6 +419,26 @@ class FixedStepMaster:
             k += done
         self.status = RunStatus.COMPLETED
         return self.status
+
+    def _hand_over(self, plan, writer, times, k, chunk_times, block, near):
+        """A chunk's rows (from step k) into ``writer`` as blocks, and to the stop condition those it
+        must test itself: a stall its ``scan`` found among the rows the C found far from the goal,
+        and a last row near it. Returns the condition's outcome, or None: the run goes on."""
+        stop = self.stop_condition
+        scan = getattr(stop, "scan", None)
+        done = len(block)
+        far = done - 1 if near else done
+        start = 0
+        while start < done:
+            found = scan(block[start:far]) if scan is not None and start < far else None
+            tested = start + found if found is not None else (done - 1 if near else None)
+            end = done if tested is None else tested + 1
+            writer.block(chunk_times[start:end], block[start:end], plan.integer_columns)
+            self.steps_done, self.last_time = k + end, times[k + end]
+            if tested is not None and (outcome := stop(times[k + tested + 1], plan.as_rows(block[tested:end])[0])):
+                return outcome
+            start = end
+        return None
 
     def free(self):
         """Terminate and free every instance (none after a fatal status); a later :meth:`run` starts

@@ -13,6 +13,7 @@
  * 32-bit ints (FMI 2.0's Integer, Enumeration and Boolean, FMI 3.0's Int32) or bytes (fmi3Boolean);
  * an exchange between two of them converts (Boolean to Boolean across the versions).
  */
+#include <math.h>
 #include <stdbool.h>
 #include <stddef.h>
 
@@ -36,6 +37,29 @@ typedef int (*DoStep3)(Component, double, double, bool, bool *, bool *, bool *, 
         failure->t = (time);                                                                                 \
         return done;                                                                                         \
     } while (0)
+
+/* math.pi, the double nearest pi */
+#define PI 3.141592653589793
+
+/* the stop pre-test of a row: 0 only when the goal is clearly out of reach (by a margin far above
+   rounding), so the exact test (Python's) sees every row it could accept. The distance of the
+   position columns (or the whole state), then with a heading column its error wrapped to [-pi, pi)
+   as Python's (h - goal + pi) % (2 pi) - pi is, and the opposite-heading rule */
+static int near_goal(const Plan *p, const double *row) {
+    double d2 = 0.0, r, dh;
+    int i;
+    for (i = 0; i < p->n_near; i++) {
+        double d = row[p->near_columns[i]] - p->near_goal[i];
+        d2 += d * d;
+    }
+    if (d2 > p->near_tolerance2) return 0;
+    if (p->near_heading < 0) return 1; /* (a NaN distance included) */
+    r = fmod(row[p->near_heading] - p->near_heading_goal + PI, 2 * PI);
+    if (r < 0) r += 2 * PI; /* Python's % takes the sign of the divisor */
+    dh = fabs(r - PI);
+    if (p->near_opposite && dh > PI / 2) dh = PI - dh;
+    return !(dh > p->near_heading_tolerance); /* NaN included */
+}
 
 static double time_at(const Plan *p, long k) { return k == p->n ? p->stop : p->start + (double)k * p->step; }
 
@@ -119,16 +143,9 @@ long run_steps(const Plan *p, long k0, long k1, double *rows, double *times, lon
             if ((status = get_samples(s))) FAIL(status, s->index, s->get_call, t_next);
             for (v = 0; v < s->n; v++) row[s->columns[v]] = element(s->buf, s->elem, v);
         }
-        if (p->n_near) { /* conservative: a row is handed over unless its distance is clearly too large */
-            double d2 = 0.0;
-            for (i = 0; i < p->n_near; i++) {
-                double d = row[p->near_columns[i]] - p->near_goal[i];
-                d2 += d * d;
-            }
-            if (!(d2 > p->near_tolerance2)) { /* NaN included */
-                failure->near = 1;
-                return done + 1;
-            }
+        if (p->n_near && near_goal(p, row)) {
+            failure->near = 1;
+            return done + 1;
         }
     }
     return done;

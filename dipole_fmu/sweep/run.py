@@ -19,7 +19,8 @@ import time
 from pathlib import Path
 
 from ..analysis.loops import find_loops, statistics_columns
-from ..runner import GoalTest, summarize
+from ..runner import summarize
+from ..sim.stop import GoalTest
 from ..scenario.loader import ScenarioError
 from ..sim.master import MASTERS, MasterError, RunStatus
 from ..sim.results import ResultWriter
