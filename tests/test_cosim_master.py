@@ -110,7 +110,7 @@ def test_streamed_run_keeps_nothing_per_step(fmu, tmp_path):
         comps, conns = _system(fmu)
         m = GaussSeidelMaster(comps, conns, 1e-3, steps * 1e-3, record=REC)
         m.setup()
-        w = ResultWriter(tmp_path / "r.csv", [f"{a}.{b}" for a, b in REC])
+        w = ResultWriter(tmp_path / "r.csv", [f"{a}.{b}" for a, b in REC], flush_every=2000)  # (blocks far shorter than the runs)
         tracemalloc.start()
         m.run(w)
         w.close()

@@ -130,6 +130,39 @@ def test_read_results_returns_at_most_max_rows_and_refuses_no_rows(tmp_path, fmt
             read_results(tmp_path / f"r.{fmt}", max_rows=bad)
 
 
+def test_the_csv_reads_back_bit_for_bit_and_equals_the_parquet(tmp_path):
+    # the CSV's values are Arrow's shortest round-trip text: every double must read back to its own
+    # bits (NaN as a NaN), by read_results and by Python's float, and equal the Parquet result
+    rng = np.random.default_rng(11)
+    special = [0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324, -5e-324, 2.2250738585072009e-308, 2.2250738585072014e-308,
+               1e308, 1.7976931348623157e308, -1.7976931348623157e308, 0.1, 1 / 3, 100.0, 1e16, 1e-5, 1e22, 2.0 ** 53 + 2,
+               123456789012345678.0, 9007199254740993.0, 1e-7, 0.30000000000000004]
+    random_bits = rng.integers(0, 2 ** 64, size=40_000 * 4, dtype=np.uint64).view(np.float64)
+    values = np.concatenate([np.array(special), random_bits, rng.standard_normal(4_000) * 10.0 ** rng.integers(-300, 300, 4_000)])
+    values = values[: len(values) // 4 * 4].reshape(-1, 4)
+    times = np.arange(len(values), dtype=float) * 0.001
+    columns = ["a.x", "a.y", "b.u", "b.v"]
+    for fmt in ("csv", "parquet"):
+        w = ResultWriter(tmp_path / f"r.{fmt}", columns, format=fmt, flush_every=7_000)
+        for start in range(0, len(values), 3_333):  # blocks, as the compiled loop hands them over
+            w.block(times[start:start + 3_333], values[start:start + 3_333])
+        w.close()
+    csv_read, parquet_read = read_results(tmp_path / "r.csv"), read_results(tmp_path / "r.parquet")
+
+    def same_bits(a, b):  # every value's own bits; a NaN reads back as a NaN
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        nan = np.isnan(a)
+        return np.array_equal(nan, np.isnan(b)) and np.array_equal(a.view(np.uint64)[~nan], b.view(np.uint64)[~nan])
+    for read in (csv_read, parquet_read):
+        assert same_bits(read.time, times) and list(read.columns) == columns
+        assert all(same_bits(read.columns[c], values[:, i]) for i, c in enumerate(columns))
+    text = (tmp_path / "r.csv").read_text().splitlines()
+    assert text[0] == "time,a.x,a.y,b.u,b.v" and len(text) == len(values) + 1
+    by_python = np.array([[float(v) for v in line.split(",")] for line in text[1:]])
+    assert same_bits(by_python[:, 1:], values) and same_bits(by_python[:, 0], times)
+    assert text[1] == "0,0,-0,nan,inf" and text[2].startswith("0.001,-inf,5e-324,-5e-324,")  # the shortest forms
+
+
 def test_parquet_keeps_every_integer_exact_uint64_included(tmp_path):
     big = [18446744073709547520, 2 ** 64 - 1, 2 ** 53 + 1, 0]
     w = ResultWriter(tmp_path / "r.parquet", ["a.u", "a.i"], format="parquet", unsigned=["a.u"])
@@ -142,7 +175,7 @@ def test_parquet_keeps_every_integer_exact_uint64_included(tmp_path):
     c = ResultWriter(tmp_path / "r.csv", ["a.u"])
     c.row(0.0, [big[0]])
     c.close()
-    assert (tmp_path / "r.csv").read_text().splitlines()[1] == f"0.0,{big[0]}"
+    assert (tmp_path / "r.csv").read_text().splitlines()[1] == f"0,{big[0]}"
 
 
 @pytest.mark.slow  # (over 5 s)
@@ -173,7 +206,7 @@ def test_a_killed_run_leaves_every_block_written_readable(fmu_dir, tmp_path, fmt
         import pyarrow.parquet as pq
         from dipole_fmu.sim.master import FixedStepMaster
         from dipole_fmu.sim.results import _ParquetParts
-        part = _ParquetParts.PART_VALUES // (len(killed.columns) + 1)
+        part = _ParquetParts.BLOCK_VALUES // (len(killed.columns) + 1)
         sizes = [pq.ParquetFile(p).metadata.num_rows for p in sorted(result.glob("part-*.parquet"))]
         assert sum(sizes) == n and all(part <= s <= part + FixedStepMaster.MAX_CHUNK for s in sizes), sizes
     assert killed.time[-1] < 50000.0

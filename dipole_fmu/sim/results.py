@@ -59,44 +59,103 @@ class _Memory:
         pass
 
 
-class _CsvFile:
-    """``time`` and the columns as CSV, in whole rows (RFC 4180 quoting, by :mod:`csv`), values as
-    Python's ``repr`` (they read back to the same doubles), written in blocks: after every block the
-    file ends on a complete row."""
+class _ArrowBlocks:
+    """Rows pending for a file that Arrow writes, one table a flush: rows from the Python loop
+    (lists, the integers exact ints) and blocks from the compiled one (float arrays). ``time`` and
+    Real columns become float64, Integer and Boolean columns int64 (UInt64 ones uint64)."""
 
-    def __init__(self, path, columns, flush_every):
+    def __init__(self, path, columns, flush_every, unsigned=()):
+        import pyarrow  # noqa: F401  (a missing pyarrow is said before the run, not at its first block)
         self.path = Path(path)
-        self.flush_every = flush_every or 2000
-        self._pending = 0
-        self._buffer = io.StringIO()
-        self._csv = csv.writer(self._buffer, lineterminator="\n")
-        self._csv.writerow(["time"] + list(columns))
-        self._file = open(self.path, "w", newline="", encoding="utf-8")
-        self.flush()
+        self.columns = list(columns)
+        #: the columns of UInt64 variables: uint64 (the others' integers are int64)
+        self.unsigned = {self.columns.index(c) for c in unsigned}
+        self.flush_every = flush_every or max(1024, self.BLOCK_VALUES // (len(self.columns) + 1))
+        self.integer_columns = None  # known from the first rows
+        self._pending, self._count = [], 0
 
     def rows(self, times, rows):
-        writerow = self._csv.writerow
-        for t, values in zip(times, rows):
-            writerow([repr(t)] + [repr(v) for v in values])
-        self._pending += len(rows)
-        if self._pending >= self.flush_every:
-            self.flush()
+        if not rows:
+            return
+        if self.integer_columns is None:
+            self.integer_columns = [i for i, v in enumerate(rows[0]) if isinstance(v, int)]
+        self._add((times, rows, True))
 
     def block(self, times, block, integer_columns):
-        times = np.asarray(times, dtype=float)
-        for start in range(0, len(times), self.flush_every):  # as text a slice at a time (bounded memory)
-            stop = start + self.flush_every
-            self.rows(times[start:stop].tolist(), as_rows(block[start:stop], integer_columns))
+        if self.integer_columns is None:
+            self.integer_columns = list(integer_columns)
+        self._add((times, block, False))
+
+    def _add(self, segment):
+        self._pending.append(segment)
+        self._count += len(segment[0])
+        if self._count >= self.flush_every:
+            self.flush()
+
+    def _integers(self, i, values):
+        """An integer column's values, exact: uint64 for a UInt64 variable (or values beyond int64
+        that are not negative), else int64."""
+        import pyarrow as pa
+        kinds = [pa.uint64()] if i in self.unsigned else [pa.int64(), pa.uint64()]
+        for kind in kinds:
+            try:
+                return pa.array(values, type=kind)
+            except (OverflowError, pa.ArrowInvalid):
+                pass
+        raise ResultWriteError(f"{self.path}: a value of {self.columns[i]} ({max(values, key=abs)}) does not fit "
+                               f"an {kinds[0]} column") from None
+
+    def _table(self):
+        """The pending rows as one pyarrow table (and none pending), or None."""
+        if not self._count:
+            return None
+        import pyarrow as pa
+        pending, self._pending, self._count = self._pending, [], 0
+        width = len(self.columns)
+        times = np.concatenate([np.asarray(t, dtype=float) for t, _, _ in pending])
+        block = np.concatenate([np.array(v, dtype=float).reshape(len(v), width) if is_rows else v
+                                for _, v, is_rows in pending])
+        integer = set(self.integer_columns or ())
+
+        def exact(i):  # an integer column's values: the ints of the rows (exact beyond 2^53), else the block's
+            values = []
+            for _, v, is_rows in pending:
+                values += [row[i] for row in v] if is_rows else v[:, i].astype(np.int64).tolist()
+            return self._integers(i, values)
+        arrays = [pa.array(times)] + [exact(i) if i in integer else pa.array(block[:, i]) for i in range(width)]
+        return pa.Table.from_arrays(arrays, names=["time"] + self.columns)
+
+
+class _CsvFile(_ArrowBlocks):
+    """``time`` and the columns as CSV, in whole rows, written in blocks: after every block the file
+    ends on a complete row. The header is :mod:`csv`'s (RFC 4180 quoting where a name needs it), the
+    values Arrow's (``pyarrow.csv``): the shortest text that reads back to the same double (``0.1``,
+    ``-0``, ``1e+308``, ``5e-324``, ``nan``, ``inf``), integers as integers, at about a million rows
+    of ten columns a second."""
+
+    #: values (rows x columns) a block by default: 1 MB of doubles
+    BLOCK_VALUES = 1 << 17
+
+    def __init__(self, path, columns, flush_every, unsigned=()):
+        super().__init__(path, columns, flush_every, unsigned)
+        header = io.StringIO()
+        csv.writer(header, lineterminator="\n").writerow(["time"] + self.columns)
+        self._file = open(self.path, "wb")
+        self._write(header.getvalue().encode())
 
     def flush(self):
-        """Write the buffered rows; on failure, cut the file back to its last whole row."""
-        text = self._buffer.getvalue()
-        self._buffer.seek(0)
-        self._buffer.truncate()
-        self._pending = 0
+        """Write the pending rows; on failure, cut the file back to its last whole row."""
+        table = self._table()
+        if table is not None:
+            import pyarrow.csv as pcsv
+            text = io.BytesIO()
+            pcsv.write_csv(table, text, pcsv.WriteOptions(include_header=False, quoting_style="none"))
+            self._write(text.getvalue())
+
+    def _write(self, data):
         good = self._file.tell()
         try:
-            self._file.write(text)
+            self._file.write(data)
             self._file.flush()
         except OSError:
             try:
@@ -117,25 +176,18 @@ class _CsvFile:
                     self._file = None
 
 
-class _ParquetParts:
+class _ParquetParts(_ArrowBlocks):
     """``time`` and the columns as a Parquet dataset: a folder of complete Parquet files
     (``part-000000.parquet``, ...), one per block of rows, each written beside and renamed into
     place, so that a run that is killed leaves every block written before readable (a single file
-    would be unreadable without its footer). ``time`` and Real columns are float64, Integer and
-    Boolean columns int64."""
+    would be unreadable without its footer)."""
 
-    #: values (rows x columns) per part by default: 8 MB of doubles, whatever the system's size
-    PART_VALUES = 1 << 20
+    #: values (rows x columns) a part by default: 8 MB of doubles, whatever the system's size
+    BLOCK_VALUES = 1 << 20
 
     def __init__(self, path, columns, flush_every, unsigned=()):
-        import pyarrow  # noqa: F401  (a missing pyarrow is said before the run, not at its first block)
-        self.path = Path(path)
-        self.columns = list(columns)
-        #: the columns of UInt64 variables: uint64 (the others' integers are int64)
-        self.unsigned = {self.columns.index(c) for c in unsigned}
-        self.flush_every = flush_every or max(1024, self.PART_VALUES // (len(self.columns) + 1))
-        self.integer_columns = None  # known from the first rows
-        self._pending, self._count, self._part = [], 0, 0
+        super().__init__(path, columns, flush_every, unsigned)
+        self._part = 0
         if self.path.is_dir():
             for old in self.path.glob("part-*.parquet"):
                 old.unlink()
@@ -143,58 +195,15 @@ class _ParquetParts:
             self.path.unlink()
         self.path.mkdir(parents=True, exist_ok=True)
 
-    def rows(self, times, rows):
-        if not rows:
-            return
-        if self.integer_columns is None:
-            self.integer_columns = [i for i, v in enumerate(rows[0]) if isinstance(v, int)]
-        # the integers as the ints they are (a double holds them exactly only up to 2^53)
-        exact = {i: [row[i] for row in rows] for i in self.integer_columns}
-        self._add(np.asarray(times, dtype=float), np.array(rows, dtype=float).reshape(len(rows), len(self.columns)),
-                  exact)
-
-    def block(self, times, block, integer_columns):
-        if self.integer_columns is None:
-            self.integer_columns = list(integer_columns)
-        self._add(np.asarray(times, dtype=float), block)
-
-    def _integers(self, i, values):
-        import pyarrow as pa
-        kind = pa.uint64() if i in self.unsigned else pa.int64()
-        try:
-            return pa.array(values, type=kind)
-        except (OverflowError, pa.ArrowInvalid):
-            raise ResultWriteError(f"{self.path}: a value of {self.columns[i]} does not fit a Parquet {kind} column "
-                                   "(write CSV instead: [output] format = \"csv\")") from None
-
-    def _add(self, times, block, exact=None):
-        self._pending.append((times, block, exact))
-        self._count += len(times)
-        if self._count >= self.flush_every:
-            self.flush()
-
     def flush(self):
-        if not self._count:
+        table = self._table()
+        if table is None:
             return
-        import pyarrow as pa
         import pyarrow.parquet as pq
-        pending = self._pending
-        times = np.concatenate([t for t, _, _ in pending])
-        block = np.concatenate([b for _, b, _ in pending])
-        self._pending, self._count = [], 0
-        integer = set(self.integer_columns or ())
-
-        def exact(i):  # an integer column's values: the ints of the rows, else the block's
-            values = []
-            for _, b, ints in pending:
-                values += ints[i] if ints is not None else b[:, i].astype(np.int64).tolist()
-            return self._integers(i, values)
-        arrays = [pa.array(times)] + [exact(i) if i in integer else pa.array(block[:, i])
-                                      for i in range(len(self.columns))]
-        table = pa.Table.from_arrays(arrays, names=["time"] + self.columns)
+        integer = [self.columns[i] for i in sorted(self.integer_columns or ())]
         name = self.path / f"part-{self._part:06d}.parquet"
         with replaced_atomically(name) as f:  # dictionaries only where values repeat (8x faster on doubles)
-            pq.write_table(table, f, use_dictionary=[self.columns[i] for i in sorted(integer)])
+            pq.write_table(table, f, use_dictionary=integer)
         self._part += 1
 
     def close(self):
@@ -215,15 +224,15 @@ class ResultWriter:
         Also keep every recorded row in memory (:attr:`times`, :attr:`rows`, :meth:`arrays`);
         default: only when there is no file.
     flush_every : int or None
-        Rows per block written to the file (default 2000 for CSV; for Parquet about 2^20 values a
-        part, 174,762 rows of 5 columns).
+        Rows per block written to the file (default: about 2^17 values a block for CSV, 2^20 a
+        Parquet part: 21,845 and 174,762 rows of 5 columns).
     every : int
         Record every ``every``-th communication point (counted from the first) and always the last
         one (at :meth:`close`); the statistics see every point.
     format : str or None
         ``"csv"`` or ``"parquet"``; default: ``"parquet"`` when ``path`` ends in ``.parquet``.
     unsigned : sequence of str
-        The columns of UInt64 variables (Parquet stores them as uint64, every other integer as int64).
+        The columns of UInt64 variables (uint64 values; every other integer is an int64).
     statistics : dict or None
         The keyword arguments of the run's :class:`~.statistics.RunStatistics` (``inputs``,
         ``branches``, ``paths``, ``peaks``: which columns are which).
@@ -250,7 +259,7 @@ class ResultWriter:
                 if format == "parquet":
                     self._file = _ParquetParts(self.path, self.columns, flush_every, unsigned)
                 else:
-                    self._file = _CsvFile(self.path, self.columns, flush_every)
+                    self._file = _CsvFile(self.path, self.columns, flush_every, unsigned)
             except OSError as exc:
                 raise ResultWriteError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
         self._sinks = [s for s in (self._memory, self._file) if s is not None]
