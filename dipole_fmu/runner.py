@@ -14,7 +14,6 @@ from .sim.master import MASTERS, MasterError, RunStatus
 from .sim.stop import GoalTest
 from .errors import ResultWriteError
 from .files import write_json
-from .sim.reading import read_results
 from .sim.results import RESULT_NAMES, ResultWriter
 from .sim.statistics import RunStatistics
 from .analysis.loops import deviation, find_loops, loop_reference, statistics_columns
@@ -90,8 +89,12 @@ class RunResult(NamedTuple):
 
     summary: dict
     t: np.ndarray
+    """The times of :attr:`data`'s rows."""
     data: dict
-    """Recorded columns by ``component.variable``."""
+    """Recorded columns by ``component.variable``, for figures: every recorded row of a run of up to
+    about 40,000 rows, of a longer one the extremes of 1,024 to 2,048 buckets of rows
+    (:class:`~dipole_fmu.sim.preview.Preview`, the summary's ``figure_rows``); the whole result is
+    in the file (:func:`~dipole_fmu.sim.reading.read_results`)."""
     loops: list
     """The scenario's controller-plant loops (:func:`~dipole_fmu.analysis.loops.find_loops`)."""
     references: dict
@@ -141,8 +144,9 @@ def run_scenario(scenario, out_dir, progress=None, reference=False, after=None):
         return result
 
 
-#: rows read back for the figures and the reference (every n-th of a longer run, and the last)
-READ_BACK_ROWS = 200_000
+#: the figures' and the reference's rows: the recorded rows' extremes in at least this many buckets
+#: (:class:`~dipole_fmu.sim.preview.Preview`: every row up to about 40,000 rows of 8 columns)
+PREVIEW_BUCKETS = 1024
 
 
 def _run_locked(scenario, out_dir, progress, reference):
@@ -173,7 +177,8 @@ def _run_locked(scenario, out_dir, progress, reference):
                 shutil.rmtree(other)
         unsigned = [f"{c}.{v}" for c, v in scenario.record if master.instances[c].fmi_type(v).name == "UInt64"]
         writer = ResultWriter(result_path, columns, every=scenario.record_every, format=scenario.output_format,
-                              unsigned=unsigned, statistics=statistics_columns(loops, columns))
+                              unsigned=unsigned, statistics=statistics_columns(loops, columns),
+                              preview=PREVIEW_BUCKETS)
         with stop_on_signals(master):
             status = master.run(writer)
         message = master.message
@@ -197,10 +202,11 @@ def _run_locked(scenario, out_dir, progress, reference):
         summary["interrupted_by"] = master.stop_requested
     references = {}
     t, data = np.empty(0), {}
-    if stats.rows and not isinstance(error, ResultWriteError):
-        t, data, every = read_results(result_path, READ_BACK_ROWS)
-        if every > 1:
-            summary["figures_every"] = every
+    if writer is not None and writer.preview.count:
+        t, values = writer.preview.arrays()
+        data = {c: values[:, i] for i, c in enumerate(columns)}
+        if len(t) < writer.preview.count:
+            summary["figure_rows"] = len(t)  # (of the rows recorded: each bucket's extremes)
     if reference and error is None:
         try:
             references, summary["reference"] = compare_with_references(loops, t, data)

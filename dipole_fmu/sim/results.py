@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import ResultWriteError
 from ..files import replaced_atomically
+from .preview import Preview
 from .statistics import RunStatistics, as_rows
 
 
@@ -133,8 +134,9 @@ class _CsvFile(_ArrowBlocks):
     ``-0``, ``1e+308``, ``5e-324``, ``nan``, ``inf``), integers as integers, at about a million rows
     of ten columns a second."""
 
-    #: values (rows x columns) a block by default: 1 MB of doubles
-    BLOCK_VALUES = 1 << 17
+    #: values (rows x columns) a block by default: 256 kB of doubles, about 600 kB of text (Arrow
+    #: writes 0.7-0.8M rows of 10 columns a second from blocks of 1,000 to 50,000 rows alike)
+    BLOCK_VALUES = 1 << 15
 
     def __init__(self, path, columns, flush_every, unsigned=()):
         super().__init__(path, columns, flush_every, unsigned)
@@ -224,8 +226,8 @@ class ResultWriter:
         Also keep every recorded row in memory (:attr:`times`, :attr:`rows`, :meth:`arrays`);
         default: only when there is no file.
     flush_every : int or None
-        Rows per block written to the file (default: about 2^17 values a block for CSV, 2^20 a
-        Parquet part: 21,845 and 174,762 rows of 5 columns).
+        Rows per block written to the file (default: about 2^15 values a block for CSV, 2^20 a
+        Parquet part: 5,461 and 174,762 rows of 5 columns).
     every : int
         Record every ``every``-th communication point (counted from the first) and always the last
         one (at :meth:`close`); the statistics see every point.
@@ -236,10 +238,13 @@ class ResultWriter:
     statistics : dict or None
         The keyword arguments of the run's :class:`~.statistics.RunStatistics` (``inputs``,
         ``branches``, ``paths``, ``peaks``: which columns are which).
+    preview : int or None
+        Also keep :attr:`preview`, a :class:`~.preview.Preview` of the recorded rows for figures
+        (at least this many buckets of rows, each with its extremes; bounded memory).
     """
 
     def __init__(self, path, columns, keep=None, flush_every=None, every=1, format=None, unsigned=(),
-                 statistics=None):
+                 statistics=None, preview=None):
         self.columns = list(columns)
         self.every = int(every)
         self._seen = 0
@@ -262,7 +267,9 @@ class ResultWriter:
                     self._file = _CsvFile(self.path, self.columns, flush_every, unsigned)
             except OSError as exc:
                 raise ResultWriteError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
-        self._sinks = [s for s in (self._memory, self._file) if s is not None]
+        #: the recorded rows' extremes for figures (with ``preview``), else None
+        self.preview = None if preview is None else Preview(len(self.columns), preview)
+        self._sinks = [s for s in (self._memory, self._file, self.preview) if s is not None]
 
     @property
     def times(self):
