@@ -1,6 +1,9 @@
-"""Figures: every loop in every figure, labelled axes with units, legends, titles, reference overlays."""
+"""Figures: every loop in every figure, labelled axes with units, one legend clear of the data, titles
+wrapped at words, pose arrows and goal lines, reference overlays and their deviation panels."""
 import dataclasses
+import math
 
+import numpy as np
 import pytest
 
 from dipole_fmu.analysis.plots import make_figures
@@ -23,30 +26,80 @@ def _line_labels(ax):
     return [line.get_label() for line in ax.get_lines()]
 
 
+def _legend_labels(fig):
+    return [text.get_text() for legend in fig.legends for text in legend.get_texts()]
+
+
 def test_every_robot_is_in_every_figure_with_labels_units_legends_and_titles(fmu_dir, tmp_path):
     scenario, result, figures = _figures(fmu_dir, tmp_path, "two_robots", 4.0)
-    assert sorted(figures) == ["path.png", "states.png", "u2_branch.png"]
+    assert sorted(figures) == ["inputs.png", "path.png", "states.png"]
     for name, fig in figures.items():
         text = " ".join(label for ax in _panels(fig) for label in _line_labels(ax) + [ax.get_title()])
         assert "robot_a" in text and "robot_b" in text or "controller_a" in text and "controller_b" in text, name
+        assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in _panels(fig)), name  # one legend a figure
+        labels = _legend_labels(fig)
+        assert len(labels) == len(set(labels)) and any(label.startswith("co-simulation") or ": co-simulation" in label
+                                                       for label in labels), (name, labels)
+        fig.canvas.draw()
+        legend_box = fig.legends[0].get_window_extent()
         for ax in _panels(fig):
             assert ax.get_title(), name
-            assert ax.get_legend() is not None, (name, ax.get_title())
-            assert ax.get_xlabel() and ax.get_ylabel(), (name, ax.get_title())
-            if ax.get_ylabel() != "branch":
-                assert "(" in ax.get_xlabel() and "(" in ax.get_ylabel(), (name, ax.get_ylabel())
+            assert ax.get_ylabel() and "(" in ax.get_ylabel() and ax.get_ylabel().endswith(")"), (name, ax.get_ylabel())
             assert "." not in ax.get_ylabel().split(" ")[0], "a raw component.variable name"
+            assert not legend_box.overlaps(ax.get_window_extent()), (name, ax.get_title())  # no legend over data
+        bottom = [ax for ax in _panels(fig) if ax.name != "3d" and ax.get_xlabel()]
+        assert all("(" in ax.get_xlabel() for ax in bottom) and bottom, name  # units on the x axes that say them
     states = _panels(figures["states.png"])
-    assert [ax.get_ylabel() for ax in states] == ["x (m)", "y (m)", "θ (rad)"]
+    assert [ax.get_ylabel() for ax in states] == ["x (m)", "Δx (m)", "y (m)", "Δy (m)", "θ (rad)", "Δθ (rad)"]
     assert sum("continuous reference" in label for label in _line_labels(states[0])) == 2
+
+
+def test_the_path_shows_start_final_and_goal_poses_as_arrows_and_the_states_their_goals(fmu_dir, tmp_path):
+    scenario, result, figures = _figures(fmu_dir, tmp_path, "fig3_unicycle", 7.0, reference=False)
+    (ax,) = _panels(figures["path.png"])
+    from matplotlib.quiver import Quiver
+    arrows = {q.get_label(): q for q in ax.collections if isinstance(q, Quiver)}
+    assert set(arrows) == {"start pose", "final pose", "goal pose"}
+    theta = result.data["plant.theta"]
+    for label, heading in (("start pose", theta[0]), ("final pose", theta[-1]), ("goal pose", 0.0)):
+        q = arrows[label]
+        assert math.isclose(math.atan2(q.V[0], q.U[0]), math.atan2(math.sin(heading), math.cos(heading)), abs_tol=1e-9)
+    assert ax.images, "the flow lines, drawn once and kept as the background image"
+    states = _panels(figures["states.png"])
+    goals = [[line for line in a.get_lines() if line.get_label() == "goal"] for a in states]
+    assert [g[0].get_ydata()[0] for g in goals] == [0.0, 0.0, 0.0]
+    # fig3 ends at the opposite heading, which its goal test accepts: that line is drawn too
+    assert any(line.get_label() == "opposite heading (accepted)" for line in states[2].get_lines())
+
+
+def test_titles_wrap_at_words_and_are_never_cut_inside_one():
+    from dipole_fmu.analysis.plots import short, title
+    text = "Paper Fig. 3/4/5: unicycle from (0.1, 0.5, -pi/2) to the origin, the paper's heading behaviour"
+    wrapped = title(text, 40)
+    assert wrapped.replace("\n", " ") == text and max(len(line) for line in wrapped.splitlines()) <= 40
+    long = "word " * 200
+    assert title(long, 40, 2).endswith("…") and len(title(long, 40, 2).splitlines()) == 2
+    assert short("alpha beta gamma delta", 12) == "alpha beta…" and short("x\x00y") == "x y"
+
+
+def test_the_reference_gets_a_deviation_panel_beside_every_state(fmu_dir, tmp_path):
+    _, result, figures = _figures(fmu_dir, tmp_path, "fig7_brockett", 2.0)
+    panels = _panels(figures["states.png"])
+    deviations = [ax for ax in panels if ax.get_ylabel().startswith("Δ")]
+    assert [ax.get_ylabel() for ax in deviations] == ["Δx1 (m)", "Δx2 (m)", "Δx3 (m²)"]
+    reference = result.references["controller"]
+    for i, ax in enumerate(deviations):
+        (line,) = ax.get_lines()
+        assert np.array_equal(line.get_ydata(), result.data[f"plant.x{i + 1}"] - reference.states[:, i])
 
 
 def test_branch_axis_has_integer_ticks_named_by_the_law_and_u2_has_its_reference(fmu_dir, tmp_path):
     _, _, figures = _figures(fmu_dir, tmp_path, "unicycle_goal_pose", 3.0)
-    u2, branch = _panels(figures["u2_branch.png"])
+    u1, u2, branch = _panels(figures["inputs.png"])
     assert [t for t in branch.get_yticks()] == [0, 1, 2, 3]
     assert [t.get_text() for t in branch.get_yticklabels()][2] == "2: turn in place"
     assert u2.get_ylabel() == "u2 (rad/s)" and "continuous reference" in _line_labels(u2)
+    assert u1.get_ylabel() == "u1 (m/s)" and "continuous reference" in _line_labels(u1)
 
 
 def test_without_reference_no_reference_is_drawn(fmu_dir, tmp_path):
@@ -62,7 +115,7 @@ def test_brockett_runs_get_a_state_space_path(fmu_dir, tmp_path, name):
     (ax,) = _panels(figures["path.png"])
     assert ax.name == "3d" and ax.get_zlabel() == "x3 (m²)" and "state space" in ax.get_title()
     assert "continuous reference" in _line_labels(ax)
-    u2, branch = _panels(figures["u2_branch.png"])
+    u1, u2, branch = _panels(figures["inputs.png"])
     assert u2.get_ylabel() == "u2 (m/s)" and list(branch.get_yticks()) == [0, 1]
 
 

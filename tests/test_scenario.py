@@ -167,20 +167,22 @@ def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path, name, saved_fi
              "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 3 and "goal not reached within 5 s" in r.stderr, r.stderr
     assert "warning" not in r.stderr, r.stderr  # figures not written would say so
-    assert sorted(p.name for p in (tmp_path / "o").glob("*.png")) == ["path.png", "states.png", "u2_branch.png"]
-    assert sorted(saved_figures) == ["path.png", "states.png", "u2_branch.png"]
+    assert sorted(p.name for p in (tmp_path / "o").glob("*.png")) == ["inputs.png", "path.png", "states.png"]
+    assert sorted(saved_figures) == ["inputs.png", "path.png", "states.png"]
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     deviation = summary["reference"]["controller"]["max_deviation"]
     assert "max deviation from the continuous reference (controller)" in r.stdout
-    # every state panel and the u2 panel draw the co-simulation and the reference the summary measured
-    panels = [ax for ax in saved_figures["states.png"].axes + saved_figures["u2_branch.png"].axes[:1]]
+    # every state panel and the u1, u2 panels draw the co-simulation and the reference the summary measured
+    panels = saved_figures["states.png"].axes[::2] + saved_figures["inputs.png"].axes[:2]  # (beside a state: its deviation)
     steps = summary["steps"]
-    for ax, column in zip(panels, [*(c for c in deviation if c.startswith("plant.")), "controller.u2"]):
-        cosim, reference = ax.get_lines()
+    columns = [*(c for c in deviation if c.startswith("plant.")), "controller.u1", "controller.u2"]
+    assert len(panels) == len(columns) == 5
+    for ax, column in zip(panels, columns):
+        cosim, reference = ax.get_lines()[:2]  # (then the goal line of a state)
         assert reference.get_label() == "continuous reference" and reference.get_linestyle() == "--"
         assert np.array_equal(cosim.get_xdata(), reference.get_xdata()) and len(cosim.get_xdata()) == steps + 1
         assert np.max(np.abs(cosim.get_ydata() - reference.get_ydata())) == deviation[column], column
-    branch = saved_figures["u2_branch.png"].axes[1].get_lines()[0].get_ydata()
+    branch = saved_figures["inputs.png"].axes[2].get_lines()[0].get_ydata()
     assert (len(set(branch)) > 1) == (name != "fig7_brockett")  # the runs that switch branch, drawn so
 
 
@@ -372,13 +374,14 @@ fmu = "BrockettPlant"
 
 def test_long_text_is_cut_in_figures(fmu_dir, tmp_path):
     import dataclasses
-    from dipole_fmu.analysis.plots import MAX_LABEL, make_figures
+    from dipole_fmu.analysis.plots import TITLE_LINES, make_figures
     from dipole_fmu.runner import run_scenario
     scenario = load_scenario(SCENARIO_DIR / "fig3_unicycle.toml", fmu_dir)
     scenario = dataclasses.replace(scenario, description="x" * 200_000, stop_time=0.5, step=0.01)
     result = run_scenario(scenario, tmp_path / "o")
     for fig in make_figures(scenario, result.loops, result.t, result.data).values():
-        assert len(fig._suptitle.get_text()) == MAX_LABEL
+        lines = fig._suptitle.get_text().splitlines()  # wrapped, at most TITLE_LINES lines, the last one saying it goes on
+        assert len(lines) == TITLE_LINES and lines[-1].endswith("…") and max(map(len, lines)) <= 200
         assert fig.get_size_inches()[0] < 20
 
 

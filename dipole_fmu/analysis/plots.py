@@ -1,16 +1,20 @@
 """Figures of a run (matplotlib, PNG), one panel per loop or state, every loop of the scenario in each.
 
 * ``path.png``: the path of every plant; for the unicycle in the plane with the dipole flow
-  lines of its goal (Fig. 1/3), for Brockett's integrator in its 3-D state space (Fig. 6);
-* ``states.png``: the plant states over time (Fig. 4/7);
-* ``u2_branch.png``: the input u2 and the active branch of every controller (Fig. 5).
+  lines of its goal (Fig. 1/3) and arrows for the start, final and goal poses, for Brockett's
+  integrator in its 3-D state space (Fig. 6);
+* ``states.png``: the plant states over time with their goal values (Fig. 4/7); with a reference,
+  beside each state its deviation from the continuous closed loop;
+* ``inputs.png``: the inputs u1 and u2 and the active branch of every controller (Fig. 5).
 
 With a reference (:class:`~dipole_fmu.analysis.loops.LoopReference`) the continuous-time closed loop is
-drawn dashed in every panel, u2 included.  Axes are labelled with the FMUs' variable names,
-descriptions and units.
+drawn dashed in every panel.  Axes are labelled with the FMUs' variable names and units, titles
+with their descriptions (wrapped, never cut inside a word); each figure has one legend, below its
+panels, so that no legend covers data.
 """
 from __future__ import annotations
 
+import textwrap
 import warnings
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,16 +25,30 @@ _UNIT_TEXT = {"m2": "m²", "1/(m.s)": "1/(m·s)"}
 _SYMBOL = {"theta": "θ"}
 
 
-#: The longest text put in a title or label (a 200 kB description made a 2-million-pixel PNG).
+#: The longest text put in a label (a 200 kB description made a 2-million-pixel PNG); titles wrap
+#: over at most TITLE_LINES lines of TITLE_WIDTH characters
 MAX_LABEL = 100
+TITLE_WIDTH, TITLE_LINES = 70, 3
+
+
+def _printable(text):
+    return " ".join("".join(c if c.isprintable() else " " for c in str(text)).split())
 
 
 def short(text, limit=MAX_LABEL):
-    """``text`` on one line without control characters (no font has a glyph for them), cut to
-    ``limit`` characters (with an ellipsis)."""
-    text = "".join(c if c.isprintable() else " " for c in str(text))
-    text = " ".join(text.split())
-    return text if len(text) <= limit else text[:limit - 1] + "…"
+    """``text`` on one line without control characters (no font has a glyph for them), at most
+    ``limit`` characters: cut at the last word that fits (with an ellipsis)."""
+    text = _printable(text)
+    if len(text) <= limit:
+        return text
+    cut = text[:limit - 1].rsplit(" ", 1)[0] if " " in text[:limit - 1] else text[:limit - 1]
+    return cut + "…"
+
+
+def title(text, width=TITLE_WIDTH, lines=TITLE_LINES):
+    """``text`` wrapped over at most ``lines`` lines of ``width`` characters (a longer one ends
+    with an ellipsis after its last whole word)."""
+    return "\n".join(textwrap.wrap(_printable(text), width, max_lines=lines, placeholder=" …")) or " "
 
 
 @contextmanager
@@ -50,46 +68,125 @@ def pyplot():
     return plt
 
 
-def axis_label(scenario, column):
-    """``name (unit)`` of a recorded column, from its FMU's modelDescription (``x (m)``)."""
+def _variable(scenario, column):
     component, name = column.split(".", 1)
-    var = next(v for v in scenario.descriptions[component].modelVariables if v.name == name)
-    symbol = _SYMBOL.get(name, name)
-    return short(f"{symbol} ({_UNIT_TEXT.get(var.unit, var.unit)})" if var.unit else symbol)
+    return name, next(v for v in scenario.descriptions[component].modelVariables if v.name == name)
+
+
+def axis_label(scenario, column):
+    """``name (unit)`` of a recorded column, from its FMU's modelDescription (``x (m)``; ``(-)``
+    for a variable without a unit)."""
+    name, var = _variable(scenario, column)
+    unit = _UNIT_TEXT.get(var.unit, var.unit) if var.unit else "-"
+    return short(f"{_SYMBOL.get(name, name)} ({unit})")
 
 
 def variable_description(scenario, column):
     """The FMU's description of a recorded column's variable."""
-    component, name = column.split(".", 1)
-    return short(next(v.description or name for v in scenario.descriptions[component].modelVariables if v.name == name))
+    name, var = _variable(scenario, column)
+    return short(var.description or name)
 
 
 def _cosim_label(scenario, who=""):
     return short(f"{who}co-simulation ({scenario.master}, h = {scenario.step:g} s)")
 
 
+def _figure(plt, rows, cols, width, height, **kwargs):
+    """A figure of rows x cols panels, laid out by matplotlib's constrained layout (the suptitle
+    and the legend below the panels get their room)."""
+    return plt.figure(figsize=(width, height), layout="constrained", **kwargs)
+
+
+def _suptitle(fig, scenario):
+    """The scenario's description over the figure, wrapped to its width (about 10 characters an inch)."""
+    fig.suptitle(title(scenario.description or scenario.name, max(40, int(fig.get_figwidth() * 10))))
+
+
+def _legend_below(fig, axes):
+    """One legend for the figure, below its panels: every distinct label of ``axes`` once."""
+    handles = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+                   ncols=min(len(handles), 3), fontsize="small", frameon=False)
+
+
 def _against_reference(ax, scenario, t, values, reference, j, who):
     """A co-simulated signal (colour pair j) and, if given, its reference dashed."""
-    ax.plot(t, values, f"C{2 * j}", label=_cosim_label(scenario, who))
+    ax.plot(t, values, f"C{2 * j}", lw=1.5, label=_cosim_label(scenario, who))
     if reference is not None:
         ax.plot(t, reference, f"C{2 * j + 1}--", lw=1, label=short(f"{who}continuous reference"))
 
 
 def flow_lines(ax, goal, span, extent=None):
-    """The dipole flow lines of a goal pose, grey, over ``goal +- span`` (or ``extent`` = x0, x1, y0, y1)."""
-    from ..core.fields import point_dipole_field
-    from ..core.unicycle import to_goal_frame
+    """The dipole flow lines of a goal pose, grey, over ``goal +- span`` (or ``extent`` = x0, x1,
+    y0, y1), as the axes' background; the axes' limits are set to it.
+
+    The streamlines (matplotlib's ``streamplot``, about 0.3 s) are drawn once for a goal and an
+    extent into an image kept in the cache (``$DIPOLE_FMU_CACHE/flow-<key>.png``, beside the
+    compiled loop), which later figures show as it is."""
     x0, x1, y0, y1 = extent or (goal[0] - span, goal[0] + span, goal[1] - span, goal[1] + span)
-    xs, ys = np.linspace(x0, x1, 60), np.linspace(y0, y1, 60)
+    xs, ys = np.linspace(x0, x1, 40), np.linspace(y0, y1, 40)
     if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(ys))) or not (_even(xs) and _even(ys)):
         return  # no flow lines where the plane is beyond what doubles space evenly (a path out at 1e308)
-    gx, gy = np.meshgrid(xs, ys)
+    image = _flow_image(tuple(float(g) for g in goal), (float(x0), float(x1), float(y0), float(y1)))
+    ax.imshow(image, extent=(x0, x1, y0, y1), origin="upper", zorder=0, interpolation="antialiased")
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+
+
+#: the flow-line image's pixels (square) and how it is drawn (a change makes new images)
+FLOW_PIXELS, FLOW_STYLE = 500, "v2 40x40 density 1.0 grey 0.72 lw 0.8 arrows 1.1"
+
+
+def _flow_image(goal, extent):
+    """The flow lines over ``extent`` as an RGBA array: from the cache, or drawn and kept there."""
+    import hashlib
+
+    import matplotlib.image
+    from ..sim.compiled import cache_dir
+    key = hashlib.sha256(repr((goal, extent, FLOW_PIXELS, FLOW_STYLE)).encode()).hexdigest()[:16]
+    path = cache_dir() / f"flow-{key}.png"
+    try:
+        return matplotlib.image.imread(path)
+    except (OSError, ValueError, SyntaxError):
+        pass
+    image = _draw_flow(goal, extent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        from ..files import replaced_atomically
+        with replaced_atomically(path) as f:
+            matplotlib.image.imsave(f, image, format="png")
+    except OSError:  # no cache to write: drawn again next time
+        pass
+    return image
+
+
+def _draw_flow(goal, extent):
+    """Draw the streamlines of the goal's dipole field over ``extent`` into an RGBA array."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ..core.fields import point_dipole_field
+    from ..core.unicycle import to_goal_frame
+    x0, x1, y0, y1 = extent
+    gx, gy = np.meshgrid(np.linspace(x0, x1, 40), np.linspace(y0, y1, 40))
     c, s = np.cos(goal[2]), np.sin(goal[2])
     u, v = np.empty_like(gx), np.empty_like(gy)
     for idx in np.ndindex(gx.shape):
         fx, fy = point_dipole_field(*to_goal_frame(gx[idx], gy[idx], 0.0, *goal)[:2])
         u[idx], v[idx] = c * fx - s * fy, s * fx + c * fy
-    ax.streamplot(gx, gy, u, v, color="0.8", density=1.2, linewidth=0.7)
+    fig = Figure(figsize=(FLOW_PIXELS / 100, FLOW_PIXELS / 100), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.set_axis_off()
+    ax.streamplot(gx, gy, u, v, color="0.72", density=1.0, linewidth=0.8, arrowsize=1.1)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba()).copy()
 
 
 def _even(values):
@@ -98,110 +195,174 @@ def _even(values):
     return bool(np.all(steps > 0) and np.allclose(steps, steps[0]))
 
 
+def _pose_arrows(ax, poses, span):
+    """Arrows for poses (x, y, heading, colour, label): where the robot is and where it points."""
+    for x, y, heading, colour, label in poses:
+        if all(np.isfinite([x, y, heading])):
+            ax.quiver([x], [y], [np.cos(heading)], [np.sin(heading)], color=colour, angles="xy", scale_units="xy",
+                      scale=1 / (0.12 * span), width=0.006, zorder=4, label=label)
+
+
 def path_figure(scenario, loops, t, data, references):
-    """One panel per loop: the path (in the plane with flow lines, or in 3-D state space)."""
+    """One panel per loop: the path (in the plane with flow lines and pose arrows, or in 3-D state space)."""
     plt = pyplot()
     n = len(loops)
-    fig = plt.figure(figsize=(6 * min(n, 2), 5 * ((n + 1) // 2)))
+    cols, rows = min(n, 2), (n + 1) // 2
+    fig = _figure(plt, rows, cols, 6 * cols, 5.4 * rows)
+    panels = []
     for i, loop in enumerate(loops):
         ref = references.get(loop.controller)
         states = [data[s] for s in loop.states]
         label = _cosim_label(scenario)
         if loop.plant_model.path_plot == "plane":
-            ax = fig.add_subplot((n + 1) // 2, min(n, 2), i + 1)
+            ax = fig.add_subplot(rows, cols, i + 1)
             x, y = states[0], states[1]
             goal = loop.goal
-            span = max(np.max(np.abs(x - goal[0])), np.max(np.abs(y - goal[1])), 0.5) * 1.2
+            span = max(np.nanmax(np.abs(x - goal[0])), np.nanmax(np.abs(y - goal[1])), 0.5) * 1.25
             if loop.controller_model.flow_lines:
                 flow_lines(ax, goal, span)
-            ax.plot(x, y, "C0", lw=2, label=label)
+            ax.plot(x, y, "C0", lw=2, label=label, zorder=2)
             if ref is not None:
-                ax.plot(ref.states[:, 0], ref.states[:, 1], "C3--", lw=1, label="continuous reference")
-            ax.plot([x[0]], [y[0]], "ko", label="start")
-            ax.plot([goal[0]], [goal[1]], "r*", ms=12, label="goal")
+                ax.plot(ref.states[:, 0], ref.states[:, 1], "C1--", lw=1, label="continuous reference", zorder=3)
+            if len(states) > 2:  # a heading: the start, final and goal poses as arrows
+                _pose_arrows(ax, [(x[0], y[0], states[2][0], "k", "start pose"),
+                                  (x[-1], y[-1], states[2][-1], "C0", "final pose"),
+                                  (goal[0], goal[1], goal[2], "C3", "goal pose")], span)
+            ax.plot([x[0]], [y[0]], "ko", ms=5, label="start")
+            ax.plot([goal[0]], [goal[1]], "C3*", ms=12, label="goal")
             ax.set(xlabel=axis_label(scenario, loop.states[0]), ylabel=axis_label(scenario, loop.states[1]),
                    aspect="equal")
-            ax.set_title(short(f"{loop.plant}: path in the dipole field of its goal" if loop.controller_model.flow_lines
-                               else f"{loop.plant}: path in the plane"))
+            ax.set_title(title(f"{loop.plant}: path in the dipole field of its goal" if loop.controller_model.flow_lines
+                               else f"{loop.plant}: path in the plane"), fontsize="medium")
         else:
-            ax = fig.add_subplot((n + 1) // 2, min(n, 2), i + 1, projection="3d")
+            ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
             ax.plot(*states, "C0", lw=2, label=label)
             if ref is not None:
-                ax.plot(*ref.states.T, "C3--", lw=1, label="continuous reference")
+                ax.plot(*ref.states.T, "C1--", lw=1, label="continuous reference")
             ax.plot(*[[s[0]] for s in states], "ko", label="start")
-            ax.plot(*[[g] for g in loop.goal], "r*", ms=12, label="goal")
+            ax.plot(*[[g] for g in loop.goal], "C3*", ms=12, label="goal")
             ax.set(xlabel=axis_label(scenario, loop.states[0]), ylabel=axis_label(scenario, loop.states[1]),
                    zlabel=axis_label(scenario, loop.states[2]))
-            ax.set_title(short(f"{loop.plant}: path in state space"))
-        ax.legend(loc="best", fontsize="small")
-    fig.suptitle(short(scenario.description or scenario.name))
+            ax.set_title(title(f"{loop.plant}: path in state space"), fontsize="medium")
+        panels.append(ax)
+    _suptitle(fig, scenario)
+    _legend_below(fig, panels)
     return fig
 
 
-def _grid(loops, rows, height, kind):
-    """A figure with ``rows`` panels for each kind of loop (a column each), and the loops by kind
-    (``kind(loop)``: loops of one kind share their panels)."""
+def _kinds(loops, kind):
+    """The loops by kind (``kind(loop)``: loops of one kind share their panels)."""
     kinds = {}
     for loop in loops:
         kinds.setdefault(kind(loop), []).append(loop)
-    groups = list(kinds.values())
-    fig, axes = pyplot().subplots(rows, len(groups), figsize=(7 * len(groups), height), squeeze=False)
-    return fig, axes, groups
+    return list(kinds.values())
+
+
+def _goal_lines(ax, scenario, loop, row, values):
+    """The goal value of state ``row`` (dotted), and for a heading whose opposite the scenario's
+    goal test accepts, goal +- pi where the values come near."""
+    goal = loop.goal[row]
+    ax.axhline(goal, color="C3", ls=":", lw=1, label="goal")
+    stop = scenario.stop
+    if (stop is not None and list(stop.state) == list(loop.states) and stop.heading_tolerance is not None
+            and stop.accept_opposite_heading and row == 2):
+        low, high = np.nanmin(values), np.nanmax(values)
+        for other in (goal - np.pi, goal + np.pi):
+            if low - 0.5 <= other <= high + 0.5:
+                ax.axhline(other, color="C3", ls="-.", lw=0.8, label="opposite heading (accepted)")
 
 
 def states_figure(scenario, loops, t, data, references):
-    """Rows: the plant states; columns: one per kind of plant state; every loop in each panel."""
-    fig, axes, groups = _grid(loops, max((len(loop.states) for loop in loops), default=3), 9,
-                              lambda loop: loop.plant_model.states)
+    """Rows: the plant states with their goal values; a column per kind of plant state (and beside
+    each with a reference, the deviation from it); every loop in each panel."""
+    plt = pyplot()
+    groups = _kinds(loops, lambda loop: loop.plant_model.states)
+    rows = max((len(loop.states) for loop in loops), default=3)
+    with_reference = any(loop.controller in references for loop in loops)
+    per_group = 2 if with_reference else 1
+    fig = _figure(plt, rows, len(groups) * per_group, 6.5 * len(groups) * per_group, 2.6 * rows + 1.4)
+    grid = fig.add_gridspec(rows, len(groups) * per_group)
+    panels = []
     for col, group in enumerate(groups):
         several = len(group) > 1
-        for row in range(len(group[0].states), axes.shape[0]):
-            axes[row, col].set_axis_off()
+        first = None
         for row in range(len(group[0].states)):
-            ax = axes[row, col]
+            ax = fig.add_subplot(grid[row, col * per_group], sharex=first)
+            first = first or ax
+            column = group[0].states[row]
             for j, loop in enumerate(group):
                 ref = references.get(loop.controller)
                 _against_reference(ax, scenario, t, data[loop.states[row]], None if ref is None else ref.states[:, row],
                                    j, f"{loop.plant}: " if several else "")
-            ax.set(xlabel="t (s)", ylabel=axis_label(scenario, group[0].states[row]),
-                   title=variable_description(scenario, group[0].states[row]))
+            _goal_lines(ax, scenario, group[0], row, data[column])
+            ax.set(ylabel=axis_label(scenario, column), xlabel="t (s)" if row == len(group[0].states) - 1 else "")
+            ax.set_title(title(variable_description(scenario, column), 50), fontsize="medium")
             ax.grid(alpha=0.3)
-            ax.legend(loc="best", fontsize="small")
-    fig.suptitle(short(scenario.description or scenario.name))
-    fig.tight_layout()
+            if row < len(group[0].states) - 1:
+                ax.tick_params(labelbottom=False)
+            panels.append(ax)
+            if with_reference:
+                err = fig.add_subplot(grid[row, col * per_group + 1], sharex=first)
+                for j, loop in enumerate(group):
+                    ref = references.get(loop.controller)
+                    if ref is not None:
+                        err.plot(t, data[loop.states[row]] - ref.states[:, row], f"C{2 * j + 2}", lw=1,
+                                 label=short(f"{loop.plant + ': ' if several else ''}co-simulation - reference"))
+                name, var = _variable(scenario, column)
+                unit = _UNIT_TEXT.get(var.unit, var.unit) if var.unit else "-"
+                err.set(ylabel=short(f"Δ{_SYMBOL.get(name, name)} ({unit})"),
+                        xlabel="t (s)" if row == len(group[0].states) - 1 else "")
+                err.set_title(title("deviation from the continuous reference", 50), fontsize="medium")
+                err.grid(alpha=0.3)
+                err.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+                if row < len(group[0].states) - 1:
+                    err.tick_params(labelbottom=False)
+                panels.append(err)
+    _suptitle(fig, scenario)
+    _legend_below(fig, panels)
     return fig
 
 
 def inputs_figure(scenario, loops, t, data, references):
-    """Per controller model: u2 of every controller (and its reference), then the active branch."""
-    fig, axes, groups = _grid(loops, 2, 6.5, lambda loop: loop.controller_model)
+    """Per controller model: u1 and u2 of every controller (and their references), then the active branch."""
+    plt = pyplot()
+    groups = _kinds(loops, lambda loop: loop.controller_model)
+    fig = _figure(plt, 3, len(groups), 7 * len(groups), 8)
+    grid = fig.add_gridspec(3, len(groups))
+    panels = []
     for col, group in enumerate(groups):
         several = len(group) > 1
-        ax_u, ax_b = axes[0, col], axes[1, col]
+        ax_u1 = fig.add_subplot(grid[0, col])
+        ax_u2, ax_b = fig.add_subplot(grid[1, col], sharex=ax_u1), fig.add_subplot(grid[2, col], sharex=ax_u1)
         for j, loop in enumerate(group):
             who = f"{loop.controller}: " if several else ""
-            if loop.column("u2") in data:
-                ref = references.get(loop.controller)
-                _against_reference(ax_u, scenario, t, data[loop.column("u2")], None if ref is None else ref.inputs[:, 1],
-                                   j, who)
+            ref = references.get(loop.controller)
+            for i, (ax, name) in enumerate(((ax_u1, "u1"), (ax_u2, "u2"))):
+                if loop.column(name) in data:
+                    _against_reference(ax, scenario, t, data[loop.column(name)],
+                                       None if ref is None else ref.inputs[:, i], j, who)
             if loop.column("branch") in data:
                 ax_b.step(t, data[loop.column("branch")], f"C{2 * j}", where="post", label=short(f"{who}branch"))
         names = group[0].controller_model.branch_names()
         ax_b.set_yticks(sorted(names), [f"{k}: {v}" for k, v in sorted(names.items())])
         ax_b.set_ylim(min(names) - 0.3, max(names) + 0.3)
-        ax_u.set(xlabel="t (s)", ylabel=axis_label(scenario, group[0].column("u2")),
-                 title=variable_description(scenario, group[0].column("u2")))
-        ax_b.set(xlabel="t (s)", ylabel="branch", title="Active branch of the switching law")
-        for ax in (ax_u, ax_b):
+        for ax, name in ((ax_u1, "u1"), (ax_u2, "u2")):
+            column = group[0].column(name)
+            if column in data:
+                ax.set(ylabel=axis_label(scenario, column))
+                ax.set_title(title(variable_description(scenario, column), 60), fontsize="medium")
+            ax.tick_params(labelbottom=False)
+        ax_b.set(xlabel="t (s)", ylabel="branch (-)")
+        ax_b.set_title("Active branch of the switching law", fontsize="medium")
+        for ax in (ax_u1, ax_u2, ax_b):
             ax.grid(alpha=0.3)
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(loc="best", fontsize="small")
-    fig.suptitle(short(scenario.description or scenario.name))
-    fig.tight_layout()
+        panels += [ax_u1, ax_u2, ax_b]
+    _suptitle(fig, scenario)
+    _legend_below(fig, panels)
     return fig
 
 
-FIGURES = {"path.png": path_figure, "states.png": states_figure, "u2_branch.png": inputs_figure}
+FIGURES = {"path.png": path_figure, "states.png": states_figure, "inputs.png": inputs_figure}
 
 
 def make_figures(scenario, loops, t, data, references=None):
@@ -225,7 +386,7 @@ def plot_run(out_dir, scenario, loops, t, data, references=None):
     with quiet_numbers():
         for name, fig in make_figures(scenario, loops, t, data, references).items():
             paths.append(Path(out_dir) / name)
-            fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
+            fig.savefig(paths[-1], dpi=110, pil_kwargs={"compress_level": 1})  # (level 6: 0.1 s more a figure)
             plt.close(fig)
     return paths
 

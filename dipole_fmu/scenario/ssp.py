@@ -26,7 +26,6 @@ import zipfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from urllib.parse import urlparse
-from urllib.request import url2pathname
 from ..errors import SspError
 
 NS = {
@@ -155,6 +154,7 @@ class _Reader:
             if info.filename not in self.done:  # one member used by several components: once
                 self.done[info.filename] = self.extract(info)
             return self.done[info.filename]
+        from urllib.request import url2pathname  # (urllib.request: 20 ms of imports a run does not need)
         outside = Path(url2pathname(urlparse(source).path) if source.startswith("file:") else source)
         if not self.allow_external_fmus:
             raise SspError(f"{self.where}: component {component}: source {source!r} is outside the archive; "

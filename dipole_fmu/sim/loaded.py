@@ -136,14 +136,28 @@ def remove_orphaned_extractions():
     """Remove the extraction folders of processes that ended without their exit handlers (killed,
     aborted, ``os._exit``: a sweep's ended workers, say), named by their process id; returns how
     many."""
-    import psutil
     removed = 0
     for folder in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*_*_*"):
         pid = folder.name[len(_PREFIX):].split("_", 1)[0]
-        if pid.isdigit() and int(pid) != os.getpid() and not psutil.pid_exists(int(pid)):
+        if pid.isdigit() and int(pid) != os.getpid() and not _process_exists(int(pid)):
             shutil.rmtree(folder, ignore_errors=True)
             removed += 1
     return removed
+
+
+def _process_exists(pid):
+    """Whether a process ``pid`` runs: signal 0 on POSIX (no psutil import, 10 ms, on every run's
+    first extraction), psutil elsewhere."""
+    if os.name != "posix":
+        import psutil
+        return psutil.pid_exists(pid)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # (another user's)
+        return True
+    return True
 
 
 atexit.register(remove_extractions)

@@ -123,8 +123,16 @@ class _ArrowBlocks:
             for _, v, is_rows in pending:
                 values += [row[i] for row in v] if is_rows else v[:, i].astype(np.int64).tolist()
             return self._integers(i, values)
-        arrays = [pa.array(times)] + [exact(i) if i in integer else pa.array(block[:, i]) for i in range(width)]
+        arrays = [_doubles(times)] + [exact(i) if i in integer else _doubles(block[:, i]) for i in range(width)]
         return pa.Table.from_arrays(arrays, names=["time"] + self.columns)
+
+
+def _doubles(values):
+    """A float64 Arrow array of a float array's values (its buffer: ``pyarrow.array`` of an ndarray
+    would first import numpy.ma, 10 ms of a short run)."""
+    import pyarrow as pa
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    return pa.Array.from_buffers(pa.float64(), len(values), [None, pa.py_buffer(values)])
 
 
 class _CsvFile(_ArrowBlocks):
