@@ -151,16 +151,31 @@ class _CsvFile(_ArrowBlocks):
         header = io.StringIO()
         csv.writer(header, lineterminator="\n").writerow(["time"] + self.columns)
         self._file = open(self.path, "wb")
+        self._writing = None  # the block being written (a thread's future), at most one
         self._write(header.getvalue().encode())
 
     def flush(self):
-        """Write the pending rows; on failure, cut the file back to its last whole row."""
+        """Hand the pending rows to the writing thread (Arrow formats them without holding the GIL,
+        beside the step loop), once the block before them is on disk; a failure of that block is
+        raised here (the file cut back to its last whole row)."""
+        self._wait()
         table = self._table()
         if table is not None:
-            import pyarrow.csv as pcsv
-            text = io.BytesIO()
-            pcsv.write_csv(table, text, pcsv.WriteOptions(include_header=False, quoting_style="none"))
-            self._write(text.getvalue())
+            from concurrent.futures import ThreadPoolExecutor
+            if not hasattr(self, "_thread"):
+                self._thread = ThreadPoolExecutor(1, thread_name_prefix="csv-writer")
+            self._writing = self._thread.submit(self._write_table, table)
+
+    def _wait(self):
+        writing, self._writing = self._writing, None
+        if writing is not None:
+            writing.result()  # (its OSError, if any)
+
+    def _write_table(self, table):
+        import pyarrow.csv as pcsv
+        text = io.BytesIO()
+        pcsv.write_csv(table, text, pcsv.WriteOptions(include_header=False, quoting_style="none"))
+        self._write(text.getvalue())
 
     def _write(self, data):
         good = self._file.tell()
@@ -173,17 +188,18 @@ class _CsvFile(_ArrowBlocks):
                 self._file.close()
             except OSError:
                 pass
-            self._file = None
             raise
 
     def close(self):
-        if self._file is not None:
-            try:
+        try:
+            if not self._file.closed:
                 self.flush()
-            finally:
-                if self._file is not None:
-                    self._file.close()
-                    self._file = None
+            self._wait()
+        finally:
+            if hasattr(self, "_thread"):
+                self._thread.shutdown()
+            if not self._file.closed:
+                self._file.close()
 
 
 class _ParquetParts(_ArrowBlocks):
