@@ -65,7 +65,7 @@ class Scenario:
     #: :meth:`resolved` reads the built file's)
     descriptions: dict = field(default_factory=dict)
     #: the backend of the built-in FMUs (``simulation.backend``, or ``run --backend``)
-    backend: str = "python"
+    backend: str = "native"
     #: where the built-in FMUs come from (:func:`~dipole_fmu.scenario.fmus.fmu_provider`)
     fmus: object = None
     #: record every n-th communication point (``output.interval`` / ``--output-interval``) and the last
