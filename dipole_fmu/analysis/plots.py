@@ -73,12 +73,12 @@ def _variable(scenario, column):
     return name, next(v for v in scenario.descriptions[component].modelVariables if v.name == name)
 
 
-def axis_label(scenario, column):
+def axis_label(scenario, column, prefix=""):
     """``name (unit)`` of a recorded column, from its FMU's modelDescription (``x (m)``; ``(-)``
-    for a variable without a unit)."""
+    for a variable without a unit), after ``prefix`` (``Δx (m)``)."""
     name, var = _variable(scenario, column)
     unit = _UNIT_TEXT.get(var.unit, var.unit) if var.unit else "-"
-    return short(f"{_SYMBOL.get(name, name)} ({unit})")
+    return short(f"{prefix}{_SYMBOL.get(name, name)} ({unit})")
 
 
 def variable_description(scenario, column):
@@ -91,10 +91,10 @@ def _cosim_label(scenario, who=""):
     return short(f"{who}co-simulation ({scenario.master}, h = {scenario.step:g} s)")
 
 
-def _figure(plt, rows, cols, width, height, **kwargs):
-    """A figure of rows x cols panels, laid out by matplotlib's constrained layout (the suptitle
-    and the legend below the panels get their room)."""
-    return plt.figure(figsize=(width, height), layout="constrained", **kwargs)
+def _figure(plt, width, height):
+    """A figure laid out by matplotlib's constrained layout (the suptitle and the legend below the
+    panels get their room)."""
+    return plt.figure(figsize=(width, height), layout="constrained")
 
 
 def _suptitle(fig, scenario):
@@ -128,32 +128,35 @@ def flow_lines(ax, goal, span, extent=None):
     extent into an image kept in the cache (``$DIPOLE_FMU_CACHE/flow-<key>.png``, beside the
     compiled loop), which later figures show as it is."""
     x0, x1, y0, y1 = extent or (goal[0] - span, goal[0] + span, goal[1] - span, goal[1] + span)
-    xs, ys = np.linspace(x0, x1, 40), np.linspace(y0, y1, 40)
+    xs, ys = np.linspace(x0, x1, FLOW_GRID), np.linspace(y0, y1, FLOW_GRID)
     if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(ys))) or not (_even(xs) and _even(ys)):
         return  # no flow lines where the plane is beyond what doubles space evenly (a path out at 1e308)
-    image = _flow_image(tuple(float(g) for g in goal), (float(x0), float(x1), float(y0), float(y1)))
+    image = _flow_image(tuple(float(g) for g in goal), xs, ys)
     ax.imshow(image, extent=(x0, x1, y0, y1), origin="upper", zorder=0, interpolation="antialiased")
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
 
 
-#: the flow-line image's pixels (square) and how it is drawn (a change makes new images)
-FLOW_PIXELS, FLOW_STYLE = 500, "v2 40x40 density 1.0 grey 0.72 lw 0.8 arrows 1.1"
+#: the field's grid (points a side), the flow-line image's pixels (square) and how it is drawn (a
+#: change makes new images)
+FLOW_GRID, FLOW_PIXELS, FLOW_STYLE = 40, 500, "v2 density 1.0 grey 0.72 lw 0.8 arrows 1.1"
 
 
-def _flow_image(goal, extent):
-    """The flow lines over ``extent`` as an RGBA array: from the cache, or drawn and kept there."""
+def _flow_image(goal, xs, ys):
+    """The flow lines over the grid ``xs`` x ``ys`` as an RGBA array: from the cache, or drawn and
+    kept there."""
     import hashlib
 
     import matplotlib.image
     from ..sim.compiled import cache_dir
-    key = hashlib.sha256(repr((goal, extent, FLOW_PIXELS, FLOW_STYLE)).encode()).hexdigest()[:16]
+    extent = (float(xs[0]), float(xs[-1]), float(ys[0]), float(ys[-1]))
+    key = hashlib.sha256(repr((goal, extent, FLOW_GRID, FLOW_PIXELS, FLOW_STYLE)).encode()).hexdigest()[:16]
     path = cache_dir() / f"flow-{key}.png"
     try:
         return matplotlib.image.imread(path)
     except (OSError, ValueError, SyntaxError):
         pass
-    image = _draw_flow(goal, extent)
+    image = _draw_flow(goal, xs, ys)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         from ..files import replaced_atomically
@@ -164,15 +167,14 @@ def _flow_image(goal, extent):
     return image
 
 
-def _draw_flow(goal, extent):
-    """Draw the streamlines of the goal's dipole field over ``extent`` into an RGBA array."""
+def _draw_flow(goal, xs, ys):
+    """Draw the streamlines of the goal's dipole field over the grid ``xs`` x ``ys`` into an RGBA array."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     from ..core.fields import point_dipole_field
     from ..core.unicycle import to_goal_frame
-    x0, x1, y0, y1 = extent
-    gx, gy = np.meshgrid(np.linspace(x0, x1, 40), np.linspace(y0, y1, 40))
+    gx, gy = np.meshgrid(xs, ys)
     c, s = np.cos(goal[2]), np.sin(goal[2])
     u, v = np.empty_like(gx), np.empty_like(gy)
     for idx in np.ndindex(gx.shape):
@@ -183,8 +185,8 @@ def _draw_flow(goal, extent):
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_axis_off()
     ax.streamplot(gx, gy, u, v, color="0.72", density=1.0, linewidth=0.8, arrowsize=1.1)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
+    ax.set_xlim(xs[0], xs[-1])
+    ax.set_ylim(ys[0], ys[-1])
     canvas.draw()
     return np.asarray(canvas.buffer_rgba()).copy()
 
@@ -208,7 +210,7 @@ def path_figure(scenario, loops, t, data, references):
     plt = pyplot()
     n = len(loops)
     cols, rows = min(n, 2), (n + 1) // 2
-    fig = _figure(plt, rows, cols, 6 * cols, 5.4 * rows)
+    fig = _figure(plt, 6 * cols, 5.4 * rows)
     panels = []
     for i, loop in enumerate(loops):
         ref = references.get(loop.controller)
@@ -280,7 +282,7 @@ def states_figure(scenario, loops, t, data, references):
     rows = max((len(loop.states) for loop in loops), default=3)
     with_reference = any(loop.controller in references for loop in loops)
     per_group = 2 if with_reference else 1
-    fig = _figure(plt, rows, len(groups) * per_group, 6.5 * len(groups) * per_group, 2.6 * rows + 1.4)
+    fig = _figure(plt, 6.5 * len(groups) * per_group, 2.6 * rows + 1.4)
     grid = fig.add_gridspec(rows, len(groups) * per_group)
     panels = []
     for col, group in enumerate(groups):
@@ -308,9 +310,7 @@ def states_figure(scenario, loops, t, data, references):
                     if ref is not None:
                         err.plot(t, data[loop.states[row]] - ref.states[:, row], f"C{2 * j + 2}", lw=1,
                                  label=short(f"{loop.plant + ': ' if several else ''}co-simulation - reference"))
-                name, var = _variable(scenario, column)
-                unit = _UNIT_TEXT.get(var.unit, var.unit) if var.unit else "-"
-                err.set(ylabel=short(f"Δ{_SYMBOL.get(name, name)} ({unit})"),
+                err.set(ylabel=axis_label(scenario, column, "Δ"),
                         xlabel="t (s)" if row == len(group[0].states) - 1 else "")
                 err.set_title(title("deviation from the continuous reference", 50), fontsize="medium")
                 err.grid(alpha=0.3)
@@ -327,7 +327,7 @@ def inputs_figure(scenario, loops, t, data, references):
     """Per controller model: u1 and u2 of every controller (and their references), then the active branch."""
     plt = pyplot()
     groups = _kinds(loops, lambda loop: loop.controller_model)
-    fig = _figure(plt, 3, len(groups), 7 * len(groups), 8)
+    fig = _figure(plt, 7 * len(groups), 8)
     grid = fig.add_gridspec(3, len(groups))
     panels = []
     for col, group in enumerate(groups):
