@@ -49,18 +49,46 @@ def summarize(scenario, stats, status, message, wall):
 NOT_CONVERGED = "not converged"
 
 
-@contextmanager
-def output_lock(out_dir):
-    """Hold an exclusive lock on ``out_dir`` (``out_dir/.lock``, with the holder's process id) for a
-    run; a second run into the same folder is refused at once with :class:`OutputBusyError` instead
-    of mixing its files. The lock is the operating system's (``filelock``: POSIX and Windows alike)
-    and goes with the process that holds it."""
+def _try_lock(path):
+    """An exclusive lock on the file ``path`` that goes with the process holding it: its release
+    function, or None when another process holds it. POSIX: ``flock`` (what filelock's UnixFileLock
+    does, without its import: 20 ms of a 0.3 s run); elsewhere ``filelock``."""
+    if os.name == "posix":
+        import fcntl
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return None
+        except OSError:
+            os.close(fd)
+            raise
+
+        def release():
+            try:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+            finally:
+                os.close(fd)
+        return release
     import filelock
-    path = Path(out_dir) / ".lock"
     lock = filelock.FileLock(path, timeout=0, thread_local=False)
     try:
         lock.acquire()
     except filelock.Timeout:
+        return None
+    return lock.release
+
+
+@contextmanager
+def output_lock(out_dir):
+    """Hold an exclusive lock on ``out_dir`` (``out_dir/.lock``, with the holder's process id) for a
+    run; a second run into the same folder is refused at once with :class:`OutputBusyError` instead
+    of mixing its files. The lock is the operating system's (:func:`_try_lock`: POSIX and Windows
+    alike) and goes with the process that holds it."""
+    path = Path(out_dir) / ".lock"
+    release = _try_lock(path)
+    if release is None:
         try:
             holder = path.read_text().strip()
         except OSError:
@@ -75,7 +103,7 @@ def output_lock(out_dir):
         try:
             path.write_text("")
         finally:
-            lock.release()
+            release()
 
 
 def stop_on_signals(master):

@@ -1,7 +1,7 @@
 """The two backends of every FMU, and where their builds go.
 
-``python`` (pythonfmu, the default: :mod:`.pythonfmu`) and ``native`` (C, no Python inside:
-:mod:`.native`), each for FMI 2.0 (the default) and FMI 3.0. :func:`build` makes one FMU of
+``native`` (C, no Python inside, the default: :mod:`.native`) and ``python`` (pythonfmu:
+:mod:`.pythonfmu`, imported when it is asked for), each for FMI 2.0 (the default) and FMI 3.0. :func:`build` makes one FMU of
 either, :func:`is_stale` tells whether a built one still matches its sources, and
 :class:`BuiltinFmus` gives the built-in FMUs under a folder, building them on first use.
 
@@ -22,7 +22,6 @@ __all__ = ["BACKENDS", "DEFAULT_BACKEND", "FMI_VERSIONS", "BuildError", "Builtin
            "backend_dir", "declared_description", "build", "build_all", "built_digest", "built_info", "current_digest", "fmu_path", "is_stale"]
 from .native import FMI_VERSIONS, build_native_fmu, choose_platforms, native_source_digest
 from .platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
-from .pythonfmu import build_fmu, source_digest
 
 BACKENDS = ("python", "native")
 #: the backend every command, the library entry points and the pytest plugin use unless told
@@ -100,6 +99,7 @@ def build(model_name, fmu_dir, backend=DEFAULT_BACKEND, platforms=None, report=N
     if held and not force:
         report(f"up to date: {where} ({HOST_PLATFORM[fmi]})")
         return []
+    from .pythonfmu import build_fmu
     path = build_fmu(model_name, backend_dir(fmu_dir, backend, fmi), fmi)
     report(f"built {path} ({HOST_PLATFORM[fmi]})")
     return [path]
@@ -130,6 +130,7 @@ def current_digest(model_name, backend=DEFAULT_BACKEND, fmi=2):
     """The source digest an FMU of ``backend`` and FMI version ``fmi`` built now would record."""
     if backend == "native":
         return native_source_digest(model_name, fmi)
+    from .pythonfmu import source_digest
     return source_digest(FMUS_BY_NAME[model_name], fmi)
 
 

@@ -19,7 +19,6 @@ from ..sim.system import Component
 from .checks import check_model_parameters, check_settable, connections_of, record_of, stop_of
 from .fmus import component_fmu, fmu_provider
 from .model import Scenario, StopCondition
-from .ssp import ANNOTATION_TYPE
 from .values import check_keys, check_times, fmi_for, hint, number, output_format_for, record_every_for, typed
 
 __all__ = ["DEFAULT_SCENARIO", "SCENARIO_DIR", "Scenario", "ScenarioError", "StopCondition", "find_scenario",
@@ -153,6 +152,7 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None, fmi
         raise ScenarioError(f"{f}: simulation.master: unknown master {master!r}; choose from {', '.join(MASTERS)}")
     for key in ("step", "stop_time"):
         if key not in sim:
+            from .ssp import ANNOTATION_TYPE  # (an SSP's reader: only for an SSP)
             hint_ssp = (f" (an SSP without the {ANNOTATION_TYPE} annotation of dipole-fmu: give "
                         f"--{key.replace('_', '-')})" if path.suffix == ".ssp" else "")
             raise ScenarioError(f"{f}: simulation.{key}: missing{hint_ssp}")
