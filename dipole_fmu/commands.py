@@ -197,7 +197,8 @@ def sweep_command(args):
         rows = compare(tables, extended if args.extend > 1 else None)
         write_comparison(out, rows)
         heading = next((a.name for a in axes if a.name.endswith(".theta0")), None)
-        plot_comparison(out, tables, heading)
+        plot_comparison(out, tables, heading, f"{path.stem}: the same {len(points)} initial states under each rule "
+                        f"(stop at {scenario.stop_time:g} s)")
         print((out / "versus.md").read_text(), end="")
         print(f"  comparison in {out / 'versus.md'}, {out / 'versus.csv'}, {out / 'versus.png'}")
     return 0
@@ -250,7 +251,8 @@ def compare_command(args):
         figure = args.figure or Path(args.result).parent / f"compare_{name.replace('.', '_')}.png"
         try:
             plot_comparison_variable(figure, name, result.time, result.columns[name], reference.time,
-                                     reference.columns[name], comparison.verdict, comparison.first_time)
+                                     reference.columns[name], comparison.verdict, comparison.first_time,
+                                     args.rtol if args.method == "pointwise" else None, args.atol)
         except (OSError, ValueError) as exc:
             # the verdict stands (a mismatch stays exit 1); a match whose figure is lost is no success
             print(f"dipole-fmu: error: {figure}: the figure was not written: "

@@ -125,3 +125,52 @@ def test_summary_has_the_max_deviation_from_the_reference(fmu_dir, tmp_path):
     assert set(deviation) == {"plant.x1", "plant.x2", "plant.x3", "controller.u1", "controller.u2"}
     # first order in h: at h = 1e-2 the state error over 3 s is about 1e-2 (README: 1.3e-3 at 2.5e-3 -> x4)
     assert 1e-4 < max(deviation[c] for c in ("plant.x1", "plant.x2", "plant.x3")) < 2e-2
+
+
+def _no_legend_over_panels(fig):
+    fig.canvas.draw()
+    (legend,) = fig.legends
+    box = legend.get_window_extent()
+    return not any(box.overlaps(ax.get_window_extent()) for ax in fig.axes if ax.get_visible())
+
+
+@pytest.mark.slow  # (three sweeps: about 10 s)
+def test_sweep_maps_and_versus_have_units_one_legend_and_whole_titles(fmu_dir, tmp_path, saved_figures):
+    from conftest import cli_in_process
+    r = cli_in_process("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--grid", "plant.y0=-1:1:2", "--grid",
+                       "plant.theta0=0:6.283185307179586:4", "--stop-time", 5, "--versus", "polar", "--workers", 1,
+                       "--out", tmp_path / "v", "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted(saved_figures) == ["convergence_map.png", "versus.png"]  # (the last rule's map, and the comparison)
+    grid = saved_figures["convergence_map.png"]
+    panels = [ax for ax in grid.axes if ax.get_visible() and ax.get_label() != "<colorbar>"]
+    assert len(panels) == 4 and all(ax.get_title().startswith("theta0 = ") and " rad: " in ax.get_title() for ax in panels)
+    assert [ax.get_ylabel() for ax in panels] == ["y0 (m)", "", "", ""]  # once a row: no colliding labels
+    assert [ax.get_xlabel() for ax in panels] == ["x0 (m)"] * 4
+    suptitle = grid._suptitle.get_text()
+    assert "…" not in suptitle and suptitle.replace("\n", " ").endswith("stop at 5 s)")
+    assert _no_legend_over_panels(grid)
+    versus = saved_figures["versus.png"]
+    assert versus._suptitle.get_text().startswith("fig3_unicycle: the same 24 initial states under each rule")
+    assert {text.get_text() for text in versus.legends[0].get_texts()} == {
+        "dipole, exact heading", "polar (Aicardi et al.), exact heading", "dipole, paper's heading rule"}
+    assert all(ax.get_title() and ax.get_xlabel().endswith(")") and ax.get_ylabel().endswith(")") for ax in versus.axes)
+    assert _no_legend_over_panels(versus)
+
+
+def test_the_compare_figure_shows_units_the_band_and_what_the_result_does_not_cover(tmp_path, saved_figures):
+    from dipole_fmu.analysis.plots import plot_comparison_variable
+    ref_t = np.linspace(0.0, 2.0, 201)
+    t = ref_t[:151]  # the result stops at 1.5 s
+    reference = np.sin(ref_t)
+    plot_comparison_variable(tmp_path / "c.png", "plant.x", t, np.sin(t) + 1e-7, ref_t, reference,
+                             "MISMATCH: plant.x", 0.3, rtol=1e-6, atol=1e-9)
+    fig = saved_figures["c.png"]
+    top, bottom = fig.axes[:2]
+    assert top.get_ylabel() == "plant.x (m)" and bottom.get_ylabel() == "result - reference (m)"
+    assert bottom.get_xlabel() == "time (s)"
+    (band,) = [c for c in bottom.collections if c.get_label().startswith("tolerance: 1e-09 + 1e-06 |reference|")]
+    assert any("covers t = 0 ... 1.5 s of the reference's 0 ... 2 s" in text.get_text() for text in top.texts)
+    assert _no_legend_over_panels(fig)
+    plot_comparison_variable(tmp_path / "d.png", "bench.unknown_signal", t, np.sin(t), t, np.sin(t), "match", None)
+    assert saved_figures["d.png"].axes[0].get_ylabel() == "bench.unknown_signal (unit not in the result file)"

@@ -138,7 +138,7 @@ def test_compare_on_the_command_line(fmi3_dir, tmp_path, saved_figures):
     first = float(r.stdout.split("leaves the band at t=")[1].split()[0].rstrip(",;:"))
     top, bottom = saved_figures["worst.png"].axes
     lines = {line.get_label(): line for line in top.get_lines()}
-    assert top.get_ylabel() == name and np.array_equal(lines["result"].get_ydata(), b.columns[name])
+    assert top.get_ylabel().startswith(f"{name} (") and np.array_equal(lines["result"].get_ydata(), b.columns[name])
     assert np.array_equal(lines["reference"].get_ydata(), a.columns[name])
     difference, marked = bottom.get_lines()[0], bottom.get_lines()[1]
     within = a.time <= b.time[-1]  # at the reference's times the result spans
@@ -147,7 +147,7 @@ def test_compare_on_the_command_line(fmi3_dir, tmp_path, saved_figures):
                        - a.columns[name][within], rtol=0, atol=1e-12)
     assert marked.get_xdata()[0] == pytest.approx(first, rel=1e-3)
     from matplotlib.image import imread
-    assert imread(tmp_path / "worst.png").shape == (600, 800, 4)  # the PNG written, 8 x 6 in at 100 dpi
+    assert imread(tmp_path / "worst.png").shape == (640, 800, 4)  # the PNG written, 8 x 6.4 in at 100 dpi
     r = subprocess.run([cli, "compare", str(tmp_path / "none.csv"), ra], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.strip() == f"dipole-fmu: error: {tmp_path / 'none.csv'}: no such result file"
     (tmp_path / "bad.csv").write_text("time,x\n0,zero\n")

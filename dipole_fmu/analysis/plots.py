@@ -391,26 +391,57 @@ def plot_run(out_dir, scenario, loops, t, data, references=None):
     return paths
 
 
-def plot_comparison_variable(path, name, time, values, ref_time, ref_values, verdict, first_time=None):
+def known_unit(variable):
+    """The unit of a variable named ``variable`` (``x``, or ``plant.x``: the component is not
+    known from a result file) where every built-in model that has one agrees on it, else None."""
+    from ..fmu.models import MODELS
+    name = variable.split(".", 1)[-1]
+    units = {v.unit for model in MODELS.values() for v in model.interface if v.name == name}
+    return _UNIT_TEXT.get(next(iter(units)), next(iter(units))) if len(units) == 1 and None not in units else None
+
+
+def plot_comparison_variable(path, name, time, values, ref_time, ref_values, verdict, first_time=None,
+                             rtol=None, atol=None):
     """The figure of ``dipole-fmu compare``: one variable of a result over its reference (top) and
-    their difference at the reference's times (bottom), the first time it leaves the band marked;
-    written to ``path``."""
+    their difference at the reference's times (bottom) within the tolerance band ``atol + rtol
+    |reference|`` (shaded, when given), the first time it leaves the band marked, and the
+    reference's times the result does not reach said and shaded; written to ``path``."""
     plt = pyplot()
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, constrained_layout=True)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True, layout="constrained")
+    unit = known_unit(name)
+    suffix = f" ({unit})" if unit else " (unit not in the result file)"
     top.plot(ref_time, ref_values, color="0.6", lw=3, label="reference")
     top.plot(time, values, color="C0", lw=1, label="result")
-    top.set_ylabel(name)
-    top.legend(loc="best")
+    top.set_ylabel(short(name + suffix))
     common = (ref_time >= time[0]) & (ref_time <= time[-1])
     difference = np.interp(ref_time[common], time, values) - ref_values[common]
-    bottom.plot(ref_time[common], difference, color="C3", lw=1)
-    bottom.set_ylabel("result - reference")
+    if rtol is not None and atol is not None:
+        band = atol + rtol * np.abs(ref_values[common])
+        bottom.fill_between(ref_time[common], -band, band, color="C2", alpha=0.25, lw=0,
+                            label=f"tolerance: {atol:g} + {rtol:g} |reference|")
+    bottom.plot(ref_time[common], difference, color="C3", lw=1, label="result - reference")
+    bottom.set_ylabel(short(f"result - reference{f' ({unit})' if unit else ''}"))
     bottom.set_xlabel("time (s)")
+    if time[-1] < ref_time[-1] or time[0] > ref_time[0]:
+        for ax in (top, bottom):
+            if time[-1] < ref_time[-1]:
+                ax.axvspan(time[-1], ref_time[-1], color="0.9", zorder=0)
+            if time[0] > ref_time[0]:
+                ax.axvspan(ref_time[0], time[0], color="0.9", zorder=0)
+        top.text(0.99, 0.02, short(f"the result covers t = {time[0]:.6g} ... {time[-1]:.6g} s of the reference's "
+                                   f"{ref_time[0]:.6g} ... {ref_time[-1]:.6g} s (shaded: not compared)"),
+                 transform=top.transAxes, ha="right", va="bottom", fontsize=8)
     for ax in (top, bottom):
         if first_time is not None:
-            ax.axvline(first_time, color="C3", ls=":", lw=1)
+            ax.axvline(first_time, color="C3", ls=":", lw=1, label="first time outside the band")
         ax.grid(True, alpha=0.3)
-    fig.suptitle(short(verdict, 110), fontsize=9)
+    handles = {}
+    for ax in (top, bottom):
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=3, fontsize="small",
+               frameon=False)
+    fig.suptitle(title(verdict, 100), fontsize=9)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return Path(path)

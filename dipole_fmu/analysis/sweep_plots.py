@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .loops import find_loops
-from .plots import flow_lines, pyplot, short
+from .plots import axis_label, flow_lines, pyplot, short, title
 
 #: panels of a map at most (more values of the other axes: one panel with every point)
 MAX_PANELS = 16
@@ -46,34 +46,53 @@ def plot_sweep(out_dir, scenario, axes, table, dpi=100, name="convergence_map.pn
     plt = pyplot()
     n = len(groups)
     cols = min(4, n)
-    fig, axs = plt.subplots(math.ceil(n / cols), cols, figsize=(4.2 * cols, 4.0 * math.ceil(n / cols)), squeeze=False)
+    rows_n = math.ceil(n / cols)
+    fig, axs = plt.subplots(rows_n, cols, figsize=(4.2 * cols + 1.2, 4.0 * rows_n + 1.2), squeeze=False,
+                            sharex=True, sharey=True, layout="constrained")
     finite = ttg[np.isfinite(ttg)]
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     pad = 0.05 * max(x.max() - x.min(), y.max() - y.min(), 1e-9)
     extent = (x.min() - pad, x.max() + pad, y.min() - pad, y.max() + pad)
     scatter = None
     size = float(np.clip(6000.0 / max(len(x) / n, 1), 2.0, 14.0))  # the flow lines still show on a dense grid
-    for ax, group in zip(axs.flat, groups):
+    for i, (ax, group) in enumerate(zip(axs.flat, groups)):
         mine = np.array([k == group for k in keys])
         if field:
             flow_lines(ax, goal, 0.0, extent)
         ok, bad = mine & converged, mine & ~converged
         scatter = ax.scatter(x[ok], y[ok], c=ttg[ok], cmap="viridis", vmin=vmin, vmax=vmax, s=size, zorder=3)
         ax.scatter(x[bad], y[bad], marker="x", color="tab:red", s=size * 1.2, linewidths=1, zorder=4,
-                   label="not converged" if bad.any() else None)
-        ax.plot(goal[0], goal[1], marker="*", color="k", ms=10, zorder=5)
-        title = ", ".join(f"{n.split('.', 1)[1]} = {v:.3g}" for n, v in zip(others, group)) or "every point"
-        ax.set_title(short(f"{title}: {int(ok.sum())}/{int(mine.sum())} converged"), fontsize=9)
+                   label="not converged")
+        ax.plot(goal[0], goal[1], marker="*", color="k", ms=10, zorder=5, ls="none", label="goal")
+        values = ", ".join(f"{_value_label(scenario, n_, v)}" for n_, v in zip(others, group)) or "every point"
+        ax.set_title(title(f"{values}: {int(ok.sum())}/{int(mine.sum())} converged", 40), fontsize=9)
         ax.set_xlim(extent[:2]), ax.set_ylim(extent[2:])
         ax.set_aspect("equal")
-        ax.set_xlabel(x_name), ax.set_ylabel(y_name)
+        if i // cols == rows_n - 1 or i + cols >= n:  # the bottom panel of its column: the x label
+            ax.set_xlabel(axis_label(scenario, x_name))
+        if i % cols == 0:
+            ax.set_ylabel(axis_label(scenario, y_name))
     for ax in list(axs.flat)[n:]:
         ax.set_visible(False)
     if scatter is not None:
         fig.colorbar(scatter, ax=axs, shrink=0.8, label="time to goal (s)")
-    fig.suptitle(short(f"{scenario.name}: convergence from {len(x)} initial poses ({scenario.backend} FMUs, "
-                       f"h = {scenario.step:g} s, stop at {scenario.stop_time:g} s)"))
+    handles = {}
+    for ax in list(axs.flat)[:n]:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=2, fontsize="small",
+               frameon=False)
+    fig.suptitle(title(f"{scenario.name}: convergence from {len(x)} initial poses ({scenario.backend} FMUs, "
+                       f"h = {scenario.step:g} s, stop at {scenario.stop_time:g} s)", int(fig.get_figwidth() * 10)))
     path = Path(out_dir) / name
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+def _value_label(scenario, column, value):
+    """``theta0 = 1.57 rad``: a swept value with its unit (from the FMU's modelDescription)."""
+    label = axis_label(scenario, column)  # "theta0 (rad)"
+    name, _, unit = label.partition(" (")
+    unit = unit.rstrip(")")
+    return f"{name} = {value:.3g}" + (f" {unit}" if unit and unit != "-" else "")

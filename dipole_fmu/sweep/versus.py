@@ -150,12 +150,12 @@ def write_comparison(out_dir, rows):
     (Path(out_dir) / "versus.md").write_text("\n".join(lines) + "\n")
 
 
-def plot_comparison(out_dir, tables, heading_axis=None):
+def plot_comparison(out_dir, tables, heading_axis=None, title_text=None):
     """``versus.png``: the fraction converged by initial heading, and the distribution of the time
-    to goal, one line a rule."""
-    from ..analysis.plots import pyplot
+    to goal, one line a rule (one legend, below), under ``title_text`` (default: the rules compared)."""
+    from ..analysis.plots import pyplot, title
     plt = pyplot()
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     for rule, table in tables.items():
         d = table.to_pydict()
         conv = np.array([bool(c) for c in d["converged"]])
@@ -165,10 +165,18 @@ def plot_comparison(out_dir, tables, heading_axis=None):
             a.plot(values, [conv[heads == v].mean() for v in values], marker="o", label=rule)
         ttg = np.sort([t for t, c in zip(d["time_to_goal"], conv) if c])
         b.plot(ttg, np.arange(1, len(ttg) + 1) / max(len(conv), 1), label=rule)
-    a.set_xlabel(heading_axis or "(no heading axis)"), a.set_ylabel("fraction converged"), a.set_ylim(0, 1.02)
-    b.set_xlabel("time to goal (s)"), b.set_ylabel("fraction of points converged by then"), b.set_ylim(0, 1.02)
-    a.legend(fontsize=8), a.grid(True, alpha=0.3), b.grid(True, alpha=0.3)
+    heading = heading_axis.split(".", 1)[1] if heading_axis else None
+    a.set_xlabel(f"initial heading {heading} (rad)" if heading else "(no heading axis)")
+    a.set_ylabel("fraction converged (-)"), a.set_ylim(0, 1.02)
+    a.set_title("Converged, by initial heading", fontsize="medium")
+    b.set_xlabel("time to goal (s)"), b.set_ylabel("fraction of all points converged by then (-)"), b.set_ylim(0, 1.02)
+    b.set_title("Time to goal (cumulative)", fontsize="medium")
+    a.grid(True, alpha=0.3), b.grid(True, alpha=0.3)
+    handles = dict(zip(*reversed(b.get_legend_handles_labels())))
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=max(len(handles), 1),
+               fontsize="small", frameon=False)
+    fig.suptitle(title(title_text or f"{' vs '.join(tables)}: the same initial states under each rule", 100))
     path = Path(out_dir) / "versus.png"
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
