@@ -137,10 +137,14 @@ def remove_orphaned_extractions():
     aborted, ``os._exit``: a sweep's ended workers, say), named by their process id; returns how
     many."""
     removed = 0
-    for folder in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*_*_*"):
-        pid = folder.name[len(_PREFIX):].split("_", 1)[0]
-        if pid.isdigit() and int(pid) != os.getpid() and not _process_exists(int(pid)):
-            shutil.rmtree(folder, ignore_errors=True)
+    try:
+        entries = list(os.scandir(tempfile.gettempdir()))  # (a scan of names: a glob of the folder took 10 ms)
+    except OSError:
+        return 0
+    for entry in entries:
+        pid = entry.name[len(_PREFIX):].split("_", 1)[0] if entry.name.startswith(_PREFIX) else ""
+        if pid.isdigit() and entry.name.count("_") >= 4 and int(pid) != os.getpid() and not _process_exists(int(pid)):
+            shutil.rmtree(entry.path, ignore_errors=True)
             removed += 1
     return removed
 
