@@ -12,7 +12,7 @@ Rows:
 * the loop's time per step from a start inside the position tolerance with the wrong heading,
   (5e-4, 0, pi/2), over the fig3 run's; the wall time and status from (0, 0, pi/2) (stalled);
 * peak RSS of ``run`` (figures on, native FMUs, CSV and Parquet) at 1e4 and 1e6 steps (fig3 without
-  its goal), and the growth between them;
+  its goal), and the growth between them; what the figures add to the run's wall time at both;
 * ``build`` with nothing to do (wall time, and whether it rewrote a file).
 
 Each command runs in its own process; peak RSS is that process's (``wait4``), the benchmark
@@ -108,7 +108,7 @@ def main(argv=None):
                                "stalled_wall_s": wall, "stalled_exit": status,
                                "stalled_status": summary(work / "stall")["status"]}
         text = (ROOT / "scenarios" / "fig3_unicycle.toml").read_text().split("[stop]")[0]
-        rss = {}
+        rss, figure_cost = {}, {}
         for n in (10_000, 1_000_000):
             path = work / f"long{n}.toml"
             path.write_text(text.replace("stop_time = 30.0", f"stop_time = {n * 1e-3!r}"))
@@ -116,6 +116,11 @@ def main(argv=None):
                 _, peak, status = timed(CLI + ["run", str(path), "--fmu-dir", str(fmu_dir), "--format", fmt, "--out",
                                                str(work / f"rss{n}{fmt}")], work)
                 rss[f"{fmt}_{n}"] = peak
+            long_run = CLI + ["run", str(path), "--fmu-dir", str(fmu_dir), "--format", "parquet", "--out", str(work / "f")]
+            figure_cost[f"figures_s_{n}"] = (median_wall(long_run, work, 3)
+                                             - median_wall(long_run + ["--no-figures"], work, 3))
+        report["figures_by_length"] = dict(figure_cost, ratio=figure_cost["figures_s_1000000"]
+                                           / figure_cost["figures_s_10000"])
         report["rss_mb"] = dict(rss, csv_growth=rss["csv_1000000"] - rss["csv_10000"],
                                 parquet_growth=rss["parquet_1000000"] - rss["parquet_10000"])
         before = {p: p.stat().st_mtime_ns for p in fmu_dir.rglob("*.fmu")}
