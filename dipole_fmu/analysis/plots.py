@@ -73,12 +73,17 @@ def _variable(scenario, column):
     return name, next(v for v in scenario.descriptions[component].modelVariables if v.name == name)
 
 
+def unit_text(scenario, column):
+    """The unit of a recorded column's variable as figures write it (``m²``), or None."""
+    _, var = _variable(scenario, column)
+    return _UNIT_TEXT.get(var.unit, var.unit) if var.unit else None
+
+
 def axis_label(scenario, column, prefix=""):
     """``name (unit)`` of a recorded column, from its FMU's modelDescription (``x (m)``; ``(-)``
     for a variable without a unit), after ``prefix`` (``Δx (m)``)."""
-    name, var = _variable(scenario, column)
-    unit = _UNIT_TEXT.get(var.unit, var.unit) if var.unit else "-"
-    return short(f"{prefix}{_SYMBOL.get(name, name)} ({unit})")
+    name = column.split(".", 1)[1]
+    return short(f"{prefix}{_SYMBOL.get(name, name)} ({unit_text(scenario, column) or '-'})")
 
 
 def variable_description(scenario, column):
@@ -97,20 +102,25 @@ def _figure(plt, width, height):
     return plt.figure(figsize=(width, height), layout="constrained")
 
 
+def suptitle(fig, text):
+    """``text`` over the figure, wrapped to its width (about 10 characters an inch)."""
+    fig.suptitle(title(text, max(40, int(fig.get_figwidth() * 10))))
+
+
 def _suptitle(fig, scenario):
-    """The scenario's description over the figure, wrapped to its width (about 10 characters an inch)."""
-    fig.suptitle(title(scenario.description or scenario.name, max(40, int(fig.get_figwidth() * 10))))
+    suptitle(fig, scenario.description or scenario.name)
 
 
-def _legend_below(fig, axes):
-    """One legend for the figure, below its panels: every distinct label of ``axes`` once."""
+def legend_below(fig, axes, ncols=3):
+    """One legend for the figure, below its panels (a constrained layout makes room for it): every
+    distinct label of ``axes`` once, so that no legend covers data."""
     handles = {}
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(label, handle)
     if handles:
         fig.legend(list(handles.values()), list(handles), loc="outside lower center",
-                   ncols=min(len(handles), 3), fontsize="small", frameon=False)
+                   ncols=min(len(handles), ncols), fontsize="small", frameon=False)
 
 
 def _against_reference(ax, scenario, t, values, reference, j, who):
@@ -248,7 +258,7 @@ def path_figure(scenario, loops, t, data, references):
             ax.set_title(title(f"{loop.plant}: path in state space"), fontsize="medium")
         panels.append(ax)
     _suptitle(fig, scenario)
-    _legend_below(fig, panels)
+    legend_below(fig, panels)
     return fig
 
 
@@ -319,7 +329,7 @@ def states_figure(scenario, loops, t, data, references):
                     err.tick_params(labelbottom=False)
                 panels.append(err)
     _suptitle(fig, scenario)
-    _legend_below(fig, panels)
+    legend_below(fig, panels)
     return fig
 
 
@@ -358,7 +368,7 @@ def inputs_figure(scenario, loops, t, data, references):
             ax.grid(alpha=0.3)
         panels += [ax_u1, ax_u2, ax_b]
     _suptitle(fig, scenario)
-    _legend_below(fig, panels)
+    legend_below(fig, panels)
     return fig
 
 
@@ -435,12 +445,7 @@ def plot_comparison_variable(path, name, time, values, ref_time, ref_values, ver
         if first_time is not None:
             ax.axvline(first_time, color="C3", ls=":", lw=1, label="first time outside the band")
         ax.grid(True, alpha=0.3)
-    handles = {}
-    for ax in (top, bottom):
-        for handle, label in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(label, handle)
-    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=3, fontsize="small",
-               frameon=False)
+    legend_below(fig, (top, bottom))
     fig.suptitle(title(verdict, 100), fontsize=9)
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .loops import find_loops
-from .plots import axis_label, flow_lines, pyplot, short, title
+from .plots import axis_label, flow_lines, legend_below, pyplot, suptitle, title, unit_text
 
 #: panels of a map at most (more values of the other axes: one panel with every point)
 MAX_PANELS = 16
@@ -64,11 +64,11 @@ def plot_sweep(out_dir, scenario, axes, table, dpi=100, name="convergence_map.pn
         ax.scatter(x[bad], y[bad], marker="x", color="tab:red", s=size * 1.2, linewidths=1, zorder=4,
                    label="not converged")
         ax.plot(goal[0], goal[1], marker="*", color="k", ms=10, zorder=5, ls="none", label="goal")
-        values = ", ".join(f"{_value_label(scenario, n_, v)}" for n_, v in zip(others, group)) or "every point"
+        values = ", ".join(_value_label(scenario, name, v) for name, v in zip(others, group)) or "every point"
         ax.set_title(title(f"{values}: {int(ok.sum())}/{int(mine.sum())} converged", 40), fontsize=9)
         ax.set_xlim(extent[:2]), ax.set_ylim(extent[2:])
         ax.set_aspect("equal")
-        if i // cols == rows_n - 1 or i + cols >= n:  # the bottom panel of its column: the x label
+        if i + cols >= n:  # the bottom panel of its column: the x label
             ax.set_xlabel(axis_label(scenario, x_name))
         if i % cols == 0:
             ax.set_ylabel(axis_label(scenario, y_name))
@@ -76,14 +76,9 @@ def plot_sweep(out_dir, scenario, axes, table, dpi=100, name="convergence_map.pn
         ax.set_visible(False)
     if scatter is not None:
         fig.colorbar(scatter, ax=axs, shrink=0.8, label="time to goal (s)")
-    handles = {}
-    for ax in list(axs.flat)[:n]:
-        for handle, label in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(label, handle)
-    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=2, fontsize="small",
-               frameon=False)
-    fig.suptitle(title(f"{scenario.name}: convergence from {len(x)} initial poses ({scenario.backend} FMUs, "
-                       f"h = {scenario.step:g} s, stop at {scenario.stop_time:g} s)", int(fig.get_figwidth() * 10)))
+    legend_below(fig, list(axs.flat)[:n])
+    suptitle(fig, f"{scenario.name}: convergence from {len(x)} initial poses ({scenario.backend} FMUs, "
+                  f"h = {scenario.step:g} s, stop at {scenario.stop_time:g} s)")
     path = Path(out_dir) / name
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
@@ -92,7 +87,5 @@ def plot_sweep(out_dir, scenario, axes, table, dpi=100, name="convergence_map.pn
 
 def _value_label(scenario, column, value):
     """``theta0 = 1.57 rad``: a swept value with its unit (from the FMU's modelDescription)."""
-    label = axis_label(scenario, column)  # "theta0 (rad)"
-    name, _, unit = label.partition(" (")
-    unit = unit.rstrip(")")
-    return f"{name} = {value:.3g}" + (f" {unit}" if unit and unit != "-" else "")
+    unit = unit_text(scenario, column)
+    return f"{column.split('.', 1)[1]} = {value:.3g}" + (f" {unit}" if unit else "")

@@ -153,7 +153,7 @@ def write_comparison(out_dir, rows):
 def plot_comparison(out_dir, tables, heading_axis=None, title_text=None):
     """``versus.png``: the fraction converged by initial heading, and the distribution of the time
     to goal, one line a rule (one legend, below), under ``title_text`` (default: the rules compared)."""
-    from ..analysis.plots import pyplot, title
+    from ..analysis.plots import legend_below, pyplot, suptitle
     plt = pyplot()
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     for rule, table in tables.items():
@@ -172,10 +172,8 @@ def plot_comparison(out_dir, tables, heading_axis=None, title_text=None):
     b.set_xlabel("time to goal (s)"), b.set_ylabel("fraction of all points converged by then (-)"), b.set_ylim(0, 1.02)
     b.set_title("Time to goal (cumulative)", fontsize="medium")
     a.grid(True, alpha=0.3), b.grid(True, alpha=0.3)
-    handles = dict(zip(*reversed(b.get_legend_handles_labels())))
-    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=max(len(handles), 1),
-               fontsize="small", frameon=False)
-    fig.suptitle(title(title_text or f"{' vs '.join(tables)}: the same initial states under each rule", 100))
+    legend_below(fig, [b], ncols=len(tables))
+    suptitle(fig, title_text or f"{' vs '.join(tables)}: the same initial states under each rule")
     path = Path(out_dir) / "versus.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
