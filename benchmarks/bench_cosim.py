@@ -6,7 +6,7 @@ steps of the same FMUs; results are reported as ratios against our Gauss-Seidel 
 measured in the same run (these machines are noisy: compare ratios, not absolute numbers).
 
     python benchmarks/bench_cosim.py [--steps 20000] [--repeat 3] [--out out/benchmark.json]
-                                     [--scaling] [--readme README.md]
+                                     [--scaling] [--readme docs/benchmark.md]
 
 "steps/s" is the step loop alone: for our masters from the first doStep to the end of the last
 step's recording (``loop_seconds``, which every run's ``summary.json`` reports too), for ecos and
@@ -25,7 +25,7 @@ empty environment). Engines that are not installed are reported as skipped with 
 ``--scaling`` adds runs of our Gauss-Seidel master (compiled loop, native FMUs, results streamed
 to a Parquet folder as a user's run writes them): 1e4 to 1e7 steps of one pair, and 1, 4, 16 and
 64 unicycle pairs in one system; time per step (and per pair) and peak RSS of each, in its own
-process. ``--readme`` rewrites the README's table between its benchmark markers from this run.
+process. ``--readme`` rewrites the table between the benchmark markers of docs/benchmark.md from this run.
 """
 from __future__ import annotations
 

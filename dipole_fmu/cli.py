@@ -173,7 +173,7 @@ def make_parser():
     c.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-9, the testing API's)")
     c.add_argument("--atol", type=float, default=None, help="absolute tolerance (default 1e-12, the testing API's)")
     c.add_argument("--method", choices=["pointwise", "band"], default="pointwise",
-                   help="pointwise: |result - reference| <= atol + rtol |reference| at every reference time (the "
+                   help="pointwise: abs(result - reference) <= atol + rtol abs(reference) at every reference time (the "
                         "default); band: fmpy's validate_result band around the reference")
     c.add_argument("--figure", type=Path, help="where the figure goes (default: compare_<variable>.png beside RESULT)")
     c.set_defaults(func=compare_command)

@@ -22,7 +22,7 @@ from .signals import on_signals
 
 
 def summarize(scenario, stats, status, message, wall):
-    """The JSON summary of a run (see the README for the fields), from its running statistics
+    """The JSON summary of a run (docs/running.md has the fields), from its running statistics
     (:class:`~dipole_fmu.sim.statistics.RunStatistics`)."""
     final = stats.final()
     summary = {"scenario": scenario.name, "master": scenario.master, "step": scenario.step,

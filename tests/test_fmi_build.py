@@ -145,19 +145,6 @@ def test_bundle_and_script_module_are_content_addressed(fmu):
     assert not is_stale("UnicyclePlant", fmu("UnicyclePlant"), "python")
 
 
-def test_readme_documents_every_variable_with_its_unit():
-    from pathlib import Path
-    from dipole_fmu.fmu.models import MODELS
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
-    for name, model in MODELS.items():
-        section = readme.split(f"#### {name}\n", 1)[1].split("####", 1)[0]
-        for v in model.interface:
-            row = next((line for line in section.splitlines() if line.startswith(f"| `{v.name}` |")), None)
-            assert row is not None, f"README misses {name}.{v.name}"
-            cells = [c.strip() for c in row.split("|")]
-            assert cells[2:6] == [v.causality, v.variability, v.type, v.unit or "1"], row
-
-
 @pytest.mark.parametrize("backend", ["native", "python"])
 def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu_dir, backend, tmp_path):
     from dipole_fmu.packaging.backends import fmu_path

@@ -15,21 +15,20 @@ ROOT = Path(__file__).parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "test_my_loop.py"
 
 
-def _readme_example():
-    text = (ROOT / "README.md").read_text()
-    block = text.split("<!-- user-test -->\n```python\n", 1)[1].split("```\n<!-- /user-test -->", 1)[0]
-    return block
+def _example():
+    """The example test file the testing page shows (it includes the file itself)."""
+    assert "```{literalinclude} examples/test_my_loop.py" in (ROOT / "docs" / "testing.md").read_text()
+    return EXAMPLE.read_text()
 
 
 @pytest.mark.slow  # (over 5 s)
 def test_a_users_test_file_passes_and_a_changed_gain_fails_naming_the_variable_and_time(fmi3_dir, tmp_path, pytester):
-    assert _readme_example() == EXAMPLE.read_text()  # the README shows the file a user copies
     reference = run_cosim("fig3_unicycle", fmi3_dir, tmp_path / "reference", backend="native")
     pytester.path.joinpath("fig3_reference.csv").write_bytes((reference.out_dir / "results.csv").read_bytes())
-    pytester.makepyfile(test_my_loop=_readme_example())
+    pytester.makepyfile(test_my_loop=_example())
     result = pytester.runpytest("-q", "-p", "no:cacheprovider")
     result.assert_outcomes(passed=3)
-    pytester.makepyfile(test_my_loop=_readme_example().replace("GAIN = 1.0 ", "GAIN = 1.2 "))
+    pytester.makepyfile(test_my_loop=_example().replace("GAIN = 1.0 ", "GAIN = 1.2 "))
     result = pytester.runpytest("-q", "-p", "no:cacheprovider")
     result.assert_outcomes(passed=1, failed=2)
     result.stdout.fnmatch_lines(["*CosimAssertionError: controller.u2 leaves the band at t=0: 1.4785624610257*",

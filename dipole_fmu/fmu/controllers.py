@@ -3,7 +3,7 @@
 Controllers are direct feedthrough: outputs are computed from the current inputs when read,
 so a getReal right after a setReal sees the new inputs.  Their only internal state is the
 latched branch of the switching law (and the unicycle's previous D), committed in doStep by the
-memory rule (README, "When the controller commits its branch").
+memory rule (docs/building.md, "When the controller commits its branch").
 
 Bundled into the pythonfmu FMUs: relative imports and the standard library only.
 """
@@ -124,7 +124,7 @@ class ControllerModel(FmuModel):
         return getattr(self.evaluated(), name)
 
     def advance(self, current_time, step_size):
-        # The memory rule (README, "When the controller commits its branch"): doStep commits the
+        # The memory rule (docs/building.md, "When the controller commits its branch"): doStep commits the
         # branch (and D) of the last output evaluation since the previous doStep, since those are
         # the outputs the other components used over this step; if no output was read, that of
         # the current inputs.  Under Gauss-Seidel the plant has already stepped when the

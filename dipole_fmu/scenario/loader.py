@@ -1,6 +1,6 @@
 """Scenario files: read a TOML file (or an SSP archive, :mod:`.ssp`) into a :class:`~.model.Scenario`.
 
-The format is documented in the README.  :func:`load_scenario` validates everything before a run
+The format is documented in docs/running.md.  :func:`load_scenario` validates everything before a run
 and raises :class:`ScenarioError` with one line naming the file and the key: the values
 (:mod:`.values`), what they say against the FMUs' descriptions (:mod:`.checks`) and where the FMUs
 come from (:mod:`.fmus`). Loading builds nothing: a built-in FMU is checked against its model's

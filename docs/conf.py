@@ -1,0 +1,25 @@
+"""Sphinx configuration of the dipole-fmu documentation (``sphinx-build -W -b html docs docs/_build/html``)."""
+import sys
+from pathlib import Path
+
+import dipole_fmu
+
+sys.path.insert(0, str(Path(__file__).parent / "_ext"))
+
+project = "dipole-fmu"
+author = "the dipole-fmu developers"
+copyright = "2026, the dipole-fmu developers"
+release = version = dipole_fmu.__version__
+
+extensions = [
+    "myst_parser",  # the pages are Markdown (MyST)
+    "sphinxarg.ext",  # the CLI reference, from the argparse parsers themselves
+    "fmu_reference",  # the FMU reference, from the model declarations (_ext/fmu_reference.py)
+]
+myst_heading_anchors = 3  # links to a page's sections by their titles
+myst_enable_extensions = ["colon_fence"]
+source_suffix = {".md": "markdown"}
+exclude_patterns = ["_build", "examples", "_generated", "_ext"]
+html_theme = "furo"
+html_title = f"dipole-fmu {release}"
+suppress_warnings = []
