@@ -15,11 +15,21 @@ extensions = [
     "myst_parser",  # the pages are Markdown (MyST)
     "sphinxarg.ext",  # the CLI reference, from the argparse parsers themselves
     "fmu_reference",  # the FMU reference, from the model declarations (_ext/fmu_reference.py)
+    "sphinx_gallery.gen_gallery",  # the gallery: every figure made by running its script at build time
 ]
+sphinx_gallery_conf = {
+    "examples_dirs": "gallery_src",
+    "gallery_dirs": "gallery",
+    "filename_pattern": r"/plot_",  # every plot_*.py is run
+    "ignore_pattern": r"_common\.py",
+    "matplotlib_animations": (True, "jshtml"),  # (no ffmpeg needed)
+    "download_all_examples": False,
+    "remove_config_comments": True,
+}
 myst_heading_anchors = 3  # links to a page's sections by their titles
 myst_enable_extensions = ["colon_fence"]
-source_suffix = {".md": "markdown"}
-exclude_patterns = ["_build", "examples", "_generated", "_ext"]
+source_suffix = {".md": "markdown", ".rst": "restructuredtext"}  # (the gallery writes reST)
+exclude_patterns = ["_build", "examples", "_generated", "_ext", "gallery_src"]
 html_theme = "furo"
 html_title = f"dipole-fmu {release}"
 suppress_warnings = []

@@ -30,13 +30,18 @@ def test_the_fmu_reference_states_what_the_model_descriptions_declare():
 
 
 def test_the_docs_build_without_warnings_and_their_references_follow_the_code(tmp_path):
+    # (the gallery's scripts are not run here, `plot_gallery=0`: CI's docs build, README
+    # "Documentation", runs them with warnings as errors; here the only warnings allowed are
+    # the gallery's images that were therefore not made)
     pytest.importorskip("sphinx")
     pytest.importorskip("sphinxarg")
+    pytest.importorskip("sphinx_gallery")
     source = tmp_path / "docs"
-    shutil.copytree(DOCS, source, ignore=shutil.ignore_patterns("_build", "_generated"))
-    r = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(source),
-                        str(tmp_path / "html")], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr[-3000:]
+    shutil.copytree(DOCS, source, ignore=shutil.ignore_patterns("_build", "_generated", "gallery", "sg_*"))
+    r = subprocess.run([sys.executable, "-m", "sphinx", "--keep-going", "-q", "-D", "plot_gallery=0", "-b", "html",
+                        str(source), str(tmp_path / "html")], capture_output=True, text=True)
+    warnings = [line for line in r.stderr.splitlines() if "WARNING" in line and "gallery/images/sphx_glr_" not in line]
+    assert r.returncode == 0 and not warnings, r.stderr[-3000:]
     cli = (tmp_path / "html" / "cli.html").read_text()
     from dipole_fmu.cli import make_parser
     parser = make_parser()
@@ -49,3 +54,19 @@ def test_the_docs_build_without_warnings_and_their_references_follow_the_code(tm
     for name, model in MODELS.items():
         assert name in fmus and all(f"<code class=\"docutils literal notranslate\"><span class=\"pre\">{v.name}"
                                     in fmus for v in model.interface), name
+
+
+def test_the_readme_figure_is_what_the_gallery_script_makes_now(fmu_dir, tmp_path):
+    # the README's figure is committed (GitHub shows it); the gallery's fig3 script makes it when
+    # the docs are built: a copy that differs from what the script makes now is stale
+    import matplotlib.image
+    sys.path.insert(0, str(DOCS / "gallery_src"))
+    try:
+        from _common import README_FIGURE, run_with_figures
+    finally:
+        sys.path.pop(0)
+    _, figures = run_with_figures("fig3_unicycle", fmu_dir=fmu_dir, out_dir=tmp_path)
+    figures["path.png"].savefig(tmp_path / "path.png", dpi=110, pil_kwargs={"compress_level": 1})
+    made, committed = matplotlib.image.imread(tmp_path / "path.png"), matplotlib.image.imread(README_FIGURE)
+    assert made.shape == committed.shape and abs(made - committed).mean() < 1e-3, (
+        "docs/path.png is stale: build the docs (README, Documentation) and commit the figure it writes")
