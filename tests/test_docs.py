@@ -70,3 +70,26 @@ def test_the_readme_figure_is_what_the_gallery_script_makes_now(fmu_dir, tmp_pat
     made, committed = matplotlib.image.imread(tmp_path / "path.png"), matplotlib.image.imread(README_FIGURE)
     assert made.shape == committed.shape and abs(made - committed).mean() < 1e-3, (
         "docs/path.png is stale: build the docs (README, Documentation) and commit the figure it writes")
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_every_fmu_carries_its_documentation_and_icon(fmi3_dir, backend, fmi):
+    import io
+    import zipfile
+
+    from PIL import Image
+
+    from dipole_fmu.packaging.backends import fmu_path
+    from dipole_fmu.packaging.documentation import ICON, INDEX
+    for name, model in MODELS.items():
+        with zipfile.ZipFile(fmu_path(fmi3_dir, name, backend, fmi)) as z:
+            page = z.read(INDEX).decode()
+            icon = Image.open(io.BytesIO(z.read(ICON[fmi])))
+            assert icon.format == "PNG" and icon.size == (128, 128)
+            assert (ICON[3] in z.namelist()) == (fmi == 3) and ("model.png" in z.namelist()) == (fmi == 2)
+        assert f"<h1>{name}</h1>" in page and f"FMI {fmi}.0 co-simulation FMU, {backend} backend" in page
+        for v in model.interface:  # every variable with its unit
+            assert f"<tr><td>{v.name}</td><td>{v.causality}</td>" in page and f"<td>{v.unit or '1'}</td>" in page, v.name
+        if name in ("DipoleUnicycleController", "UnicyclePlant"):  # the equations, from the core module's text
+            assert "Derivation" in page or "exact solutions" in page, name

@@ -138,7 +138,7 @@ POSE_OUTPUTS = (output("x", "Position x", "m", (), ("x0",)),
 
 
 class UnicyclePlantModel(PlantModel):
-    """Unicycle kinematics (9), integrated exactly under held inputs."""
+    """Unicycle kinematics (9), integrated exactly under held inputs (see :mod:`dipole_fmu.core.plants`)."""
 
     model_name = "UnicyclePlant"
     system = "unicycle"
@@ -158,7 +158,7 @@ class UnicyclePlantModel(PlantModel):
 
 
 class BrockettPlantModel(PlantModel):
-    """Brockett's nonholonomic integrator (14), integrated exactly under held inputs."""
+    """Brockett's nonholonomic integrator (14), integrated exactly under held inputs (see :mod:`dipole_fmu.core.plants`)."""
 
     model_name = "BrockettPlant"
     system = "brockett"

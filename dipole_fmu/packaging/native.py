@@ -39,6 +39,7 @@ from .. import __version__
 from ..fmu.interface import INPUT, INTEGER, LOCAL, OUTPUT, PARAMETER
 from ..fmu.models import MODELS
 from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, fmu_source_dir
+from .documentation import fmu_documentation
 from .model_description import complete_model_description
 from .platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
 
@@ -70,7 +71,8 @@ def fmi_headers_dir():
 def _generator_files():
     """The Python the generated C comes from (part of the source digest)."""
     package = Path(__file__).resolve().parents[1]
-    return [package / rel for rel in ("packaging/codegen.py", "packaging/native.py", "packaging/model_description.py")] + sorted(
+    return [package / rel for rel in ("packaging/codegen.py", "packaging/native.py", "packaging/model_description.py",
+                                      "packaging/documentation.py")] + sorted(
         (package / "fmu").glob("*.py"))
 
 
@@ -321,6 +323,9 @@ def _package(model_name, model_guid, digest, sources, c_files, binaries, folder,
             "platforms": list(binaries)}
     (stage / BUILD_INFO).parent.mkdir(parents=True)
     (stage / BUILD_INFO).write_text(json.dumps(info, indent=2))
+    for name, data in fmu_documentation(MODELS[model_name], fmi, digest, "native").items():
+        (stage / name).parent.mkdir(parents=True, exist_ok=True)
+        (stage / name).write_bytes(data)
     target = tmp / f"{model_name}_{'_'.join(binaries)}.fmu"
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
         for path in sorted(stage.rglob("*")):

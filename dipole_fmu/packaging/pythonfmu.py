@@ -39,6 +39,7 @@ from pathlib import Path
 from ..fmu.interface import INTEGER, REAL
 from ..fmu.models import MODELS
 from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, FmuSource, c_compiler, fmu_source_dir
+from .documentation import fmu_documentation
 from .model_description import complete_model_description
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
@@ -71,7 +72,7 @@ SCRIPT_TEMPLATE = VERSIONS[2].template
 
 def source_digest(source: FmuSource, fmi=2):
     """Content hash of everything that goes into one FMU of FMI version ``fmi`` (library files,
-    script template, shim)."""
+    script template, shim, its documentation's generator)."""
     version = VERSIONS[fmi]
     h = hashlib.sha256(b"" if fmi == 2 else b"fmi3\0")
     for rel in CORE_FILES:
@@ -79,6 +80,7 @@ def source_digest(source: FmuSource, fmi=2):
     h.update(source.model_name.encode() + b"\0" + (fmu_source_dir() / version.template).read_bytes())
     for rel in (version.shim, "shim_core.h", f"native/fmi{fmi}_not_provided.h"):
         h.update((fmu_source_dir() / rel).read_bytes())
+    h.update((PACKAGE_ROOT / "packaging" / "documentation.py").read_bytes())  # (its documentation and icon)
     return h.hexdigest()
 
 
@@ -235,6 +237,7 @@ def build_fmu(model_name, out_dir, fmi=2):
         info = {"model_name": model_name, "source_digest": digest, "backend": "python", "fmi_version": f"{fmi}.0",
                 "bundle": bundle_name(digest), "status_shim": True}
         replacements[BUILD_INFO] = json.dumps(info, indent=2)
+        replacements.update(fmu_documentation(model_class, fmi, digest, "python"))
         _rewrite_zip(target, replacements, drop=unshimmed)
         from fmpy.validation import validate_fmu  # (here: a command that builds nothing starts without fmpy)
         problems = validate_fmu(str(target))
