@@ -1,6 +1,7 @@
 """Sphinx extension: writes ``_generated/fmu-variables.md`` (every model's variables, from the
-model declarations: :func:`dipole_fmu.packaging.documentation.reference_markdown`) when a build
-starts, for ``fmus.md`` to include; a changed declaration changes the page."""
+model declarations: :func:`dipole_fmu.packaging.documentation.reference_markdown`) and
+``_generated/derivations.md`` (the core modules' own text) when a build starts, for ``fmus.md`` and
+``mathematics.md`` to include; a changed declaration or derivation changes the page."""
 from pathlib import Path
 
 
@@ -13,6 +14,27 @@ def write_reference(app):
         target.write_text(text)
 
 
+#: the core modules whose own text (their docstrings: the derivations) the mathematics page shows
+DERIVATIONS = ("fields", "unicycle", "brockett", "polar", "plants")
+
+
+def write_derivations(app):
+    """``_generated/derivations.md``: each core module's docstring (the law or the plant, its
+    derivation and where it departs from the paper), as the code states it."""
+    import importlib
+    import inspect
+    parts = []
+    for name in DERIVATIONS:
+        module = importlib.import_module(f"dipole_fmu.core.{name}")
+        parts.append(f"### `dipole_fmu.core.{name}`\n\n```text\n{inspect.getdoc(module)}\n```\n")
+    target = Path(app.srcdir) / "_generated" / "derivations.md"
+    target.parent.mkdir(exist_ok=True)
+    text = "\n".join(parts)
+    if not target.is_file() or target.read_text() != text:
+        target.write_text(text)
+
+
 def setup(app):
     app.connect("builder-inited", write_reference)
+    app.connect("builder-inited", write_derivations)
     return {"parallel_read_safe": True}
