@@ -16,7 +16,7 @@ DOCS = Path(__file__).parents[1] / "docs"
 
 def test_the_fmu_reference_states_what_the_model_descriptions_declare():
     for name, model in MODELS.items():
-        rows = {row[0].strip("`"): row for row in variable_rows(model)}
+        rows = {row[0]: row for row in variable_rows(model)}
         md = declared_description(name, 2)  # (tested equal to the built FMUs' in test_scenario.py)
         assert set(rows) == {v.name for v in md.modelVariables}, name
         for v in md.modelVariables:

@@ -11,10 +11,6 @@ def _number(value):
     return "" if value is None else f"{value:g}"
 
 
-def _cell(text):
-    return str(text).replace("|", "\\|")
-
-
 def variable_rows(model):
     """The table rows of a model's variables: a tuple of cell texts each, in :data:`COLUMNS` order
     (unit ``1`` for a dimensionless variable, an empty start for an output, ``[min, max]`` where
@@ -22,8 +18,8 @@ def variable_rows(model):
     rows = []
     for v in model.interface:
         bounds = "" if v.min is None and v.max is None else f"[{_number(v.min) or '-inf'}, {_number(v.max) or 'inf'}]"
-        rows.append((f"`{v.name}`", v.causality, v.variability, v.type, v.unit or "1", _number(v.start), bounds,
-                     _cell(v.description)))
+        rows.append((v.name, v.causality, v.variability, v.type, v.unit or "1", _number(v.start), bounds,
+                     v.description))
     return rows
 
 
@@ -31,7 +27,8 @@ def model_markdown(model, level=2):
     """A model's section: its name, its description and the table of its variables."""
     lines = [f"{'#' * level} {model.model_name}", "", model.description, "",
              "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(row) + " |" for row in variable_rows(model)]
+    for name, *cells in variable_rows(model):
+        lines.append("| " + " | ".join([f"`{name}`"] + [c.replace("|", "\\|") for c in cells]) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -70,8 +67,7 @@ def index_html(model, fmi, digest, backend):
 
     from .. import __version__
     doc, equations = _equations(model)
-    rows = "\n".join("<tr>" + "".join(f"<td>{escape(c.strip('`').replace(chr(92) + '|', '|'))}</td>" for c in row)
-                     + "</tr>" for row in variable_rows(model))
+    rows = "\n".join("<tr>" + "".join(f"<td>{escape(c)}</td>" for c in row) + "</tr>" for row in variable_rows(model))
     experiment = ", ".join(f"{k} {v:g}" for k, v in model.default_experiment.items())
     return f"""<!DOCTYPE html>
 <html lang="en">

@@ -5,13 +5,17 @@ model declarations: :func:`dipole_fmu.packaging.documentation.reference_markdown
 from pathlib import Path
 
 
+def _generated(app, name, text):
+    """Write ``_generated/<name>`` unless it holds ``text`` already (unchanged: no rebuild of the page)."""
+    target = Path(app.srcdir) / "_generated" / name
+    target.parent.mkdir(exist_ok=True)
+    if not target.is_file() or target.read_text() != text:
+        target.write_text(text)
+
+
 def write_reference(app):
     from dipole_fmu.packaging.documentation import reference_markdown
-    target = Path(app.srcdir) / "_generated" / "fmu-variables.md"
-    target.parent.mkdir(exist_ok=True)
-    text = reference_markdown()
-    if not target.is_file() or target.read_text() != text:  # (unchanged: no rebuild of the page)
-        target.write_text(text)
+    _generated(app, "fmu-variables.md", reference_markdown())
 
 
 #: the core modules whose own text (their docstrings: the derivations) the mathematics page shows
@@ -27,11 +31,7 @@ def write_derivations(app):
     for name in DERIVATIONS:
         module = importlib.import_module(f"dipole_fmu.core.{name}")
         parts.append(f"### `dipole_fmu.core.{name}`\n\n```text\n{inspect.getdoc(module)}\n```\n")
-    target = Path(app.srcdir) / "_generated" / "derivations.md"
-    target.parent.mkdir(exist_ok=True)
-    text = "\n".join(parts)
-    if not target.is_file() or target.read_text() != text:
-        target.write_text(text)
+    _generated(app, "derivations.md", "\n".join(parts))
 
 
 def setup(app):
