@@ -157,6 +157,17 @@ def brockett_law(x1, x2, x3, g: BrockettGains, branch=UNSET, hold=False):
     return BrockettCommand(u1, u2, h, branch)
 
 
+def law_jacobian(x1, x2, x3, g: BrockettGains, branch):
+    """The exact partial derivatives of law (17) on ``branch`` (held): ``d(u1, u2)/d(x1, x2, x3)``
+    as two rows of three (generated from the same formulas, :mod:`dipole_fmu.packaging.codegen`;
+    REGULAR needs x1 != 0)."""
+    if branch == REGULAR:
+        j = generated_formulas.brockett_regular_jacobian(x1, x2, x3, g.k, g.k1)
+    else:
+        j = generated_formulas.brockett_push_off_jacobian(x1, x2, x3, g.k2, g.k3)
+    return [list(j[:3]), list(j[3:])]
+
+
 def switching_events(g: BrockettGains, branch, q0):
     """The switches out of ``branch`` for the continuous-time closed loop (see
     :func:`dipole_fmu.core.unicycle.switching_events`): push-off ends where the band is left."""

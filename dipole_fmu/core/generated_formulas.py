@@ -4,7 +4,7 @@ Standard library only: bundled into the pythonfmu FMUs.
 """
 import math
 
-from .c_math import c_cos, c_div, c_floor, c_fmax, c_fmin, c_sin
+from .c_math import c_cos, c_div, c_floor, c_fmax, c_fmin, c_pow, c_sin
 
 
 def unicycle_step(x, y, theta, u1, u2, dt):
@@ -88,3 +88,84 @@ def polar_law(x, y, theta, x_goal, y_goal, theta_goal, gamma, k, h, u_max, r_sto
     t_2 = e*t_1
     t_3 = (u_max < abs(t_2))
     return (e, bearing, alpha, ((0.0) if t_0 else (u)), ((0.0) if t_0 else (alpha*k + (alpha + bearing*h)*((c_div(((c_fmin(u_max, c_fmax(t_2, -u_max))) if t_3 else (t_2)), e)) if t_3 else (t_1))*((1 - 1/6*(alpha*alpha)) if (abs(alpha) < 0.0001) else (c_div(c_sin(alpha), alpha))))), ((2.0) if t_0 else (1.0) if t_3 else (0.0)),)
+
+
+def unicycle_jacobian(x, y, theta, u1, u2):
+    """d (dx/dt, dy/dt, dtheta/dt) / d (x, y, theta, u1, u2) of (9), row by row."""
+    t_0 = c_sin(theta)
+    t_1 = c_cos(theta)
+    return (0, 0, -t_0*u1, t_1, 0, 0, 0, t_1*u1, t_0, 0, 0, 0, 0, 0, 1,)
+
+
+def brockett_jacobian(x1, x2, x3, u1, u2):
+    """d (dx1/dt, dx2/dt, dx3/dt) / d (x1, x2, x3, u1, u2) of (14), row by row."""
+    return (0, 0, 0, 1, 0, 0, 0, 0, 0, 1, u2, -u1, 0, -x2, x1,)
+
+
+def unicycle_regular_jacobian(x, y, theta, k):
+    """d (u1, u2) / d (x, y, theta) of the regular branch (12), u1 = tanh r, in the goal frame (r > 0, D != 0), row by row."""
+    t_0 = (x*x) + (y*y)
+    t_1 = math.sqrt(t_0)
+    t_2 = c_div(1, t_1)
+    t_3 = math.tanh(t_1)
+    t_4 = 1 - (t_3*t_3)
+    t_5 = t_2*t_4
+    t_6 = c_div(1, t_0)
+    t_7 = c_cos(theta)
+    t_8 = math.atan2(y, x)
+    t_9 = -2*t_8 + theta
+    t_10 = c_cos(t_9)
+    t_11 = 3*t_10 + t_7
+    t_12 = c_sin(theta)
+    t_13 = c_sin(t_9)
+    t_14 = 2*k
+    t_15 = 6*t_10
+    t_16 = -t_8 + theta
+    t_17 = c_sin(t_16)
+    t_18 = t_17*t_3
+    t_19 = t_18*t_2
+    t_20 = c_div((t_14*(-1/2*t_12 - 3/2*t_13) + t_15*t_19), (t_11*t_11))
+    t_21 = 6*t_13
+    t_22 = t_20*t_21*t_6
+    t_23 = c_div(1, t_11)
+    t_24 = t_15*t_6
+    t_25 = k*t_24
+    t_26 = c_pow(t_0, -1.5)
+    t_27 = t_18*t_26
+    t_28 = t_27*x
+    t_29 = t_27*y
+    t_30 = 12*t_13
+    t_31 = c_cos(t_16)
+    t_32 = t_15*t_3*t_31
+    return (t_5*x, t_5*y, 0, t_22*y + t_23*(6*t_10*t_17*t_4*t_6*x + 6*t_10*t_26*t_3*t_31*y - t_15*t_28 - t_25*y - t_29*t_30), -t_22*x + t_23*(-t_15*t_29 + t_17*t_24*t_4*y + t_25*x - t_26*t_32*x + t_28*t_30), t_20*(t_12 + 3*t_13) + t_23*(t_14*(-3/2*t_10 - 1/2*t_7) - t_19*t_21 + t_2*t_32),)
+
+
+def unicycle_turn_jacobian(x, y, theta, k):
+    """d (u1, u2) / d (x, y, theta) of the turning branch u2 = k (theta_d - theta), u1 = tanh r, in the goal frame (r > 0), row by row."""
+    t_0 = (x*x)
+    t_1 = (y*y)
+    t_2 = t_0 + t_1
+    t_3 = math.sqrt(t_2)
+    t_4 = c_div((1 - ((math.tanh(t_3))*(math.tanh(t_3)))), t_3)
+    t_5 = c_div(1, t_2)
+    t_6 = c_pow(t_2, -2.0)
+    t_7 = 4*t_6
+    t_8 = t_1*x
+    t_9 = t_0*t_6
+    t_10 = 2*t_5
+    t_11 = t_0*t_10 - t_1*t_5
+    t_12 = c_div(1, 9*t_1*t_9 + (t_11*t_11))
+    t_13 = 3*t_12*t_5*x*y
+    return (t_4*x, t_4*y, 0, k*(t_11*t_12*(3*t_5*y - 6*t_9*y) - t_13*(4*t_5*x + 2*t_6*t_8 - t_7*c_pow(x, 3.0))), k*(t_11*t_12*(3*t_5*x - 6*t_6*t_8) - t_13*(-t_0*t_7*y - t_10*y + 2*t_6*c_pow(y, 3.0))), -k,)
+
+
+def brockett_regular_jacobian(x1, x2, x3, k, k1):
+    """d (u1, u2) / d (x1, x2, x3) of the regular branch of (17) (x1 != 0), row by row."""
+    t_0 = -k1
+    t_1 = -k - t_0
+    return (t_0, 0, 0, -c_div(t_1*x3, (x1*x1)), t_0, c_div(t_1, x1),)
+
+
+def brockett_push_off_jacobian(x1, x2, x3, k2, k3):
+    """d (u1, u2) / d (x1, x2, x3) of the x1 = 0 branch of (17), row by row."""
+    return (0, 0, -k3, 0, -k2, 0,)

@@ -72,6 +72,19 @@ def brockett_rhs(t, x, u, params=None):
     return [u[0], u[1], x[0] * u[1] - x[1] * u[0]]
 
 
+def unicycle_jacobian(x, u):
+    """The exact partial derivatives of (9): ``d f / d (x, y, theta, u1, u2)`` at state ``x`` and
+    input ``u``, three rows of five (generated: :mod:`dipole_fmu.packaging.codegen`)."""
+    j = generated_formulas.unicycle_jacobian(*x, *u)
+    return [list(j[i:i + 5]) for i in (0, 5, 10)]
+
+
+def brockett_jacobian(x, u):
+    """The exact partial derivatives of (14): ``d f / d (x1, x2, x3, u1, u2)``, three rows of five."""
+    j = generated_formulas.brockett_jacobian(*x, *u)
+    return [list(j[i:i + 5]) for i in (0, 5, 10)]
+
+
 def brockett_step(x1, x2, x3, u1, u2, dt):
     """Exact solution of (14) after ``dt`` with (u1, u2) held.
 

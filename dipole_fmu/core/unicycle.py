@@ -297,6 +297,28 @@ def unicycle_law(x, y, theta, g: UnicycleGains, branch=UNSET, previous_d=None, h
     return UnicycleCommand(u1, u2, h, d, branch)
 
 
+def law_jacobian(x, y, theta, g: UnicycleGains, branch):
+    """The exact partial derivatives of law (12)/(13) on ``branch`` (held): ``d(u1, u2)/d(x, y,
+    theta)`` at a world pose, as two rows of three (sympy's derivatives of the same formulas,
+    generated: :mod:`dipole_fmu.packaging.codegen`).
+
+    REGULAR: u1 = tanh r and the corrected (12) (r > 0, D != 0); BAND: u1 = tanh r and
+    u2 = k (theta_d - theta); TURN: u1 = 0 and that u2; AT_GOAL: zero. The wrap of theta_d - theta
+    has derivative 0 where it is continuous; at a switch the Jacobian is the new branch's.
+    """
+    xr, yr, th = generated_formulas.goal_frame(x, y, theta, g.x_goal, g.y_goal, g.theta_goal)
+    if branch == REGULAR:
+        j = generated_formulas.unicycle_regular_jacobian(xr, yr, th, g.k)
+    elif branch in (BAND, TURN):
+        j = generated_formulas.unicycle_turn_jacobian(xr, yr, th, g.k)
+    else:
+        j = (0.0,) * 6
+    rows = [list(j[:3]) if branch != TURN else [0.0, 0.0, 0.0], list(j[3:])]
+    # the goal frame's pose is a rotation of the world's: d(xr, yr, th)/d(x, y, theta) = [[c, s, 0], [-s, c, 0], [0, 0, 1]]
+    c, s = math.cos(g.theta_goal), math.sin(g.theta_goal)
+    return [[row[0] * c - row[1] * s, row[0] * s + row[1] * c, row[2]] for row in rows]
+
+
 def switching_events(g: UnicycleGains, branch, q0):
     """The switches out of ``branch`` for the continuous-time closed loop: a list of (event function
     ``f(t, q)``, the direction in which its zero is crossed, the next branch as a function of the state).
