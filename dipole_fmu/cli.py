@@ -88,7 +88,8 @@ def make_parser():
     b.set_defaults(func=build_command)
     r = sub.add_parser("run", help="co-simulate a scenario (default: the paper's Fig. 3 unicycle run)")
     r.add_argument("scenario", nargs="?", help="scenario TOML or SSP file, or the name of a shipped one")
-    r.add_argument("--master", metavar="NAME", help="override the scenario's master: gauss-seidel or jacobi "
+    r.add_argument("--master", metavar="NAME", help="override the scenario's master: gauss-seidel, jacobi or "
+                   "continuous (Model Exchange FMUs under an adaptive integrator; native FMUs only) "
                    "(checked against dipole_fmu.sim.master.MASTERS)")
     r.add_argument("--step", type=float, help="override the communication step (s)")
     r.add_argument("--stop-time", type=float, help="override the stop time (s)")

@@ -221,7 +221,10 @@ def _run_locked(scenario, out_dir, progress, reference):
                 status, message, error = RunStatus.FAILED, str(exc), error or exc
     stats = writer.stats if writer is not None else RunStatistics(columns)
     summary = summarize(scenario, stats, status, message, time.perf_counter() - start)
-    summary["loop"] = master.loop  # "compiled" or "python"
+    summary["loop"] = master.loop  # "compiled", "python" or "continuous"
+    if hasattr(master, "switches"):  # the continuous master: the state events that changed a discrete output
+        summary["events"] = master.events
+        summary["switches"] = [{"time": s, "variable": v, "before": a, "after": b} for s, v, a, b in master.switches]
     summary["loop_seconds"] = master.loop_seconds  # the step loop alone (from the first doStep)
     summary["loop_steps_per_s"] = master.steps_done / master.loop_seconds if master.loop_seconds > 0 else None
     if scenario.record_every > 1:

@@ -376,7 +376,7 @@ def _native_state_type(model_class):
 
     class Model(c.Structure):
         _fields_ = [("real", c.c_double * n_variables), ("integer", c.c_int * n_variables), ("mode", c.c_int),
-                    ("parameters_unchecked", c.c_int), ("time", c.c_double), ("internal", Internal)]
+                    ("interface", c.c_int), ("parameters_unchecked", c.c_int), ("time", c.c_double), ("internal", Internal)]
 
     class Stored(c.Structure):
         _fields_ = [("magic", c.c_char * 8), ("guid", c.c_char * 48), ("s", Model)]

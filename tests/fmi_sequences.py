@@ -402,7 +402,7 @@ class Sequence:
         return set()
 
     def op_set(self):
-        var = self.rng.choice([v for v in self.b.model if v.causality != "output"] or self.b.model)
+        var = self.rng.choice([v for v in self.b.model if v.causality in ("input", "parameter")] or self.b.model)
         value = self._value(var)
         before = self.refusing()
         st, msgs, _ = self.inst.values(var.type, [var.vr], [value], True)
@@ -442,10 +442,10 @@ class Sequence:
         self.expect(f"Set{var.type} {var.name} = {bad}", st, msgs, ERROR, before)
 
     def op_set_output(self):
-        var = self.rng.choice([v for v in self.b.model if v.causality == "output"])
+        var = self.rng.choice([v for v in self.b.model if v.causality in ("output", "local")])
         before = self.refusing()
         st, msgs, _ = self.inst.values(var.type, [var.vr], [0.5 if var.type in ("Real", "Float64") else 1], True)
-        self.expect(f"Set{var.type} output {var.name}", st, msgs, ERROR, before)
+        self.expect(f"Set{var.type} {var.causality} {var.name}", st, msgs, ERROR, before)
 
     def _fault(self):
         """The injected fault's status of a doStep that reaches fail_time, or None."""

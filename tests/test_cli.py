@@ -159,7 +159,7 @@ def test_the_run_help_names_every_master_and_an_unknown_one_is_one_line(fmu_dir,
     assert all(name in run_help for name in MASTERS)
     r = cli_in_process("run", "fig3_unicycle", "--master", "newton", "--fmu-dir", str(fmu_dir), "--out", tmp_path / "o")
     assert r.returncode == 2 and r.stderr == ("dipole-fmu: error: --master: unknown master 'newton'; choose from "
-                                              "gauss-seidel, jacobi\n"), r.stderr
+                                              "gauss-seidel, jacobi, continuous\n"), r.stderr
 
 
 def test_list_names_every_shipped_scenario_and_model():

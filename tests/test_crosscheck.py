@@ -82,7 +82,9 @@ def test_the_compliance_checker_reproduces_every_reference_with_its_inputs(tree,
     for e in _folder(entries, backend, "linux64"):
         name, work = e.model_name, tmp_path / e.model_name
         (work / "unpack").mkdir(parents=True)
-        r = subprocess.run([str(fmi_tool("fmuCheck.linux64")), "-n", "0", "-h", repr(STEP), "-s", repr(STOP),
+        # (-k cs: the references are co-simulation results; the native FMUs' Model Exchange is checked
+        # in test_model_exchange.py)
+        r = subprocess.run([str(fmi_tool("fmuCheck.linux64")), "-k", "cs", "-n", "0", "-h", repr(STEP), "-s", repr(STOP),
                             "-i", str(e.folder / f"{name}_in.csv"), "-t", str(work / "unpack"), "-o",
                             str(work / "out.csv"), "-e", str(work / "check.log"), str(e.folder / f"{name}.fmu")],
                            capture_output=True, text=True, env={} if backend == "native" else native_environment(),

@@ -88,7 +88,8 @@ def test_every_fmu_carries_its_documentation_and_icon(fmi3_dir, backend, fmi):
             icon = Image.open(io.BytesIO(z.read(ICON[fmi])))
             assert icon.format == "PNG" and icon.size == (128, 128)
             assert (ICON[3] in z.namelist()) == (fmi == 3) and ("model.png" in z.namelist()) == (fmi == 2)
-        assert f"<h1>{name}</h1>" in page and f"FMI {fmi}.0 co-simulation FMU, {backend} backend" in page
+        interfaces = "Model Exchange and co-simulation" if backend == "native" else "co-simulation"
+        assert f"<h1>{name}</h1>" in page and f"FMI {fmi}.0 {interfaces} FMU, {backend} backend" in page
         for v in model.interface:  # every variable with its unit
             assert f"<tr><td>{v.name}</td><td>{v.causality}</td>" in page and f"<td>{v.unit or '1'}</td>" in page, v.name
         if name in ("DipoleUnicycleController", "UnicyclePlant"):  # the equations, from the core module's text

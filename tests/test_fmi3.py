@@ -23,7 +23,7 @@ from fmpy.validation import validate_fmu
 from dipole_fmu.packaging.backends import BACKENDS, FMUS_BY_NAME, BuiltinFmus, fmu_path
 from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 from dipole_fmu.sim.instance import FmuInstance
-from dipole_fmu.sim.master import MASTERS, GaussSeidelMaster, JacobiMaster, MasterError, RunStatus
+from dipole_fmu.sim.master import FIXED_STEP_MASTERS, MASTERS, GaussSeidelMaster, JacobiMaster, MasterError, RunStatus
 from dipole_fmu.sim.results import ResultWriter
 from dipole_fmu.fmu.models import MODELS
 from dipole_fmu.sim.system import Component, Connection
@@ -66,7 +66,8 @@ def test_an_fmi3_fmu_declares_what_the_fmi2_one_declares(fmi3_dir, backend, name
                 for v in md.modelVariables if v.causality != "independent"]
     assert declared(three, str) == declared(two, types.get)
     time = [v for v in three.modelVariables if v.causality == "independent"]
-    assert [(v.name, v.type, v.unit, v.valueReference) for v in time] == [("time", "Float64", "s", len(two.modelVariables))]
+    declared_count = len(MODELS[name].interface)  # (after them the native FMUs' Model Exchange locals, in both)
+    assert [(v.name, v.type, v.unit, v.valueReference) for v in time] == [("time", "Float64", "s", declared_count)]
     assert _structure(three) == _structure(two)  # the same dependencies (FMI 3.0 by value reference)
     with zipfile.ZipFile(path) as z:
         names = z.namelist()
@@ -75,7 +76,7 @@ def test_an_fmi3_fmu_declares_what_the_fmi2_one_declares(fmi3_dir, backend, name
         with zipfile.ZipFile(path) as z:  # the sources a user on another platform compiles
             build = ET.fromstring(z.read("sources/buildDescription.xml"))
         listed = [f.get("name") for f in build.iter("SourceFile")]
-        assert listed[0] == "fmi3_cosim.c" and all(f"sources/{f}" in names for f in listed)
+        assert listed[0] == "fmi3_functions.c" and all(f"sources/{f}" in names for f in listed)
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +124,7 @@ def _run(fmu_dir, scenario_name, master, fmi, backend, loop, monkeypatch):
 @pytest.mark.parametrize("scenario_name", [pytest.param(s, marks=pytest.mark.slow) if s in ("two_robots", "unicycle_goal_pose",
                                            "brockett_x1_zero", "unicycle_wheel_limits", "fig3_unicycle") else s
                                            for s in SHIPPED])  # (over 4 s)
-@pytest.mark.parametrize("master", list(MASTERS))
+@pytest.mark.parametrize("master", FIXED_STEP_MASTERS)
 def test_an_fmi3_scenario_gives_the_fmi2_trajectory(fmi3_dir, scenario_name, master, monkeypatch):
     for backend_name in BACKENDS:
         loops = ("compiled", "python") if backend_name == "native" else ("compiled",)

@@ -11,6 +11,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
+from dipole_fmu.fmu.models import MODELS
 from dipole_fmu.packaging.backends import FMUS_BY_NAME, is_stale
 from dipole_fmu.packaging.pythonfmu import bundle_name, script_module, source_digest
 from dipole_fmu.core.plants import brockett_step, unicycle_step
@@ -33,21 +34,29 @@ def test_model_description_is_complete(fmu_of_each_backend, name):
     md = read_model_description(str(fmu_of_each_backend(name)))
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     units = {u.name for u in md.unitDefinitions}
-    assert units <= UNITS | {"m2", "1/(m.s)", "s"}
+    assert units <= UNITS | {"m2", "m2/s", "1/(m.s)", "s"}
     by_name = {v.name: v for v in md.modelVariables}
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     for v in md.modelVariables:
         assert v.description
         if v.causality in ("input", "parameter"):
             assert v.start is not None
-        if v.type == "Real" and v.name not in ("h", "d", "epsilon", "epsilon_exit", "s"):  # (dimensionless)
+        dimensionless = ("h", "d", "epsilon", "epsilon_exit", "s", "z_upper", "z_lower", "z_wrap", "z_alpha_wrap",
+                         "z_bearing_wrap")
+        if v.type == "Real" and v.name not in dimensionless:
             assert v.unit is not None, v.name
     outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
     assert set(outputs) == {v.name for v in md.modelVariables if v.causality == "output"}
     initial = {u.variable.name for u in md.initialUnknowns}
-    assert initial == set(outputs)
+    derivatives = {u.variable.name for u in md.derivatives}  # (the native FMUs' Model Exchange)
+    assert initial == set(outputs) | derivatives
+    assert derivatives == ({f"der({s})" for s in MODELS[name].states} if name.endswith("Plant") and md.modelExchange
+                           else set())
     if name.endswith("Plant"):
-        assert all(deps == set() for deps in outputs.values())  # no direct feedthrough
+        # the state has no direct feedthrough; what the wheel plant applies of its inputs is algebraic in
+        # them in Model Exchange (in co-simulation it is held from the last step: a dependency it does not use)
+        assert all(deps == set() for out, deps in outputs.items() if out in MODELS[name].states)
+        assert all(deps <= {"u1", "u2"} for deps in outputs.values())
         assert by_name["u1"].unit == "m/s"
     else:
         assert outputs["u1"] and all(deps <= inputs for deps in outputs.values())

@@ -17,7 +17,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from conftest import compile_c, driven_outputs, edited_fmu
-from dipole_fmu.sim.master import MASTERS
+from dipole_fmu.fmu.models import MODELS
+from dipole_fmu.sim.master import FIXED_STEP_MASTERS, MASTERS
 from dipole_fmu.sim.results import ResultWriter
 from dipole_fmu.packaging.backends import FMUS_BY_NAME
 from dipole_fmu.sim.instance import FmuInstance
@@ -33,7 +34,11 @@ FMI2_FUNCTIONS = {
     "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
     "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
     "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
-    "fmi2GetBooleanStatus", "fmi2GetStringStatus"}
+    "fmi2GetBooleanStatus", "fmi2GetStringStatus",
+    # Model Exchange
+    "fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep",
+    "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
+    "fmi2GetNominalsOfContinuousStates"}
 
 
 def _binary(native_fmu, name, tmp_path):
@@ -60,10 +65,17 @@ def test_native_fmu_declares_what_the_pythonfmu_one_declares(fmu, native_fmu, na
     def declared(md):
         return [(v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start, v.unit,
                  v.description, v.min, v.max) for v in md.modelVariables]
-    assert declared(ours) == declared(theirs)
+    # the same variables, and after them the native FMU's Model Exchange locals (derivatives, event indicators)
+    n = len(theirs.modelVariables)
+    assert declared(ours)[:n] == declared(theirs)
+    assert [v.name for v in ours.modelVariables[n:]] == [v.name for v in MODELS[name].model_exchange_locals()]
     for kind in ("outputs", "initialUnknowns"):
         structure = [(u.variable.name, [d.name for d in u.dependencies]) for u in getattr(ours, kind)]
-        assert structure == [(u.variable.name, [d.name for d in u.dependencies]) for u in getattr(theirs, kind)]
+        expected = [(u.variable.name, [d.name for d in u.dependencies]) for u in getattr(theirs, kind)]
+        assert structure[:len(expected)] == expected
+        assert [u for u, _ in structure[len(expected):]] == ([u.variable.name for u in ours.derivatives]
+                                                              if kind == "initialUnknowns" else [])
+    assert ours.modelExchange is not None and theirs.modelExchange is None  # (pythonfmu: co-simulation only)
     assert ours.modelName == theirs.modelName and ours.coSimulation.modelIdentifier == name
     assert ours.guid != theirs.guid and not ours.coSimulation.needsExecutionTool
     assert not ours.coSimulation.canBeInstantiatedOnlyOncePerProcess
@@ -138,7 +150,7 @@ def test_parameter_checks_refuse_the_same_values_with_the_same_message(fmu, nati
 
 
 @pytest.mark.parametrize("scenario_name", SHIPPED)
-@pytest.mark.parametrize("master", list(MASTERS))
+@pytest.mark.parametrize("master", FIXED_STEP_MASTERS)
 def test_native_and_pythonfmu_give_the_same_trajectory(fmu_dir, scenario_name, master):
     runs = {}
     for backend in ("python", "native"):
@@ -244,7 +256,7 @@ def _ours(scenario, master):
     return np.array(writer.times), np.array(writer.rows)
 
 
-@pytest.mark.parametrize("master", list(MASTERS))
+@pytest.mark.parametrize("master", FIXED_STEP_MASTERS)
 def test_c_host_runs_the_native_loop_with_no_python_at_all(native_scenario, c_host, master, tmp_path):
     from dipole_fmu.sim.system import stepping_order
     from dipole_fmu.interop.native_host import system_description

@@ -39,7 +39,8 @@ def reference_inputs(controller, states, branches, gains):
     return np.array([law(*q, gains, int(b), hold=True)[:2] for q, b in zip(states, branches)], dtype=float)
 
 
-def closed_loop_solution(controller, plant, x0, gains, t_eval, plant_parameters=None, rtol=1e-10, atol=1e-12):
+def closed_loop_solution(controller, plant, x0, gains, t_eval, plant_parameters=None, rtol=1e-10, atol=1e-12,
+                         switches=None):
     """Integrate the continuous-time closed loop of a controller and a plant (their declarations).
 
     The law is the controller's :attr:`~dipole_fmu.fmu.controllers.ControllerModel.law`, the plant's
@@ -58,6 +59,8 @@ def closed_loop_solution(controller, plant, x0, gains, t_eval, plant_parameters=
         Increasing times at which to return the state (the first is the start time).
     plant_parameters : dict or None
         The plant's step parameters (its declaration's defaults where not given).
+    switches : list or None
+        If given, ``(time, branch before, branch after)`` of every switch is appended to it.
 
     Returns
     -------
@@ -108,6 +111,8 @@ def closed_loop_solution(controller, plant, x0, gains, t_eval, plant_parameters=
         t = float(sol.t_events[k][0])
         q = np.array(sol.y_events[k][0], dtype=float)
         branch = specs[k][2](q)
+        if switches is not None and branch != b:
+            switches.append((t, b, branch))
         if i >= len(t_eval):
             return out, branches
     raise RuntimeError("closed_loop_reference: too many branch switches")

@@ -90,6 +90,16 @@ def polar_law(x, y, theta, x_goal, y_goal, theta_goal, gamma, k, h, u_max, r_sto
     return (e, bearing, alpha, ((0.0) if t_0 else (u)), ((0.0) if t_0 else (alpha*k + (alpha + bearing*h)*((c_div(((c_fmin(u_max, c_fmax(t_2, -u_max))) if t_3 else (t_2)), e)) if t_3 else (t_1))*((1 - 1/6*(alpha*alpha)) if (abs(alpha) < 0.0001) else (c_div(c_sin(alpha), alpha))))), ((2.0) if t_0 else (1.0) if t_3 else (0.0)),)
 
 
+def unicycle_rhs(x, y, theta, u1, u2):
+    """The unicycle kinematics (9): (u1 cos theta, u1 sin theta, u2)."""
+    return (u1*c_cos(theta), u1*c_sin(theta), u2,)
+
+
+def brockett_rhs(x1, x2, x3, u1, u2):
+    """Brockett's nonholonomic integrator (14): (u1, u2, x1 u2 - x2 u1)."""
+    return (u1, u2, -u1*x2 + u2*x1,)
+
+
 def unicycle_jacobian(x, y, theta, u1, u2):
     """d (dx/dt, dy/dt, dtheta/dt) / d (x, y, theta, u1, u2) of (9), row by row."""
     t_0 = c_sin(theta)
@@ -169,3 +179,69 @@ def brockett_regular_jacobian(x1, x2, x3, k, k1):
 def brockett_push_off_jacobian(x1, x2, x3, k2, k3):
     """d (u1, u2) / d (x1, x2, x3) of the x1 = 0 branch of (17), row by row."""
     return (0, 0, -k3, 0, -k2, 0,)
+
+
+def unicycle_output_jacobian(x, y, theta):
+    """d (h, D) / d (x, y, theta) of the output h and the denominator D of (12), in the goal frame (r > 0), row by row."""
+    t_0 = c_div(1, (x*x) + (y*y))
+    t_1 = t_0*y
+    t_2 = theta - 2*math.atan2(y, x)
+    t_3 = c_cos(t_2)
+    t_4 = 3*t_3
+    t_5 = t_0*x
+    t_6 = c_sin(t_2)
+    t_7 = 6*t_6
+    return (-t_1*t_4, t_4*t_5, -3/2*t_3 - 1/2*c_cos(theta), -t_1*t_7, t_5*t_7, -3*t_6 - c_sin(theta),)
+
+
+def polar_regular_jacobian(x, y, theta, gamma, k, h, turns):
+    """d (u1, u2) / d (x, y, theta) of the polar law, its speed not saturated, in the goal frame (e > 0), row by row."""
+    t_0 = (x*x) + (y*y)
+    t_1 = math.sqrt(t_0)
+    t_2 = c_div(1, t_1)
+    t_3 = math.atan2(-y, -x)
+    t_4 = t_3 - theta + 6.283185307179586*turns
+    t_5 = c_cos(t_4)
+    t_6 = gamma*t_5
+    t_7 = c_sin(t_4)
+    t_8 = gamma*t_7
+    t_9 = t_2*t_8
+    t_10 = c_div(1, t_0)
+    t_11 = t_10*y
+    t_12 = (t_4*t_4)
+    t_13 = (abs(t_4) < 0.0001)
+    t_14 = c_div(1, t_4)
+    t_15 = ((1 - 1/6*t_12) if t_13 else (t_14*t_7))
+    t_16 = t_15*t_6
+    t_17 = h*t_3 + t_4
+    t_18 = t_15*t_17*t_8
+    t_19 = (1/3)*t_4
+    t_20 = t_14*t_5
+    t_21 = c_div(1, t_12)
+    t_22 = t_17*t_6
+    t_23 = t_10*x
+    return (t_2*t_6*x + t_9*y, gamma*t_2*t_5*y - t_9*x, t_1*t_8, -k*t_11 + t_11*t_18 + t_16*(-h*t_11 - t_11) + t_22*((t_11*t_19) if t_13 else (t_10*t_21*t_7*y - t_11*t_20)), k*t_23 + t_16*(h*t_23 + t_23) - t_18*t_23 + t_22*((-t_19*t_23) if t_13 else (t_20*t_23 - t_21*t_23*t_7)), -k - t_16 + t_18 + t_22*(((1/3)*t_3 - 1/3*theta + 2.0943951023931953*turns) if t_13 else (-t_20 + t_21*t_7)),)
+
+
+def polar_saturated_jacobian(x, y, theta, k, h, u_max, sigma, turns):
+    """d (u1, u2) / d (x, y, theta) of the polar law, its speed saturated at sigma u_max, in the goal frame (e > 0), row by row."""
+    t_0 = (x*x) + (y*y)
+    t_1 = c_div(1, t_0)
+    t_2 = t_1*y
+    t_3 = math.atan2(-y, -x)
+    t_4 = t_3 - theta + 6.283185307179586*turns
+    t_5 = (t_4*t_4)
+    t_6 = (abs(t_4) < 0.0001)
+    t_7 = c_sin(t_4)
+    t_8 = c_div(1, t_4)
+    t_9 = ((1 - 1/6*t_5) if t_6 else (t_7*t_8))
+    t_10 = h*t_3 + t_4
+    t_11 = c_div(sigma*t_10*t_9*u_max, c_pow(t_0, 1.5))
+    t_12 = (1.0/math.sqrt(t_0))
+    t_13 = (1/3)*t_4
+    t_14 = t_8*c_cos(t_4)
+    t_15 = c_div(1, t_5)
+    t_16 = t_1*x
+    t_17 = sigma*t_12*u_max
+    t_18 = t_17*t_9
+    return (0, 0, 0, -k*t_2 + sigma*t_10*t_12*u_max*((t_13*t_2) if t_6 else (t_1*t_15*t_7*y - t_14*t_2)) + sigma*t_12*t_9*u_max*(-h*t_2 - t_2) - t_11*x, k*t_16 + t_10*t_17*((-t_13*t_16) if t_6 else (t_14*t_16 - t_15*t_16*t_7)) - t_11*y + t_18*(h*t_16 + t_16), -k + sigma*t_10*t_12*u_max*(((1/3)*t_3 - 1/3*theta + 2.0943951023931953*turns) if t_6 else (-t_14 + t_15*t_7)) - t_18,)

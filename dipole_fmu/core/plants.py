@@ -8,6 +8,7 @@ integration error), which is what the plant FMUs do in ``doStep``.
 """
 from __future__ import annotations
 
+
 import math
 
 from . import generated_formulas
@@ -15,7 +16,7 @@ from .problems import Problem, positive
 
 
 def unicycle_rhs(t, x, u, params=None):
-    """Unicycle kinematics (9): ``(cos theta u1, sin theta u1, u2)``.
+    """Unicycle kinematics (9): ``(cos theta u1, sin theta u1, u2)`` (generated, as the native FMUs' derivatives).
 
     Parameters
     ----------
@@ -32,8 +33,7 @@ def unicycle_rhs(t, x, u, params=None):
     -------
     list of float
     """
-    theta = x[2]
-    return [math.cos(theta) * u[0], math.sin(theta) * u[0], u[1]]
+    return list(generated_formulas.unicycle_rhs(x[0], x[1], x[2], u[0], u[1]))
 
 
 def unicycle_step(x, y, theta, u1, u2, dt):
@@ -52,7 +52,7 @@ def unicycle_step(x, y, theta, u1, u2, dt):
 
 
 def brockett_rhs(t, x, u, params=None):
-    """Brockett's nonholonomic integrator (14): ``(u1, u2, x1 u2 - x2 u1)``.
+    """Brockett's nonholonomic integrator (14): ``(u1, u2, x1 u2 - x2 u1)`` (generated, as the native FMUs' derivatives).
 
     Parameters
     ----------
@@ -69,7 +69,7 @@ def brockett_rhs(t, x, u, params=None):
     -------
     list of float
     """
-    return [u[0], u[1], x[0] * u[1] - x[1] * u[0]]
+    return list(generated_formulas.brockett_rhs(x[0], x[1], x[2], u[0], u[1]))
 
 
 def unicycle_jacobian(x, u):
@@ -153,6 +153,43 @@ def differential_drive_rhs(t, x, u, params):
     v, omega = differential_drive_applied(u[0], u[1], params["r"], params["b"], params["w_max"],
                                           params["saturation"])[:2]
     return unicycle_rhs(t, x, (v, omega))
+
+
+def differential_drive_applied_jacobian(u1, u2, r, b, w_max, saturation):
+    """The exact partial derivatives of :func:`differential_drive_applied`: ``d(v, omega, s, w_R,
+    w_L)/d(u1, u2)``, five rows of two, where it is differentiable (away from where the limit starts
+    to bind, |w_R| = |w_L| while it binds, and a clipped wheel's limit). The C of the native FMU
+    computes the same."""
+    half = b / 2.0
+    w_r, w_l = (u1 + u2 * half) / r, (u1 - u2 * half) / r
+    d_wr, d_wl = (1.0 / r, half / r), (1.0 / r, -half / r)
+    largest = abs(w_l) if abs(w_l) > abs(w_r) else abs(w_r)
+    if largest <= w_max:
+        s, d_s = 1.0, (0.0, 0.0)
+    else:  # s = w_max / |w_i| of the larger wheel i
+        w, d_w = (w_l, d_wl) if abs(w_l) > abs(w_r) else (w_r, d_wr)
+        s = w_max / largest
+        d_s = tuple(-w_max / (largest * largest) * math.copysign(1.0, w) * d for d in d_w)
+    if saturation == SCALE:
+        rows = [(s + u1 * d_s[0], u1 * d_s[1]), (u2 * d_s[0], s + u2 * d_s[1]), d_s,
+                tuple(s * a + w_r * c for a, c in zip(d_wr, d_s)), tuple(s * a + w_l * c for a, c in zip(d_wl, d_s))]
+    else:
+        d_wr = d_wr if abs(w_r) < w_max else (0.0, 0.0)
+        d_wl = d_wl if abs(w_l) < w_max else (0.0, 0.0)
+        rows = [tuple(r * (a + c) / 2.0 for a, c in zip(d_wr, d_wl)), tuple(r * (a - c) / b for a, c in zip(d_wr, d_wl)),
+                d_s, d_wr, d_wl]
+    return [list(row) for row in rows]
+
+
+def differential_drive_jacobian(x, u, params):
+    """The exact partial derivatives of :func:`differential_drive_rhs`: ``d f / d (x, y, theta, u1,
+    u2)``, three rows of five (the unicycle's at the applied speeds, chained with
+    :func:`differential_drive_applied_jacobian`)."""
+    args = (params["r"], params["b"], params["w_max"], params["saturation"])
+    v, omega = differential_drive_applied(u[0], u[1], *args)[:2]
+    rows = unicycle_jacobian(x, (v, omega))
+    applied = differential_drive_applied_jacobian(u[0], u[1], *args)
+    return [row[:3] + [row[3] * applied[0][j] + row[4] * applied[1][j] for j in range(2)] for row in rows]
 
 
 def differential_drive_problems(r, b, w_max, saturation):

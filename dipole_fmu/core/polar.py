@@ -36,6 +36,7 @@ controller outputs (0, 0) (branch ``AT_GOAL``, as the dipole law).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
@@ -96,6 +97,25 @@ def polar_law(x, y, theta, g: PolarGains, branch=UNSET):
     _, _, _, u1, u2, branch = generated_formulas.polar_law(x, y, theta, g.x_goal, g.y_goal, g.theta_goal,
                                                            g.gamma, g.k, g.h, g.u_max, g.r_stop)
     return PolarCommand(u1, u2, int(branch))
+
+
+def law_jacobian(x, y, theta, g: PolarGains, branch):
+    """The exact partial derivatives of the law on ``branch`` (held): ``d(u1, u2)/d(x, y, theta)`` at
+    a world pose, two rows of three (generated; e > 0). SATURATED: u1 = +-u_max (the sign of the free
+    speed gamma e cos(alpha)), only u2 varies; AT_GOAL: zero. The wraps of the bearing and of alpha
+    have derivative 0 where they are continuous."""
+    from .unicycle import rows_to_world
+    if branch == AT_GOAL:
+        return [[0.0] * 3, [0.0] * 3]
+    xr, yr, th = generated_formulas.goal_frame(x, y, theta, g.x_goal, g.y_goal, g.theta_goal)
+    e, _, alpha = polar_state(x, y, theta, g)
+    turns = round((alpha - (math.atan2(-yr, -xr) - th)) / (2 * math.pi))  # (alpha's wrap, whole turns)
+    if branch == REGULAR:
+        j = generated_formulas.polar_regular_jacobian(xr, yr, th, g.gamma, g.k, g.h, turns)
+    else:
+        sigma = 1.0 if g.gamma * e * math.cos(alpha) > 0 else -1.0
+        j = generated_formulas.polar_saturated_jacobian(xr, yr, th, g.k, g.h, g.u_max, sigma, turns)
+    return rows_to_world(j, g.theta_goal)
 
 
 def lyapunov(e, bearing, alpha, h, lam=1.0):

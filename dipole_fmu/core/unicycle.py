@@ -313,9 +313,21 @@ def law_jacobian(x, y, theta, g: UnicycleGains, branch):
         j = generated_formulas.unicycle_turn_jacobian(xr, yr, th, g.k)
     else:
         j = (0.0,) * 6
-    rows = [list(j[:3]) if branch != TURN else [0.0, 0.0, 0.0], list(j[3:])]
-    # the goal frame's pose is a rotation of the world's: d(xr, yr, th)/d(x, y, theta) = [[c, s, 0], [-s, c, 0], [0, 0, 1]]
-    c, s = math.cos(g.theta_goal), math.sin(g.theta_goal)
+    return rows_to_world(((0.0,) * 3 if branch == TURN else tuple(j[:3])) + tuple(j[3:]), g.theta_goal)
+
+
+def output_jacobian(x, y, theta, g: UnicycleGains):
+    """The exact partial derivatives of the output h and the denominator D: ``d(h, D)/d(x, y,
+    theta)`` at a world pose, two rows of three (generated; r > 0)."""
+    xr, yr, th = generated_formulas.goal_frame(x, y, theta, g.x_goal, g.y_goal, g.theta_goal)
+    return rows_to_world(generated_formulas.unicycle_output_jacobian(xr, yr, th), g.theta_goal)
+
+
+def rows_to_world(j, theta_goal):
+    """Rows of d/d(goal-frame pose), flat, as rows of d/d(world pose): the goal frame's pose is a
+    rotation of the world's, d(xr, yr, th)/d(x, y, theta) = [[c, s, 0], [-s, c, 0], [0, 0, 1]]."""
+    c, s = math.cos(theta_goal), math.sin(theta_goal)
+    rows = [j[i:i + 3] for i in range(0, len(j), 3)]
     return [[row[0] * c - row[1] * s, row[0] * s + row[1] * c, row[2]] for row in rows]
 
 

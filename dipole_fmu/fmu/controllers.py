@@ -10,7 +10,7 @@ Bundled into the pythonfmu FMUs: relative imports and the standard library only.
 from __future__ import annotations
 
 from ..core import brockett, polar, unicycle
-from .interface import DISCRETE, FIXED, INTEGER, PARAMETER, output, parameter, real_input
+from .interface import DISCRETE, FIXED, INTEGER, PARAMETER, local, output, parameter, real_input
 from .model import FmuModel, is_finite_number
 
 
@@ -53,6 +53,10 @@ class ControllerModel(FmuModel):
     stopped_branch = None
     #: the figures draw the dipole field of its goal under the path
     flow_lines = False
+    @classmethod
+    def model_exchange_locals(cls):
+        depends = tuple((n, "dependent") for n in cls.state_inputs)
+        return tuple(local(name, f"Event indicator: {text}", unit, depends) for name, text, unit in cls.event_indicators)
 
     @classmethod
     def branch_names(cls):
@@ -183,6 +187,13 @@ class UnicycleControllerModel(ControllerModel):
     gain_names = unicycle.UNICYCLE_GAIN_NAMES
     problems = unicycle.unicycle_gain_problems
     state_inputs = ("x", "y", "theta")
+    event_indicators = (
+        ("z_goal", "r - r_stop (the goal radius)", "m"),
+        ("z_upper", "D - epsilon in the regular branch, D - epsilon_exit in the band, |theta_d - theta| - align_tol "
+         "in the turn in place (1 at the goal)", None),
+        ("z_lower", "-(D + epsilon) in the regular branch, -(D + epsilon_exit) in the band (1 otherwise)", None),
+        ("z_wrap", "sin(theta_d - theta) in the band and the turn, where u2 = k (theta_d - theta) wraps (1 otherwise)",
+         None))
     defaults = unicycle.UnicycleGains()
     interface = (
         *UNICYCLE_INPUTS,
@@ -228,6 +239,8 @@ class BrockettControllerModel(ControllerModel):
     gain_names = brockett.BROCKETT_GAIN_NAMES
     problems = brockett.brockett_gain_problems
     state_inputs = ("x1", "x2", "x3")
+    event_indicators = (("z_band", "|x1| - band in the push-off branch (1 in the regular branch)", "m"),
+                        ("z_ratio", "band |x1| - |x3| in the push-off branch (1 in the regular branch)", "m2"))
     defaults = brockett.BrockettGains()
     interface = (
         real_input("x1", "State x1", "m"),
@@ -265,6 +278,10 @@ class PolarUnicycleControllerModel(ControllerModel):
     gain_names = polar.POLAR_GAIN_NAMES
     problems = polar.polar_gain_problems
     state_inputs = ("x", "y", "theta")
+    event_indicators = (("z_goal", "e - r_stop (the goal radius)", "m"),
+                        ("z_saturation", "|gamma e cos(alpha)| - u_max (1 at the goal)", "m/s"),
+                        ("z_alpha_wrap", "sin(alpha), where alpha wraps (1 at the goal)", None),
+                        ("z_bearing_wrap", "sin(bearing), where the bearing wraps (1 at the goal)", None))
     defaults = polar.PolarGains()
     interface = (
         *UNICYCLE_INPUTS,

@@ -44,6 +44,8 @@ class Variable:
         dependencies in ModelStructure/InitialUnknowns).
     min, max : float or None
         Optional bounds written to the modelDescription.
+    derivative_of : str or None
+        For a Model Exchange local that is a continuous state's derivative: the state's name.
     """
 
     name: str
@@ -57,12 +59,15 @@ class Variable:
     initial_depends: Tuple[str, ...] = ()
     min: Optional[float] = None
     max: Optional[float] = None
+    #: a Model Exchange local that is a state's derivative: that state's name
+    derivative_of: Optional[str] = None
 
 
 #: Units used by the FMUs, as BaseUnit exponents (the same element in FMI 2.0 and 3.0).
 UNITS = {
     "m": {"m": 1},
     "m2": {"m": 2},
+    "m2/s": {"m": 2, "s": -1},
     "rad": {"rad": 1},
     "m/s": {"m": 1, "s": -1},
     "rad/s": {"rad": 1, "s": -1},
@@ -80,6 +85,18 @@ def real_input(name, description, unit):
 def parameter(name, description, unit, start, variability=TUNABLE, type=REAL, min=None, max=None):
     """A parameter (initial="exact") with its start value."""
     return Variable(name, PARAMETER, variability, description, unit, start, type, min=min, max=max)
+
+
+#: the unit of a quantity's time derivative
+PER_SECOND = {"m": "m/s", "m2": "m2/s", "rad": "rad/s", None: "1/s"}
+
+
+def local(name, description, unit, depends=(), derivative_of=None):
+    """A continuous Real local variable, calculated (Model Exchange's derivatives and event
+    indicators): ``depends``, the variables it depends on, as ``(name, FMI dependency kind)`` pairs;
+    ``derivative_of``, the state it is the derivative of."""
+    return Variable(name, LOCAL, CONTINUOUS, description, unit, None, REAL, tuple(depends),
+                    derivative_of=derivative_of)
 
 
 def output(name, description, unit, depends=(), initial_depends=(), variability=CONTINUOUS, type=REAL,

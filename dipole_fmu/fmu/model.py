@@ -1,7 +1,7 @@
 """The FMI-facing model every FMU runs: variable store, FMI modes, refusals, FMU state.
 
 :class:`FmuModel` is what both backends implement: the pythonfmu FMUs forward every FMI call to
-a subclass (:mod:`.slave`), and the native FMUs' C (``fmu_src/native/fmi2_cosim.c``) follows the
+a subclass (:mod:`.slave`), and the native FMUs' C (``fmu_src/native/fmi2_functions.c``) follows the
 same rules with the same messages (tested on both). Subclasses (:mod:`.controllers`,
 :mod:`.plants`) declare their variables once (:attr:`FmuModel.interface`), from which both
 modelDescriptions and the native FMUs' variable tables are written.
@@ -66,6 +66,18 @@ class FmuModel:
     c_sources = ()
     #: what fmpy's Cross-Check reference runs feed it: (input names, held values per segment)
     check_inputs = ((), ())
+
+    #: Model Exchange: its event indicators, ``(name, description, unit)`` each (a controller's, in the
+    #: order of its C's ``law_event_indicators``: each changes sign where the law leaves the latched
+    #: branch); a plant has none
+    event_indicators = ()
+
+    @classmethod
+    def model_exchange_locals(cls):
+        """Model Exchange's local variables (:func:`~dipole_fmu.fmu.interface.local`; the native FMUs
+        only, value references after :attr:`interface` and FMI 3.0's time): a plant's state
+        derivatives, a controller's event indicators."""
+        return ()
 
     def __init__(self, log=None, fmi="fmi2"):
         #: ``log(message, status)`` of the pythonfmu slave (messages reach the host's FMI logger)

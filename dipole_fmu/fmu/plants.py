@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import math
 
-from ..core.plants import (brockett_rhs, brockett_step, differential_drive_applied, differential_drive_peak,
-                           differential_drive_problems, differential_drive_rhs, differential_drive_step, unicycle_rhs, unicycle_step)
+from ..core.plants import (brockett_jacobian, brockett_rhs, brockett_step, differential_drive_applied,
+                           differential_drive_applied_jacobian, differential_drive_jacobian, differential_drive_peak,
+                           differential_drive_problems, differential_drive_rhs, differential_drive_step, unicycle_jacobian,
+                           unicycle_rhs, unicycle_step)
 from ..core.problems import finite
-from .interface import DISCRETE, FIXED, INTEGER, output, parameter, real_input
+from .interface import FIXED, INTEGER, PER_SECOND, local, output, parameter, real_input
 from .model import FmuModel, is_finite_number
 
 
@@ -61,11 +63,26 @@ class PlantModel(FmuModel):
     #: the continuous kinematics ``rhs(t, x, u, params)``, ``params`` the step parameters by name
     #: (the continuous-time reference of a loop)
     rhs = None
+    #: ``jacobian(x, u, params)``: d rhs / d (state, inputs), rows of the state's size plus the inputs';
+    #: the native FMU's directional derivatives call the C function of its name
+    jacobian = None
+    #: ``applied_jacobian(*inputs, *step_parameters)``: d applied / d inputs (with :attr:`applied`)
+    applied_jacobian = None
     #: the states that make the position (the stop rule's position tolerance, the path)
     position = ()
     #: how a path is drawn: ``"plane"`` (the first two states, with the controller's goal and field)
     #: or ``"state space"`` (every state, in 3-D)
     path_plot = "state space"
+    #: Model Exchange: what each state's derivative depends on (states and inputs by name, each with
+    #: its FMI dependency kind: ``"constant"`` where the factor is a constant, else ``"dependent"``),
+    #: in the order of :attr:`states`; the native FMU evaluates the C function named as :attr:`rhs`
+    derivative_dependencies = ()
+
+    @classmethod
+    def model_exchange_locals(cls):
+        units = {v.name: v.unit for v in cls.interface}
+        return tuple(local(f"der({s})", f"Derivative of {s}", PER_SECOND[units[s]], tuple(deps.items()), s)
+                     for s, deps in zip(cls.states, cls.derivative_dependencies))
 
     def reset_internal(self):
         self.state = [self.values[p] for p in self.initial_parameters]
@@ -147,6 +164,9 @@ class UnicyclePlantModel(PlantModel):
     initial_parameters = ("x0", "y0", "theta0")
     step = unicycle_step
     rhs = unicycle_rhs
+    jacobian = unicycle_jacobian
+    derivative_dependencies = ({"theta": "dependent", "u1": "dependent"}, {"theta": "dependent", "u1": "dependent"},
+                               {"u2": "constant"})
     position = ("x", "y")
     path_plot = "plane"
     interface = (
@@ -167,6 +187,9 @@ class BrockettPlantModel(PlantModel):
     initial_parameters = ("x1_0", "x2_0", "x3_0")
     step = brockett_step
     rhs = brockett_rhs
+    jacobian = brockett_jacobian
+    derivative_dependencies = ({"u1": "constant"}, {"u2": "constant"},
+                               {"x1": "dependent", "x2": "dependent", "u1": "dependent", "u2": "dependent"})
     position = ("x1", "x2", "x3")
     interface = (
         real_input("u1", "Input u1", "m/s"),
@@ -232,6 +255,11 @@ class DifferentialDrivePlantModel(PlantModel):
     applied_initial = (0.0, 0.0, 1.0, 0.0, 0.0)
     problems = differential_drive_problems
     rhs = differential_drive_rhs
+    jacobian = differential_drive_jacobian
+    applied_jacobian = differential_drive_applied_jacobian
+    derivative_dependencies = ({"theta": "dependent", "u1": "dependent", "u2": "dependent"},
+                               {"theta": "dependent", "u1": "dependent", "u2": "dependent"},
+                               {"u1": "dependent", "u2": "dependent"})
     peak_wheel_speed = differential_drive_peak
     position = ("x", "y")
     path_plot = "plane"
@@ -245,10 +273,11 @@ class DifferentialDrivePlantModel(PlantModel):
         parameter("saturation", "0: scale both wheels by one factor (the path kept); 1: clip each wheel (the "
                   "curvature changes)", None, 0, FIXED, INTEGER, 0, 1),
         *POSE_OUTPUTS,
-        output("v", "Forward speed applied over the last step", "m/s", variability=DISCRETE),
-        output("omega", "Turn rate applied over the last step", "rad/s", variability=DISCRETE),
-        output("s", "Factor min(1, w_max / max(|w_R|, |w_L|)) of the commanded wheel speeds over the last step "
-               "(1: the limit did not bind)", None, variability=DISCRETE),
-        output("w_R", "Right wheel speed applied over the last step", "rad/s", variability=DISCRETE),
-        output("w_L", "Left wheel speed applied over the last step", "rad/s", variability=DISCRETE),
+        # (co-simulation: over the last step, held from its end; Model Exchange: now, algebraic in the inputs)
+        output("v", "Forward speed applied (over the last step in co-simulation)", "m/s", ("u1", "u2")),
+        output("omega", "Turn rate applied (over the last step in co-simulation)", "rad/s", ("u1", "u2")),
+        output("s", "Factor min(1, w_max / max(|w_R|, |w_L|)) of the commanded wheel speeds (over the last step in "
+               "co-simulation; 1: the limit did not bind)", None, ("u1", "u2")),
+        output("w_R", "Right wheel speed applied (over the last step in co-simulation)", "rad/s", ("u1", "u2")),
+        output("w_L", "Left wheel speed applied (over the last step in co-simulation)", "rad/s", ("u1", "u2")),
     )

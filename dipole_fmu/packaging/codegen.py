@@ -189,14 +189,36 @@ def closed_forms():
     regular = (2 * k * h + 6 * speed / r * sp.sin(theta - phi) * sp.cos(2 * phi - theta)) / d
     fx, fy = _field(phi)
     turn = k * (sp.atan2(fy, fx) - theta)  # (the wrap of theta_d - theta: derivative 0 almost everywhere)
+    # the polar law (Aicardi et al.) in the goal frame: alpha = bearing - theta + 2 pi turns (turns: the
+    # whole turns its wrap to [-pi, pi) takes off, a constant between wraps); sin(alpha)/alpha as the
+    # law's series near 0; saturated, u1 = sigma u_max (sigma = +-1, the sign of the free speed)
+    gamma, h_weight, u_max, sigma, turns = sp.symbols("gamma h u_max sigma turns", real=True)
+    e, bearing = sp.sqrt(x ** 2 + y ** 2), sp.atan2(-y, -x)
+    alpha = bearing - theta + TWO_PI * turns
+    sinc = sp.Piecewise((1 - alpha ** 2 / 6, sp.Abs(alpha) < sp.Float("1e-4")), (sp.sin(alpha) / alpha, True))
+    free = gamma * e * sp.cos(alpha)
+    polar_u2 = lambda speed_over_e: k * alpha + speed_over_e * sinc * (alpha + h_weight * bearing)  # noqa: E731
     return {
         "unicycle": ((u1 * sp.cos(theta), u1 * sp.sin(theta), u2), (x, y, theta, u1, u2)),
+        "unicycle_output": ((h, d), (x, y, theta)),
+        "polar_regular": ((free, polar_u2(gamma * sp.cos(alpha))), (x, y, theta, gamma, k, h_weight, turns)),
+        "polar_saturated": ((sigma * u_max, polar_u2(sigma * u_max / e)),
+                            (x, y, theta, k, h_weight, u_max, sigma, turns)),
         "brockett": ((u1, u2, x1 * u2 - x2 * u1), (x1, x2, x3, u1, u2)),
         "unicycle_regular": ((speed, regular), (x, y, theta, k)),
         "unicycle_turn": ((speed, turn), (x, y, theta, k)),
         "brockett_regular": ((-k1 * x1, -(k - k1) * x3 / x1 - k1 * x2), (x1, x2, x3, k, k1)),
         "brockett_push_off": ((-k3 * x3, -k2 * x2), (x1, x2, x3, k2, k3)),
     }
+
+
+def right_hand_sides():
+    """The plants' continuous kinematics (9) and (14) (Model Exchange's derivatives): the closed forms
+    the Jacobians are taken of."""
+    forms = closed_forms()
+    return tuple(Formula(name, doc, forms[system][1], forms[system][0]) for name, system, doc in (
+        ("unicycle_rhs", "unicycle", "The unicycle kinematics (9): (u1 cos theta, u1 sin theta, u2)."),
+        ("brockett_rhs", "brockett", "Brockett's nonholonomic integrator (14): (u1, u2, x1 u2 - x2 u1).")))
 
 
 def jacobians():
@@ -214,13 +236,20 @@ def jacobians():
              "u1 = tanh r, in the goal frame (r > 0), row by row.", 3),
             ("brockett_regular_jacobian", "d (u1, u2) / d (x1, x2, x3) of the regular branch of (17) (x1 != 0), "
              "row by row.", 3),
-            ("brockett_push_off_jacobian", "d (u1, u2) / d (x1, x2, x3) of the x1 = 0 branch of (17), row by row.", 3)):
+            ("brockett_push_off_jacobian", "d (u1, u2) / d (x1, x2, x3) of the x1 = 0 branch of (17), row by row.", 3),
+            ("unicycle_output_jacobian", "d (h, D) / d (x, y, theta) of the output h and the denominator D of (12), "
+             "in the goal frame (r > 0), row by row.", 3),
+            ("polar_regular_jacobian", "d (u1, u2) / d (x, y, theta) of the polar law, its speed not saturated, in the "
+             "goal frame (e > 0), row by row.", 3),
+            ("polar_saturated_jacobian", "d (u1, u2) / d (x, y, theta) of the polar law, its speed saturated at "
+             "sigma u_max, in the goal frame (e > 0), row by row.", 3)):
         functions, arguments = forms[name.removesuffix("_jacobian")]
         made.append(jacobian(name, doc, functions, arguments, arguments[:wrt]))
     return tuple(made)
 
 
-FORMULAS = (_unicycle_step(), _brockett_step(), *_brockett_laws(), _dipole_field(), *_unicycle(), *_polar(), *jacobians())
+FORMULAS = (_unicycle_step(), _brockett_step(), *_brockett_laws(), _dipole_field(), *_unicycle(), *_polar(), *right_hand_sides(),
+            *jacobians())
 
 
 class _Printing:
@@ -236,7 +265,9 @@ class _Printing:
         if expr.exp == 2:
             base = self.parenthesize(expr.base, 100)  # above every operator: a product of atoms
             return f"({base}*{base})"
-        if expr.exp.is_number and expr.exp not in (-1, sp.S.Half, -sp.S.Half):  # libm's pow, the exponent a double
+        if expr.exp == -sp.S.Half:  # one over the square root in both (sympy's C would call pow)
+            return f"(1.0/{self._print(sp.sqrt(expr.base))})"
+        if expr.exp.is_number and expr.exp not in (-1, sp.S.Half):  # libm's pow, the exponent a double
             return f"{self.POW}({self._print(expr.base)}, {float(expr.exp)!r})"
         return super()._print_Pow(expr, *args, **kwargs)
 

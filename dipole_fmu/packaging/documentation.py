@@ -11,12 +11,13 @@ def _number(value):
     return "" if value is None else f"{value:g}"
 
 
-def variable_rows(model):
+def variable_rows(model, model_exchange=True):
     """The table rows of a model's variables: a tuple of cell texts each, in :data:`COLUMNS` order
     (unit ``1`` for a dimensionless variable, an empty start for an output, ``[min, max]`` where
-    the declaration bounds the value)."""
+    the declaration bounds the value); with ``model_exchange``, the Model Exchange locals of the
+    native FMUs after them (state derivatives, event indicators)."""
     rows = []
-    for v in model.interface:
+    for v in (*model.interface, *(model.model_exchange_locals() if model_exchange else ())):
         bounds = "" if v.min is None and v.max is None else f"[{_number(v.min) or '-inf'}, {_number(v.max) or 'inf'}]"
         rows.append((v.name, v.causality, v.variability, v.type, v.unit or "1", _number(v.start), bounds,
                      v.description))
@@ -67,7 +68,9 @@ def index_html(model, fmi, digest, backend):
 
     from .. import __version__
     doc, equations = _equations(model)
-    rows = "\n".join("<tr>" + "".join(f"<td>{escape(c)}</td>" for c in row) + "</tr>" for row in variable_rows(model))
+    model_exchange = backend == "native"  # (pythonfmu is co-simulation only)
+    rows = "\n".join("<tr>" + "".join(f"<td>{escape(c)}</td>" for c in row) + "</tr>"
+                     for row in variable_rows(model, model_exchange))
     experiment = ", ".join(f"{k} {v:g}" for k, v in model.default_experiment.items())
     return f"""<!DOCTYPE html>
 <html lang="en">
@@ -79,7 +82,7 @@ pre {{ background: #f4f4f4; padding: 1em; white-space: pre-wrap; }}</style></hea
 <h1>{escape(model.model_name)}</h1>
 <p>{escape(model.description)}</p>
 <p>{escape(doc)}</p>
-<p>FMI {fmi}.0 co-simulation FMU, {escape(backend)} backend, made by dipole-fmu {escape(__version__)} (the
+<p>FMI {fmi}.0 {"Model Exchange and co-simulation" if model_exchange else "co-simulation"} FMU, {escape(backend)} backend, made by dipole-fmu {escape(__version__)} (the
 reference implementation of Panagou, Tanner and Kyriakopoulos, "Dipole-like fields for stabilization of
 systems with Pfaffian constraints", ICRA 2010). Default experiment: {escape(experiment)}.</p>
 <h2>Variables</h2>

@@ -33,6 +33,17 @@ COSIMULATION_FLAGS = {
             "canSerializeFMUState": "true", "canBeInstantiatedOnlyOncePerProcess": "false",
             "hasEventMode": "false", "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false"},
 }
+#: Capability flags set on the ModelExchange element (the native FMUs'), by FMI version: a controller
+#: asks for fmi2CompletedIntegratorStep (its step event: a switch an importer's root finding missed)
+MODEL_EXCHANGE_FLAGS = {
+    "2.0": {"completedIntegratorStepNotNeeded": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"},
+    "3.0": {"needsCompletedIntegratorStep": "true", "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canGetAndSetFMUState": "true", "canSerializeFMUState": "true"},
+}
+#: the flags of the directional derivatives the native FMUs provide (both interfaces), by FMI version
+DERIVATIVE_FLAGS = {"2.0": ("providesDirectionalDerivative",),
+                    "3.0": ("providesDirectionalDerivatives", "providesAdjointDerivatives")}
 #: FMI 3.0's independent variable, after the model's (its value reference is their count): no
 #: value to get or set, the communication points are the time
 TIME_VARIABLE = lambda vr: {"name": "time", "valueReference": str(vr), "causality": "independent",  # noqa: E731
@@ -48,7 +59,7 @@ def _number(value):
 def _variable_attributes(var, vr):
     attrib = {"name": var.name, "valueReference": str(vr), "description": var.description,
               "causality": var.causality, "variability": var.variability}
-    if var.causality == OUTPUT:
+    if var.causality == OUTPUT or (var.causality == LOCAL and var.start is None):
         attrib["initial"] = "calculated"
     elif var.causality in (PARAMETER, LOCAL):
         attrib["initial"] = "exact"
@@ -68,16 +79,19 @@ def _value_attributes(var):
     return type_attrib
 
 
-def _scalar_variable(var, vr):
-    """FMI 2.0: ``<ScalarVariable ...><Real .../></ScalarVariable>``."""
+def _scalar_variable(var, vr, derivative=None):
+    """FMI 2.0: ``<ScalarVariable ...><Real .../></ScalarVariable>`` (``derivative``: the index of the
+    state it is the derivative of)."""
     sv = ET.Element("ScalarVariable", _variable_attributes(var, vr))
-    ET.SubElement(sv, var.type, _value_attributes(var))
+    ET.SubElement(sv, var.type, {**_value_attributes(var), **({"derivative": str(derivative)} if derivative else {})})
     return sv
 
 
-def _fmi3_variable(var, vr):
-    """FMI 3.0: ``<Float64 .../>`` or ``<Int32 .../>``, the value attributes on the one element."""
-    return ET.Element(FMI3_TYPES[var.type], {**_variable_attributes(var, vr), **_value_attributes(var)})
+def _fmi3_variable(var, vr, derivative=None):
+    """FMI 3.0: ``<Float64 .../>`` or ``<Int32 .../>``, the value attributes on the one element
+    (``derivative``: the value reference of the state it is the derivative of)."""
+    return ET.Element(FMI3_TYPES[var.type], {**_variable_attributes(var, vr), **_value_attributes(var),
+                                             **({"derivative": str(derivative)} if derivative is not None else {})})
 
 
 def _unit_definitions(interface, extra=()):
@@ -88,11 +102,22 @@ def _unit_definitions(interface, extra=()):
     return units
 
 
+def _numbering(interface, locals_, fmi_version):
+    """A variable's number by name: its index (1-based position) in FMI 2.0, its value reference in
+    FMI 3.0 (Model Exchange's locals after the interface and FMI 3.0's time)."""
+    vrs = {v.name: i for i, v in enumerate(interface)}
+    vrs.update({v.name: len(interface) + 1 + i for i, v in enumerate(locals_)})
+    if fmi_version == "3.0":
+        return vrs.__getitem__
+    positions = {v.name: i + 1 for i, v in enumerate((*interface, *locals_))}
+    return positions.__getitem__
+
+
 def _dependencies(interface, fmi_version):
     """(output, its dependencies, its initial dependencies) of every output, each a variable's
     number: its index (1-based) in FMI 2.0, its value reference in FMI 3.0."""
     index = {v.name: i for i, v in enumerate(interface)}
-    number = (lambda name: index[name] + 1) if fmi_version == "2.0" else index.__getitem__
+    number = _numbering(interface, (), fmi_version)
     found = []
     for var in interface:
         if var.causality != OUTPUT:
@@ -110,19 +135,55 @@ def _numbers(values):
     return " ".join(map(str, values))
 
 
-def _model_structure(interface, fmi_version="2.0"):
+def _model_exchange_dependencies(interface, locals_, fmi_version):
+    """Model Exchange's unknowns: (derivative, its dependencies with their kinds, its initial
+    dependencies) of every state derivative, and (event indicator, dependencies with kinds), each a
+    variable's number (:func:`_numbering`). A state's initial value depends on the parameters its
+    output's ``initial_depends`` names."""
+    number = _numbering(interface, locals_, fmi_version)
+    initial_of = {v.name: v.initial_depends for v in interface}
+    derivatives, indicators = [], []
+    for var in locals_:
+        deps = sorted((number(name), kind) for name, kind in var.depends)
+        if var.derivative_of is None:
+            indicators.append((number(var.name), deps))
+            continue
+        initial = {number(name) for name, _ in var.depends if name not in initial_of or not initial_of[name]}
+        initial |= {number(p) for name, _ in var.depends for p in initial_of.get(name, ())}
+        derivatives.append((number(var.name), deps, sorted(initial)))
+    return derivatives, indicators
+
+
+def _with_kinds(deps):
+    """The ``dependencies`` and ``dependenciesKind`` attributes of ``(number, kind)`` pairs."""
+    return {"dependencies": _numbers(n for n, _ in deps), "dependenciesKind": " ".join(k for _, k in deps)}
+
+
+def _model_structure(interface, fmi_version="2.0", locals_=()):
     structure = ET.Element("ModelStructure")
     dependencies = _dependencies(interface, fmi_version)
-    if fmi_version == "3.0":  # Output elements, then InitialUnknown elements
-        for tag, which in (("Output", 1), ("InitialUnknown", 2)):
-            for item in dependencies:
-                ET.SubElement(structure, tag, {"valueReference": str(item[0]), "dependencies": _numbers(item[which])})
+    derivatives, indicators = _model_exchange_dependencies(interface, locals_, fmi_version)
+    if fmi_version == "3.0":  # Output, ContinuousStateDerivative, InitialUnknown, EventIndicator elements
+        for item in dependencies:
+            ET.SubElement(structure, "Output", {"valueReference": str(item[0]), "dependencies": _numbers(item[1])})
+        for vr, deps, _ in derivatives:
+            ET.SubElement(structure, "ContinuousStateDerivative", {"valueReference": str(vr), **_with_kinds(deps)})
+        for vr, init_deps in [(item[0], item[2]) for item in dependencies] + [(d[0], d[2]) for d in derivatives]:
+            ET.SubElement(structure, "InitialUnknown", {"valueReference": str(vr), "dependencies": _numbers(init_deps)})
+        for vr, deps in indicators:
+            ET.SubElement(structure, "EventIndicator", {"valueReference": str(vr), **_with_kinds(deps)})
         return structure
     outputs = ET.SubElement(structure, "Outputs")
+    if derivatives:
+        states = ET.SubElement(structure, "Derivatives")
+        for index, deps, _ in derivatives:
+            ET.SubElement(states, "Unknown", {"index": str(index), **_with_kinds(deps)})
     initial = ET.SubElement(structure, "InitialUnknowns")
     for output, deps, init_deps in dependencies:
         ET.SubElement(outputs, "Unknown", {"index": str(output), "dependencies": _numbers(deps)})
         ET.SubElement(initial, "Unknown", {"index": str(output), "dependencies": _numbers(init_deps)})
+    for index, _, init_deps in derivatives:
+        ET.SubElement(initial, "Unknown", {"index": str(index), "dependencies": _numbers(init_deps)})
     return structure
 
 
@@ -162,13 +223,26 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None, 
     cosim = root.find("CoSimulation")
     for key, value in COSIMULATION_FLAGS[fmi_version].items():
         cosim.set(key, value)
+    model_exchange = root.find("ModelExchange")  # (the native FMUs': both interfaces in one binary)
+    locals_ = model_class.model_exchange_locals() if model_exchange is not None else ()
+    if model_exchange is not None:
+        for key, value in MODEL_EXCHANGE_FLAGS[fmi_version].items():
+            model_exchange.set(key, value)
+        for element in (model_exchange, cosim):  # the native FMUs' derivatives, generated from the sympy graph
+            for key in DERIVATIVE_FLAGS[fmi_version]:
+                element.set(key, "true")
+        if not model_class.event_indicators:  # (the step event is a controller's: a plant needs no call)
+            needs = "needsCompletedIntegratorStep" if fmi_version == "3.0" else "completedIntegratorStepNotNeeded"
+            model_exchange.set(needs, "false" if fmi_version == "3.0" else "true")
+        if fmi_version == "2.0":
+            root.set("numberOfEventIndicators", str(len(model_class.event_indicators)))
     for tag in ("UnitDefinitions", "DefaultExperiment", "ModelVariables", "ModelStructure"):
         for el in root.findall(tag):
             root.remove(el)
     # element order (both versions): CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories,
     # DefaultExperiment, VendorAnnotations, ModelVariables, ModelStructure.
     position = list(root).index(cosim) + 1
-    root.insert(position, _unit_definitions(interface, ("s",) if fmi_version == "3.0" else ()))
+    root.insert(position, _unit_definitions((*interface, *locals_), ("s",) if fmi_version == "3.0" else ()))
     if default_experiment:
         log_categories = root.find("LogCategories")
         after = list(root).index(log_categories) + 1 if log_categories is not None else position + 1
@@ -179,6 +253,11 @@ def complete_model_description(xml_bytes, model_class, default_experiment=None, 
         variables.append(ET.Element("Float64", TIME_VARIABLE(len(interface))))
     for vr, var in enumerate(interface):
         variables.append(_scalar_variable(var, vr) if fmi_version == "2.0" else _fmi3_variable(var, vr))
-    root.append(_model_structure(interface, fmi_version))
+    number = _numbering(interface, locals_, fmi_version)
+    for i, var in enumerate(locals_):  # value references after the interface and FMI 3.0's time
+        state = number(var.derivative_of) if var.derivative_of else None
+        vr = len(interface) + 1 + i
+        variables.append(_scalar_variable(var, vr, state) if fmi_version == "2.0" else _fmi3_variable(var, vr, state))
+    root.append(_model_structure(interface, fmi_version, locals_))
     ET.indent(root, "  ")
     return ET.tostring(root, "UTF-8", xml_declaration=True) + b"\n"

@@ -6,9 +6,9 @@ For each FMU the build
    sympy graph the library's Python is printed from), and ``model_config.h`` and
    ``model_variables.c`` from the model's variable declaration (:attr:`FmuModel.interface`), so
    that value references, types, causality and start values are those of the pythonfmu FMU;
-2. copies the hand-written C of ``fmu_src/native/`` beside them: the co-simulation layer
-   (``instance.c``, the same for both FMI versions) under the thin layer of the FMI version
-   (``fmi2_cosim.c`` or ``fmi3_cosim.c``), the branch logic (``branch_logic.c``) and the model
+2. copies the hand-written C of ``fmu_src/native/`` beside them: the FMI layer, co-simulation and
+   Model Exchange (``instance.c``, the same for both FMI versions) under the thin layer of the FMI version
+   (``fmi2_functions.c`` or ``fmi3_functions.c``), the branch logic (``branch_logic.c``) and the model
    (its declaration's ``c_sources``), and fmpy's headers of that version, into the FMU's ``sources/``
    (declared in ``<SourceFiles>`` for FMI 2.0, in ``sources/buildDescription.xml`` for FMI 3.0, so
    that a user on another platform can compile the FMU);
@@ -46,7 +46,7 @@ from .platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
 #: hand-written C shared by every native FMU, and the FMI layer and fmpy's headers of each version
 COMMON_SOURCES = ("instance.c", "branch_logic.c")
 COMMON_HEADERS = ("model.h", "instance.h", "branch_logic.h", "controller.h")
-FMI_LAYER = {2: "fmi2_cosim.c", 3: "fmi3_cosim.c"}
+FMI_LAYER = {2: "fmi2_functions.c", 3: "fmi3_functions.c"}
 FMI_LAYER_HEADERS = {2: ("fmi2_not_provided.h",), 3: ("fmi3_not_provided.h",)}
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
@@ -108,13 +108,18 @@ def _vrs(names):
 
 def plant_prototypes(model_class):
     """The C declarations of a plant's calls (model.h expands them once its types are defined): each
-    takes what the Python function of the same name takes, doubles and ints, then ``out``."""
+    takes what the Python function of the same name takes, doubles and ints, then ``out`` (the
+    right-hand side: the state, the inputs and the step parameters)."""
     def c_type(name):
         var = next(v for v in model_class.interface if v.name == name)
         return "int" if var.type == INTEGER else "double"
     arguments = [f"{c_type(n)} {n}" for n in (*model_class.inputs, *model_class.step_parameters)]
     states = [f"double {n}" for n in model_class.states]
     found = [f"void {model_class.step.__name__}({', '.join(states + arguments)}, double dt, double *out);"]
+    found.append(f"void {model_class.rhs.__name__}({', '.join(states + arguments)}, double *out);")
+    found.append(f"void {model_class.jacobian.__name__}({', '.join(states + arguments)}, double *out);")
+    if model_class.applied_jacobian is not None:
+        found.append(f"void {model_class.applied_jacobian.__name__}({', '.join(arguments)}, double *out);")
     if model_class.applied is not None:
         found.append(f"void {model_class.applied.__name__}({', '.join(arguments)}, double *out);")
     if model_class.problems is not None:
@@ -135,13 +140,23 @@ def role_config(model_class):
         lines = [f"#define N_STATES {len(model_class.states)}", f"#define N_INPUTS {len(model_class.inputs)}",
                  f"#define PLANT_INITIAL {_vrs(model_class.initial_parameters)}",
                  f"#define PLANT_STATES {_vrs(model_class.states)}", f"#define PLANT_INPUTS {_vrs(model_class.inputs)}",
-                 f"#define PLANT_STEP(x, s, h, next) {model_class.step.__name__}({', '.join(step_arguments)}, h, next)"]
+                 f"#define PLANT_STEP(x, s, h, next) {model_class.step.__name__}({', '.join(step_arguments)}, h, next)",
+                 f"#define PLANT_RHS(x, s, dx) {model_class.rhs.__name__}({', '.join(step_arguments)}, dx)",
+                 f"#define PLANT_JACOBIAN(x, s, J) {model_class.jacobian.__name__}({', '.join(step_arguments)}, J)",
+                 f"#define N_CONTINUOUS_STATES {len(model_class.states)}", "#define N_EVENT_INDICATORS 0"]
+        derivatives = [f"LOCAL_BASE + {i}" for i in range(len(model_class.states))]
+        lines += [f"#define N_KNOWNS {len(model_class.states) + len(model_class.inputs)}",
+                  f"#define KNOWNS {_vrs((*model_class.states, *model_class.inputs))}",
+                  f"#define N_UNKNOWNS {2 * len(model_class.states) + len(model_class.applied_outputs)}",
+                  "#define UNKNOWNS {" + ", ".join(derivatives + [f"VR_{n}" for n in (*model_class.states,
+                                                                                     *model_class.applied_outputs)]) + "}"]
         if model_class.applied is not None:
             arguments = [_c_value(model_class, n) for n in (*model_class.inputs, *model_class.step_parameters)]
             lines += [f"#define N_APPLIED {len(model_class.applied_outputs)}",
                       f"#define PLANT_APPLIED_OUTPUTS {_vrs(model_class.applied_outputs)}",
                       "#define PLANT_APPLIED_INITIAL {" + ", ".join(map(_c_number, model_class.applied_initial)) + "}",
-                      f"#define PLANT_APPLIED(s, out) {model_class.applied.__name__}({', '.join(arguments)}, out)"]
+                      f"#define PLANT_APPLIED(s, out) {model_class.applied.__name__}({', '.join(arguments)}, out)",
+                      f"#define PLANT_APPLIED_JACOBIAN(s, out) {model_class.applied_jacobian.__name__}({', '.join(arguments)}, out)"]
         if model_class.problems is not None:
             lines.append(f"#define PLANT_PROBLEMS(p, s) {model_class.problems.__name__}(p, s)")
         if model_class.c_before_step is not None:
@@ -152,7 +167,10 @@ def role_config(model_class):
         reals = [f for f in fields if f != "branch"]
         memory = reals.index(model_class.remembers) if model_class.remembers else -1
         return [f"#define N_COMMAND {len(reals)}", f"#define COMMAND_OUTPUTS {_vrs(reals)}",
-                f"#define LAST_BRANCH {max(model_class.branch_names())}", f"#define COMMAND_MEMORY {memory}"]
+                f"#define LAST_BRANCH {max(model_class.branch_names())}", f"#define COMMAND_MEMORY {memory}",
+                "#define N_CONTINUOUS_STATES 0", f"#define N_EVENT_INDICATORS {len(model_class.event_indicators)}",
+                f"#define N_KNOWNS {len(model_class.state_inputs)}", f"#define KNOWNS {_vrs(model_class.state_inputs)}",
+                f"#define N_UNKNOWNS {len(reals)}", f"#define UNKNOWNS {_vrs(reals)}"]
     raise BuildError(f"{model_class.model_name}: role {model_class.role!r} is neither controller nor plant")
 
 
@@ -172,8 +190,10 @@ def model_variables_source(model_class):
     """``model_variables.c``: the variable table by value reference."""
     rows = [f'    {{"{v.name}", {"TYPE_INTEGER" if v.type == INTEGER else "TYPE_REAL"}, {_CAUSALITY[v.causality]}, '
             f"VARIABILITY_{v.variability.upper()}, {_c_number(v.start)}}}," for v in model_class.interface]
+    names = [f'"{v.name}", ' for v in model_class.model_exchange_locals()]
     return "\n".join([f"/* Generated by dipole_fmu.packaging.native from the declaration of {model_class.__name__} (do not edit). */",
-                      '#include "model.h"', "", "const VariableInfo model_variables[N_VARIABLES] = {", *rows, "};", ""])
+                      '#include "model.h"', "", "const VariableInfo model_variables[N_VARIABLES] = {", *rows, "};", "",
+                      "const char *const local_names[N_LOCALS + 1] = {" + "".join(names) + "NULL};", ""])
 
 
 def build_description(model_name, c_files):
@@ -212,22 +232,24 @@ def stage_sources(model_name, sources: Path, model_guid, fmi=2):
 
 def description_header(model_name, model_guid, c_files, fmi=2):
     """The modelDescription's header: what pythonfmu (pythonfmu3) writes for its FMUs, for the native
-    binary (FMI 2.0: with its SourceFiles; FMI 3.0: an instantiation token, the sources are listed in
-    sources/buildDescription.xml)."""
+    binary, which implements Model Exchange beside co-simulation (FMI 2.0: with its SourceFiles; FMI
+    3.0: an instantiation token, the sources are listed in sources/buildDescription.xml)."""
     version = {"fmiVersion": f"{fmi}.0", "modelName": model_name, "generationTool": GENERATION_TOOL,
                "variableNamingConvention": "structured"}
     cosim = {"modelIdentifier": model_name, "needsExecutionTool": "false"}
     if fmi == 3:
         root = ET.Element("fmiModelDescription", {**version, "instantiationToken": model_guid})
+        ET.SubElement(root, "ModelExchange", cosim)
         ET.SubElement(root, "CoSimulation", cosim)
     else:
         root = ET.Element("fmiModelDescription", {**version, "guid": model_guid, "numberOfEventIndicators": "0"})
-        element = ET.SubElement(root, "CoSimulation", {
-            **cosim, "canInterpolateInputs": "false", "canNotUseMemoryManagementFunctions": "true"})
-        if c_files:  # (none: a description made from the declaration alone, no FMU's)
-            files = ET.SubElement(element, "SourceFiles")
-            for name in c_files:
-                ET.SubElement(files, "File", {"name": name})
+        for element in (ET.SubElement(root, "ModelExchange", {**cosim, "canNotUseMemoryManagementFunctions": "true"}),
+                        ET.SubElement(root, "CoSimulation", {**cosim, "canInterpolateInputs": "false",
+                                                             "canNotUseMemoryManagementFunctions": "true"})):
+            if c_files:  # (none: a description made from the declaration alone, no FMU's)
+                files = ET.SubElement(element, "SourceFiles")
+                for name in c_files:
+                    ET.SubElement(files, "File", {"name": name})
     categories = ET.SubElement(root, "LogCategories")
     for status in ("Warning", "Discard", "Error", "Fatal"):
         ET.SubElement(categories, "Category", {"name": f"logStatus{status}",

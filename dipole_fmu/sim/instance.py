@@ -1,5 +1,7 @@
-"""One co-simulation FMU instance through fmpy's ``FMU2Slave`` or ``FMU3Slave``, addressed by
-variable name: :class:`Fmi2Instance` and :class:`Fmi3Instance`, made by ``FmuInstance(path, name)``.
+"""One FMU instance through fmpy's ``FMU2Slave`` or ``FMU3Slave`` (co-simulation) or ``FMU2Model`` or
+``FMU3Model`` (Model Exchange), addressed by variable name: :class:`Fmi2Instance` and
+:class:`Fmi3Instance`, made by ``FmuInstance(path, name)`` (``interface=MODEL_EXCHANGE`` for the
+second).
 
 A thin layer: the FMI calls keep the standard's names (``fmi2SetReal``, ``fmi3DoStep``, ...) and
 go straight to fmpy; this layer adds a logger that keeps the FMU's messages (so that an error
@@ -17,15 +19,17 @@ from ctypes import byref, c_bool, c_double, c_uint
 from pathlib import Path
 
 from fmpy.fmi1 import FMICallException, calloc, free
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                       fmi2CallbackLoggerTYPE)
-from fmpy.fmi3 import FMU3Slave
+from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2EventInfo)
+from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from ..errors import FmiCallError, FmuLoadError
 from .fmi_types import TYPES, fmi_version
 from .loaded import load_fmu
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+#: the interfaces an instance is made for
+CO_SIMULATION, MODEL_EXCHANGE = "co-simulation", "Model Exchange"
 #: the status that allows no call but freeing the instance
 FATAL = 4
 
@@ -63,6 +67,9 @@ class FmuInstance:
         Instance name passed to fmi2Instantiate or fmi3InstantiateCoSimulation.
     logging_on : bool
         Passed to the instantiation (pythonfmu forwards error details only through the logger).
+    interface : str
+        :data:`CO_SIMULATION` (the default) or :data:`MODEL_EXCHANGE` (refused with
+        :class:`~dipole_fmu.errors.FmuLoadError` for an FMU without that interface).
 
     Attributes
     ----------
@@ -84,16 +91,28 @@ class FmuInstance:
     #: doStep reports whether it completed its step besides its status (:meth:`step_outcome`)
     step_has_outcome = False
 
-    def __new__(cls, fmu_path, instance_name, logging_on=True):
+    def __new__(cls, fmu_path, instance_name, logging_on=True, interface=CO_SIMULATION):
         if cls is FmuInstance:
             cls = Fmi3Instance if fmi_version(load_fmu(Path(fmu_path)).model_description) == 3 else Fmi2Instance
         return super().__new__(cls)
 
-    def __init__(self, fmu_path, instance_name, logging_on=True):
+    def __init__(self, fmu_path, instance_name, logging_on=True, interface=CO_SIMULATION):
         self.path = Path(fmu_path)
         self.instance_name = instance_name
         loaded = load_fmu(self.path)  # extracted and loaded once per process (by content)
         self.model_description = loaded.model_description
+        self.interface = interface
+        declared = (self.model_description.modelExchange if interface == MODEL_EXCHANGE
+                    else self.model_description.coSimulation)
+        if declared is None:
+            raise FmuLoadError(f"{self.path}: {self.model_description.modelName} has no {interface} interface"
+                               + (" (a pythonfmu FMU is co-simulation only: build it with --backend native)"
+                                  if interface == MODEL_EXCHANGE else ""))
+        #: the modelIdentifier of the interface
+        self.model_identifier = declared.modelIdentifier
+        #: Model Exchange: the numbers of continuous states and of event indicators
+        self.nx = self.model_description.numberOfContinuousStates
+        self.nz = self.model_description.numberOfEventIndicators
         self._types = TYPES[self.fmi_version]
         self.unzip_dir = loaded.unzip_dir
         #: the FMU's library (ctypes), the one fmpy calls: the compiled loop takes its functions from it
@@ -154,6 +173,20 @@ class FmuInstance:
     def value_args(self, vr, n, buf):
         """The arguments of a get or set after the instance."""
         return (vr, n, buf)
+
+    # -- Model Exchange (the standard's calls by their names in :attr:`model_exchange_calls`) -------
+    #: the calls of the continuous-time mode: enter event mode, enter continuous-time mode, set time,
+    #: set and get the continuous states, get the derivatives, get the event indicators
+    model_exchange_calls = ()
+
+    def model_exchange(self, which, *args, time=None):
+        """One Model Exchange call by its role (a key of :attr:`model_exchange_calls`)."""
+        self.call(self.model_exchange_calls[which], *args, time=time)
+
+    def update_discrete_states(self, time=None):
+        """The event update (fmi2NewDiscreteStates, fmi3UpdateDiscreteStates): ``(another update
+        needed, terminate the simulation, the continuous states changed)``."""
+        raise NotImplementedError
 
     # -- the FMU state (fmpy's names differ: FMUstate, FMUState) -----------------------------
     #: fmpy's names of the FMU-state calls: get, set, free, serialize, deserialize
@@ -294,8 +327,9 @@ class Fmi2Instance(FmuInstance):
         from fmpy.logging import addLoggerProxy
         addLoggerProxy(byref(self._callbacks))
         md = self.model_description
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName=self.instance_name, libraryPath=loaded.library_path)
+        kind = FMU2Model if self.interface == MODEL_EXCHANGE else FMU2Slave
+        fmu = kind(guid=md.guid, unzipDirectory=self.unzip_dir, modelIdentifier=self.model_identifier,
+                   instanceName=self.instance_name, libraryPath=loaded.library_path)
         _INSTANCES[self._env_id] = self
         try:
             fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
@@ -313,6 +347,16 @@ class Fmi2Instance(FmuInstance):
     def step_call(self):
         return "fmi2DoStep", self.fmu.fmi2DoStep, (1,)
 
+    model_exchange_calls = {"event mode": "fmi2EnterEventMode", "continuous-time mode": "fmi2EnterContinuousTimeMode",
+                            "time": "fmi2SetTime", "set states": "fmi2SetContinuousStates",
+                            "states": "fmi2GetContinuousStates", "derivatives": "fmi2GetDerivatives",
+                            "event indicators": "fmi2GetEventIndicators"}
+
+    def update_discrete_states(self, time=None):
+        info = fmi2EventInfo()
+        self.call("fmi2NewDiscreteStates", byref(info), time=time)
+        return bool(info.newDiscreteStatesNeeded), bool(info.terminateSimulation), bool(info.valuesOfContinuousStatesChanged)
+
 
 class Fmi3Instance(FmuInstance):
     """An FMI 3.0 co-simulation instance (fmpy's ``FMU3Slave``)."""
@@ -325,14 +369,15 @@ class Fmi3Instance(FmuInstance):
     def _instantiate(self, loaded, logging_on):
         # FMU3Slave passes no instance environment; each instance has its own logger callback
         md = self.model_description
-        fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=self.unzip_dir,
-                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.instance_name,
-                        libraryPath=loaded.library_path)
+        kind = FMU3Model if self.interface == MODEL_EXCHANGE else FMU3Slave
+        fmu = kind(guid=md.instantiationToken, unzipDirectory=self.unzip_dir, modelIdentifier=self.model_identifier,
+                   instanceName=self.instance_name, libraryPath=loaded.library_path)
         try:
             fmu.instantiate(loggingOn=logging_on,
                             logMessage=lambda env, status, category, message: self._log(status, category, message))
         except Exception:  # fmpy: "Failed to instantiate FMU" (NULL instance)
-            raise self._refused("fmi3InstantiateCoSimulation") from None
+            raise self._refused("fmi3InstantiateModelExchange" if self.interface == MODEL_EXCHANGE
+                                else "fmi3InstantiateCoSimulation") from None
         #: doStep's out-arguments (eventHandlingNeeded, terminateSimulation, earlyReturn,
         #: lastSuccessfulTime), which the compiled loop writes too
         self.step_flags = (c_bool(), c_bool(), c_bool(), c_double())
@@ -362,3 +407,15 @@ class Fmi3Instance(FmuInstance):
     def value_args(self, vr, n, buf):
         """FMI 3.0's gets and sets take the count of values once more."""
         return (vr, n, buf, n)
+
+    model_exchange_calls = {"event mode": "fmi3EnterEventMode", "continuous-time mode": "fmi3EnterContinuousTimeMode",
+                            "time": "fmi3SetTime", "set states": "fmi3SetContinuousStates",
+                            "states": "fmi3GetContinuousStates", "derivatives": "fmi3GetContinuousStateDerivatives",
+                            "event indicators": "fmi3GetEventIndicators"}
+
+    def update_discrete_states(self, time=None):
+        flags = [c_bool() for _ in range(5)]
+        next_time = c_double()
+        self.call("fmi3UpdateDiscreteStates", *(byref(f) for f in flags), byref(next_time), time=time)
+        need, terminate, _, values_changed, _ = (f.value for f in flags)
+        return need, terminate, values_changed

@@ -48,7 +48,7 @@ MasterError = FmiCallError
 #: the masters by the name a scenario's ``simulation.master`` and ``--master`` take
 MASTERS = {}
 
-__all__ = ["MAX_STEPS", "MASTERS", "FixedStepMaster", "GaussSeidelMaster", "JacobiMaster",
+__all__ = ["FIXED_STEP_MASTERS", "MAX_STEPS", "MASTERS", "ContinuousMaster", "FixedStepMaster", "GaussSeidelMaster", "JacobiMaster",
            "MasterError", "RunStatus", "TimeGrid"]
 
 
@@ -473,3 +473,10 @@ class JacobiMaster(FixedStepMaster):
         """Every output got at t_k, then every input set, then every component stepped."""
         exchanges = [e for name in order for e in exchanges_into[name]]
         return [(GET, e) for e in exchanges] + [(SET, e) for e in exchanges] + [(STEP, name) for name in order]
+
+
+from .continuous import ContinuousMaster  # noqa: E402  (listed beside the fixed-step masters)
+
+#: the names of the fixed-step masters (the co-simulation ones), in the order they are defined
+FIXED_STEP_MASTERS = tuple(name for name, master in MASTERS.items() if issubclass(master, FixedStepMaster))
+MASTERS[ContinuousMaster.algorithm] = ContinuousMaster

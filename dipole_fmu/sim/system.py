@@ -60,7 +60,7 @@ def feedthrough(model_description):
 
 def stepping_order(names, connections, descriptions):
     """Gauss-Seidel order: a component goes after every component that feeds it through an
-    input on which one of its outputs depends directly.
+    input on which one of its connected outputs depends directly.
 
     Components whose outputs depend on no input come first. A cycle of direct dependencies
     is an algebraic loop: reported, not guessed.
@@ -78,7 +78,10 @@ def stepping_order(names, connections, descriptions):
     list of str
     """
     ft = {n: feedthrough(descriptions[n]) for n in names}
-    direct_inputs = {n: set().union(*ft[n].values()) if ft[n] else set() for n in names}
+    # only the outputs that feed another component order the components (an output no one reads,
+    # such as the wheel plant's applied speeds, adds no dependency)
+    connected = {n: {c.src_var for c in connections if c.src == n} for n in names}
+    direct_inputs = {n: set().union(set(), *(deps for out, deps in ft[n].items() if out in connected[n])) for n in names}
     before = {n: set() for n in names}
     for c in connections:
         if c.dst_var in direct_inputs[c.dst] and c.src != c.dst:

@@ -7,6 +7,7 @@
 enum { BRANCH_UNSET = -1 };
 enum { UNICYCLE_REGULAR = 0, UNICYCLE_BAND = 1, UNICYCLE_TURN = 2, UNICYCLE_AT_GOAL = 3 };
 enum { BROCKETT_REGULAR = 0, BROCKETT_PUSH_OFF = 1 };
+enum { POLAR_REGULAR = 0, POLAR_SATURATED = 1, POLAR_AT_GOAL = 2 }; /* (decided by its formula) */
 enum { PAPER_HEADING = 0, EXACT_HEADING = 1 };
 
 typedef struct {

@@ -12,13 +12,35 @@
 #include "formulas.h"
 #include "controller.h"
 
-Command law_evaluate(const ModelState *s) {
+Command law_evaluate(const ModelState *s, int hold) {
     const double *v = s->real;
     Command c;
-    c.branch = brockett_next_branch(s->internal.branch, v[VR_x1], v[VR_x3], v[VR_band]);
+    c.branch = hold ? s->internal.branch : brockett_next_branch(s->internal.branch, v[VR_x1], v[VR_x3], v[VR_band]);
     if (c.branch == BROCKETT_REGULAR) brockett_regular(v[VR_x1], v[VR_x2], v[VR_x3], v[VR_k], v[VR_k1], c.value);
     else brockett_push_off(v[VR_x1], v[VR_x2], v[VR_x3], v[VR_k2], v[VR_k3], c.value);
     return c;
+}
+
+/* the push-off branch ends where the band is left, |x1| > band or |x3| < band |x1| (strict: at
+   z > 0, FMI's domain the importer stops in, as in unicycle_controller.c): |x1| - band and
+   band |x1| - |x3|; the regular branch is latched (x1 = x1(0) exp(-k1 t) never reaches 0): none */
+void law_event_indicators(const ModelState *s, double *z) {
+    const double *v = s->real;
+    z[0] = z[1] = 1.0;
+    if (s->internal.branch == BROCKETT_PUSH_OFF) {
+        z[0] = fabs(v[VR_x1]) - v[VR_band];
+        z[1] = v[VR_band] * fabs(v[VR_x1]) - fabs(v[VR_x3]);
+    }
+}
+
+/* rows u1, u2, h = x1 x3 by (x1, x2, x3) */
+void law_jacobian(const ModelState *s, int branch, double *J) {
+    const double *v = s->real;
+    if (branch == BROCKETT_REGULAR) brockett_regular_jacobian(v[VR_x1], v[VR_x2], v[VR_x3], v[VR_k], v[VR_k1], J);
+    else brockett_push_off_jacobian(v[VR_x1], v[VR_x2], v[VR_x3], v[VR_k2], v[VR_k3], J);
+    J[6] = v[VR_x3];
+    J[7] = 0.0;
+    J[8] = v[VR_x1];
 }
 
 void model_parameter_problems(const ModelState *s, Problems *p) {

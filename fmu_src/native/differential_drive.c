@@ -1,6 +1,6 @@
 /*
- * DifferentialDrivePlant: the C of dipole_fmu.core.plants.differential_drive_applied, _step and
- * _problems (the same operations in the same order); plants.c does the rest, as for every plant.
+ * DifferentialDrivePlant: the C of dipole_fmu.core.plants.differential_drive_applied, _step, _rhs,
+ * _applied_jacobian, _jacobian and _problems (the same operations in the same order); plants.c does the rest, as for every plant.
  */
 #include <math.h>
 #include <stdio.h>
@@ -36,6 +36,63 @@ void differential_drive_step(double x, double y, double theta, double u1, double
     double applied[5];
     differential_drive_applied(u1, u2, r, b, w_max, saturation, applied);
     unicycle_step(x, y, theta, applied[0], applied[1], dt, out);
+}
+
+void differential_drive_rhs(double x, double y, double theta, double u1, double u2, double r, double b, double w_max,
+                            int saturation, double *out) {
+    double applied[5];
+    differential_drive_applied(u1, u2, r, b, w_max, saturation, applied);
+    unicycle_rhs(x, y, theta, applied[0], applied[1], out);
+}
+
+void differential_drive_applied_jacobian(double u1, double u2, double r, double b, double w_max, int saturation,
+                                         double *out) {
+    const double half = b / 2.0;
+    const double w_r = (u1 + u2 * half) / r, w_l = (u1 - u2 * half) / r;
+    double d_wr[2], d_wl[2], d_s[2] = {0.0, 0.0}, s = 1.0;
+    const double largest = fabs(w_l) > fabs(w_r) ? fabs(w_l) : fabs(w_r);
+    int j;
+    d_wr[0] = 1.0 / r, d_wr[1] = half / r;
+    d_wl[0] = 1.0 / r, d_wl[1] = -half / r;
+    if (!(largest <= w_max)) { /* s = w_max / |w_i| of the larger wheel i */
+        const int left = fabs(w_l) > fabs(w_r);
+        const double w = left ? w_l : w_r;
+        const double *d_w = left ? d_wl : d_wr;
+        s = w_max / largest;
+        for (j = 0; j < 2; j++) d_s[j] = -w_max / (largest * largest) * copysign(1.0, w) * d_w[j];
+    }
+    if (saturation == 0) {
+        out[0] = s + u1 * d_s[0], out[1] = u1 * d_s[1];
+        out[2] = u2 * d_s[0], out[3] = s + u2 * d_s[1];
+        for (j = 0; j < 2; j++) {
+            out[4 + j] = d_s[j];
+            out[6 + j] = s * d_wr[j] + w_r * d_s[j];
+            out[8 + j] = s * d_wl[j] + w_l * d_s[j];
+        }
+        return;
+    }
+    if (!(fabs(w_r) < w_max)) d_wr[0] = d_wr[1] = 0.0;
+    if (!(fabs(w_l) < w_max)) d_wl[0] = d_wl[1] = 0.0;
+    for (j = 0; j < 2; j++) {
+        out[j] = r * (d_wr[j] + d_wl[j]) / 2.0;
+        out[2 + j] = r * (d_wr[j] - d_wl[j]) / b;
+        out[4 + j] = d_s[j];
+        out[6 + j] = d_wr[j];
+        out[8 + j] = d_wl[j];
+    }
+}
+
+void differential_drive_jacobian(double x, double y, double theta, double u1, double u2, double r, double b,
+                                 double w_max, int saturation, double *out) {
+    double applied[5], d_applied[10], rows[15];
+    int i, j;
+    differential_drive_applied(u1, u2, r, b, w_max, saturation, applied);
+    unicycle_jacobian(x, y, theta, applied[0], applied[1], rows);
+    differential_drive_applied_jacobian(u1, u2, r, b, w_max, saturation, d_applied);
+    for (i = 0; i < 3; i++) {
+        for (j = 0; j < 3; j++) out[5 * i + j] = rows[5 * i + j];
+        for (j = 0; j < 2; j++) out[5 * i + 3 + j] = rows[5 * i + 3] * d_applied[j] + rows[5 * i + 4] * d_applied[2 + j];
+    }
 }
 
 void differential_drive_problems(Problems *p, const ModelState *s) {

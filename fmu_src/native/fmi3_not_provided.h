@@ -1,8 +1,9 @@
 /*
- * The FMI 3.0 functions a co-simulation FMU without event mode, clocks, configuration, model
- * exchange or derivatives does not provide: one list, with the reason each is refused, for the
- * native FMUs (fmi3_cosim.c) and the pythonfmu3 FMUs' status shim (fmu_src/fmi3_status_shim.c),
- * so that both answer every call with the same fmi3Error and message.
+ * The FMI 3.0 functions a co-simulation FMU without event mode, clocks, configuration or
+ * derivatives does not provide: one list, with the reason each is refused, for the native FMUs
+ * (fmi3_functions.c) and the pythonfmu3 FMUs' status shim (fmu_src/fmi3_status_shim.c), so that both
+ * answer every call with the same fmi3Error and message; and the Model Exchange calls, which the
+ * native FMUs implement (they define FMI3_PROVIDES_MODEL_EXCHANGE) and the shim refuses.
  *
  * The includer declares `static fmi3Status not_provided(fmi3Instance instance, const char *call,
  * const char *why)` and `static fmi3Status no_such_type(fmi3Instance instance, const char *call,
@@ -15,16 +16,10 @@
 
 
 #define FMI3_NOT_PROVIDED(X) \
-    X(fmi3EnterEventMode, (fmi3Instance instance), \
-      "no event mode (hasEventMode is false)") \
     X(fmi3GetNumberOfVariableDependencies, (fmi3Instance instance, fmi3ValueReference valueReference, size_t* nDependencies), \
       "not provided (the dependencies are in the modelDescription's ModelStructure)") \
     X(fmi3GetVariableDependencies, (fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[], fmi3ValueReference independents[], size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[], size_t nDependencies), \
       "not provided (the dependencies are in the modelDescription's ModelStructure)") \
-    X(fmi3GetDirectionalDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), \
-      "not provided (providesDirectionalDerivatives is false)") \
-    X(fmi3GetAdjointDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), \
-      "not provided (providesAdjointDerivatives is false)") \
     X(fmi3EnterConfigurationMode, (fmi3Instance instance), \
       "no structural parameters to configure") \
     X(fmi3ExitConfigurationMode, (fmi3Instance instance), \
@@ -47,6 +42,22 @@
       "no clocks") \
     X(fmi3EvaluateDiscreteStates, (fmi3Instance instance), \
       "model exchange only (this FMU implements co-simulation only)") \
+    X(fmi3EnterStepMode, (fmi3Instance instance), \
+      "step mode follows initialization directly (no event mode: hasEventMode is false)") \
+    X(fmi3GetOutputDerivatives, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues), \
+      "not provided (maxOutputDerivativeOrder is 0)") \
+    X(fmi3ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime), \
+      "no clocks")
+
+/* Model Exchange and the derivatives: the pythonfmu3 FMUs' shim refuses these (the native FMUs implement
+   them) */
+#define FMI3_NATIVE_ONLY(X) \
+    X(fmi3GetDirectionalDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), \
+      "not provided (providesDirectionalDerivatives is false)") \
+    X(fmi3GetAdjointDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), \
+      "not provided (providesAdjointDerivatives is false)") \
+    X(fmi3EnterEventMode, (fmi3Instance instance), \
+      "no event mode (hasEventMode is false)") \
     X(fmi3UpdateDiscreteStates, (fmi3Instance instance, fmi3Boolean* discreteStatesNeedUpdate, fmi3Boolean* terminateSimulation, fmi3Boolean* nominalsOfContinuousStatesChanged, fmi3Boolean* valuesOfContinuousStatesChanged, fmi3Boolean* nextEventTimeDefined, fmi3Float64* nextEventTime), \
       "model exchange only (this FMU implements co-simulation only)") \
     X(fmi3EnterContinuousTimeMode, (fmi3Instance instance), \
@@ -68,13 +79,7 @@
     X(fmi3GetNumberOfEventIndicators, (fmi3Instance instance, size_t* nEventIndicators), \
       "model exchange only (this FMU implements co-simulation only)") \
     X(fmi3GetNumberOfContinuousStates, (fmi3Instance instance, size_t* nContinuousStates), \
-      "model exchange only (this FMU implements co-simulation only)") \
-    X(fmi3EnterStepMode, (fmi3Instance instance), \
-      "step mode follows initialization directly (no event mode: hasEventMode is false)") \
-    X(fmi3GetOutputDerivatives, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues), \
-      "not provided (maxOutputDerivativeOrder is 0)") \
-    X(fmi3ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime), \
-      "no clocks")
+      "model exchange only (this FMU implements co-simulation only)")
 
 #if defined(__GNUC__) || defined(__clang__)
 #pragma GCC diagnostic push
@@ -83,6 +88,9 @@
 #define DEFINE_NOT_PROVIDED(name, params, why) \
     fmi3Status name params { return not_provided(instance, #name, why); }
 FMI3_NOT_PROVIDED(DEFINE_NOT_PROVIDED)
+#ifndef FMI3_NATIVE
+FMI3_NATIVE_ONLY(DEFINE_NOT_PROVIDED)
+#endif
 #undef DEFINE_NOT_PROVIDED
 
 /* the types the models have no variable of: any value reference is refused */

@@ -1,7 +1,7 @@
 /*
- * The co-simulation layer of every native FMU, for both FMI versions (instance.h): the FMI modes,
+ * The FMI layer of every native FMU (co-simulation and Model Exchange), for both FMI versions (instance.h): the FMI modes,
  * values by value reference, refusals, doStep and the FMU state over the model interface of
- * model.h. The FMI layers (fmi2_cosim.c, fmi3_cosim.c) name the calls and convert the types.
+ * model.h. The FMI layers (fmi2_functions.c, fmi3_functions.c) name the calls and convert the types.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -25,7 +25,8 @@ typedef struct Held {
     StoredState stored;
 } Held;
 
-static const char *MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated"};
+static const char *MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated", "event mode",
+                                    "continuous-time mode"};
 static const char *CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
                                    "logStatusFatal"};
 
@@ -124,19 +125,40 @@ Instance *usable(void *component, const char *call) {
 }
 
 #define MODE_BIT(mode) (1u << (mode))
-#define ANY_MODE (MODE_BIT(MODE_INSTANTIATED) | MODE_BIT(MODE_INITIALIZATION) | MODE_BIT(MODE_STEP) | MODE_BIT(MODE_TERMINATED))
+#define ANY_MODE ((1u << (LAST_MODE + 1)) - 1u)
+#define EVENT MODE_BIT(MODE_EVENT)
+#define CONTINUOUS MODE_BIT(MODE_CONTINUOUS_TIME)
 
 int instance_allows(Instance *c, Call call, const char *name) {
     static const unsigned masks[] = {
-        MODE_BIT(MODE_INSTANTIATED),                     /* setup experiment */
-        MODE_BIT(MODE_INSTANTIATED),                     /* enter initialization */
-        MODE_BIT(MODE_INITIALIZATION),                   /* exit initialization */
-        MODE_BIT(MODE_STEP),                             /* terminate */
-        ANY_MODE,                                        /* get (FMI 3.0; FMI 2.0 not when instantiated) */
-        MODE_BIT(MODE_STEP) | MODE_BIT(MODE_TERMINATED), /* status (FMI 2.0) */
+        MODE_BIT(MODE_INSTANTIATED),                        /* setup experiment */
+        MODE_BIT(MODE_INSTANTIATED),                        /* enter initialization */
+        MODE_BIT(MODE_INITIALIZATION),                      /* exit initialization */
+        MODE_BIT(MODE_STEP) | EVENT | CONTINUOUS,           /* terminate */
+        ANY_MODE,                                           /* get (FMI 3.0; FMI 2.0 not when instantiated) */
+        MODE_BIT(MODE_STEP) | MODE_BIT(MODE_TERMINATED),    /* status (FMI 2.0) */
+        EVENT | CONTINUOUS,                                 /* enter event mode (FMI 3.0: not from event mode) */
+        EVENT,                                              /* new discrete states, update discrete states */
+        EVENT,                                              /* enter continuous-time mode */
+        CONTINUOUS,                                         /* completed integrator step */
+        EVENT | CONTINUOUS,                                 /* set time */
+        CONTINUOUS,                                         /* set continuous states */
+        MODE_BIT(MODE_INITIALIZATION) | EVENT | CONTINUOUS | MODE_BIT(MODE_TERMINATED), /* event indicators */
+        MODE_BIT(MODE_INITIALIZATION) | EVENT | CONTINUOUS | MODE_BIT(MODE_TERMINATED), /* continuous states */
+        MODE_BIT(MODE_INITIALIZATION) | EVENT | CONTINUOUS | MODE_BIT(MODE_TERMINATED), /* derivatives */
+        ANY_MODE,                                           /* nominals */
     };
     unsigned mask = masks[call];
     if (call == CALL_GET && c->version == 2) mask &= ~MODE_BIT(MODE_INSTANTIATED); /* FMI 2.0: not before initialization */
+    if (call == CALL_ENTER_EVENT_MODE && c->version == 3) mask &= ~EVENT;
+    if (call >= CALL_ENTER_EVENT_MODE && c->s.interface != INTERFACE_MODEL_EXCHANGE) {
+        refuse(c, "%s: Model Exchange only (this instance was instantiated for co-simulation)", name);
+        return 0;
+    }
+    if (call == CALL_STATUS && c->s.interface != INTERFACE_CO_SIMULATION) {
+        refuse(c, "%s: co-simulation only (this instance was instantiated for Model Exchange)", name);
+        return 0;
+    }
     if (mask & MODE_BIT(c->s.mode)) return 1;
     refuse(c, "%s: not allowed in %s", name, MODE_NAMES[c->s.mode]);
     return 0;
@@ -151,8 +173,10 @@ static int allows_mode_call(Instance *c, Call call, const char *suffix) {
 
 /* -- life cycle ------------------------------------------------------------------------------ */
 static void reset_state(ModelState *s) {
+    const int interface = s->interface;
     int vr;
     memset(s, 0, sizeof *s);
+    s->interface = interface;
     for (vr = 0; vr < N_VARIABLES; vr++) {
         if (model_variables[vr].type == TYPE_REAL) s->real[vr] = model_variables[vr].start;
         else s->integer[vr] = (int)model_variables[vr].start;
@@ -163,7 +187,7 @@ static void reset_state(ModelState *s) {
 
 const char *fmi_prefix(int version) { return version == 3 ? "fmi3" : "fmi2"; }
 
-Instance *instance_new(size_t size, const char *name, int version, LogFunction log, int logging_on) {
+Instance *instance_new(size_t size, const char *name, int version, int interface, LogFunction log, int logging_on) {
     Instance *c = (Instance *)calloc(1, size);
     if (c) c->instance_name = (char *)malloc(strlen(name) + 1);
     if (!c || !c->instance_name) {
@@ -175,6 +199,7 @@ Instance *instance_new(size_t size, const char *name, int version, LogFunction l
     c->fmi = fmi_prefix(version);
     c->log = log;
     c->logging_on = logging_on ? 1 : 0;
+    c->s.interface = interface;
     reset_state(&c->s);
     return c;
 }
@@ -218,7 +243,7 @@ Status instance_exit_initialization(Instance *c) {
     problems.count = 0;
     model_parameter_problems(&c->s, &problems);
     if (join_problems(&problems, 0, "", message, sizeof message)) return refuse(c, "%s", message);
-    c->s.mode = MODE_STEP;
+    c->s.mode = c->s.interface == INTERFACE_MODEL_EXCHANGE ? MODE_EVENT : MODE_STEP;
     c->s.parameters_unchecked = 0;
     model_initialization_done(&c->s);
     return STATUS_OK;
@@ -240,6 +265,8 @@ static const char *type_name(const Instance *c, int vr) {
     return integer ? "Integer" : "Real";
 }
 
+static int is_local(unsigned int vr) { return vr >= LOCAL_BASE && vr < LOCAL_BASE + N_LOCALS; }
+
 /* 1 if vr names a variable of the type wanted (want_integer 1: Integer, 0: Real, -1: a type the
    model has none of, named `want`), else refused */
 static int check_reference(Instance *c, const char *call, unsigned int vr, int want_integer, const char *want) {
@@ -250,9 +277,18 @@ static int check_reference(Instance *c, const char *call, unsigned int vr, int w
     else if (vr == N_VARIABLES && c->version == 3) /* modelDescription.xml's independent variable */
         log_message(c, STATUS_ERROR, "%s: value reference %u is time, the independent variable (read with "
                     "fmi3GetFloat64, never set), not %s", call, vr, want);
+    else if (is_local(vr))
+        log_message(c, STATUS_ERROR, "%s: value reference %u is the local variable %s (%s, read only), not %s", call,
+                    vr, local_names[vr - LOCAL_BASE], c->version == 3 ? "Float64" : "Real", want);
     else
         log_message(c, STATUS_ERROR, "%s: value reference %u is no variable, not %s", call, vr, want);
     return 0;
+}
+
+/* Model Exchange's locals at the current values: a plant's derivatives, a controller's event indicators */
+static void model_locals(ModelState *s, double *out) {
+    model_derivatives(s, out);
+    model_event_indicators(s, out + N_CONTINUOUS_STATES);
 }
 
 static int reads_an_output(const unsigned int vr[], size_t nvr) {
@@ -264,11 +300,12 @@ static int reads_an_output(const unsigned int vr[], size_t nvr) {
 
 /* every value reference names a variable of the type wanted (each bad one is logged) */
 static int all_references(Instance *c, const char *call, const unsigned int vr[], size_t nvr, int want_integer,
-                          const char *type, int time_readable) {
+                          const char *type, int readable) {
     int ok = 1;
     size_t i;
     for (i = 0; i < nvr; i++) {
-        if (time_readable && vr[i] == N_VARIABLES && c->version == 3) continue; /* time (never set) */
+        if (readable && vr[i] == N_VARIABLES && c->version == 3) continue; /* time (never set) */
+        if (readable && is_local(vr[i])) continue;                          /* Model Exchange's locals */
         if (!check_reference(c, call, vr[i], want_integer, type)) ok = 0;
     }
     return ok;
@@ -291,6 +328,12 @@ Status instance_get(Instance *c, const char *call, int want_integer, const char 
             real[i] = c->s.time;
             continue;
         }
+        if (is_local(r)) {
+            double locals[N_LOCALS + 1];
+            model_locals(&c->s, locals);
+            real[i] = locals[r - LOCAL_BASE];
+            continue;
+        }
         output = model_variables[r].causality == CAUSALITY_OUTPUT;
         if (real) real[i] = output ? out_real[r] : c->s.real[r];
         else integer[i] = output ? out_integer[r] : c->s.integer[r];
@@ -307,15 +350,17 @@ static Status set_value(Instance *c, unsigned int vr, double value) {
     if (var->causality == CAUSALITY_OUTPUT) return refuse(c, "output %s cannot be set", var->name);
     if (var->causality == CAUSALITY_LOCAL) return refuse(c, "local variable %s cannot be set", var->name);
     if (s->mode == MODE_TERMINATED) return refuse(c, "%s cannot be set after %sTerminate", var->name, c->fmi);
-    if (s->mode == MODE_STEP && var->causality == CAUSALITY_PARAMETER && var->variability == VARIABILITY_FIXED)
+    if (MODE_INITIALIZED(s->mode) && var->causality == CAUSALITY_PARAMETER && var->variability == VARIABILITY_FIXED)
         return refuse(c, "parameter %s is fixed and cannot be set after initialization", var->name);
+    if (s->mode == MODE_CONTINUOUS_TIME && var->causality != CAUSALITY_INPUT)
+        return refuse(c, "parameter %s can be set in event mode only, not in continuous-time mode", var->name);
     if (var->type == TYPE_REAL && !isfinite(value))
         return refuse(c, "%s %s = %s is not finite; kept %s", var->causality == CAUSALITY_INPUT ? "input" : "parameter",
                       var->name, format_real(v, value), format_real(old_text, old));
     if (var->type == TYPE_REAL) s->real[vr] = value;
     else s->integer[vr] = (int)value;
     model_changed(s, (int)vr);
-    if (s->mode == MODE_STEP && var->causality == CAUSALITY_PARAMETER) {
+    if (MODE_INITIALIZED(s->mode) && var->causality == CAUSALITY_PARAMETER) {
         /* a value wrong by itself is refused at once; a combination (k <= 2 k1) may be completed by
            the next value of the same call, so it is checked at the next doStep */
         Problems problems;
@@ -365,6 +410,8 @@ Status instance_do_step(Instance *c, double t, double h) {
     char message[4096] = "", tt[32], hh[32];
     Status before = STATUS_OK;
     /* (the numbers are formatted only for a refusal: format_real costs microseconds) */
+    if (c->s.interface != INTERFACE_CO_SIMULATION)
+        return refuse(c, "%sDoStep: co-simulation only (this instance was instantiated for Model Exchange)", c->fmi);
     if (c->s.mode == MODE_TERMINATED)
         return refuse(c, "doStep at t=%s after %sTerminate", format_real(tt, t), c->fmi);
     if (c->s.mode != MODE_STEP)
@@ -396,6 +443,184 @@ Status instance_do_step(Instance *c, double t, double h) {
     }
     c->s.time = t + h;
     return before;
+}
+
+/* -- directional derivatives ------------------------------------------------------------------ */
+static const unsigned int unknown_vrs[N_UNKNOWNS] = UNKNOWNS;
+static const unsigned int known_vrs[N_KNOWNS] = KNOWNS;
+
+/* the position of vr in list (n long), or -1 */
+static int position(const unsigned int *list, int n, unsigned int vr) {
+    int i;
+    for (i = 0; i < n; i++)
+        if (list[i] == vr) return i;
+    return -1;
+}
+
+/* the name of any value reference, for a message */
+static const char *any_name(unsigned int vr) {
+    if (vr < N_VARIABLES) return model_variables[vr].name;
+    if (is_local(vr)) return local_names[vr - LOCAL_BASE];
+    return vr == N_VARIABLES ? "time" : "no variable";
+}
+
+/* a continuous state's value reference (the plant's state outputs) or a derivative's */
+static int model_exchange_only(unsigned int vr) {
+    return is_local(vr) || (N_CONTINUOUS_STATES > 0 && model_variables[vr].causality == CAUSALITY_OUTPUT
+                            && position(known_vrs, N_KNOWNS, vr) >= 0);
+}
+
+Status instance_directional_derivative(Instance *c, const char *call, const unsigned int unknowns[], size_t n_unknowns,
+                                       const unsigned int knowns[], size_t n_knowns, const double seed[],
+                                       double sensitivity[], int adjoint) {
+    double J[N_UNKNOWNS * N_KNOWNS];
+    int rows[N_UNKNOWNS + 1], columns[N_KNOWNS + 1];
+    const int me = c->s.interface == INTERFACE_MODEL_EXCHANGE;
+    size_t i, j;
+    if (c->s.mode == MODE_INSTANTIATED) return refuse(c, "%s: not allowed in %s", call, MODE_NAMES[c->s.mode]);
+    if ((n_unknowns && !unknowns) || (n_knowns && !knowns) || ((n_unknowns || n_knowns) && (!seed || !sensitivity)))
+        return refuse(c, "%s: null pointer", call);
+    if (n_unknowns > N_UNKNOWNS || n_knowns > N_KNOWNS)
+        return refuse(c, "%s: %u unknowns and %u knowns, this FMU has %d and %d", call, (unsigned)n_unknowns,
+                      (unsigned)n_knowns, N_UNKNOWNS, N_KNOWNS);
+    for (i = 0; i < n_unknowns; i++) {
+        rows[i] = position(unknown_vrs, N_UNKNOWNS, unknowns[i]);
+        if (rows[i] < 0 || (!me && is_local(unknowns[i])))
+            return refuse(c, "%s: value reference %u (%s) is not an unknown of %s (its Real outputs%s)", call,
+                          unknowns[i], any_name(unknowns[i]), me ? "Model Exchange" : "co-simulation",
+                          N_CONTINUOUS_STATES ? (me ? " and state derivatives" : "") : "");
+    }
+    for (j = 0; j < n_knowns; j++) {
+        columns[j] = position(known_vrs, N_KNOWNS, knowns[j]);
+        if (columns[j] < 0 || (!me && model_exchange_only(knowns[j])))
+            return refuse(c, "%s: value reference %u (%s) is not a known of %s (its inputs%s)", call, knowns[j],
+                          any_name(knowns[j]), me ? "Model Exchange" : "co-simulation",
+                          N_CONTINUOUS_STATES && me ? " and continuous states" : "");
+    }
+    for (j = 0; j < (adjoint ? n_unknowns : n_knowns); j++)
+        if (!isfinite(seed[j])) return refuse(c, "%s: seed %u is not finite", call, (unsigned)j);
+    model_jacobian(&c->s, J);
+    for (i = 0; i < n_unknowns; i++)
+        for (j = 0; j < n_knowns; j++)
+            if (!isfinite(J[rows[i] * N_KNOWNS + columns[j]]))
+                return refuse(c, "%s: d %s / d %s does not exist at the current values (the law is not "
+                              "differentiable there: r = 0, D = 0 or x1 = 0)", call, any_name(unknowns[i]),
+                              any_name(knowns[j]));
+    if (adjoint) {
+        for (j = 0; j < n_knowns; j++) {
+            double sum = 0.0;
+            for (i = 0; i < n_unknowns; i++) sum += J[rows[i] * N_KNOWNS + columns[j]] * seed[i];
+            sensitivity[j] = sum;
+        }
+    } else {
+        for (i = 0; i < n_unknowns; i++) {
+            double sum = 0.0;
+            for (j = 0; j < n_knowns; j++) sum += J[rows[i] * N_KNOWNS + columns[j]] * seed[j];
+            sensitivity[i] = sum;
+        }
+    }
+    return STATUS_OK;
+}
+
+/* -- Model Exchange -------------------------------------------------------------------------- */
+/* the call allowed in this mode (and for a Model Exchange instance), with a non-null array of exactly
+   `expected` numbers, else refused */
+static int allows_array(Instance *c, Call call, const char *name, const void *array, size_t n, size_t expected,
+                        const char *what) {
+    if (!instance_allows(c, call, name)) return 0;
+    if (n != expected) {
+        refuse(c, "%s: %u %s given, this FMU has %u", name, (unsigned)n, what, (unsigned)expected);
+        return 0;
+    }
+    if (n && !array) {
+        refuse(c, "%s: null pointer for %u values", name, (unsigned)n);
+        return 0;
+    }
+    return 1;
+}
+
+Status instance_enter_event_mode(Instance *c, const char *call) {
+    if (!instance_allows(c, CALL_ENTER_EVENT_MODE, call)) return STATUS_ERROR;
+    c->s.mode = MODE_EVENT;
+    return STATUS_OK;
+}
+
+Status instance_update_discrete_states(Instance *c, const char *call, EventUpdate *update) {
+    Problems problems;
+    char message[4096] = "", tt[32];
+    if (!instance_allows(c, CALL_UPDATE_DISCRETE_STATES, call)) return STATUS_ERROR;
+    if (!update) return refuse(c, "%s: null pointer", call);
+    if (c->s.parameters_unchecked) { /* tunable parameters set in this event mode: their combination */
+        problems.count = 0;
+        model_parameter_problems(&c->s, &problems);
+        if (join_problems(&problems, 0, "", message, sizeof message))
+            return refuse(c, "%s at t=%s refused: %s", call, format_real(tt, c->s.time), message);
+        c->s.parameters_unchecked = 0;
+    }
+    memset(update, 0, sizeof *update);
+    /* one update decides the branch from the values (the decision of the decision is itself): a
+       second is not needed */
+    model_update_discrete_states(&c->s);
+    return STATUS_OK;
+}
+
+Status instance_enter_continuous_time_mode(Instance *c, const char *call) {
+    if (!instance_allows(c, CALL_ENTER_CONTINUOUS_TIME_MODE, call)) return STATUS_ERROR;
+    c->s.mode = MODE_CONTINUOUS_TIME;
+    return STATUS_OK;
+}
+
+Status instance_completed_integrator_step(Instance *c, const char *call, int *enter_event_mode, int *terminate) {
+    if (!instance_allows(c, CALL_COMPLETED_INTEGRATOR_STEP, call)) return STATUS_ERROR;
+    if (!enter_event_mode || !terminate) return refuse(c, "%s: null pointer", call);
+    *terminate = 0;
+    *enter_event_mode = model_discrete_states_outdated(&c->s);
+    return STATUS_OK;
+}
+
+Status instance_set_time(Instance *c, const char *call, double time) {
+    char v[32];
+    if (!instance_allows(c, CALL_SET_TIME, call)) return STATUS_ERROR;
+    if (!isfinite(time)) return refuse(c, "%s: the time %s is not finite", call, format_real(v, time));
+    c->s.time = time;
+    return STATUS_OK;
+}
+
+Status instance_set_continuous_states(Instance *c, const char *call, const double x[], size_t nx) {
+    char v[32];
+    size_t i;
+    if (!allows_array(c, CALL_SET_CONTINUOUS_STATES, call, x, nx, N_CONTINUOUS_STATES, "continuous states")) return STATUS_ERROR;
+    for (i = 0; i < nx; i++) /* all or nothing */
+        if (!isfinite(x[i]))
+            return refuse(c, "%s refused: state %u = %s is not finite; kept the states", call, (unsigned)i,
+                          format_real(v, x[i]));
+    if (nx) memcpy(model_continuous_states(&c->s), x, nx * sizeof *x);
+    return STATUS_OK;
+}
+
+Status instance_get_continuous_states(Instance *c, const char *call, double x[], size_t nx) {
+    if (!allows_array(c, CALL_GET_CONTINUOUS_STATES, call, x, nx, N_CONTINUOUS_STATES, "continuous states")) return STATUS_ERROR;
+    if (nx) memcpy(x, model_continuous_states(&c->s), nx * sizeof *x);
+    return STATUS_OK;
+}
+
+Status instance_get_nominals(Instance *c, const char *call, double x[], size_t nx) {
+    size_t i;
+    if (!allows_array(c, CALL_GET_NOMINALS, call, x, nx, N_CONTINUOUS_STATES, "continuous states")) return STATUS_ERROR;
+    for (i = 0; i < nx; i++) x[i] = 1.0;
+    return STATUS_OK;
+}
+
+Status instance_get_derivatives(Instance *c, const char *call, double dx[], size_t nx) {
+    if (!allows_array(c, CALL_GET_DERIVATIVES, call, dx, nx, N_CONTINUOUS_STATES, "derivatives")) return STATUS_ERROR;
+    if (nx) model_derivatives(&c->s, dx);
+    return STATUS_OK;
+}
+
+Status instance_get_event_indicators(Instance *c, const char *call, double z[], size_t nz) {
+    if (!allows_array(c, CALL_GET_EVENT_INDICATORS, call, z, nz, N_EVENT_INDICATORS, "event indicators")) return STATUS_ERROR;
+    if (nz) model_event_indicators(&c->s, z);
+    return STATUS_OK;
 }
 
 /* -- FMI 2.0's status calls ---------------------------------------------------------------- */
@@ -446,7 +671,7 @@ static StoredState *new_held(Instance *c) {
 }
 
 /* why a state cannot be restored (empty: it can): as FmuModel.state_problems */
-static void state_problems(const StoredState *st, char *out, size_t size) {
+static void state_problems(const StoredState *st, int interface, char *out, size_t size) {
     const ModelState *s = &st->s;
     char v[32];
     int vr;
@@ -457,7 +682,17 @@ static void state_problems(const StoredState *st, char *out, size_t size) {
         snprintf(out, size, "not a state of %s (it is of another FMU or build)", MODEL_NAME);
         return;
     }
-    if (s->mode < MODE_INSTANTIATED || s->mode > MODE_TERMINATED || (s->parameters_unchecked & ~1)) {
+    if (s->mode < MODE_INSTANTIATED || s->mode > LAST_MODE || (s->parameters_unchecked & ~1)) {
+        snprintf(out, size, "no valid mode (%d)", s->mode);
+        return;
+    }
+    if (s->interface != interface) {
+        snprintf(out, size, "a state of a %s instance, this one is of %s", s->interface ? "Model Exchange" :
+                 "co-simulation", interface ? "Model Exchange" : "co-simulation");
+        return;
+    }
+    if (interface == INTERFACE_MODEL_EXCHANGE ? s->mode == MODE_STEP
+                                              : s->mode == MODE_EVENT || s->mode == MODE_CONTINUOUS_TIME) {
         snprintf(out, size, "no valid mode (%d)", s->mode);
         return;
     }
@@ -499,7 +734,7 @@ Status instance_get_state(Instance *c, const char *call, void **state) {
 Status instance_set_state(Instance *c, const char *call, const void *state) {
     char problems[4096];
     if (!state || !held(c, state)) return not_held(c, call, state);
-    state_problems((const StoredState *)state, problems, sizeof problems);
+    state_problems((const StoredState *)state, c->s.interface, problems, sizeof problems);
     if (problems[0]) return refuse(c, "%s refused: %s", call, problems);
     c->s = ((const StoredState *)state)->s;
     model_restored(&c->s);

@@ -1,6 +1,6 @@
 /*
- * The narrow interface between the co-simulation layer (instance.c, the same for every native FMU
- * and both FMI versions, under the thin fmi2_cosim.c or fmi3_cosim.c) and one model
+ * The narrow interface between the FMI layer (instance.c, the same for every native FMU
+ * and both FMI versions, under the thin fmi2_functions.c or fmi3_functions.c) and one model
  * (unicycle_controller.c, brockett_controller.c, polar_controller.c or plants.c).
  *
  * The layer owns the FMI state machine, value references, type checks, refusals of non-finite
@@ -23,6 +23,12 @@
 
 #include "model_config.h"
 
+/* Model Exchange's local variables after the declared ones and FMI 3.0's time (value references
+   LOCAL_BASE + i, the same in both versions): a plant's state derivatives der(<state>), a
+   controller's event indicators (N_LOCALS of them, model_config.h) */
+#define LOCAL_BASE (N_VARIABLES + 1)
+#define N_LOCALS (N_CONTINUOUS_STATES + N_EVENT_INDICATORS)
+
 /* the status of a call, numbered as fmi2Status and fmi3Status (both layers cast it) */
 typedef enum { STATUS_OK, STATUS_WARNING, STATUS_DISCARD, STATUS_ERROR, STATUS_FATAL } Status;
 
@@ -40,9 +46,19 @@ typedef struct {
 
 /* the variables by value reference (model_variables.c, generated) */
 extern const VariableInfo model_variables[N_VARIABLES];
+/* the names of Model Exchange's locals, value references LOCAL_BASE + i (model_variables.c) */
+extern const char *const local_names[N_LOCALS + 1];
 
-/* the co-simulation modes (FMI 2.0's and FMI 3.0's without event mode); part of the FMU state */
-typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } Mode;
+/* the modes: co-simulation's step mode, Model Exchange's event and continuous-time modes (FMI 2.0's
+   and FMI 3.0's, without co-simulation's event mode); part of the FMU state */
+typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED, MODE_EVENT, MODE_CONTINUOUS_TIME } Mode;
+#define LAST_MODE MODE_CONTINUOUS_TIME
+/* initialization is over (the state moves on; fixed parameters are fixed) */
+#define MODE_INITIALIZED(mode) ((mode) == MODE_STEP || (mode) == MODE_TERMINATED || (mode) == MODE_EVENT \
+                                || (mode) == MODE_CONTINUOUS_TIME)
+
+/* the interface an instance was instantiated for (one binary has both) */
+typedef enum { INTERFACE_CO_SIMULATION, INTERFACE_MODEL_EXCHANGE } Interface;
 
 /* What a model keeps besides its variables' values, sized by its declaration (model_config.h): a
    plant its state (N_STATES numbers) and what it applied over the last step (N_APPLIED); a controller its latched branch, the D of the last committed
@@ -70,6 +86,7 @@ typedef struct {
     double real[N_VARIABLES];
     int integer[N_VARIABLES];
     int mode;                 /* Mode */
+    int interface;            /* Interface (kept by a reset) */
     int parameters_unchecked; /* tunable parameters set since the last check of their combination */
     double time;              /* the communication point reached (FMI 3.0's independent variable) */
     ModelInternal internal;
@@ -123,6 +140,27 @@ void model_advance(ModelState *s, double t, double h, StepResult *result);
 void model_before_step(const ModelState *s, double t, double h, StepResult *result);
 /* why the internal part of a restored state is invalid (empty message: it is valid) */
 void model_internal_problems(const ModelState *s, char *message, size_t size);
+
+/* -- Model Exchange (what each model implements besides the above) ---------------------------- */
+/* a plant's continuous states (N_CONTINUOUS_STATES numbers; NULL for a controller, which has none) */
+double *model_continuous_states(ModelState *s);
+/* the derivatives of the continuous states at the current values (a plant's right-hand side) */
+void model_derivatives(ModelState *s, double *dx);
+/* the N_EVENT_INDICATORS event indicators at the current values, the discrete states held */
+void model_event_indicators(ModelState *s, double *z);
+/* event mode: the discrete states from the current values (a controller's branch); 1 if one changed */
+int model_update_discrete_states(ModelState *s);
+/* after an integrator step: 1 if the discrete states at the current values are not those held (a
+   switch whose indicator an importer stepped over, or stopped at exactly 0 of: the step event of
+   fmi2CompletedIntegratorStep) */
+int model_discrete_states_outdated(ModelState *s);
+
+/* -- directional derivatives (both interfaces) ------------------------------------------------ */
+/* The Jacobian d unknowns / d knowns at the current values, N_UNKNOWNS x N_KNOWNS, row by row, in the
+   order of UNKNOWNS and KNOWNS (model_config.h): a controller's Real outputs by its inputs (on the
+   branch its outputs are now evaluated on), a plant's state derivatives and Real outputs by its
+   states and inputs (exact, generated from the sympy formulas); not finite where none exists. */
+void model_jacobian(ModelState *s, double *J);
 
 /* a plant's step and its other calls, declared as its declaration gives them (model_config.h) */
 #ifdef PLANT_PROTOTYPES

@@ -6,7 +6,12 @@
  * (PLANT_STEP: a formula generated from dipole_fmu/packaging/codegen.py, or the plant's own C) and,
  * where the plant declares them, what it applied of its inputs over the last step (PLANT_APPLIED,
  * held outputs) and the checks of its step parameters (PLANT_PROBLEMS); a model with fail_time and fail_mode
- * parameters injects the fault of FaultyUnicyclePlantModel.
+ * parameters injects the fault of FaultyUnicyclePlantModel (in doStep only).
+ *
+ * Model Exchange: the continuous states are the state, their derivatives the plant's right-hand
+ * side at the current inputs (PLANT_RHS: (9), (14), or (9) through the wheel limit, whose
+ * saturation is a continuous function of the inputs: no event); the applied outputs are what the
+ * plant applies of the current inputs. No event indicators, no discrete states.
  */
 #include <math.h>
 #include <stdio.h>
@@ -46,7 +51,7 @@ void model_parameter_problems(const ModelState *s, Problems *p) {
 
 void model_changed(ModelState *s, int vr) {
     int i;
-    if (s->mode == MODE_STEP || s->mode == MODE_TERMINATED) return; /* the state moved on */
+    if (MODE_INITIALIZED(s->mode)) return; /* the state moved on */
     for (i = 0; i < N_STATES; i++)
         if (vr == initial[i]) s->internal.state[i] = s->real[vr];
 }
@@ -56,6 +61,12 @@ void model_outputs(ModelState *s, double *real, int *integer) {
     (void)integer;
     for (i = 0; i < N_STATES; i++) real[states[i]] = s->internal.state[i];
 #ifdef N_APPLIED
+    if (s->interface == INTERFACE_MODEL_EXCHANGE) { /* what it applies of the inputs now */
+        double now[N_APPLIED];
+        PLANT_APPLIED(s, now);
+        for (i = 0; i < N_APPLIED; i++) real[applied[i]] = now[i];
+        return;
+    }
     for (i = 0; i < N_APPLIED; i++) real[applied[i]] = s->internal.applied[i];
 #endif
 }
@@ -125,4 +136,43 @@ void model_internal_problems(const ModelState *s, char *message, size_t size) {
         snprintf(message, size, "the applied values %s are not %d finite numbers",
                  format_list(n, sizeof n, s->internal.applied, N_APPLIED), N_APPLIED);
 #endif
+}
+
+/* -- directional derivatives ------------------------------------------------------------------ */
+/* rows: the N_STATES derivatives, the N_STATES state outputs, the applied outputs; columns: the
+   states, then the inputs. What the plant applies depends on its inputs in Model Exchange only (in
+   co-simulation it is held from the last step). */
+void model_jacobian(ModelState *s, double *J) {
+    const int n = N_STATES + N_INPUTS;
+    int i, j;
+    PLANT_JACOBIAN(s->internal.state, s, J);
+    for (i = 0; i < N_STATES; i++)
+        for (j = 0; j < n; j++) J[(N_STATES + i) * n + j] = i == j ? 1.0 : 0.0;
+#ifdef N_APPLIED
+    {
+        double applied[N_APPLIED * N_INPUTS];
+        const int me = s->interface == INTERFACE_MODEL_EXCHANGE;
+        PLANT_APPLIED_JACOBIAN(s, applied);
+        for (i = 0; i < N_APPLIED; i++)
+            for (j = 0; j < n; j++)
+                J[(2 * N_STATES + i) * n + j] = me && j >= N_STATES ? applied[i * N_INPUTS + j - N_STATES] : 0.0;
+    }
+#endif
+}
+
+/* -- Model Exchange -------------------------------------------------------------------------- */
+double *model_continuous_states(ModelState *s) { return s->internal.state; }
+
+void model_derivatives(ModelState *s, double *dx) { PLANT_RHS(s->internal.state, s, dx); }
+
+void model_event_indicators(ModelState *s, double *z) { (void)s; (void)z; }
+
+int model_update_discrete_states(ModelState *s) {
+    (void)s;
+    return 0;
+}
+
+int model_discrete_states_outdated(ModelState *s) {
+    (void)s;
+    return 0;
 }

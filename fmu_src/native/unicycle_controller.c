@@ -12,21 +12,28 @@
 #include "formulas.h"
 #include "controller.h"
 
-Command law_evaluate(const ModelState *s) {
+/* r, phi, theta, h, D, theta_d - theta, tanh r (goal frame) at the current inputs */
+static void geometry_now(const ModelState *s, double geometry[7]) {
+    const double *v = s->real;
+    unicycle_geometry(v[VR_x], v[VR_y], v[VR_theta], v[VR_x_goal], v[VR_y_goal], v[VR_theta_goal], geometry);
+}
+
+Command law_evaluate(const ModelState *s, int hold) {
     const double *v = s->real;
     UnicycleBranchParameters g;
-    double geometry[7], u2[1]; /* r, phi, theta, h, D, theta_d - theta, tanh r (goal frame) */
+    double geometry[7], u2[1];
     Command c;
     g.epsilon = v[VR_epsilon];
     g.epsilon_exit = v[VR_epsilon_exit];
     g.align_tol = v[VR_align_tol];
     g.r_stop = v[VR_r_stop];
     g.heading_mode = s->integer[VR_heading_mode];
-    unicycle_geometry(v[VR_x], v[VR_y], v[VR_theta], v[VR_x_goal], v[VR_y_goal], v[VR_theta_goal], geometry);
+    geometry_now(s, geometry);
     c.value[2] = geometry[3]; /* h */
     c.value[3] = geometry[4]; /* D */
-    c.branch = unicycle_decide_branch(s->internal.branch, geometry[0], geometry[4], geometry[5],
-                                      s->internal.has_previous, s->internal.previous, &g);
+    c.branch = hold ? s->internal.branch
+                    : unicycle_decide_branch(s->internal.branch, geometry[0], geometry[4], geometry[5],
+                                             s->internal.has_previous, s->internal.previous, &g);
     if (c.branch == UNICYCLE_REGULAR) {
         c.value[0] = geometry[6];
         unicycle_regular_u2(geometry[0], geometry[1], geometry[2], geometry[3], geometry[4], v[VR_k], u2);
@@ -39,6 +46,47 @@ Command law_evaluate(const ModelState *s) {
         c.value[0] = c.value[1] = 0.0;
     }
     return c;
+}
+
+/* Each indicator is oriented so that the importer, which stops where an indicator has entered
+   FMI's other domain (z > 0 or z <= 0), stops where law_evaluate's decision has switched: a
+   switch whose test is non-strict (|D| <= epsilon, r <= r_stop, |theta_d - theta| <= align_tol)
+   is entered at z <= 0, one whose test is strict (|D| > epsilon_exit) at z > 0.
+   goal: r - r_stop; the band's edges in the regular branch: D - epsilon and -(D + epsilon)
+   (signed, so that a D that crosses the whole band within one integrator step still changes a
+   sign); in the band: D - epsilon_exit and -(D + epsilon_exit); the turn's end:
+   |theta_d - theta| - align_tol; the wrap of theta_d - theta (where u2 = k (theta_d - theta) jumps
+   by 2 pi k) in the band and the turn: sin(theta_d - theta), also 0 at alignment, where the event
+   changes nothing */
+void law_event_indicators(const ModelState *s, double *z) {
+    const double *v = s->real;
+    double geometry[7];
+    const int branch = s->internal.branch;
+    geometry_now(s, geometry);
+    z[0] = geometry[0] - v[VR_r_stop];
+    z[1] = z[2] = z[3] = 1.0;
+    if (branch == UNICYCLE_REGULAR || branch == UNICYCLE_BAND) {
+        const double edge = branch == UNICYCLE_REGULAR ? v[VR_epsilon] : v[VR_epsilon_exit];
+        z[1] = geometry[4] - edge;
+        z[2] = -(geometry[4] + edge);
+    } else if (branch == UNICYCLE_TURN) {
+        z[1] = fabs(geometry[5]) - v[VR_align_tol];
+    }
+    if (branch == UNICYCLE_BAND || branch == UNICYCLE_TURN) z[3] = sin(geometry[5]);
+}
+
+/* rows u1, u2, h, D by (x, y, theta): the branch's u1 and u2 (TURN: u1 = 0; AT_GOAL: 0), h and D */
+void law_jacobian(const ModelState *s, int branch, double *J) {
+    const double *v = s->real;
+    double pose[3], rows[12];
+    int i;
+    goal_frame(v[VR_x], v[VR_y], v[VR_theta], v[VR_x_goal], v[VR_y_goal], v[VR_theta_goal], pose);
+    if (branch == UNICYCLE_REGULAR) unicycle_regular_jacobian(pose[0], pose[1], pose[2], v[VR_k], rows);
+    else if (branch == UNICYCLE_BAND || branch == UNICYCLE_TURN) unicycle_turn_jacobian(pose[0], pose[1], pose[2], v[VR_k], rows);
+    else for (i = 0; i < 6; i++) rows[i] = 0.0;
+    if (branch == UNICYCLE_TURN) rows[0] = rows[1] = rows[2] = 0.0;
+    unicycle_output_jacobian(pose[0], pose[1], pose[2], rows + 6);
+    to_world(rows, 4, v[VR_theta_goal], J);
 }
 
 void model_parameter_problems(const ModelState *s, Problems *p) {

@@ -1,11 +1,12 @@
 /*
- * The FMI 3.0 co-simulation functions of every native FMU: the standard's calls, types and
- * logger over the co-simulation layer of instance.h (every rule is there, the same for FMI 2.0).
+ * The FMI 3.0 functions of every native FMU, co-simulation and Model Exchange: the standard's
+ * calls, types and logger over the layer of instance.h (every rule is there, the same for FMI 2.0).
  *
  * The variables are Float64 and Int32 scalars; every other type's get and set refuses each value
- * reference. No event mode, no clocks, no intermediate update, no early return: after
- * fmi3ExitInitializationMode the instance is in step mode, and a doStep completes its step or is
- * refused. An fmi3Error leaves the instance as it was before the call (FMI 3.0, like 2.0, then
+ * reference. Co-simulation: no event mode, no clocks, no intermediate update, no early return:
+ * after fmi3ExitInitializationMode the instance is in step mode, and a doStep completes its step or
+ * is refused. Model Exchange (fmi3InstantiateModelExchange): after fmi3ExitInitializationMode the
+ * instance is in event mode (instance.h). An fmi3Error leaves the instance as it was before the call (FMI 3.0, like 2.0, then
  * allows only fmi3Reset, restoring a saved state, or freeing it; this FMU also keeps accepting the
  * other calls).
  */
@@ -26,6 +27,7 @@
 static fmi3Status not_provided(fmi3Instance instance, const char *call, const char *why);
 static fmi3Status no_such_type(fmi3Instance instance, const char *call, const char *type,
                                const fmi3ValueReference vr[], size_t nvr);
+#define FMI3_NATIVE
 #include "fmi3_not_provided.h"
 
 /* an FMI 3.0 instance: the layer's instance and the host's logger */
@@ -67,6 +69,36 @@ static void log_refusal(fmi3String name, fmi3InstanceEnvironment environment, fm
     log_message(&probe.core, STATUS_ERROR, "%s", message);
 }
 
+/* a new instance (its token checked), or NULL with the message logged */
+static fmi3Instance instantiate(fmi3String instanceName, int interface, fmi3Boolean loggingOn,
+                                fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage,
+                                const char *call) {
+    Fmi3Instance *c = (Fmi3Instance *)instance_new(sizeof *c, instanceName ? instanceName : "", 3, interface,
+                                                   fmi3_log, loggingOn);
+    if (!c) {
+        char message[256];
+        snprintf(message, sizeof message, "%s: out of memory", call);
+        log_refusal(instanceName, instanceEnvironment, logMessage, message);
+        return NULL;
+    }
+    c->environment = instanceEnvironment;
+    c->log_message = logMessage;
+    return c;
+}
+
+/* 1 if the token is this binary's, else 0 with the refusal logged */
+static int token_matches(fmi3String instanceName, fmi3String instantiationToken,
+                         fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage,
+                         const char *call) {
+    char message[1024];
+    if (instantiationToken && strcmp(instantiationToken, MODEL_GUID) == 0) return 1;
+    snprintf(message, sizeof message, "%s refused: the instantiationToken does not match this FMU's "
+             "modelDescription.xml (given: %s, this binary's: %s)", call,
+             instantiationToken ? instantiationToken : "none", MODEL_GUID);
+    log_refusal(instanceName, instanceEnvironment, logMessage, message);
+    return 0;
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                          fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
@@ -75,17 +107,11 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    Fmi3Instance *c;
     (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
     (void)intermediateUpdate;
-    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0) {
-        char message[1024];
-        snprintf(message, sizeof message, "fmi3InstantiateCoSimulation refused: the instantiationToken does not match "
-                 "this FMU's modelDescription.xml (given: %s, this binary's: %s)",
-                 instantiationToken ? instantiationToken : "none", MODEL_GUID);
-        log_refusal(instanceName, instanceEnvironment, logMessage, message);
+    if (!token_matches(instanceName, instantiationToken, instanceEnvironment, logMessage,
+                       "fmi3InstantiateCoSimulation"))
         return NULL;
-    }
     if (eventModeUsed) {
         log_refusal(instanceName, instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation refused: "
                     "eventModeUsed, but this FMU has no event mode (hasEventMode is false)");
@@ -96,24 +122,20 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                     "intermediate variables required, but this FMU provides no intermediate update");
         return NULL;
     }
-    c = (Fmi3Instance *)instance_new(sizeof *c, instanceName ? instanceName : "", 3, fmi3_log, loggingOn);
-    if (!c) {
-        log_refusal(instanceName, instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: out of memory");
-        return NULL;
-    }
-    c->environment = instanceEnvironment;
-    c->log_message = logMessage;
-    return c;
+    return instantiate(instanceName, INTERFACE_CO_SIMULATION, loggingOn, instanceEnvironment, logMessage,
+                       "fmi3InstantiateCoSimulation");
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
                                           fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    log_refusal(instanceName, instanceEnvironment, logMessage,
-                "fmi3InstantiateModelExchange: this FMU implements co-simulation only");
-    return NULL;
+    (void)resourcePath; (void)visible;
+    if (!token_matches(instanceName, instantiationToken, instanceEnvironment, logMessage,
+                       "fmi3InstantiateModelExchange"))
+        return NULL;
+    return instantiate(instanceName, INTERFACE_MODEL_EXCHANGE, loggingOn, instanceEnvironment, logMessage,
+                       "fmi3InstantiateModelExchange");
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -125,7 +147,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn; (void)clockUpdate;
     (void)lockPreemption; (void)unlockPreemption;
     log_refusal(instanceName, instanceEnvironment, logMessage,
-                "fmi3InstantiateScheduledExecution: this FMU implements co-simulation only");
+                "fmi3InstantiateScheduledExecution: this FMU implements co-simulation and Model Exchange only");
     return NULL;
 }
 
@@ -213,6 +235,124 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         *lastSuccessfulTime = status <= STATUS_WARNING ? currentCommunicationPoint + communicationStepSize
                                                        : currentCommunicationPoint;
     return (fmi3Status)status;
+}
+
+/* -- directional derivatives ------------------------------------------------------------------ */
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
+                                        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    USABLE3("fmi3GetDirectionalDerivative");
+    if (nSeed != nKnowns || nSensitivity != nUnknowns)
+        return (fmi3Status)refuse(c, "fmi3GetDirectionalDerivative: %u seed values for %u knowns, %u sensitivities for "
+                                  "%u unknowns (every variable is a scalar)", (unsigned)nSeed, (unsigned)nKnowns,
+                                  (unsigned)nSensitivity, (unsigned)nUnknowns);
+    return (fmi3Status)instance_directional_derivative(c, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns,
+                                                       nKnowns, seed, sensitivity, 0);
+}
+
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
+                                    size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    USABLE3("fmi3GetAdjointDerivative");
+    if (nSeed != nUnknowns || nSensitivity != nKnowns)
+        return (fmi3Status)refuse(c, "fmi3GetAdjointDerivative: %u seed values for %u unknowns, %u sensitivities for "
+                                  "%u knowns (every variable is a scalar)", (unsigned)nSeed, (unsigned)nUnknowns,
+                                  (unsigned)nSensitivity, (unsigned)nKnowns);
+    return (fmi3Status)instance_directional_derivative(c, "fmi3GetAdjointDerivative", unknowns, nUnknowns, knowns,
+                                                       nKnowns, seed, sensitivity, 1);
+}
+
+/* -- Model Exchange -------------------------------------------------------------------------- */
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    USABLE3("fmi3EnterEventMode");
+    if (c->s.interface == INTERFACE_CO_SIMULATION) /* as the pythonfmu3 FMUs (fmi3_not_provided.h) */
+        return (fmi3Status)refuse(c, "fmi3EnterEventMode: no event mode (hasEventMode is false)");
+    return (fmi3Status)instance_enter_event_mode(c, "fmi3EnterEventMode");
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    EventUpdate update;
+    Status status;
+    USABLE3("fmi3UpdateDiscreteStates");
+    status = instance_update_discrete_states(c, "fmi3UpdateDiscreteStates", &update);
+    if (status != STATUS_OK) return (fmi3Status)status;
+    /* (the standard lets the importer pass NULL for what it does not want) */
+    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = update.discrete_states_need_update ? fmi3True : fmi3False;
+    if (terminateSimulation) *terminateSimulation = update.terminate_simulation ? fmi3True : fmi3False;
+    if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = update.nominals_changed ? fmi3True : fmi3False;
+    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = update.values_changed ? fmi3True : fmi3False;
+    if (nextEventTimeDefined) *nextEventTimeDefined = update.next_event_time_defined ? fmi3True : fmi3False;
+    if (nextEventTime) *nextEventTime = update.next_event_time;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    USABLE3("fmi3EnterContinuousTimeMode");
+    return (fmi3Status)instance_enter_continuous_time_mode(c, "fmi3EnterContinuousTimeMode");
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
+    int enter = 0, terminate = 0;
+    Status status;
+    USABLE3("fmi3CompletedIntegratorStep");
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!enterEventMode || !terminateSimulation) return (fmi3Status)refuse(c, "fmi3CompletedIntegratorStep: null pointer");
+    status = instance_completed_integrator_step(c, "fmi3CompletedIntegratorStep", &enter, &terminate);
+    if (status == STATUS_OK) {
+        *enterEventMode = enter ? fmi3True : fmi3False;
+        *terminateSimulation = terminate ? fmi3True : fmi3False;
+    }
+    return (fmi3Status)status;
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    USABLE3("fmi3SetTime");
+    return (fmi3Status)instance_set_time(c, "fmi3SetTime", time);
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[], size_t nContinuousStates) {
+    USABLE3("fmi3SetContinuousStates");
+    return (fmi3Status)instance_set_continuous_states(c, "fmi3SetContinuousStates", continuousStates, nContinuousStates);
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates) {
+    USABLE3("fmi3GetContinuousStateDerivatives");
+    return (fmi3Status)instance_get_derivatives(c, "fmi3GetContinuousStateDerivatives", derivatives, nContinuousStates);
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
+    USABLE3("fmi3GetEventIndicators");
+    return (fmi3Status)instance_get_event_indicators(c, "fmi3GetEventIndicators", eventIndicators, nEventIndicators);
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
+    USABLE3("fmi3GetContinuousStates");
+    return (fmi3Status)instance_get_continuous_states(c, "fmi3GetContinuousStates", continuousStates, nContinuousStates);
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
+    USABLE3("fmi3GetNominalsOfContinuousStates");
+    return (fmi3Status)instance_get_nominals(c, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates);
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
+    USABLE3("fmi3GetNumberOfEventIndicators");
+    if (!instance_allows(c, CALL_GET_NOMINALS, "fmi3GetNumberOfEventIndicators")) return fmi3Error; /* (any mode, Model Exchange only) */
+    if (!nEventIndicators) return (fmi3Status)refuse(c, "fmi3GetNumberOfEventIndicators: null pointer");
+    *nEventIndicators = N_EVENT_INDICATORS;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
+    USABLE3("fmi3GetNumberOfContinuousStates");
+    if (!instance_allows(c, CALL_GET_NOMINALS, "fmi3GetNumberOfContinuousStates")) return fmi3Error; /* (any mode, Model Exchange only) */
+    if (!nContinuousStates) return (fmi3Status)refuse(c, "fmi3GetNumberOfContinuousStates: null pointer");
+    *nContinuousStates = N_CONTINUOUS_STATES;
+    return fmi3OK;
 }
 
 /* -- FMU state ------------------------------------------------------------------------------- */

@@ -1,6 +1,6 @@
 /*
- * The FMI 2.0 co-simulation functions of every native FMU: the standard's calls, types and
- * logger over the co-simulation layer of instance.h (every rule is there, the same for FMI 3.0).
+ * The FMI 2.0 functions of every native FMU, co-simulation and Model Exchange: the standard's calls,
+ * types and logger over the layer of instance.h (every rule is there, the same for FMI 3.0).
  */
 #include <string.h>
 
@@ -8,6 +8,7 @@
 #include "instance.h"
 
 static fmi2Status not_provided(fmi2Component instance, const char *call, const char *why);
+#define FMI2_NATIVE
 #include "fmi2_not_provided.h"
 
 /* an FMI 2.0 instance: the layer's instance and the host's callbacks */
@@ -46,8 +47,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     probe.core.fmi = fmi_prefix(2);
     probe.core.log = fmi2_log;
     if (functions) probe.callbacks = *functions;
-    if (fmuType != fmi2CoSimulation) {
-        log_message(&probe.core, STATUS_ERROR, "fmi2Instantiate: this FMU implements co-simulation only");
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
+        log_message(&probe.core, STATUS_ERROR, "fmi2Instantiate: fmuType %d is neither fmi2ModelExchange (0) nor "
+                    "fmi2CoSimulation (1)", (int)fmuType);
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
@@ -55,7 +57,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                     "modelDescription.xml (GUID given: %s, this binary's: %s)", fmuGUID ? fmuGUID : "none", MODEL_GUID);
         return NULL;
     }
-    c = (Fmi2Instance *)instance_new(sizeof *c, name, 2, fmi2_log, loggingOn);
+    c = (Fmi2Instance *)instance_new(sizeof *c, name, 2, fmuType == fmi2ModelExchange ? INTERFACE_MODEL_EXCHANGE
+                                     : INTERFACE_CO_SIMULATION, fmi2_log, loggingOn);
     if (!c) {
         log_message(&probe.core, STATUS_ERROR, "fmi2Instantiate: out of memory");
         return NULL;
@@ -133,6 +136,87 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
     USABLE("fmi2DoStep");
     (void)noSetFMUStatePriorToCurrentPoint;
     return (fmi2Status)instance_do_step(c, t, h);
+}
+
+/* -- directional derivatives ------------------------------------------------------------------ */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component component, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    USABLE("fmi2GetDirectionalDerivative");
+    return (fmi2Status)instance_directional_derivative(c, "fmi2GetDirectionalDerivative", vUnknown_ref, nUnknown,
+                                                       vKnown_ref, nKnown, dvKnown, dvUnknown, 0);
+}
+
+/* -- Model Exchange -------------------------------------------------------------------------- */
+fmi2Status fmi2EnterEventMode(fmi2Component component) {
+    USABLE("fmi2EnterEventMode");
+    return (fmi2Status)instance_enter_event_mode(c, "fmi2EnterEventMode");
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component component, fmi2EventInfo *eventInfo) {
+    EventUpdate update;
+    Status status;
+    USABLE("fmi2NewDiscreteStates");
+    if (!eventInfo) return (fmi2Status)refuse(c, "fmi2NewDiscreteStates: null pointer");
+    status = instance_update_discrete_states(c, "fmi2NewDiscreteStates", &update);
+    if (status != STATUS_OK) return (fmi2Status)status;
+    eventInfo->newDiscreteStatesNeeded = update.discrete_states_need_update ? fmi2True : fmi2False;
+    eventInfo->terminateSimulation = update.terminate_simulation ? fmi2True : fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = update.nominals_changed ? fmi2True : fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = update.values_changed ? fmi2True : fmi2False;
+    eventInfo->nextEventTimeDefined = update.next_event_time_defined ? fmi2True : fmi2False;
+    eventInfo->nextEventTime = update.next_event_time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component component) {
+    USABLE("fmi2EnterContinuousTimeMode");
+    return (fmi2Status)instance_enter_continuous_time_mode(c, "fmi2EnterContinuousTimeMode");
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component component, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    int enter = 0, terminate = 0;
+    Status status;
+    USABLE("fmi2CompletedIntegratorStep");
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!enterEventMode || !terminateSimulation) return (fmi2Status)refuse(c, "fmi2CompletedIntegratorStep: null pointer");
+    status = instance_completed_integrator_step(c, "fmi2CompletedIntegratorStep", &enter, &terminate);
+    if (status == STATUS_OK) {
+        *enterEventMode = enter ? fmi2True : fmi2False;
+        *terminateSimulation = terminate ? fmi2True : fmi2False;
+    }
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2SetTime(fmi2Component component, fmi2Real time) {
+    USABLE("fmi2SetTime");
+    return (fmi2Status)instance_set_time(c, "fmi2SetTime", time);
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component component, const fmi2Real x[], size_t nx) {
+    USABLE("fmi2SetContinuousStates");
+    return (fmi2Status)instance_set_continuous_states(c, "fmi2SetContinuousStates", x, nx);
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component component, fmi2Real derivatives[], size_t nx) {
+    USABLE("fmi2GetDerivatives");
+    return (fmi2Status)instance_get_derivatives(c, "fmi2GetDerivatives", derivatives, nx);
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component component, fmi2Real eventIndicators[], size_t ni) {
+    USABLE("fmi2GetEventIndicators");
+    return (fmi2Status)instance_get_event_indicators(c, "fmi2GetEventIndicators", eventIndicators, ni);
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component component, fmi2Real x[], size_t nx) {
+    USABLE("fmi2GetContinuousStates");
+    return (fmi2Status)instance_get_continuous_states(c, "fmi2GetContinuousStates", x, nx);
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component component, fmi2Real x_nominal[], size_t nx) {
+    USABLE("fmi2GetNominalsOfContinuousStates");
+    return (fmi2Status)instance_get_nominals(c, "fmi2GetNominalsOfContinuousStates", x_nominal, nx);
 }
 
 /* -- what this FMU does not provide ------------------------------------------------------------ */

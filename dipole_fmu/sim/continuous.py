@@ -1,0 +1,346 @@
+"""The continuous master: a system of Model Exchange FMUs integrated as one ODE by scipy's
+``solve_ivp``, the FMUs' state events located by their event indicators.
+
+The continuous states of every component are one vector; the right-hand side sets the time and
+each component's states, moves the connected values in dependency order (a component's outputs are
+read once the inputs they depend on are set: :func:`~.system.stepping_order`) and gets the
+derivatives. Every event indicator of every component is a terminal event of the integration
+(``solve_ivp``'s root finding, any direction); at one the master steps to just past the root (where
+the indicator has its new sign: the FMUs decide their discrete states from the values there, as an
+importer whose integrator returns the right end of the root's bracket does), makes the event
+iteration (enter event mode, update the discrete states of every component and move the values
+until no update is asked for) and integrates on in continuous-time mode. The goal of the scenario
+(its stop condition) is a terminal event of its own: the run ends on the row at the goal's time.
+
+Rows are recorded on the scenario's output grid (``t_k = t0 + k h``, :class:`~.time_grid.TimeGrid`),
+and the last one at the goal's time if the goal ends the run. The switches (a discrete output that
+an event changed) are kept in :attr:`ContinuousMaster.switches`. The method and tolerances are
+those of the library's continuous reference (:mod:`dipole_fmu.analysis.reference`): DOP853,
+``rtol = 1e-10``, ``atol = 1e-12``.
+
+The pythonfmu FMUs are co-simulation only: a system with one is refused naming it.
+"""
+from __future__ import annotations
+
+import time
+from ctypes import c_double
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..errors import FmiCallError, SystemDefinitionError
+from .exchange import Exchange, Sampler
+from .instance import MODEL_EXCHANGE, FmuInstance
+from .stop import RunStatus
+from .system import stepping_order
+from .time_grid import TimeGrid, time_grid_problems
+
+#: events a run may have before it is refused as chattering (a Zeno run)
+MAX_EVENTS = 100_000
+
+
+class ContinuousMaster:
+    """Integrate a system of Model Exchange FMUs (the constructor of the fixed-step masters;
+    ``step`` is the output interval, ``compiled`` is ignored)."""
+
+    algorithm = "continuous"
+    method, rtol, atol = "DOP853", 1e-10, 1e-12
+
+    def __init__(self, components, connections, step, stop_time, start_time=0.0, record=(),
+                 stop_condition=None, progress=None, compiled=None):
+        problems = time_grid_problems(step, start_time, stop_time)
+        if problems:
+            raise SystemDefinitionError("; ".join(problems))
+        self.components, self.connections = list(components), list(connections)
+        self.step, self.start_time, self.stop_time = float(step), float(start_time), float(stop_time)
+        self.record = list(record)
+        self.stop_condition = stop_condition
+        self.instances = {}
+        self.loop = "continuous"
+        self.stop_requested = None
+        self.status, self.message, self.last_time = None, "", None
+        self.steps_done = 0  # (the integrator's steps are not counted: rows recorded after the first)
+        self.loop_seconds = 0.0
+        #: (time, "component.variable", before, after) of every discrete output an event changed
+        self.switches = []
+        #: the events located (state events, the goal included)
+        self.events = 0
+        self._set_up = False
+        self._at = None
+
+    # -- preparation ---------------------------------------------------------------------
+    def setup(self):
+        """Instantiate every FMU for Model Exchange and prepare the exchanges and the recording."""
+        if self._set_up:
+            return
+        try:
+            for comp in self.components:
+                if comp.name in self.instances:
+                    raise SystemDefinitionError(f"component name {comp.name!r} is used twice")
+                self.instances[comp.name] = FmuInstance(comp.fmu, comp.name, interface=MODEL_EXCHANGE)
+            order = stepping_order([c.name for c in self.components], self.connections,
+                                   {n: i.model_description for n, i in self.instances.items()})
+            self._flow = [e for name in order for e in self._exchanges_from(name)]
+            self._samplers = []
+            by_call = {}
+            for i, (comp, var) in enumerate(self.record):
+                inst = self.instances[comp]
+                kind = inst.fmi_type(var)
+                by_call.setdefault((comp, kind.get), (kind, []))[1].append((i, inst.vr(var)))
+            for (comp, _), (kind, items) in by_call.items():
+                self._samplers.append(Sampler(self.instances[comp], items, kind))
+            self._with_states = [i for i in self.instances.values() if i.nx]
+            self._with_events = [i for i in self.instances.values() if i.nz]
+            offsets = np.cumsum([0] + [i.nx for i in self._with_states])
+            self._slices = [slice(a, b) for a, b in zip(offsets[:-1], offsets[1:])]
+            self._buffers = {i.instance_name: ((c_double * max(i.nx, 1))(), (c_double * max(i.nz, 1))())
+                             for i in self.instances.values()}
+            self._discrete = [(inst, v) for inst in self.instances.values() for v in inst.model_description.modelVariables
+                              if v.causality == "output" and v.variability == "discrete"]
+        except BaseException:
+            self.free()
+            raise
+        self._set_up = True
+
+    def _exchanges_from(self, src):
+        groups = {}
+        for c in self.connections:
+            if c.src == src:
+                dst = self.instances[c.dst]
+                src_kind, dst_kind = self.instances[src].fmi_type(c.src_var), dst.fmi_type(c.dst_var)
+                if src_kind.kind != dst_kind.kind:
+                    raise SystemDefinitionError(f"{c}: a {src_kind.name} cannot be connected to a {dst_kind.name}")
+                groups.setdefault((c.dst, src_kind.get, dst_kind.set), []).append((c.src_var, c.dst_var))
+        return [Exchange(self.instances[src], self.instances[dst], pairs) for (dst, _, _), pairs in groups.items()]
+
+    # -- the FMUs as one ODE ---------------------------------------------------------------
+    def _propagate(self, t):
+        for e in self._flow:
+            self.instances[e.src_name].call_function(e.get_name, e.get, e.get_args, t)
+            if e.dst_buf is not e.buf:
+                problem = e.convert()
+                if problem:
+                    raise FmiCallError(e.dst_name, e.set_name, None, problem, t)
+            self.instances[e.dst_name].call_function(e.set_name, e.set, e.set_args, t)
+
+    def _states(self):
+        x = np.empty(sum(i.nx for i in self._with_states))
+        for inst, part in zip(self._with_states, self._slices):
+            buf = self._buffers[inst.instance_name][0]
+            inst.model_exchange("states", buf, inst.nx)
+            x[part] = np.frombuffer(buf)
+        return x
+
+    def _evaluate(self, t, x):
+        """The FMUs at time t and states x, their connected values moved (once per (t, x))."""
+        if self._at is not None and self._at[0] == t and np.array_equal(self._at[1], x):
+            return
+        for inst in self.instances.values():
+            inst.model_exchange("time", t, time=t)
+        for inst, part in zip(self._with_states, self._slices):
+            buf = self._buffers[inst.instance_name][0]
+            np.frombuffer(buf)[:] = x[part]
+            inst.model_exchange("set states", buf, inst.nx, time=t)
+        self._propagate(t)
+        self._at = (t, np.array(x, copy=True))
+
+    def _rhs(self, t, x):
+        self._evaluate(t, x)
+        dx = np.empty_like(x)
+        for inst, part in zip(self._with_states, self._slices):
+            buf = self._buffers[inst.instance_name][0]
+            inst.model_exchange("derivatives", buf, inst.nx, time=t)
+            dx[part] = np.frombuffer(buf)
+        return dx
+
+    def _indicators(self, t, x):
+        if getattr(self, "_z_at", None) is not None and self._z_at[0] == t and np.array_equal(self._z_at[1], x):
+            return self._z_at[2]
+        self._evaluate(t, x)
+        z = []
+        for inst in self._with_events:
+            buf = self._buffers[inst.instance_name][1]
+            inst.model_exchange("event indicators", buf, inst.nz, time=t)
+            z.extend(buf)
+        self._z_at = (t, np.array(x, copy=True), np.array(z))
+        return self._z_at[2]
+
+    def _sample(self, t):
+        row = [0.0] * len(self.record)
+        for s in self._samplers:
+            self.instances[s.name].call_function(s.get_name, s.get, s.args, t)
+            for j, i in enumerate(s.columns):
+                row[i] = s.buf[j]
+        return row
+
+    def _row(self, t, x):
+        self._evaluate(t, x)
+        return self._sample(t)
+
+    def _goal_margin(self, t, x):
+        """< 0 once the goal is reached: max(position error - its tolerance, heading error - its
+        tolerance) of the stop condition's state (continuous in the state)."""
+        goal = self.stop_condition
+        row = self._row(t, x)
+        pos, head, _ = goal.stop.error([row[i] for i in goal.columns])
+        if goal.stop.heading_tolerance is None:
+            return pos - goal.stop.tolerance
+        return max(pos - goal.stop.position_tolerance, head - goal.stop.heading_tolerance)
+
+    # -- events ---------------------------------------------------------------------------
+    def _discrete_values(self, t):
+        return [inst.get(v.name)[0] for inst, v in self._discrete]
+
+    def _event_iteration(self, t, x):
+        """Event mode at (t, x): update every component's discrete states (and move the values) until
+        none asks for another update; back in continuous-time mode."""
+        self._evaluate(t, x)  # (the FMUs hold the values of the last evaluation, which may be another)
+        before = self._discrete_values(t)
+        for inst in self.instances.values():
+            inst.model_exchange("event mode", time=t)
+        self._update(t)
+        for inst in self.instances.values():
+            inst.model_exchange("continuous-time mode", time=t)
+        for (inst, v), old, new in zip(self._discrete, before, self._discrete_values(t)):
+            if old != new:
+                self.switches.append((t, f"{inst.instance_name}.{v.name}", old, new))
+        self._at = self._z_at = None
+
+    def _update(self, t):
+        for _ in range(100):
+            again = False
+            for inst in self.instances.values():
+                need, terminate, _ = inst.update_discrete_states(time=t)
+                if terminate:
+                    raise FmiCallError(inst.instance_name, "the event update", 0, "the FMU asked to terminate the "
+                                       "simulation (terminateSimulation)", t, "terminateSimulation")
+                again = again or need
+            self._propagate(t)
+            if not again:
+                return
+        raise FmiCallError(self.components[0].name, "the event iteration", 0, "no fixed point after 100 updates", t,
+                           "no fixed point")
+
+    def _past(self, t, x, indicator, above):
+        """(t', x') just past the root of ``indicator(t, x)`` at (t, x), where it is in FMI's other
+        domain than before the event (``above``: it was > 0; the domains are z > 0 and z <= 0): a
+        step of the derivatives, doubled from 1e-14 (1 + |t|) s until it is (the root is located
+        to a few ulp). The FMUs decide their discrete states there, as under an importer that stops
+        where the indicator has changed its domain."""
+        if (indicator(t, x) > 0) != above:
+            return t, x
+        dx = self._rhs(t, x)
+        tau = 1e-14 * (1.0 + abs(t))
+        for _ in range(60):
+            tn, xn = t + tau, x + tau * dx
+            if (indicator(tn, xn) > 0) != above:
+                return tn, xn
+            tau *= 2.0
+        return t, x
+
+    # -- the run --------------------------------------------------------------------------
+    def _initialize(self):
+        t0 = self.start_time
+        for comp in self.components:
+            inst = self.instances[comp.name]
+            for fname, f, args in inst.initialization_calls(t0, self.stop_time):
+                inst.call_function(fname, f, (inst.fmu.component, *args), t0)
+            inst.set_values(comp.start_values, t0)
+        self._propagate(t0)
+        for inst in self.instances.values():
+            inst.call(f"{inst.prefix}ExitInitializationMode", time=t0)
+        self._propagate(t0)
+        self._update(t0)  # (initialization ends in event mode)
+        for inst in self.instances.values():
+            inst.model_exchange("continuous-time mode", time=t0)
+
+    def run(self, writer):
+        """Initialize, integrate to the stop time (or the goal), record into ``writer``; the status."""
+        times = TimeGrid(self.start_time, self.step, self.stop_time)
+        loop_start = None
+        try:
+            self.setup()
+            self._initialize()
+            t, x = times[0], self._states()
+            values = self._row(t, x)
+            writer.row(t, values)
+            self.last_time = t
+            stop = self.stop_condition
+            if stop is not None and (outcome := stop(t, values)):
+                return self._stopped(outcome)
+            goal = getattr(stop, "stop", None) is not None
+            n_z = sum(i.nz for i in self._with_events)
+            events = []
+            for j in range(n_z):
+                def f(s, y, j=j):
+                    return self._indicators(s, y)[j]
+                f.terminal, f.direction = True, 0
+                events.append(f)
+            if goal:
+                def reached(s, y):
+                    return self._goal_margin(s, y)
+                reached.terminal, reached.direction = True, -1
+                events.append(reached)
+            k = 1
+            loop_start = time.perf_counter()
+            while True:
+                if self.stop_requested is not None:
+                    self.status = RunStatus.INTERRUPTED
+                    self.message = f"interrupted ({self.stop_requested}) at t={t:.9g}"
+                    return self.status
+                above = self._indicators(t, x) > 0 if n_z else np.empty(0, dtype=bool)
+                todo = np.asarray([times[i] for i in range(k, len(times))]) if k < len(times) else np.empty(0)
+                while len(todo) and todo[0] < t:  # (a grid point within the step past an event's root)
+                    todo, k = todo[1:], k + 1
+                sol = solve_ivp(self._rhs, (t, times[len(times) - 1]), x, method=self.method, t_eval=todo,
+                                events=events or None, rtol=self.rtol, atol=self.atol)
+                if sol.status == -1:
+                    raise FmiCallError(self.components[0].name, "solve_ivp", 0, sol.message, t, "a failure")
+                for ti, yi in zip(sol.t, sol.y.T):
+                    values = self._row(float(ti), yi)
+                    writer.row(float(ti), values)
+                    self.last_time = float(ti)
+                    k += 1
+                    self.steps_done += 1
+                    if stop is not None and (outcome := stop(float(ti), values)):
+                        return self._stopped(outcome)
+                if sol.status == 0:
+                    self.status = RunStatus.COMPLETED
+                    return self.status
+                index = min((j for j, te in enumerate(sol.t_events) if len(te)), key=lambda j: sol.t_events[j][0])
+                t, x = float(sol.t_events[index][0]), np.asarray(sol.y_events[index][0], dtype=float)
+                self.events += 1
+                if self.events > MAX_EVENTS:
+                    raise FmiCallError(self.components[0].name, "solve_ivp", 0, f"more than {MAX_EVENTS} events "
+                                       "(the run chatters)", t, "a failure")
+                if goal and index == n_z:
+                    t, x = self._past(t, x, self._goal_margin, True)
+                    if self.last_time is None or t > self.last_time:
+                        writer.row(t, self._row(t, x))
+                        self.last_time = t
+                        self.steps_done += 1
+                    return self._stopped(True)
+                t, x = self._past(t, x, lambda s, y: self._indicators(s, y)[index], bool(above[index]))
+                self._event_iteration(t, x)
+        except FmiCallError:
+            self.status = RunStatus.FAILED
+            raise
+        except KeyboardInterrupt:
+            self.status = RunStatus.INTERRUPTED
+            self.message = f"interrupted (KeyboardInterrupt) at t={self.last_time!r}"
+            return self.status
+        finally:
+            if loop_start is not None:
+                self.loop_seconds = time.perf_counter() - loop_start
+            self.free()
+
+    def _stopped(self, outcome):
+        self.status = outcome if isinstance(outcome, str) else RunStatus.GOAL_REACHED
+        if self.status != RunStatus.GOAL_REACHED:
+            self.message = getattr(self.stop_condition, "message", "") or self.message
+        return self.status
+
+    def free(self):
+        """Free every instance (terminating it first where allowed)."""
+        for inst in self.instances.values():
+            inst.free()
