@@ -1,5 +1,5 @@
 """Command line: the parser of ``dipole-fmu build``, ``run``, ``sweep``, ``cross-check``, ``compare``,
-``export-ssp`` and ``native-env`` (what each does is :mod:`.commands`'), and the entry point.
+``export-ssp``, ``linearize``, ``native-env`` and ``list`` (what each does is :mod:`.commands`'), and the entry point.
 
 Every failure the user can cause ends in one line on stderr and a non-zero exit status
 (:mod:`.errors`).
@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from .commands import (DEFAULT_FMU_DIR, build_command, compare_command, cross_check_command, export_ssp_command,
-                       list_command, native_env_command, run_command, sweep_command)
+                       linearize_command, list_command, native_env_command, run_command, sweep_command)
 from .errors import DipoleError, UsageError
 
 class OneLineParser(argparse.ArgumentParser):
@@ -44,6 +44,17 @@ SEED = _number(int, 0, "must be a whole number >= 0")
 RETRIES = _number(int, 0, "must be a whole number >= 0")
 TIMEOUT = _number(float, 1e-9, "must be a number of seconds > 0, or inf for no limit", allow_inf=True)
 EXTEND = _number(float, 1.0, "must be a finite number >= 1")
+
+
+def _state(text):
+    """An argparse type: comma-separated finite numbers."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be comma-separated numbers, got {text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"must be finite numbers, got {text!r}")
+    return values
 
 
 def make_parser():
@@ -185,6 +196,16 @@ def make_parser():
     backend_option(e, "the backend of the FMUs put into the archive, instead of the scenario's")
     fmi_option(e, None)
     e.set_defaults(func=export_ssp_command)
+    lin = sub.add_parser("linearize", help="the closed loop's Jacobian at a state, from the native FMUs' directional "
+                         "derivatives beside the symbolic one (at the goal, where none exists: the convergence rates)")
+    lin.add_argument("scenario", help="a shipped scenario's name or a scenario file")
+    lin.add_argument("--at", type=_state, required=True, metavar="Q1,Q2,Q3",
+                     help="the plant's state, comma-separated (x,y,theta or x1,x2,x3)")
+    lin.add_argument("--loop", metavar="CONTROLLER", help="the loop's controller component, if the scenario has several")
+    lin.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
+                     help=f"where built-in FMUs are built and cached (default {DEFAULT_FMU_DIR})")
+    fmi_option(lin, 2)
+    lin.set_defaults(func=linearize_command)
     n = sub.add_parser("native-env", help="print the environment a non-Python FMI host needs for our FMUs")
     n.set_defaults(func=native_env_command)
     ls = sub.add_parser("list", help="list the shipped scenarios and the built-in models")

@@ -331,3 +331,39 @@ def native_env_command(args):
     for key in ("LD_PRELOAD", "PYTHONHOME"):
         print(f"export {key}={env[key]}")
     return 0
+def linearize_command(args):
+    import dataclasses
+    import tempfile
+
+    from .analysis.linearization import NotDifferentiable, convergence_rates, linearize
+    from .packaging.backends import BuiltinFmus
+    from .runner import run_scenario
+    from .scenario import find_scenario, load_scenario
+
+    path = find_scenario(args.scenario)
+    scenario = load_scenario(path, BuiltinFmus(args.fmu_dir, report=say), backend="native", fmi=args.fmi).resolved()
+    try:
+        result = linearize(scenario, args.at, args.loop)
+    except NotDifferentiable as exc:
+        print(f"no Jacobian at {tuple(args.at)}: {exc}. The laws are not differentiable at the goal, as Brockett's "
+              "condition demands of any feedback that stabilizes a nonholonomic system (the paper's reference [1]).")
+        # the run to the stop time (its goal test off: the decay is fitted down to 1e-7)
+        run = dataclasses.replace(scenario, master="continuous", stop=None)
+        with tempfile.TemporaryDirectory(prefix="dipole_fmu_linearize_") as tmp:
+            ran = run_scenario(run, tmp)
+        print(f"instead, the decay measured along {path.stem} from its start (continuous master, to "
+              f"t = {ran.summary['end_time']:.6g} s):")
+        for rate in convergence_rates(ran.t, ran.data, exc.loop):
+            print(f"  {rate.name} ~ exp(-{rate.rate:.4g} t)  (fitted where it is in [1e-7, 1e-2]: "
+                  f"t = {rate.start:.4g} .. {rate.end:.4g} s)")
+        return 0
+    names = [c.split(".", 1)[1] for c in result.states]
+    print(f"closed loop {', '.join(result.states)} at {result.state}, branch {result.branch} ({result.branch_name}):")
+    width = max(len(n) for n in names)
+    print(" " * (width + 9) + "".join(f"{'d/d' + n:>16}" for n in names))
+    for name, row in zip(names, result.fmu):
+        print(f"  d{name}/dt".ljust(width + 9) + "".join(f"{v:16.9g}" for v in row))
+    print(f"eigenvalues: {', '.join(f'{v:.6g}' for v in result.eigenvalues)}")
+    print(f"from the FMUs' directional derivatives; the library's symbolic Jacobian differs by "
+          f"{result.difference:.3g} (relative, Frobenius)")
+    return 0

@@ -72,14 +72,14 @@ def brockett_rhs(t, x, u, params=None):
     return list(generated_formulas.brockett_rhs(x[0], x[1], x[2], u[0], u[1]))
 
 
-def unicycle_jacobian(x, u):
+def unicycle_jacobian(x, u, params=None):
     """The exact partial derivatives of (9): ``d f / d (x, y, theta, u1, u2)`` at state ``x`` and
     input ``u``, three rows of five (generated: :mod:`dipole_fmu.packaging.codegen`)."""
     j = generated_formulas.unicycle_jacobian(*x, *u)
     return [list(j[i:i + 5]) for i in (0, 5, 10)]
 
 
-def brockett_jacobian(x, u):
+def brockett_jacobian(x, u, params=None):
     """The exact partial derivatives of (14): ``d f / d (x1, x2, x3, u1, u2)``, three rows of five."""
     j = generated_formulas.brockett_jacobian(*x, *u)
     return [list(j[i:i + 5]) for i in (0, 5, 10)]

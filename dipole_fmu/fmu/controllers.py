@@ -37,6 +37,8 @@ class ControllerModel(FmuModel):
     law_module = None
     #: ``law(*state, gains, branch, **memory)``: a :attr:`command_type` (its Real outputs, then the branch)
     law = None
+    #: ``law_jacobian(*state, gains, branch)``: d (u1, u2) / d state on a branch (held)
+    law_jacobian = None
     command_type = None
     gains_class = None
     gain_names = ()
@@ -181,6 +183,7 @@ class UnicycleControllerModel(ControllerModel):
     flow_lines = True
     law_module = unicycle
     law = unicycle.unicycle_law
+    law_jacobian = unicycle.law_jacobian
     command_type = unicycle.UnicycleCommand
     remembers = "d"  # previous_d: detects D changing sign between two samples
     gains_class = unicycle.UnicycleGains
@@ -234,6 +237,7 @@ class BrockettControllerModel(ControllerModel):
     switching_events = brockett.switching_events
     law_module = brockett
     law = brockett.brockett_law
+    law_jacobian = brockett.law_jacobian
     command_type = brockett.BrockettCommand
     gains_class = brockett.BrockettGains
     gain_names = brockett.BROCKETT_GAIN_NAMES
@@ -273,6 +277,7 @@ class PolarUnicycleControllerModel(ControllerModel):
     goal_parameters = GOAL_POSE
     law_module = polar
     law = polar.polar_law
+    law_jacobian = polar.law_jacobian
     command_type = polar.PolarCommand
     gains_class = polar.PolarGains
     gain_names = polar.POLAR_GAIN_NAMES
