@@ -226,13 +226,17 @@ def test_compliance_checker_and_fmusim_run_the_native_fmu_with_an_empty_environm
     r = _compliance_check(fmi_tool, native_fmu(name), input_files[name], tmp_path)
     log = (tmp_path / "check.log").read_text()
     assert r.returncode == 0 and "\t0 Warning(s)" in log and "\t0 Error(s)" in log, log[-800:]
-    assert (tmp_path / "check.csv").read_text().count("\n") == 52  # header and 51 points
-    r = subprocess.run([str(fmi_tool("fmusim")), "--interface-type", "cs", "--stop-time", "0.5",
-                        "--output-interval", "0.01", "--input-file", str(input_files[name]),
-                        "--output-file", str(tmp_path / "fmusim.csv"), str(native_fmu(name))],
-                       capture_output=True, text=True, env={}, timeout=120)
-    assert r.returncode == 0 and "arning" not in r.stdout + r.stderr, r.stdout + r.stderr
-    assert (tmp_path / "fmusim.csv").read_text().count("\n") == 52
+    # both interfaces simulated, each writing its rows (the co-simulation one at every 0.01 s)
+    assert log.count("Simulation finished successfully at time 0.5") == 2, log[-800:]
+    times = [float(line.split(",")[0]) for line in (tmp_path / "check.csv").read_text().splitlines()[1:]]
+    assert all(min(abs(t - 0.01 * k) for t in times) < 1e-9 for k in range(51)) and len(times) > 51
+    for interface in ("me", "cs"):
+        r = subprocess.run([str(fmi_tool("fmusim")), "--interface-type", interface, "--stop-time", "0.5",
+                            "--output-interval", "0.01", "--input-file", str(input_files[name]),
+                            "--output-file", str(tmp_path / "fmusim.csv"), str(native_fmu(name))],
+                           capture_output=True, text=True, env={}, timeout=120)
+        assert r.returncode == 0 and "arning" not in r.stdout + r.stderr, r.stdout + r.stderr
+        assert (tmp_path / "fmusim.csv").read_text().count("\n") >= 52  # (Model Exchange: its events' rows too)
 
 
 def test_fifty_compliance_checker_runs_in_a_row_all_exit_0(native_fmu, fmi_tool, input_files, tmp_path):

@@ -546,7 +546,7 @@ def test_the_declared_descriptions_equal_the_built_ones(fmi3_dir):
         for fmi in (2, 3):
             for backend in BACKENDS:
                 built = read_model_description(str(fmu_path(fmi3_dir, name, backend, fmi)))
-                assert _interface(declared_description(name, fmi)) == _interface(built), (name, backend, fmi)
+                assert _interface(declared_description(name, fmi, backend)) == _interface(built), (name, backend, fmi)
                 compared += 1
     assert compared == 4 * len(FMUS_BY_NAME)
 

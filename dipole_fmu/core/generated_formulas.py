@@ -237,7 +237,7 @@ def polar_saturated_jacobian(x, y, theta, k, h, u_max, sigma, turns):
     t_9 = ((1 - 1/6*t_5) if t_6 else (t_7*t_8))
     t_10 = h*t_3 + t_4
     t_11 = c_div(sigma*t_10*t_9*u_max, c_pow(t_0, 1.5))
-    t_12 = (1.0/math.sqrt(t_0))
+    t_12 = c_div(1.0, math.sqrt(t_0))
     t_13 = (1/3)*t_4
     t_14 = t_8*c_cos(t_4)
     t_15 = c_div(1, t_5)

@@ -140,18 +140,20 @@ def is_stale(model_name, fmu_path, backend=DEFAULT_BACKEND, fmi=2):
 
 
 @functools.cache
-def declared_description(model_name, fmi=2):
+def declared_description(model_name, fmi=2, backend=DEFAULT_BACKEND):
     """The modelDescription of built-in model ``model_name`` and FMI version ``fmi`` (an fmpy
     ``ModelDescription``) made from its declaration as the builds make it, without building: the
     variables, value references, types, units, starts, default experiment and ModelStructure of
-    every backend's FMU (what the scenario loader checks a scenario against; tested equal to the
-    built ones). Its GUID (instantiation token) is ``"declared"``: a built FMU's is its sources' digest."""
+    ``backend``'s FMU (what the scenario loader checks a scenario against; tested equal to the built
+    ones): the native one's with its Model Exchange interface and locals, the pythonfmu one's without.
+    Its GUID (instantiation token) is ``"declared"``: a built FMU's is its sources' digest."""
     from fmpy import read_model_description
 
     from .model_description import complete_model_description
     from .native import description_header
     from ..fmu.models import MODELS
-    xml = complete_model_description(description_header(model_name, "declared", [], check_fmi_version(fmi)),
+    header = description_header(model_name, "declared", [], check_fmi_version(fmi), backend == "native")
+    xml = complete_model_description(header,
                                      MODELS[model_name], FMUS_BY_NAME[model_name].default_experiment)
     archive = io.BytesIO()
     with zipfile.ZipFile(archive, "w") as z:
@@ -185,7 +187,7 @@ class BuiltinFmus:
     @staticmethod
     def description(name, backend=DEFAULT_BACKEND, fmi=2):
         """The modelDescription of that FMU, from the declaration (:func:`declared_description`)."""
-        return declared_description(name, fmi)
+        return declared_description(name, fmi, backend)
 
     def path(self, name, backend=DEFAULT_BACKEND, fmi=2):
         """The FMU file of built-in model ``name``, ``backend`` and FMI version ``fmi``, built here

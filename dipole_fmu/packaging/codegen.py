@@ -266,7 +266,7 @@ class _Printing:
             base = self.parenthesize(expr.base, 100)  # above every operator: a product of atoms
             return f"({base}*{base})"
         if expr.exp == -sp.S.Half:  # one over the square root in both (sympy's C would call pow)
-            return f"(1.0/{self._print(sp.sqrt(expr.base))})"
+            return self.RECIPROCAL.format(self._print(sp.sqrt(expr.base)))
         if expr.exp.is_number and expr.exp not in (-1, sp.S.Half):  # libm's pow, the exponent a double
             return f"{self.POW}({self._print(expr.base)}, {float(expr.exp)!r})"
         return super()._print_Pow(expr, *args, **kwargs)
@@ -279,6 +279,7 @@ class _Python(_Printing, PythonCodePrinter):
     infinities included, gives the same doubles in both."""
 
     POW = "c_pow"
+    RECIPROCAL = "c_div(1.0, {})"
 
     def _print_sin(self, expr):
         return f"c_sin({self._print(expr.args[0])})"
@@ -335,6 +336,7 @@ class _C(_Printing, C99CodePrinter):
     """C99 with libm."""
 
     POW = "pow"
+    RECIPROCAL = "(1.0/{})"
 
 
 def _statements(formula):

@@ -230,22 +230,26 @@ def stage_sources(model_name, sources: Path, model_guid, fmi=2):
     return c_files
 
 
-def description_header(model_name, model_guid, c_files, fmi=2):
+def description_header(model_name, model_guid, c_files, fmi=2, model_exchange=True):
     """The modelDescription's header: what pythonfmu (pythonfmu3) writes for its FMUs, for the native
     binary, which implements Model Exchange beside co-simulation (FMI 2.0: with its SourceFiles; FMI
-    3.0: an instantiation token, the sources are listed in sources/buildDescription.xml)."""
+    3.0: an instantiation token, the sources are listed in sources/buildDescription.xml); without
+    ``model_exchange``, the co-simulation one alone (a pythonfmu FMU's, as declared)."""
     version = {"fmiVersion": f"{fmi}.0", "modelName": model_name, "generationTool": GENERATION_TOOL,
                "variableNamingConvention": "structured"}
     cosim = {"modelIdentifier": model_name, "needsExecutionTool": "false"}
     if fmi == 3:
         root = ET.Element("fmiModelDescription", {**version, "instantiationToken": model_guid})
-        ET.SubElement(root, "ModelExchange", cosim)
+        if model_exchange:
+            ET.SubElement(root, "ModelExchange", cosim)
         ET.SubElement(root, "CoSimulation", cosim)
     else:
         root = ET.Element("fmiModelDescription", {**version, "guid": model_guid, "numberOfEventIndicators": "0"})
-        for element in (ET.SubElement(root, "ModelExchange", {**cosim, "canNotUseMemoryManagementFunctions": "true"}),
-                        ET.SubElement(root, "CoSimulation", {**cosim, "canInterpolateInputs": "false",
-                                                             "canNotUseMemoryManagementFunctions": "true"})):
+        elements = [ET.SubElement(root, "ModelExchange", {**cosim, "canNotUseMemoryManagementFunctions": "true"})
+                    ] if model_exchange else []
+        elements.append(ET.SubElement(root, "CoSimulation", {**cosim, "canInterpolateInputs": "false",
+                                                             "canNotUseMemoryManagementFunctions": "true"}))
+        for element in elements:
             if c_files:  # (none: a description made from the declaration alone, no FMU's)
                 files = ET.SubElement(element, "SourceFiles")
                 for name in c_files:

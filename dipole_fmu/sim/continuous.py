@@ -22,11 +22,11 @@ The pythonfmu FMUs are co-simulation only: a system with one is refused naming i
 """
 from __future__ import annotations
 
+import ctypes
 import time
-from ctypes import c_double
+from ctypes import POINTER, c_double, c_size_t, c_uint
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ..errors import FmiCallError, SystemDefinitionError
 from .exchange import Exchange, Sampler
@@ -37,6 +37,36 @@ from .time_grid import TimeGrid, time_grid_problems
 
 #: events a run may have before it is refused as chattering (a Zeno run)
 MAX_EVENTS = 100_000
+
+
+def _direct(inst, name, *argtypes):
+    """The FMU's C function ``name`` called directly, not through fmpy's logging wrapper (the
+    right-hand side makes millions of calls): ``f(instance, *arguments)``, its status returned."""
+    address = ctypes.cast(getattr(inst.library, name), ctypes.c_void_p).value
+    return ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, *argtypes)(address)
+
+
+class _Calls:
+    """One instance's calls of the continuous-time mode, direct; any status but OK raises through the
+    instance's one error path."""
+
+    def __init__(self, inst):
+        me = inst.model_exchange_calls
+        self.inst, self.component = inst, inst.fmu.component
+        self.set_time = _direct(inst, me["time"], c_double)
+        self.set_states = _direct(inst, me["set states"], POINTER(c_double), c_size_t)
+        self.derivatives = _direct(inst, me["derivatives"], POINTER(c_double), c_size_t)
+        self.indicators = _direct(inst, me["event indicators"], POINTER(c_double), c_size_t)
+
+    def check(self, name, status, t):
+        if status:
+            raise self.inst.error(self.inst.model_exchange_calls.get(name, name), status, t)
+
+
+def _value_call(inst, name, kind):
+    """A get or set of one type, direct (FMI 3.0's takes the count of values once more)."""
+    extra = (c_size_t,) if inst.fmi_version == 3 else ()
+    return _direct(inst, name, POINTER(c_uint), c_size_t, POINTER(kind.ctype), *extra)
 
 
 class ContinuousMaster:
@@ -81,6 +111,10 @@ class ContinuousMaster:
             order = stepping_order([c.name for c in self.components], self.connections,
                                    {n: i.model_description for n, i in self.instances.items()})
             self._flow = [e for name in order for e in self._exchanges_from(name)]
+            #: each exchange with its direct get and set
+            self._direct_flow = [(e, _value_call(e.src, e.get_name, e.src_kind), _value_call(e.dst, e.set_name, e.dst_kind))
+                                 for e in self._flow]
+            self._calls = {name: _Calls(inst) for name, inst in self.instances.items()}
             self._samplers = []
             by_call = {}
             for i, (comp, var) in enumerate(self.record):
@@ -115,13 +149,17 @@ class ContinuousMaster:
 
     # -- the FMUs as one ODE ---------------------------------------------------------------
     def _propagate(self, t):
-        for e in self._flow:
-            self.instances[e.src_name].call_function(e.get_name, e.get, e.get_args, t)
+        for e, get, put in self._direct_flow:
+            status = get(*e.get_args)
+            if status:
+                raise e.src.error(e.get_name, status, t)
             if e.dst_buf is not e.buf:
                 problem = e.convert()
                 if problem:
                     raise FmiCallError(e.dst_name, e.set_name, None, problem, t)
-            self.instances[e.dst_name].call_function(e.set_name, e.set, e.set_args, t)
+            status = put(*e.set_args)
+            if status:
+                raise e.dst.error(e.set_name, status, t)
 
     def _states(self):
         x = np.empty(sum(i.nx for i in self._with_states))
@@ -135,12 +173,12 @@ class ContinuousMaster:
         """The FMUs at time t and states x, their connected values moved (once per (t, x))."""
         if self._at is not None and self._at[0] == t and np.array_equal(self._at[1], x):
             return
-        for inst in self.instances.values():
-            inst.model_exchange("time", t, time=t)
+        for calls in self._calls.values():
+            calls.check("time", calls.set_time(calls.component, t), t)
         for inst, part in zip(self._with_states, self._slices):
-            buf = self._buffers[inst.instance_name][0]
+            buf, calls = self._buffers[inst.instance_name][0], self._calls[inst.instance_name]
             np.frombuffer(buf)[:] = x[part]
-            inst.model_exchange("set states", buf, inst.nx, time=t)
+            calls.check("set states", calls.set_states(calls.component, buf, inst.nx), t)
         self._propagate(t)
         self._at = (t, np.array(x, copy=True))
 
@@ -148,8 +186,8 @@ class ContinuousMaster:
         self._evaluate(t, x)
         dx = np.empty_like(x)
         for inst, part in zip(self._with_states, self._slices):
-            buf = self._buffers[inst.instance_name][0]
-            inst.model_exchange("derivatives", buf, inst.nx, time=t)
+            buf, calls = self._buffers[inst.instance_name][0], self._calls[inst.instance_name]
+            calls.check("derivatives", calls.derivatives(calls.component, buf, inst.nx), t)
             dx[part] = np.frombuffer(buf)
         return dx
 
@@ -159,8 +197,8 @@ class ContinuousMaster:
         self._evaluate(t, x)
         z = []
         for inst in self._with_events:
-            buf = self._buffers[inst.instance_name][1]
-            inst.model_exchange("event indicators", buf, inst.nz, time=t)
+            buf, calls = self._buffers[inst.instance_name][1], self._calls[inst.instance_name]
+            calls.check("event indicators", calls.indicators(calls.component, buf, inst.nz), t)
             z.extend(buf)
         self._z_at = (t, np.array(x, copy=True), np.array(z))
         return self._z_at[2]
@@ -256,6 +294,8 @@ class ContinuousMaster:
 
     def run(self, writer):
         """Initialize, integrate to the stop time (or the goal), record into ``writer``; the status."""
+        from scipy.integrate import solve_ivp  # (here: the fixed-step masters' runs and workers do not import it)
+
         times = TimeGrid(self.start_time, self.step, self.stop_time)
         loop_start = None
         try:
