@@ -143,6 +143,11 @@ def test_a_switch_whose_indicator_an_importer_stops_at_exactly_zero_comes_at_the
     assert 2.5 <= switched <= 2.6  # (fmpy's largest CVode step: a fiftieth of the run)
 
 
+def load_stop(name):
+    import tomllib
+    return tomllib.loads((SCENARIO_DIR / f"{name}.toml").read_text())["simulation"]["stop_time"]
+
+
 def _reference(loop, t):
     switches = []
     states = closed_loop_solution(loop.controller_model, loop.plant_model, loop.x0, loop.gains, t,
@@ -157,8 +162,9 @@ NEAR_GOAL = 1e-8
 
 @pytest.mark.parametrize("scenario_name", SHIPPED)
 def test_the_continuous_master_is_the_continuous_reference(fmi3_dir, scenario_name, tmp_path):
+    # (to 26 s at most: every shipped run has reached its goal radius by then, and stands still after)
     result = run_cosim(SCENARIO_DIR / f"{scenario_name}.toml", fmi3_dir, tmp_path, backend="native", fmi=2,
-                       master="continuous")
+                       master="continuous", stop_time=min(26.0, load_stop(scenario_name)))
     assert result.summary["master"] == "continuous" and result.summary["loop"] == "continuous"
     for loop in find_loops(result.scenario):
         states, switches = _reference(loop, result.time)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import tempfile
 import uuid
@@ -309,11 +310,13 @@ def build_native_fmu(model_name, out_dir, platforms=None, report=None, fmi=2):
     with tempfile.TemporaryDirectory(prefix="dipole_fmu_build_native_") as tmp:
         sources = Path(tmp) / "sources"
         c_files = stage_sources(model_name, sources, model_guid, fmi)
-        binaries = {}
-        for name in chosen:
-            platform = known[name]
-            binaries[name] = platform.compile(sources, c_files, Path(tmp) / f"{name}{platform.suffix}",
-                                              f"{model_name}{platform.suffix}")
+        # the platforms' compilers run side by side (each is a process of its own)
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(max_workers=max(1, min(len(chosen), os.cpu_count() or 1))) as pool:
+            compiled = {name: pool.submit(known[name].compile, sources, c_files,
+                                          Path(tmp) / f"{name}{known[name].suffix}", f"{model_name}{known[name].suffix}")
+                        for name in chosen}
+            binaries = {name: future.result() for name, future in compiled.items()}
         together = [n for n in chosen if not known[n].separate]
         groups = ([(together, out_dir)] if together else []) + [
             ([n], out_dir / n) for n in chosen if known[n].separate]

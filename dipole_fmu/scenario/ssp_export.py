@@ -33,8 +33,14 @@ def _run_annotations(annotations, scenario):
     """Append OMSimulator's annotation (first) and ours to a system's ``ssd:Annotations``."""
     oms = ET.SubElement(ET.SubElement(annotations, qualified("ssc:Annotation"), {"type": OMS_ANNOTATION_TYPE}),
                         qualified("oms:Annotations"))
-    ET.SubElement(ET.SubElement(oms, qualified("oms:SimulationInformation")), qualified("oms:FixedStepMaster"),
-                  {"description": "oms-ma", "stepSize": _number(float(scenario.step)), "relativeTolerance": "0.0001"})
+    information = ET.SubElement(oms, qualified("oms:SimulationInformation"))
+    if scenario.master == "continuous":  # a strongly coupled system: the FMUs' Model Exchange under CVODE
+        ET.SubElement(information, qualified("oms:VariableStepSolver"),
+                      {"description": "cvode", "relativeTolerance": "1e-10", "minimumStepSize": "1e-12",
+                       "maximumStepSize": _number(float(scenario.step)), "initialStepSize": "1e-6"})
+    else:
+        ET.SubElement(information, qualified("oms:FixedStepMaster"),
+                      {"description": "oms-ma", "stepSize": _number(float(scenario.step)), "relativeTolerance": "0.0001"})
     attrib = {"master": scenario.master, "step": _number(float(scenario.step)), "description": scenario.description}
     if scenario.record_every > 1:
         attrib["outputInterval"] = _number(float(scenario.record_every * scenario.step))

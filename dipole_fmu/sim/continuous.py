@@ -123,6 +123,9 @@ class ContinuousMaster:
                 by_call.setdefault((comp, kind.get), (kind, []))[1].append((i, inst.vr(var)))
             for (comp, _), (kind, items) in by_call.items():
                 self._samplers.append(Sampler(self.instances[comp], items, kind))
+            #: each sampler with its direct get
+            self._direct_samplers = [(s, _value_call(self.instances[s.name], s.get_name, s.fmi_type))
+                                     for s in self._samplers]
             self._with_states = [i for i in self.instances.values() if i.nx]
             self._with_events = [i for i in self.instances.values() if i.nz]
             offsets = np.cumsum([0] + [i.nx for i in self._with_states])
@@ -205,8 +208,10 @@ class ContinuousMaster:
 
     def _sample(self, t):
         row = [0.0] * len(self.record)
-        for s in self._samplers:
-            self.instances[s.name].call_function(s.get_name, s.get, s.args, t)
+        for s, get in self._direct_samplers:
+            status = get(*s.args)
+            if status:
+                raise self.instances[s.name].error(s.get_name, status, t)
             for j, i in enumerate(s.columns):
                 row[i] = s.buf[j]
         return row
