@@ -175,6 +175,31 @@ def test_omsimulator_runs_our_ssp_like_our_gauss_seidel_master(scenario, fmi_too
     assert np.max(np.abs(theirs - mine)) < 1e-12  # states and controller outputs, every point
 
 
+@pytest.mark.parametrize("name", ["fig3_unicycle", "unicycle_goal_pose"])
+def test_omsimulator_runs_our_model_exchange_ssp_in_its_continuous_system(name, fmu_dir, fmi_tool, tmp_path):
+    # master = "continuous": the SSP asks for OMSimulator's strongly coupled system (CVODE over the
+    # native FMUs' Model Exchange). Its right-hand side and root function (SystemSC.cpp:45-119,
+    # acb56d9d) set the states and read derivatives and event indicators without moving the connected
+    # values: the controller's inputs and outputs are held over each of its steps, so the loop is
+    # first order in its largest step (measured: 2.5e-4, 4.1e-5, 6.2e-6 at 1e-3, 1e-4, 1e-5 over
+    # 0.5 s); at 1e-5 it is the continuous reference to 1e-5
+    import dataclasses
+    from dipole_fmu.analysis.loops import find_loops
+    from dipole_fmu.analysis.reference import closed_loop_solution
+    from dipole_fmu.interop.omsimulator import run_omsimulator
+    errors = []
+    for step in (1e-3, 1e-5):
+        sc = dataclasses.replace(load_scenario(find_scenario(name), fmu_dir, backend="native"), master="continuous",
+                                 step=step)
+        ssp = export_ssp(sc, tmp_path / f"{step}" / "system.ssp")
+        # exit 0 and no warning (run_omsimulator raises otherwise)
+        t, columns, _ = run_omsimulator(fmi_tool("OMSimulator"), ssp, sc.name, 0.5, tmp_path / f"oms{step}", {})
+        loop = find_loops(sc)[0]
+        reference = closed_loop_solution(loop.controller_model, loop.plant_model, loop.x0, loop.gains, t)[0]
+        errors.append(np.max(np.abs(np.column_stack([columns[c] for c in loop.states]) - reference)))
+    assert errors[1] <= 1e-5 and errors[0] > 10 * errors[1], errors
+
+
 def test_libcosim_runs_our_ssp_like_our_jacobi_master(scenario, tmp_path):
     import dataclasses
     try:
