@@ -250,3 +250,30 @@ def test_fmusim_runs_every_native_fmu_in_both_interfaces(fmi3_dir, fmi_tool, fmi
                                 str(fmu_path(fmi3_dir, name, "native", fmi))], capture_output=True, text=True, env={},
                                timeout=60)
             assert r.returncode == 0 and "rror" not in r.stdout + r.stderr, (name, interface, r.stdout, r.stderr)
+
+
+def test_the_continuous_masters_jacobian_is_the_symbolic_one_and_an_implicit_method_uses_it(fmi3_dir):
+    from scipy.linalg import block_diag
+    from dipole_fmu.analysis.linearization import symbolic_linearization
+    from dipole_fmu.scenario.loader import load_scenario
+    from dipole_fmu.sim.continuous import ContinuousMaster
+    from dipole_fmu.sim.results import ResultWriter
+    for name in ("fig3_unicycle", "two_robots", "unicycle_wheel_limits", "brockett_x1_zero"):
+        sc = load_scenario(SCENARIO_DIR / f"{name}.toml", fmi3_dir, backend="native").resolved()
+        master = ContinuousMaster(sc.components, sc.connections, sc.step, sc.stop_time, sc.start_time, sc.record)
+        try:
+            master.setup()
+            master._initialize()
+            x = master._states()
+            loops = find_loops(sc)  # (the plants' states in the order of the loops here)
+            symbolic = block_diag(*[symbolic_linearization(lp, tuple(x[3 * i:3 * i + 3]))[0] for i, lp in enumerate(loops)])
+            assert np.allclose(master.jacobian(0.0, x), symbolic, rtol=1e-12, atol=1e-12), name
+        finally:
+            master.free()
+    sc = load_scenario(SCENARIO_DIR / "fig3_unicycle.toml", fmi3_dir, backend="native").resolved()
+    rows = {}
+    for method in ("DOP853", "Radau"):  # Radau is handed the FMUs' Jacobian
+        writer = ResultWriter(None, [f"{c}.{v}" for c, v in sc.record])
+        ContinuousMaster(sc.components, sc.connections, 1e-2, 3.0, record=sc.record, method=method).run(writer)
+        rows[method] = np.array(writer.rows)
+    assert np.max(np.abs(rows["Radau"] - rows["DOP853"])[:, :3]) < 1e-6

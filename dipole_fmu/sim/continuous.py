@@ -71,13 +71,19 @@ def _value_call(inst, name, kind):
 
 class ContinuousMaster:
     """Integrate a system of Model Exchange FMUs (the constructor of the fixed-step masters;
-    ``step`` is the output interval, ``compiled`` is ignored)."""
+    ``step`` is the output interval, ``compiled`` is ignored).
+
+    ``method``: solve_ivp's method, DOP853 by default (the reference's: the loops are not stiff); an
+    implicit one (``"Radau"``, ``"BDF"``, ``"LSODA"``) is given the system's Jacobian from the FMUs'
+    directional derivatives (:meth:`jacobian`)."""
 
     algorithm = "continuous"
     method, rtol, atol = "DOP853", 1e-10, 1e-12
+    #: solve_ivp's methods that take a Jacobian
+    IMPLICIT = ("Radau", "BDF", "LSODA")
 
     def __init__(self, components, connections, step, stop_time, start_time=0.0, record=(),
-                 stop_condition=None, progress=None, compiled=None):
+                 stop_condition=None, progress=None, compiled=None, method=None):
         problems = time_grid_problems(step, start_time, stop_time)
         if problems:
             raise SystemDefinitionError("; ".join(problems))
@@ -97,6 +103,8 @@ class ContinuousMaster:
         self.events = 0
         self._set_up = False
         self._at = None
+        if method is not None:
+            self.method = method
 
     # -- preparation ---------------------------------------------------------------------
     def setup(self):
@@ -126,10 +134,14 @@ class ContinuousMaster:
             #: each sampler with its direct get
             self._direct_samplers = [(s, _value_call(self.instances[s.name], s.get_name, s.fmi_type))
                                      for s in self._samplers]
+            self._order = order
             self._with_states = [i for i in self.instances.values() if i.nx]
             self._with_events = [i for i in self.instances.values() if i.nz]
             offsets = np.cumsum([0] + [i.nx for i in self._with_states])
             self._slices = [slice(a, b) for a, b in zip(offsets[:-1], offsets[1:])]
+            #: the position of each state derivative in the system's state vector
+            self._state_index = {(inst.instance_name, der): part.start + k for inst, part in zip(self._with_states, self._slices)
+                                 for k, der in enumerate(inst.derivative_names)}
             self._buffers = {i.instance_name: ((c_double * max(i.nx, 1))(), (c_double * max(i.nz, 1))())
                              for i in self.instances.values()}
             self._discrete = [(inst, v) for inst in self.instances.values() for v in inst.model_description.modelVariables
@@ -192,6 +204,40 @@ class ContinuousMaster:
             buf, calls = self._buffers[inst.instance_name][0], self._calls[inst.instance_name]
             calls.check("derivatives", calls.derivatives(calls.component, buf, inst.nx), t)
             dx[part] = np.frombuffer(buf)
+        return dx
+
+    def jacobian(self, t, x):
+        """d (state derivatives) / d (states) of the whole system at (t, x), from the FMUs'
+        directional derivatives, through the connections in dependency order: each connected output's
+        derivative by the states is its FMU's derivative by its inputs (and states) times theirs."""
+        self._evaluate(t, x)
+        n = len(x)
+        by_state = {}  # (component, variable) -> its row d value / d x
+        for inst, part in zip(self._with_states, self._slices):
+            for k, name in enumerate(inst.state_names):
+                row = np.zeros(n)
+                row[part.start + k] = 1.0
+                by_state[(inst.instance_name, name)] = row
+        rows = dict(by_state)
+
+        def knowns_of(name):
+            inputs = [(c.dst_var, rows[(c.src, c.src_var)]) for c in self.connections
+                      if c.dst == name and (c.src, c.src_var) in rows]
+            states = self.instances[name].state_names
+            return [v for v, _ in inputs] + list(states), [r for _, r in inputs] + [by_state[(name, s)] for s in states]
+        for name in self._order:  # the connected outputs, in dependency order
+            inst = self.instances[name]
+            outputs = sorted({c.src_var for c in self.connections if c.src == name} - set(inst.state_names))
+            knowns, known_rows = knowns_of(name)
+            if outputs and knowns:
+                chained = inst.directional_derivatives(outputs, knowns, t) @ np.array(known_rows)
+                rows.update({(name, out): chained[i] for i, out in enumerate(outputs)})
+        dx = np.zeros((n, n))
+        for inst in self._with_states:  # then each state derivative, every input known
+            knowns, known_rows = knowns_of(inst.instance_name)
+            chained = inst.directional_derivatives(inst.derivative_names, knowns, t) @ np.array(known_rows)
+            for k, der in enumerate(inst.derivative_names):
+                dx[self._state_index[(inst.instance_name, der)]] = chained[k]
         return dx
 
     def _indicators(self, t, x):
@@ -337,8 +383,9 @@ class ContinuousMaster:
                 todo = np.asarray([times[i] for i in range(k, len(times))]) if k < len(times) else np.empty(0)
                 while len(todo) and todo[0] < t:  # (a grid point within the step past an event's root)
                     todo, k = todo[1:], k + 1
+                jac = {"jac": self.jacobian} if self.method in self.IMPLICIT else {}
                 sol = solve_ivp(self._rhs, (t, times[len(times) - 1]), x, method=self.method, t_eval=todo,
-                                events=events or None, rtol=self.rtol, atol=self.atol)
+                                events=events or None, rtol=self.rtol, atol=self.atol, **jac)
                 if sol.status == -1:
                     raise FmiCallError(self.components[0].name, "solve_ivp", 0, sol.message, t, "a failure")
                 for ti, yi in zip(sol.t, sol.y.T):

@@ -18,6 +18,7 @@ from __future__ import annotations
 from ctypes import byref, c_bool, c_double, c_uint
 from pathlib import Path
 
+import numpy as np
 from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2EventInfo)
@@ -187,6 +188,33 @@ class FmuInstance:
         """The event update (fmi2NewDiscreteStates, fmi3UpdateDiscreteStates): ``(another update
         needed, terminate the simulation, the continuous states changed)``."""
         raise NotImplementedError
+
+    @property
+    def state_names(self):
+        """Model Exchange: the names of the continuous states (the variables the derivatives name)."""
+        return [d.variable.derivative.name for d in self.model_description.derivatives]
+
+    @property
+    def derivative_names(self):
+        """Model Exchange: the names of the state derivatives, in the order of the states."""
+        return [d.variable.name for d in self.model_description.derivatives]
+
+    def directional_derivatives(self, unknowns, knowns, time=None):
+        """d unknowns / d knowns (variables by name) by the directional derivatives, one call per known."""
+        nu, nk = len(unknowns), len(knowns)
+        u_vr = (c_uint * nu)(*[self.vr(n) for n in unknowns])
+        k_vr = (c_uint * nk)(*[self.vr(n) for n in knowns])
+        out, columns = (c_double * nu)(), []
+        for j in range(nk):
+            seed = (c_double * nk)(*[float(i == j) for i in range(nk)])
+            self.call(f"{self.prefix}GetDirectionalDerivative", *self.derivative_args(u_vr, nu, k_vr, nk, seed, out),
+                      time=time)
+            columns.append(list(out))
+        return np.array(columns).T
+
+    def derivative_args(self, u_vr, nu, k_vr, nk, seed, out):
+        """The arguments of a directional derivative after the instance."""
+        return (u_vr, nu, k_vr, nk, seed, out)
 
     # -- the FMU state (fmpy's names differ: FMUstate, FMUState) -----------------------------
     #: fmpy's names of the FMU-state calls: get, set, free, serialize, deserialize
@@ -407,6 +435,9 @@ class Fmi3Instance(FmuInstance):
     def value_args(self, vr, n, buf):
         """FMI 3.0's gets and sets take the count of values once more."""
         return (vr, n, buf, n)
+
+    def derivative_args(self, u_vr, nu, k_vr, nk, seed, out):
+        return (u_vr, nu, k_vr, nk, seed, nk, out, nu)
 
     model_exchange_calls = {"event mode": "fmi3EnterEventMode", "continuous-time mode": "fmi3EnterContinuousTimeMode",
                             "time": "fmi3SetTime", "set states": "fmi3SetContinuousStates",
