@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import FmiCallError, SystemDefinitionError
 from .exchange import Exchange, Sampler
 from .instance import MODEL_EXCHANGE, FmuInstance
-from .stop import RunStatus
+from .stop import RunEnding, RunStatus
 from .system import stepping_order
 from .time_grid import TimeGrid, time_grid_problems
 
@@ -69,7 +69,7 @@ def _value_call(inst, name, kind):
     return _direct(inst, name, POINTER(c_uint), c_size_t, POINTER(kind.ctype), *extra)
 
 
-class ContinuousMaster:
+class ContinuousMaster(RunEnding):
     """Integrate a system of Model Exchange FMUs (the constructor of the fixed-step masters;
     ``step`` is the output interval, ``compiled`` is ignored).
 
@@ -376,9 +376,7 @@ class ContinuousMaster:
             loop_start = time.perf_counter()
             while True:
                 if self.stop_requested is not None:
-                    self.status = RunStatus.INTERRUPTED
-                    self.message = f"interrupted ({self.stop_requested}) at t={t:.9g}"
-                    return self.status
+                    return self._interrupted(t)
                 above = self._indicators(t, x) > 0 if n_z else np.empty(0, dtype=bool)
                 todo = np.asarray([times[i] for i in range(k, len(times))]) if k < len(times) else np.empty(0)
                 while len(todo) and todo[0] < t:  # (a grid point within the step past an event's root)
@@ -418,19 +416,11 @@ class ContinuousMaster:
             self.status = RunStatus.FAILED
             raise
         except KeyboardInterrupt:
-            self.status = RunStatus.INTERRUPTED
-            self.message = f"interrupted (KeyboardInterrupt) at t={self.last_time!r}"
-            return self.status
+            return self._keyboard_interrupt()
         finally:
             if loop_start is not None:
                 self.loop_seconds = time.perf_counter() - loop_start
             self.free()
-
-    def _stopped(self, outcome):
-        self.status = outcome if isinstance(outcome, str) else RunStatus.GOAL_REACHED
-        if self.status != RunStatus.GOAL_REACHED:
-            self.message = getattr(self.stop_condition, "message", "") or self.message
-        return self.status
 
     def free(self):
         """Free every instance (terminating it first where allowed)."""

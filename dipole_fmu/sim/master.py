@@ -37,7 +37,7 @@ from collections import defaultdict
 from ..errors import FmiCallError, NotCompilable, SystemDefinitionError
 from .exchange import Exchange, Sampler
 from .schedule import GET, SET, STEP, check_schedule, share_values
-from .stop import RunStatus
+from .stop import RunEnding, RunStatus
 from .instance import FmuInstance
 from .system import stepping_order
 from .time_grid import MAX_STEPS, TimeGrid, time_grid_problems
@@ -52,7 +52,7 @@ __all__ = ["FIXED_STEP_MASTERS", "MAX_STEPS", "MASTERS", "ContinuousMaster", "Fi
            "MasterError", "RunStatus", "TimeGrid"]
 
 
-class FixedStepMaster:
+class FixedStepMaster(RunEnding):
     """Base class of the fixed-step masters: set-up, initialization and the step loop of a schedule.
 
     Parameters
@@ -335,9 +335,7 @@ class FixedStepMaster:
             self.status = RunStatus.FAILED
             raise
         except KeyboardInterrupt:
-            self.status = RunStatus.INTERRUPTED
-            self.message = f"interrupted (KeyboardInterrupt) at t={self.last_time!r}"
-            return self.status
+            return self._keyboard_interrupt()
         finally:
             self._recorded = None
             if loop_start is not None:
@@ -346,19 +344,6 @@ class FixedStepMaster:
                 bar.update(self.steps_done - bar.n)  # the steps since the last update
                 bar.close()
             self.free()
-
-    def _stopped(self, outcome):
-        """The run ends on its stop condition: ``True`` is the goal reached, a string a
-        :class:`RunStatus` of its own (``STALLED``), with the condition's ``message``."""
-        self.status = outcome if isinstance(outcome, str) else RunStatus.GOAL_REACHED  # (any true value: the goal)
-        if self.status != RunStatus.GOAL_REACHED:
-            self.message = getattr(self.stop_condition, "message", "") or self.message
-        return self.status
-
-    def _interrupted(self, t):
-        self.status = RunStatus.INTERRUPTED
-        self.message = f"interrupted ({self.stop_requested}) at t={t:.9g}"
-        return self.status
 
     #: the compiled loop comes back to Python about this often (interrupts, progress, the rows
     #: handed over): a chunk's steps follow the measured speed, from FIRST_CHUNK steps, within

@@ -23,6 +23,30 @@ class RunStatus:
     STALLED = "stalled"
 
 
+class RunEnding:
+    """How a master's run ends (the fixed-step masters and the continuous one): its :attr:`status`
+    and :attr:`message`."""
+
+    def _stopped(self, outcome):
+        """The run ends on its stop condition: ``True`` is the goal reached, a string a
+        :class:`RunStatus` of its own (``STALLED``), with the condition's ``message``."""
+        self.status = outcome if isinstance(outcome, str) else RunStatus.GOAL_REACHED  # (any true value: the goal)
+        if self.status != RunStatus.GOAL_REACHED:
+            self.message = getattr(self.stop_condition, "message", "") or self.message
+        return self.status
+
+    def _interrupted(self, t):
+        """A stop request (a signal, a time limit: ``stop_requested``) ends the run at t."""
+        self.status = RunStatus.INTERRUPTED
+        self.message = f"interrupted ({self.stop_requested}) at t={t:.9g}"
+        return self.status
+
+    def _keyboard_interrupt(self):
+        self.status = RunStatus.INTERRUPTED
+        self.message = f"interrupted (KeyboardInterrupt) at t={self.last_time!r}"
+        return self.status
+
+
 class GoalPrefilter(NamedTuple):
     """What the compiled loop tests on every row (``native_loop.c``'s ``near_goal``): a row is handed
     to the exact test unless it is clearly farther from the goal than a tolerance (by a margin far

@@ -194,30 +194,17 @@ fmi2Status fmi2SetTime(fmi2Component component, fmi2Real time) {
     return (fmi2Status)instance_set_time(c, "fmi2SetTime", time);
 }
 
-fmi2Status fmi2SetContinuousStates(fmi2Component component, const fmi2Real x[], size_t nx) {
-    USABLE("fmi2SetContinuousStates");
-    return (fmi2Status)instance_set_continuous_states(c, "fmi2SetContinuousStates", x, nx);
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component component, fmi2Real derivatives[], size_t nx) {
-    USABLE("fmi2GetDerivatives");
-    return (fmi2Status)instance_get_derivatives(c, "fmi2GetDerivatives", derivatives, nx);
-}
-
-fmi2Status fmi2GetEventIndicators(fmi2Component component, fmi2Real eventIndicators[], size_t ni) {
-    USABLE("fmi2GetEventIndicators");
-    return (fmi2Status)instance_get_event_indicators(c, "fmi2GetEventIndicators", eventIndicators, ni);
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component component, fmi2Real x[], size_t nx) {
-    USABLE("fmi2GetContinuousStates");
-    return (fmi2Status)instance_get_continuous_states(c, "fmi2GetContinuousStates", x, nx);
-}
-
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component component, fmi2Real x_nominal[], size_t nx) {
-    USABLE("fmi2GetNominalsOfContinuousStates");
-    return (fmi2Status)instance_get_nominals(c, "fmi2GetNominalsOfContinuousStates", x_nominal, nx);
-}
+/* the calls over an array of doubles: the layer's function of the same role */
+#define ARRAY_CALL(name, qualifier, function)                                              \
+    fmi2Status name(fmi2Component component, qualifier fmi2Real values[], size_t n) {      \
+        USABLE(#name);                                                                      \
+        return (fmi2Status)function(c, #name, values, n);                                   \
+    }
+ARRAY_CALL(fmi2SetContinuousStates, const, instance_set_continuous_states)
+ARRAY_CALL(fmi2GetDerivatives, , instance_get_derivatives)
+ARRAY_CALL(fmi2GetEventIndicators, , instance_get_event_indicators)
+ARRAY_CALL(fmi2GetContinuousStates, , instance_get_continuous_states)
+ARRAY_CALL(fmi2GetNominalsOfContinuousStates, , instance_get_nominals)
 
 /* -- what this FMU does not provide ------------------------------------------------------------ */
 static fmi2Status not_provided(fmi2Component component, const char *call, const char *why) {

@@ -314,46 +314,29 @@ fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
     return (fmi3Status)instance_set_time(c, "fmi3SetTime", time);
 }
 
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[], size_t nContinuousStates) {
-    USABLE3("fmi3SetContinuousStates");
-    return (fmi3Status)instance_set_continuous_states(c, "fmi3SetContinuousStates", continuousStates, nContinuousStates);
-}
+/* the calls over an array of doubles: the layer's function of the same role */
+#define ARRAY_CALL(name, qualifier, function)                                              \
+    fmi3Status name(fmi3Instance instance, qualifier fmi3Float64 values[], size_t n) {     \
+        USABLE3(#name);                                                                     \
+        return (fmi3Status)function(c, #name, values, n);                                   \
+    }
+ARRAY_CALL(fmi3SetContinuousStates, const, instance_set_continuous_states)
+ARRAY_CALL(fmi3GetContinuousStateDerivatives, , instance_get_derivatives)
+ARRAY_CALL(fmi3GetEventIndicators, , instance_get_event_indicators)
+ARRAY_CALL(fmi3GetContinuousStates, , instance_get_continuous_states)
+ARRAY_CALL(fmi3GetNominalsOfContinuousStates, , instance_get_nominals)
 
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates) {
-    USABLE3("fmi3GetContinuousStateDerivatives");
-    return (fmi3Status)instance_get_derivatives(c, "fmi3GetContinuousStateDerivatives", derivatives, nContinuousStates);
-}
-
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
-    USABLE3("fmi3GetEventIndicators");
-    return (fmi3Status)instance_get_event_indicators(c, "fmi3GetEventIndicators", eventIndicators, nEventIndicators);
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
-    USABLE3("fmi3GetContinuousStates");
-    return (fmi3Status)instance_get_continuous_states(c, "fmi3GetContinuousStates", continuousStates, nContinuousStates);
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
-    USABLE3("fmi3GetNominalsOfContinuousStates");
-    return (fmi3Status)instance_get_nominals(c, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates);
-}
-
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    USABLE3("fmi3GetNumberOfEventIndicators");
-    if (!instance_allows(c, CALL_GET_NOMINALS, "fmi3GetNumberOfEventIndicators")) return fmi3Error; /* (any mode, Model Exchange only) */
-    if (!nEventIndicators) return (fmi3Status)refuse(c, "fmi3GetNumberOfEventIndicators: null pointer");
-    *nEventIndicators = N_EVENT_INDICATORS;
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    USABLE3("fmi3GetNumberOfContinuousStates");
-    if (!instance_allows(c, CALL_GET_NOMINALS, "fmi3GetNumberOfContinuousStates")) return fmi3Error; /* (any mode, Model Exchange only) */
-    if (!nContinuousStates) return (fmi3Status)refuse(c, "fmi3GetNumberOfContinuousStates: null pointer");
-    *nContinuousStates = N_CONTINUOUS_STATES;
-    return fmi3OK;
-}
+/* the sizes of Model Exchange (any mode, a Model Exchange instance only) */
+#define COUNT_CALL(name, count)                                                             \
+    fmi3Status name(fmi3Instance instance, size_t *n) {                                     \
+        USABLE3(#name);                                                                     \
+        if (!instance_allows(c, CALL_GET_NOMINALS, #name)) return fmi3Error;                \
+        if (!n) return (fmi3Status)refuse(c, "%s: null pointer", #name);                    \
+        *n = count;                                                                         \
+        return fmi3OK;                                                                      \
+    }
+COUNT_CALL(fmi3GetNumberOfEventIndicators, N_EVENT_INDICATORS)
+COUNT_CALL(fmi3GetNumberOfContinuousStates, N_CONTINUOUS_STATES)
 
 /* -- FMU state ------------------------------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
