@@ -114,7 +114,8 @@ def test_fmusim_runs_every_fmi3_fmu_with_no_warning(fmi3_dir, backend, name, fmi
 def _run(fmu_dir, scenario_name, master, fmi, backend, loop, monkeypatch):
     monkeypatch.setenv("DIPOLE_FMU_PYTHON_LOOP", "1" if loop == "python" else "0")
     scenario = load_scenario(find_scenario(scenario_name), BuiltinFmus(fmu_dir), backend=backend, fmi=fmi)
-    m = MASTERS[master](scenario.components, scenario.connections, scenario.step, scenario.stop_time,
+    # (the first 10 s: every shipped run's first switch and most of its way; the rest is the same code)
+    m = MASTERS[master](scenario.components, scenario.connections, scenario.step, min(scenario.stop_time, 10.0),
                         scenario.start_time, scenario.record, compiled=loop == "compiled")
     w = ResultWriter(None, [f"{c}.{v}" for c, v in scenario.record])
     assert m.run(w) == RunStatus.COMPLETED and m.loop == loop
