@@ -216,7 +216,7 @@ def fmi3_dir(fmu_dir, tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def cross_dir(tmp_path_factory):
+def cross_dir(tmp_path_factory, fmi3_dir):
     """Like ``fmi3_dir``, the native FMUs with a binary for every platform whose toolchain is here
     (what is shipped): for the tests of the other platforms' binaries, which only read them (marked
     ``slow``). The cross builds take most of a minute: they are kept in a cache
@@ -235,8 +235,12 @@ def cross_dir(tmp_path_factory):
         cache.mkdir(parents=True, exist_ok=True)
         work = Path(tempfile.mkdtemp(prefix=".building-", dir=cache))
         try:
-            for fmi in (2, 3):
-                _build_fmus(work, fmi, None)
+            for fmi in (2, 3):  # the native FMUs for every platform; the pythonfmu ones (one platform) as built
+                build_all(work, list(FMUS_BY_NAME), "native", None, fmi=fmi)
+                for name in FMUS_BY_NAME:
+                    source, target = fmu_path(fmi3_dir, name, "python", fmi), fmu_path(work, name, "python", fmi)
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(source, target)
         except BaseException:
             shutil.rmtree(work, ignore_errors=True)
             raise

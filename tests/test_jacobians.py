@@ -83,7 +83,12 @@ class FmuJacobian:
         self.seeds = [(ctypes.c_double * self.nk)(*[float(i == j) for i in range(self.nk)]) for j in range(self.nk)]
 
     def __call__(self, **values):
-        self.inst.set(**values)
+        reals = {n: v for n, v in values.items() if self.inst.variable(n).type == "Real"}
+        if len(reals) < len(values):
+            self.inst.set(**{n: v for n, v in values.items() if n not in reals})
+        # the Real values in one fmi2SetReal
+        vrs = (ctypes.c_uint * len(reals))(*[self.inst.vr(n) for n in reals])
+        self.inst.call("fmi2SetReal", vrs, len(reals), (ctypes.c_double * len(reals))(*reals.values()))
         return self.at()
 
     def at(self):

@@ -164,7 +164,7 @@ NEAR_GOAL = 1e-8
 def test_the_continuous_master_is_the_continuous_reference(fmi3_dir, scenario_name, tmp_path):
     # (to 26 s at most: every shipped run has reached its goal radius by then, and stands still after)
     result = run_cosim(SCENARIO_DIR / f"{scenario_name}.toml", fmi3_dir, tmp_path, backend="native", fmi=2,
-                       master="continuous", stop_time=min(26.0, load_stop(scenario_name)))
+                       master="continuous", stop_time=min(26.0, load_stop(scenario_name)), step=1e-2)  # (rows at 10 ms)
     assert result.summary["master"] == "continuous" and result.summary["loop"] == "continuous"
     for loop in find_loops(result.scenario):
         states, switches = _reference(loop, result.time)
