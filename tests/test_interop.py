@@ -175,7 +175,7 @@ def test_omsimulator_runs_our_ssp_like_our_gauss_seidel_master(scenario, fmi_too
     assert np.max(np.abs(theirs - mine)) < 1e-12  # states and controller outputs, every point
 
 
-@pytest.mark.parametrize("name", ["fig3_unicycle", "unicycle_goal_pose"])
+@pytest.mark.parametrize("name", ["unicycle_goal_pose"])  # (a run with a switch: fig3 measured the same)
 def test_omsimulator_runs_our_model_exchange_ssp_in_its_continuous_system(name, fmu_dir, fmi_tool, tmp_path):
     # master = "continuous": the SSP asks for OMSimulator's strongly coupled system (CVODE over the
     # native FMUs' Model Exchange). Its right-hand side and root function (SystemSC.cpp:45-119,

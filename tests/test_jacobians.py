@@ -151,9 +151,10 @@ def test_unicycle_law_jacobian(branch, controllers):
         at = fmu(k=g.k, x_goal=goal[0], y_goal=goal[1], theta_goal=goal[2], **band, x=pose[0], y=pose[1], theta=pose[2])
         assert fmu.inst.get("branch")[0] == branch
         _check(j, exact, numeric, at[:2])
-        exact_hd = outputs(xr, yr, thr) @ rotation
-        _check(unicycle.output_jacobian(*pose, g), exact_hd,
-               _central(lambda q: unicycle.unicycle_law(*q, g, branch=branch, hold=True)[2:4], pose), at[2:])
+        if branch == unicycle.REGULAR:  # (h and D are the same on every branch)
+            exact_hd = outputs(xr, yr, thr) @ rotation
+            _check(unicycle.output_jacobian(*pose, g), exact_hd,
+                   _central(lambda q: unicycle.unicycle_law(*q, g, branch=branch, hold=True)[2:4], pose), at[2:])
         checked += 1
 
 

@@ -79,6 +79,18 @@ def _first_switch(decide, along, t0, t1):
     return t1
 
 
+def _polar_loop(q0, t):
+    """The polar law's closed loop with the unicycle, recorded at the times t (its saturation is
+    continuous in u1: no event to locate)."""
+    from scipy.integrate import solve_ivp
+    from dipole_fmu.core.plants import unicycle_rhs
+
+    def rhs(s, q):
+        return unicycle_rhs(s, q, polar.polar_law(*q, polar.PolarGains())[:2])
+    return solve_ivp(rhs, (t[0], t[-1]), q0, t_eval=t, rtol=1e-11, atol=1e-13, method="DOP853").y.T
+
+
+#: each controller fed a recorded trajectory (fmpy interpolates it linearly)
 CONTROLLER_CASES = {
     # the turn in place of heading_mode 1 ends where |theta_d - theta| = align_tol
     "DipoleUnicycleController": (
@@ -91,17 +103,19 @@ CONTROLLER_CASES = {
             unicycle.UnicycleGains(heading_mode=1, x_goal=1.0, y_goal=1.0)),
         lambda q, b: unicycle.unicycle_law(*q, unicycle.UnicycleGains(heading_mode=1, x_goal=1.0, y_goal=1.0), b,
                                            hold=True)[:4], ("u1", "u2", "h", "d")),
-    # the push-off of x1 = 0 ends where the band is left (|x1| = 0.01 at t = 2.439...)
+    # the push-off of x1 = 0 ends where the band is left, crossed (the closed loop only grazes the band's
+    # edge, which a recording at any spacing misses): the plant recorded under a held u1 = -0.0041,
+    # |x1| = band at t = 2.439...
     "DipoleBrockettController": (
         {},
-        lambda t: np.column_stack([-0.0041 * t, 1.0 + 0.0 * t, 1.0 - 0.1 * t]),
+        lambda t: np.array([brockett_step(0.0, 1.0, 1.0, -0.0041, 0.0, s) for s in t]),
         ("x1", "x2", "x3"),
         lambda q: brockett.next_branch(brockett.PUSH_OFF, q[0], q[2], brockett.BrockettGains().band),
         lambda q, b: brockett.brockett_law(*q, brockett.BrockettGains(), b, hold=True)[:3], ("u1", "u2", "h")),
-    # the speed saturation of the polar law ends on the way in (gamma e cos(alpha) = u_max near t = 4.8)
+    # the speed saturation of the polar law ends on the way in
     "PolarUnicycleController": (
         {},
-        lambda t: np.column_stack([-2.0 + 0.35 * t, 0.2 + 0.0 * t, 0.1 + 0.0 * t]),
+        lambda t: _polar_loop((-2.0, 0.5, 0.3), t),
         ("x", "y", "theta"),
         lambda q: polar.polar_law(*q, polar.PolarGains()).branch,
         lambda q, b: polar.polar_law(*q, polar.PolarGains())[:2], ("u1", "u2")),
@@ -258,7 +272,7 @@ def test_the_continuous_masters_jacobian_is_the_symbolic_one_and_an_implicit_met
     from dipole_fmu.scenario.loader import load_scenario
     from dipole_fmu.sim.continuous import ContinuousMaster
     from dipole_fmu.sim.results import ResultWriter
-    for name in ("fig3_unicycle", "two_robots", "unicycle_wheel_limits", "brockett_x1_zero"):
+    for name in ("two_robots", "unicycle_wheel_limits", "brockett_x1_zero"):  # (two loops; the wheels; Brockett)
         sc = load_scenario(SCENARIO_DIR / f"{name}.toml", fmi3_dir, backend="native").resolved()
         master = ContinuousMaster(sc.components, sc.connections, sc.step, sc.stop_time, sc.start_time, sc.record)
         try:

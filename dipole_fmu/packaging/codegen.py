@@ -19,6 +19,7 @@ Build-time only: sympy is imported here and nowhere at run time.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import sys
 from dataclasses import dataclass
@@ -367,6 +368,7 @@ def _c_signature(f):
     return f"void {f.name}({', '.join(f'double {a}' for a in f.arguments)}, double *out)"
 
 
+@functools.lru_cache(maxsize=None)
 def c_header():
     """C99 declarations of the formulas (``formulas.h``): one ``out`` element per result."""
     out = [_C_BANNER, "#ifndef DIPOLE_FORMULAS_H", "#define DIPOLE_FORMULAS_H", ""]
@@ -375,6 +377,7 @@ def c_header():
     return "\n".join(out + ["#endif", ""])
 
 
+@functools.lru_cache(maxsize=None)
 def c_source():
     """C99 definitions of the formulas (``formulas.c``): ``void name(double args..., double *out)``."""
     out = [_C_BANNER, "#include <math.h>", ""]
