@@ -31,6 +31,7 @@ def _closed_loop(loop, branch):
     return f
 
 
+@pytest.mark.slow  # (Model Exchange instances of every shipped loop)
 @pytest.mark.parametrize("name", sorted(STATES))
 def test_linearize_is_the_symbolic_jacobian_and_the_closed_loops_derivative(fmu_dir, name):
     scenario = _scenario(name, fmu_dir)
@@ -44,6 +45,7 @@ def test_linearize_is_the_symbolic_jacobian_and_the_closed_loops_derivative(fmu_
         assert np.linalg.norm(result.fmu - numeric) <= 1e-6 * max(norm, 1.0), (name, state, result.fmu, numeric)
 
 
+@pytest.mark.slow  # (a continuous run of fig3 to 30 s)
 def test_at_the_goal_there_is_no_jacobian_and_the_command_reports_the_rates(fmu_dir):
     with pytest.raises(NotDifferentiable, match="at the goal"):
         linearize(_scenario("fig3_unicycle", fmu_dir), (0.0, 0.0, 0.0))

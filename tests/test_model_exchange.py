@@ -41,6 +41,7 @@ def _held_inputs():
     return np.array(rows, dtype=[("time", float), ("u1", float), ("u2", float)])
 
 
+@pytest.mark.slow  # (Model Exchange runs: the whole suite's)
 @pytest.mark.parametrize("fmi", (2, 3))
 @pytest.mark.parametrize("name,saturation", [("UnicyclePlant", None), ("BrockettPlant", None),
                                              ("DifferentialDrivePlant", 0), ("DifferentialDrivePlant", 1)])
@@ -122,6 +123,7 @@ CONTROLLER_CASES = {
 }
 
 
+@pytest.mark.slow  # (Model Exchange runs: the whole suite's)
 @pytest.mark.parametrize("fmi", (2, 3))
 @pytest.mark.parametrize("name", CONTROLLER_CASES)
 def test_cvode_on_each_controller_fed_a_trajectory_is_the_law_switching_at_its_events(fmi3_dir, name, fmi):
@@ -144,6 +146,7 @@ def test_cvode_on_each_controller_fed_a_trajectory_is_the_law_switching_at_its_e
         assert np.allclose([row[v] for v in outputs], expected, rtol=1e-12, atol=1e-12), (row, expected)
 
 
+@pytest.mark.slow  # (Model Exchange runs: the whole suite's)
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_a_switch_whose_indicator_an_importer_stops_at_exactly_zero_comes_at_the_next_step(fmi3_dir, fmi):
     # |x1| = 0.004 t is exactly the band 0.01 at t = 2.5: CVode stops there with z = 0, where the branch
@@ -174,6 +177,7 @@ def _reference(loop, t):
 NEAR_GOAL = 1e-8
 
 
+@pytest.mark.slow  # (Model Exchange runs: the whole suite's)
 @pytest.mark.parametrize("scenario_name", SHIPPED)
 def test_the_continuous_master_is_the_continuous_reference(fmi3_dir, scenario_name, tmp_path):
     # (to 26 s at most: every shipped run has reached its goal radius by then, and stands still after)
@@ -266,6 +270,7 @@ def test_fmusim_runs_every_native_fmu_in_both_interfaces(fmi3_dir, fmi_tool, fmi
             assert r.returncode == 0 and "rror" not in r.stdout + r.stderr, (name, interface, r.stdout, r.stderr)
 
 
+@pytest.mark.slow  # (Model Exchange runs: the whole suite's)
 def test_the_continuous_masters_jacobian_is_the_symbolic_one_and_an_implicit_method_uses_it(fmi3_dir):
     from scipy.linalg import block_diag
     from dipole_fmu.analysis.linearization import symbolic_linearization

@@ -211,10 +211,12 @@ def input_files(tmp_path_factory):
     return files
 
 
-def _compliance_check(fmi_tool, fmu_path, inputs, work):
+def _compliance_check(fmi_tool, fmu_path, inputs, work, interface=None):
+    """The checker on an FMU (``interface`` "me" or "cs": that one only; None: both it has)."""
     work.mkdir(exist_ok=True)
     (work / "unpack").mkdir(exist_ok=True)
-    return subprocess.run([str(fmi_tool("fmuCheck.linux64")), "-h", "0.01", "-s", "0.5", "-i", str(inputs),
+    only = ["-k", interface] if interface else []
+    return subprocess.run([str(fmi_tool("fmuCheck.linux64")), *only, "-h", "0.01", "-s", "0.5", "-i", str(inputs),
                            "-t", str(work / "unpack"), "-o", str(work / "check.csv"), "-e", str(work / "check.log"),
                            str(fmu_path)], capture_output=True, text=True, env={}, timeout=120)
 
@@ -241,8 +243,9 @@ def test_compliance_checker_and_fmusim_run_the_native_fmu_with_an_empty_environm
 
 def test_fifty_compliance_checker_runs_in_a_row_all_exit_0(native_fmu, fmi_tool, input_files, tmp_path):
     # pythonfmu's binary aborted the checker at exit in 3 of 10 runs (README); the native one must not
+    # (co-simulation, as pythonfmu's: what is counted is the process's exit)
     codes = [_compliance_check(fmi_tool, native_fmu("DipoleUnicycleController"),
-                               input_files["DipoleUnicycleController"], tmp_path / str(i)).returncode
+                               input_files["DipoleUnicycleController"], tmp_path / str(i), "cs").returncode
              for i in range(50)]
     assert codes == [0] * 50
 
