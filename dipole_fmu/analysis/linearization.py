@@ -15,7 +15,7 @@ nonholonomic system, Brockett's condition, the paper's reference [1]), and
 from __future__ import annotations
 
 import math
-from ctypes import c_double, c_uint
+from ctypes import c_double
 from typing import NamedTuple
 
 import numpy as np
@@ -80,23 +80,6 @@ def symbolic_linearization(loop, state):
     return f[:, :n] + f[:, n:] @ np.array(controller.law_jacobian(*state, loop.gains, branch)), branch
 
 
-def _dd(inst, unknowns, knowns):
-    """d unknowns / d knowns of an FMU instance by its directional derivatives (one call per known)."""
-    nu, nk = len(unknowns), len(knowns)
-    u_vr = (c_uint * nu)(*[inst.vr(n) for n in unknowns])
-    k_vr = (c_uint * nk)(*[inst.vr(n) for n in knowns])
-    out = (c_double * nu)()
-    columns = []
-    for j in range(nk):
-        seed = (c_double * nk)(*[float(i == j) for i in range(nk)])
-        if inst.fmi_version == 2:
-            inst.call("fmi2GetDirectionalDerivative", u_vr, nu, k_vr, nk, seed, out)
-        else:
-            inst.call("fmi3GetDirectionalDerivative", u_vr, nu, k_vr, nk, seed, nk, out, nu)
-        columns.append(list(out))
-    return np.array(columns).T
-
-
 def fmu_linearization(scenario, loop, state):
     """``A = f_q + f_u u_y y_q`` from the FMUs' directional derivatives, at ``state``: the loop's
     controller and plant instantiated for Model Exchange and initialized with the scenario's values,
@@ -133,9 +116,9 @@ def fmu_linearization(scenario, loop, state):
         move()
         branch = int(ctrl.get("branch")[0])
         names = loop.plant_model.states
-        f = _dd(plant, [f"der({s})" for s in names], [*names, *[c.dst_var for c in into_plant]])
-        y_q = _dd(plant, [c.src_var for c in into_controller], list(names))
-        u_y = _dd(ctrl, [c.src_var for c in into_plant], [c.dst_var for c in into_controller])
+        f = plant.directional_derivatives([f"der({s})" for s in names], [*names, *[c.dst_var for c in into_plant]])
+        y_q = plant.directional_derivatives([c.src_var for c in into_controller], list(names))
+        u_y = ctrl.directional_derivatives([c.src_var for c in into_plant], [c.dst_var for c in into_controller])
         return f[:, :n] + f[:, n:] @ u_y @ y_q, branch
     finally:
         for inst in made:
