@@ -122,6 +122,7 @@ def run_command(args):
 def sweep_command(args):
     from .packaging.backends import BuiltinFmus
     from .scenario import DEFAULT_SCENARIO, find_scenario, load_scenario
+    from .sweep.cluster import SweepWorkers
     from .sweep.execute import run_sweep, scenario_axes
     from .sweep.points import sweep_points
 
@@ -142,56 +143,57 @@ def sweep_command(args):
     first = next(iter(runs.values()))[1]
     out = args.out or Path("out") / f"sweep_{first.name if not args.versus else path.stem + '_versus_polar'}"
     tables, extended = {}, {}
-    for rule, (folder, scenario) in runs.items():
-        axes = scenario_axes(scenario, args.grid or [])
-        points = sweep_points(axes, args.samples, args.seed)
-        where = out / folder if folder else out
-        if rule is None or rule == next(iter(runs)):
-            for axis in axes:
-                if axis.periodic:
-                    print(f"{axis.name}: a full turn, {axis.count} values without repeating its end")
-        label = f" ({rule})" if rule else ""
-        host = f"scheduler {args.scheduler}" if args.scheduler else f"{args.workers or os.cpu_count()} local workers"
-        print(f"sweep of {scenario.name}{label}: {len(points)} points on {host}, backend {scenario.backend}, "
-              f"into {where}")
+    # every sweep of the command (--versus: each rule's, and its extended pass) on one cluster
+    with SweepWorkers(args.workers, args.scheduler, args.retries) as on:
+        for rule, (folder, scenario) in runs.items():
+            axes = scenario_axes(scenario, args.grid or [])
+            points = sweep_points(axes, args.samples, args.seed)
+            where = out / folder if folder else out
+            if rule is None or rule == next(iter(runs)):
+                for axis in axes:
+                    if axis.periodic:
+                        print(f"{axis.name}: a full turn, {axis.count} values without repeating its end")
+            label = f" ({rule})" if rule else ""
+            host = f"scheduler {args.scheduler}" if args.scheduler else f"{args.workers or os.cpu_count()} local workers"
+            print(f"sweep of {scenario.name}{label}: {len(points)} points on {host}, backend {scenario.backend}, "
+                  f"into {where}")
 
-        def figures(table, summary, scenario=scenario, axes=axes, where=where):
-            try:
-                from .analysis.sweep_plots import plot_sweep
-                plot_sweep(where, scenario, axes, table)
-            except Exception as exc:  # the table and summary are on disk; say why figures are missing
-                print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
-            tables[rule] = table
-        summary = run_sweep(scenario, axes, points, where, workers=args.workers, scheduler=args.scheduler,
-                            batch_size=args.batch_size, retries=args.retries, timeout=args.timeout,
-                            samples=args.samples, seed=args.seed, csv=args.csv, after=figures)
-        if args.versus and args.extend > 1 and rule in tables and not summary.get("interrupted_by"):
-            from .sweep.versus import not_converged
-            ids = not_converged(tables[rule])
-            extended[rule] = None  # (none to run again)
-            longer = scenario.with_overrides(None, None, scenario.stop_time * args.extend, ())
-            if ids:
-                print(f"  {len(ids)} points not converged by {scenario.stop_time:g} s: run again to "
-                      f"{longer.stop_time:g} s (--extend {args.extend:g}) into {where / 'extended'}")
+            def figures(table, summary, scenario=scenario, axes=axes, where=where):
+                try:
+                    from .analysis.sweep_plots import plot_sweep
+                    plot_sweep(where, scenario, axes, table)
+                except Exception as exc:  # the table and summary are on disk; say why figures are missing
+                    print(f"dipole-fmu: warning: figures not written: {type(exc).__name__}: {exc}", file=sys.stderr)
+                tables[rule] = table
+            summary = run_sweep(scenario, axes, points, where, batch_size=args.batch_size, timeout=args.timeout,
+                                samples=args.samples, seed=args.seed, csv=args.csv, after=figures, on=on)
+            if args.versus and args.extend > 1 and rule in tables and not summary.get("interrupted_by"):
+                from .sweep.versus import not_converged
+                ids = not_converged(tables[rule])
+                extended[rule] = None  # (none to run again)
+                longer = scenario.with_overrides(None, None, scenario.stop_time * args.extend, ())
+                if ids:
+                    print(f"  {len(ids)} points not converged by {scenario.stop_time:g} s: run again to "
+                          f"{longer.stop_time:g} s (--extend {args.extend:g}) into {where / 'extended'}")
 
-            def keep(table, summary, rule=rule):
-                extended[rule] = table
-            if ids:
-                summary = run_sweep(longer, axes, [points[i] for i in ids], where / "extended", workers=args.workers,
-                                    scheduler=args.scheduler, batch_size=args.batch_size, retries=args.retries,
-                                    timeout=args.timeout * args.extend, csv=args.csv, after=keep, subset=ids)
-        fraction = summary["fraction_converged"]
-        if summary.get("resumed"):
-            print(f"{summary['resumed']} of {summary['points']} points were done already (resumed from {where})")
-        print(f"{summary['done']} of {summary['points']} points in {summary['wall_time_s']:.1f} s: "
-              + ", ".join(f"{n} {s}" for s, n in summary["statuses"].items())
-              + (f"; {fraction:.1%} converged" if fraction is not None else ""))
-        print(f"  results in {where}")
-        if summary.get("interrupted_by"):
-            from .signals import exit_status
-            print(f"dipole-fmu: interrupted by {summary['interrupted_by']}; the points done are in {out} "
-                  "(run the same command again to resume)", file=sys.stderr)
-            return exit_status(summary["interrupted_by"])
+                def keep(table, summary, rule=rule):
+                    extended[rule] = table
+                if ids:
+                    summary = run_sweep(longer, axes, [points[i] for i in ids], where / "extended",
+                                        batch_size=args.batch_size, timeout=args.timeout * args.extend, csv=args.csv,
+                                        after=keep, subset=ids, on=on)
+            fraction = summary["fraction_converged"]
+            if summary.get("resumed"):
+                print(f"{summary['resumed']} of {summary['points']} points were done already (resumed from {where})")
+            print(f"{summary['done']} of {summary['points']} points in {summary['wall_time_s']:.1f} s: "
+                  + ", ".join(f"{n} {s}" for s, n in summary["statuses"].items())
+                  + (f"; {fraction:.1%} converged" if fraction is not None else ""))
+            print(f"  results in {where}")
+            if summary.get("interrupted_by"):
+                from .signals import exit_status
+                print(f"dipole-fmu: interrupted by {summary['interrupted_by']}; the points done are in {out} "
+                      "(run the same command again to resume)", file=sys.stderr)
+                return exit_status(summary["interrupted_by"])
     if args.versus:
         from .sweep.versus import compare, plot_comparison, write_comparison
         rows = compare(tables, extended if args.extend > 1 else None)

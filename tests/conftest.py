@@ -134,14 +134,17 @@ def c_host(tmp_path_factory):
                      "-O2", "-Wall", "-I", Path(fmpy.__file__).parent / "c-code", libs=["-ldl"])
 
 
-def cli_in_process(*args, cwd=None):
+def cli_in_process(*args, cwd=None, figures=False):
     """``dipole-fmu ARGS`` in this process (no interpreter start-up: ~1 s a call saved), as a
     ``subprocess.CompletedProcess`` with its exit status and what it printed; ``cwd`` is the working
     folder meanwhile. A test of how the process itself ends (signals, exit codes of the console
-    script) runs the real command instead."""
+    script) runs the real command instead. A ``run`` draws its figures only with ``figures=True``
+    (~1.5 s a run; the figures' own tests and the shipped scenarios' runs ask for them)."""
     import contextlib
     import io
     from dipole_fmu.cli import main
+    if args and args[0] == "run" and not figures and "--no-figures" not in args:
+        args = (*args, "--no-figures")
     out, err = io.StringIO(), io.StringIO()
     before = os.getcwd()
     try:

@@ -8,8 +8,8 @@ from conftest import cli_in_process
 from fmpy.validation import validate_fmu
 
 
-def _cli(*args, cwd=None):
-    return cli_in_process(*args, cwd=cwd)
+def _cli(*args, cwd=None, figures=False):
+    return cli_in_process(*args, cwd=cwd, figures=figures)
 
 
 def test_build_writes_valid_fmus(tmp_path):
@@ -88,14 +88,14 @@ def test_extreme_values_and_control_characters_print_no_warnings(fmu_dir, tmp_pa
     scenario = _fig3(tmp_path, lambda t: t.replace('description = "Paper', 'description = "\\u0001\\u0007 bell '
                                                    '\\u001b[31m Paper').replace("stop_time = 30.0", "stop_time = 0.5"))
     r = _cli("run", scenario, "--fmu-dir", str(fmu_dir), "--backend", "native", "--out", str(tmp_path / "o"),
-             cwd=tmp_path)
+             cwd=tmp_path, figures=True)
     assert r.returncode == 3 and r.stderr == "dipole-fmu: goal not reached within 0.5 s\n", r.stderr
     assert len(list((tmp_path / "o").glob("*.png"))) >= 3
     # a start at 1.7e308: matplotlib cannot draw axes out there; one line says so, no numpy warnings
     scenario = _fig3(tmp_path, lambda t: t.replace("x0 = 0.1,", "x0 = 1.7e308,").replace("stop_time = 30.0",
                                                                                           "stop_time = 0.5"))
     r = _cli("run", scenario, "--fmu-dir", str(fmu_dir), "--backend", "native", "--out", str(tmp_path / "p"),
-             cwd=tmp_path)
+             cwd=tmp_path, figures=True)
     lines = r.stderr.splitlines()
     assert r.returncode == 3 and len(lines) <= 2 and "Warning:" not in r.stderr and "overflow" not in r.stderr, lines
     assert (tmp_path / "p" / "summary.json").is_file() and (tmp_path / "p" / "results.csv").is_file()

@@ -24,9 +24,17 @@ UNITS = {"m", "rad", "m/s", "rad/s", "1/s"}
 def test_fmpy_validate_finds_no_problem(fmu_of_each_backend, name):
     fmu = fmu_of_each_backend
     assert validate_fmu(str(fmu(name))) == []
-    result = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(fmu(name))],
-                            capture_output=True, text=True)
-    assert "No problems found" in result.stdout, result.stdout + result.stderr
+    # `fmpy validate` (its command-line entry point, in this process: no interpreter start a model)
+    import contextlib
+    import io
+    from unittest import mock
+    from fmpy.cli import main
+    out = io.StringIO()
+    with mock.patch.object(sys, "argv", ["fmpy", "validate", str(fmu(name))]), contextlib.redirect_stdout(out), \
+            pytest.raises(SystemExit) as ended:
+        main()
+    assert ended.value.code in (0, None)
+    assert "No problems found" in out.getvalue(), out.getvalue()
 
 
 @pytest.mark.parametrize("name", NAMES)

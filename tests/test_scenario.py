@@ -13,14 +13,14 @@ SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 FIG3 = (SCENARIO_DIR / "fig3_unicycle.toml").read_text()
 
 
-def _cli(*args, cwd):
-    return cli_in_process(*args, cwd=cwd)
+def _cli(*args, cwd, figures=False):
+    return cli_in_process(*args, cwd=cwd, figures=figures)
 
 
 @pytest.mark.parametrize("name", [pytest.param(s, marks=pytest.mark.slow) if s == "two_robots" else s
                                   for s in SHIPPED])  # (two_robots: over 5 s)
 def test_shipped_scenarios_reach_their_goals(fmu_dir, tmp_path, name):
-    r = _cli("run", name, "--out", str(tmp_path / name), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    r = _cli("run", name, "--out", str(tmp_path / name), "--fmu-dir", str(fmu_dir), cwd=tmp_path, figures=True)
     assert r.returncode == 0, r.stdout + r.stderr
     summary = json.loads((tmp_path / name / "summary.json").read_text())
     if "[stop]" not in (SCENARIO_DIR / f"{name}.toml").read_text():
@@ -164,7 +164,7 @@ def test_malformed_scenarios_give_one_readable_line(fmu_dir, tmp_path, text, mes
 def test_run_writes_figures_with_the_reference(fmu_dir, tmp_path, name, saved_figures):
     # x1_zero and goal_pose switch branch: the reference must go through the switches
     r = _cli("run", name, "--reference", "--stop-time", "5", "--out", str(tmp_path / "o"),
-             "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+             "--fmu-dir", str(fmu_dir), cwd=tmp_path, figures=True)
     assert r.returncode == 3 and "goal not reached within 5 s" in r.stderr, r.stderr
     assert "warning" not in r.stderr, r.stderr  # figures not written would say so
     assert sorted(p.name for p in (tmp_path / "o").glob("*.png")) == ["inputs.png", "path.png", "states.png"]

@@ -13,6 +13,8 @@ from dipole_fmu.scenario import SCENARIO_DIR, find_scenario, load_scenario
 from dipole_fmu.sweep.points import Axis, SweepError, parse_axis, sweep_points
 from dipole_fmu.sweep.run import OUTCOME_COLUMNS, SweepSpec, local_scenario, run_point
 
+from conftest import cli_in_process
+
 GRID = ["--grid", "plant.x0=-2:2:7", "--grid", "plant.y0=-1.5:1.5:4", "--grid", "plant.theta0=-3.14159:3.14159:3"]
 
 
@@ -58,7 +60,7 @@ def test_command_line_refusals_are_one_line(fmu_dir, tmp_path):
                        (["plant.u1=-1:1:3"], "is an input driven by the connection"),
                        (["robot.x0=-1:1:3"], "unknown component 'robot'"),
                        (["plant.x0=-1:1:3", "plant.x0=0:1:2"], "plant.x0 is swept twice")):
-        r = _cli("sweep", "fig3_unicycle", *[a for g in grid for a in ("--grid", g)], "--out", tmp_path / "o",
+        r = cli_in_process("sweep", "fig3_unicycle", *[a for g in grid for a in ("--grid", g)], "--out", tmp_path / "o",
                  "--fmu-dir", fmu_dir, cwd=tmp_path)
         assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
 
@@ -297,8 +299,8 @@ def test_versus_polar_runs_both_laws_over_the_same_points_by_the_same_rule(fmu_d
         assert float(rows[rule]["fraction_converged"]) == pytest.approx(len(converged) / 6)
         assert float(rows[rule]["max_abs_u1"]) <= 1.0  # both laws within the same speed bound
     assert (tmp_path / "v" / "versus.png").is_file() and "| polar (Aicardi et al.), exact heading |" in r.stdout
-    r = _cli("sweep", "fig3_unicycle", "--grid", "controller.k=1:2:2", "--versus", "polar", "--out", tmp_path / "w",
-             "--fmu-dir", fmu_dir, cwd=tmp_path)
+    r = cli_in_process("sweep", "fig3_unicycle", "--grid", "controller.k=1:2:2", "--versus", "polar", "--out",
+                       tmp_path / "w", "--fmu-dir", fmu_dir, cwd=tmp_path)
     assert r.returncode == 2 and "the controller's own values are not compared" in r.stderr
 
 
@@ -388,8 +390,9 @@ def test_a_sweep_sent_sigterm_mid_batch_stops_at_once_and_resumes_without_duplic
     took = time.time() - sent
     assert sweep.returncode == 143 and took < 5.0, (sweep.returncode, took, stderr)  # (the slow points: minutes)
     assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr, stderr
-    time.sleep(5)
-    assert [p.pid for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE] == []
+    # (ended within 5 s: waited for, not slept through)
+    _, alive = psutil.wait_procs(family, timeout=5)
+    assert [p.pid for p in alive if p.is_running() and p.status() != psutil.STATUS_ZOMBIE] == []
     rows = [row for p in sorted((out / "points").glob("part-*")) for row in pq.read_table(p).to_pylist()]
     written = sorted(row["id"] for row in rows)
     assert written and set(written) <= {0, 2, 4} and len(written) == len(set(written)), [  # the fast ones it received
@@ -429,14 +432,14 @@ def test_a_sweep_has_a_size_limit_refused_before_anything_is_allocated(fmu_dir, 
                        (["plant.x0=-1:1:100000", "plant.y0=-1:1:100000"], "= 10,000,000,000 points, more than"),
                        (["plant.x0=-1:1:12345678901234567890123"], "more than a sweep's 1,000,000 points")):
         started = time.time()
-        r = _cli("sweep", "fig3_unicycle", *[a for g in grid for a in ("--grid", g)], "--out", tmp_path / "o",
+        r = cli_in_process("sweep", "fig3_unicycle", *[a for g in grid for a in ("--grid", g)], "--out", tmp_path / "o",
                  "--fmu-dir", fmu_dir, cwd=tmp_path)
         assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
         assert time.time() - started < 30
-    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--samples", 300000000, "--out", tmp_path / "o",
+    r = cli_in_process("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--samples", 300000000, "--out", tmp_path / "o",
              "--fmu-dir", fmu_dir, cwd=tmp_path)
     assert r.returncode == 2 and "more than a sweep's" in r.stderr
-    assert MAX_POINTS == 1_000_000 and "1,000,000" in _cli("sweep", "--help", cwd=tmp_path).stdout
+    assert MAX_POINTS == 1_000_000 and "1,000,000" in cli_in_process("sweep", "--help", cwd=tmp_path).stdout
 
 
 @pytest.mark.parametrize("option,value,said", [
@@ -446,8 +449,8 @@ def test_a_sweep_has_a_size_limit_refused_before_anything_is_allocated(fmu_dir, 
     ("--timeout", "-5", "must be a number of seconds > 0"), ("--retries", "-1", "must be a whole number >= 0"),
     ("--samples", "0", "must be a whole number >= 1")])
 def test_sweep_options_that_make_no_sense_are_refused(tmp_path, option, value, said):
-    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", option, value, "--out", tmp_path / "o",
-             cwd=tmp_path, timeout=60)
+    r = cli_in_process("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", option, value, "--out", tmp_path / "o",
+             cwd=tmp_path)
     assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
     assert not (tmp_path / "o").exists()
 
@@ -462,8 +465,8 @@ def test_a_bad_scheduler_is_one_line(fmu_dir, tmp_path, scheduler, said):
     (tmp_path / "garbage.json").write_bytes(b"\x00\xff garbage")
     (tmp_path / "empty.json").write_text("")
     (tmp_path / "five.json").write_text('{"address": 5}')
-    r = _cli("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--scheduler", scheduler, "--out", tmp_path / "o",
-             "--fmu-dir", fmu_dir, cwd=tmp_path, timeout=120)
+    r = cli_in_process("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--scheduler", scheduler, "--out", tmp_path / "o",
+             "--fmu-dir", fmu_dir, cwd=tmp_path)
     assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
 
 
@@ -487,12 +490,12 @@ def test_resuming_over_parts_that_are_not_the_sweeps_is_refused_naming_the_part(
     for case, make in bad.items():
         extra = out / "points" / "part-00000090-00000090.parquet"
         make(extra)
-        r = _cli(*args, cwd=tmp_path, timeout=300)
+        r = cli_in_process(*args, cwd=tmp_path)
         assert r.returncode == 2 and "part-00000090-00000090.parquet" in r.stderr, (case, r.stderr)
         assert r.stderr.count("\n") == 1 and "internal error" not in r.stderr, (case, r.stderr)
         extra.rmdir() if extra.is_dir() else extra.unlink()
     (out / "sweep.json").write_text("[1, 2]")
-    r = _cli(*args, cwd=tmp_path, timeout=300)
+    r = cli_in_process(*args, cwd=tmp_path)
     assert r.returncode == 2 and "holds a JSON list, not an object" in r.stderr
 
 
@@ -519,10 +522,24 @@ def test_the_worker_cache_takes_an_fmu_only_by_its_digest(fig3, fmu_dir):
     planted = run.fmu_cache() / f"{digest}.fmu"
     planted.parent.mkdir(parents=True, exist_ok=True)
     planted.write_bytes(fmu_path(fmu_dir, "BrockettPlant", "native").read_bytes())  # another FMU at that path
-    run._LOCAL.clear()
+    run._WRITTEN.clear()
     scenario = local_scenario(spec)
     assert hashlib.sha256(planted.read_bytes()).hexdigest() == digest
     assert scenario.component("plant").fmu == planted
+
+
+def test_a_worker_serves_each_sweep_its_own_scenario_over_the_same_fmus(fig3):
+    # two sweeps of one worker (a scheduler's, or sweep --versus's rules): the same FMU files,
+    # other values and stop times; each batch runs its own sweep's scenario
+    from dipole_fmu.sweep.run import run_batch
+    paper = SweepSpec.of(fig3.with_overrides(sets=["controller.heading_mode=0"], stop_time=3.0))
+    exact = SweepSpec.of(fig3.with_overrides(sets=["controller.heading_mode=1"], stop_time=5.0))
+    assert paper.digests == exact.digests
+    assert local_scenario(paper).stop_time == 3.0 and local_scenario(exact).stop_time == 5.0
+    assert local_scenario(exact).component("controller").start_values["heading_mode"] == 1
+    point = [(0, {"plant.x0": -2.0, "plant.y0": 0.5, "plant.theta0": 0.0})]
+    (_, first), (_, second) = run_batch(paper, point)[0], run_batch(exact, point)[0]
+    assert first["steps"] == 3000 and second["steps"] == 5000
 
 
 def test_points_at_the_goal_position_are_stalled_not_timed_out(fmu_dir, tmp_path):

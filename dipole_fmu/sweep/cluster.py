@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from .points import SweepError
@@ -124,3 +124,32 @@ def dask_client(workers=None, scheduler=None, retries=2, stop=None):
             except Exception:  # noqa: BLE001 (its workers are ended: what is left is Dask's own cleanup)
                 if not stop:
                     raise
+
+
+class SweepWorkers:
+    """The Dask client one or more sweeps run on (``sweep --versus`` runs its rules' sweeps, and their
+    extended passes, on one cluster): :func:`dask_client`, entered when a sweep first asks for it
+    (:meth:`client`: a sweep refused before it computes anything starts no cluster) and left by
+    :meth:`close` (or leaving the ``with`` block). ``stop``: set by the sweep that a signal stopped,
+    so that the local workers are ended at once."""
+
+    def __init__(self, workers=None, scheduler=None, retries=2):
+        self.workers, self.scheduler, self.retries = workers, scheduler, retries
+        self.stop = {}
+        self._stack = ExitStack()
+        self._client = None
+
+    def client(self):
+        if self._client is None:
+            self._client = self._stack.enter_context(dask_client(self.workers, self.scheduler, self.retries, self.stop))
+        return self._client
+
+    def close(self):
+        self._client = None
+        self._stack.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return self._stack.__exit__(*exc)

@@ -32,7 +32,7 @@ from pathlib import Path
 from ..runner import output_lock
 from ..files import write_json
 from ..signals import on_signals
-from .cluster import dask_client
+from .cluster import SweepWorkers
 from .folder import check_identity, digest, read_parts, sweep_identity, write_atomically, write_part
 from .points import SweepError, parse_axis
 from .run import LOOP_TIME, OUTCOME_COLUMNS, SweepSpec, run_batch
@@ -90,7 +90,7 @@ def _cancellation(future):
 
 
 def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, batch_size=None, retries=2,
-              timeout=60.0, samples=None, seed=0, csv=False, progress=None, after=None, subset=None):
+              timeout=60.0, samples=None, seed=0, csv=False, progress=None, after=None, subset=None, on=None):
     """Run a sweep (see the module) and return its summary dict.
 
     Parameters
@@ -102,23 +102,30 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
     out_dir : path-like
     workers, scheduler :
         A LocalCluster of ``workers`` processes, or an existing scheduler's address or file.
-    batch_size : int or None
-        Points a task; default :data:`DEFAULT_BATCH`, fewer so that every worker gets 4 tasks.
     retries : int
         Times a task is sent again after its worker died.
+    on : SweepWorkers or None
+        The cluster to run on, shared with other sweeps (``workers``, ``scheduler`` and ``retries``
+        are then its own); None: a cluster of this sweep's own, ended when it ends.
+    batch_size : int or None
+        Points a task; default :data:`DEFAULT_BATCH`, fewer so that every worker gets 4 tasks.
     timeout : float
         A point's wall-time limit (s).
     subset : list of int or None
         For a sweep over some points of another (``points`` are those): their ids there, part of
         the sweep's identity.
     """
+    if on is None:
+        with SweepWorkers(workers, scheduler, retries) as on:
+            return run_sweep(scenario, axes, points, out_dir, batch_size=batch_size, timeout=timeout, samples=samples,
+                             seed=seed, csv=csv, progress=progress, after=after, subset=subset, on=on)
     from distributed import KilledWorker, as_completed
     out_dir = Path(out_dir)
     scenario = scenario.resolved()  # its built-in FMUs made where missing or stale
     spec = SweepSpec.of(scenario, timeout)
     identity = sweep_identity(scenario, axes, samples, seed, spec, subset)
     out_dir.mkdir(parents=True, exist_ok=True)
-    stop = {}
+    stop = on.stop
     bar = None
     computed = {"points": 0, "steps": 0, "point_s": 0.0, "loop_s": 0.0}
     started = time.perf_counter()
@@ -133,80 +140,79 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
             statuses = done_table.column("status").to_pylist()
             done -= {pid for pid, status in zip(done_table.column("id").to_pylist(), statuses) if status == "timeout"}
         pending = [pid for pid in range(len(points)) if pid not in done]
-        n_workers, size = max(1, workers or os.cpu_count() or 1), batch_size or DEFAULT_BATCH
-        with dask_client(workers, scheduler, retries, stop) as client:
-            n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-            size = batch_size or max(1, min(DEFAULT_BATCH, math.ceil(len(pending) / (4 * n_workers))))
-            batches = [pending[i:i + size] for i in range(0, len(pending), size)]
-            show = progress if progress is not None else sys.stderr.isatty()
-            if show:
-                from tqdm import tqdm
-                bar = tqdm(total=len(points), initial=len(done), unit="point", file=sys.stderr, mininterval=0.5)
-            token = digest(json.dumps(identity, sort_keys=True))[:12]
-            # the spec as a task, not scattered data: a worker that dies with it does not lose it (the
-            # scheduler computes it again); the workers get it once from each other
-            specs = [client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}-0")]
-            sent, attempts, cancelled = {}, {}, {}
+        client = on.client()
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        size = batch_size or max(1, min(DEFAULT_BATCH, math.ceil(len(pending) / (4 * n_workers))))
+        batches = [pending[i:i + size] for i in range(0, len(pending), size)]
+        show = progress if progress is not None else sys.stderr.isatty()
+        if show:
+            from tqdm import tqdm
+            bar = tqdm(total=len(points), initial=len(done), unit="point", file=sys.stderr, mininterval=0.5)
+        token = digest(json.dumps(identity, sort_keys=True))[:12]
+        # the spec as a task, not scattered data: a worker that dies with it does not lose it (the
+        # scheduler computes it again); the workers get it once from each other
+        specs = [client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}-0")]
+        sent, attempts, cancelled = {}, {}, {}
 
-            def submit(batch):
-                attempt = attempts[tuple(batch)] = attempts.get(tuple(batch), -1) + 1
-                if specs[-1].status in ("cancelled", "lost"):  # Dask lost the spec itself: sent again
-                    specs.append(client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}-{len(specs)}"))
-                # in the order of the points (tasks sent together would otherwise tie, in no set order)
-                future = client.submit(run_batch, specs[-1], [(pid, points[pid]) for pid in batch],
-                                       retries=retries, pure=False, priority=-batch[0],
-                                       key=f"dipole-sweep-{token}-{batch[0]}-{batch[-1]}-{len(batch)}-{attempt}")
-                sent[future.key] = future, batch
-                return future
+        def submit(batch):
+            attempt = attempts[tuple(batch)] = attempts.get(tuple(batch), -1) + 1
+            if specs[-1].status in ("cancelled", "lost"):  # Dask lost the spec itself: sent again
+                specs.append(client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}-{len(specs)}"))
+            # in the order of the points (tasks sent together would otherwise tie, in no set order)
+            future = client.submit(run_batch, specs[-1], [(pid, points[pid]) for pid in batch],
+                                   retries=on.retries, pure=False, priority=-batch[0],
+                                   key=f"dipole-sweep-{token}-{batch[0]}-{batch[-1]}-{len(batch)}-{attempt}")
+            sent[future.key] = future, batch
+            return future
 
-            def finished(future):
-                """Write what a finished (or failed) batch gave; False if it was sent again."""
-                _, batch = sent.pop(future.key)
+        def finished(future):
+            """Write what a finished (or failed) batch gave; False if it was sent again."""
+            _, batch = sent.pop(future.key)
+            if future.status == "finished":
+                rows = future.result()
+            elif future.status == "cancelled" and cancelled.get(tuple(batch), 0) < MAX_CANCELLED:
+                # Dask dropped the task (a lost dependency, say): no verdict on its points; sent again
+                cancelled[tuple(batch)] = cancelled.get(tuple(batch), 0) + 1
+                queue.add(submit(batch))
+                return False
+            elif len(batch) > 1:  # the batch failed: its points one by one, so that only the bad one fails
+                for pid in batch:
+                    queue.add(submit([pid]))
+                return False
+            else:
+                exc = future.exception() if future.status == "error" else _cancellation(future)
+                status = "worker lost" if isinstance(exc, KilledWorker) else "failed"
+                rows = [(batch[0], dict(dict.fromkeys(OUTCOME_COLUMNS), status=status, converged=False,
+                                        message=" ".join(f"{type(exc).__name__}: {exc}".split())))]
+            write_part(parts, axes, points, rows)
+            for _, row in rows:  # (this run's points: the throughput)
+                computed["points"] += 1
+                computed["steps"] += row["steps"] or 0
+                computed["point_s"] += row["wall_time_s"] or 0.0
+                computed["loop_s"] += row.get(LOOP_TIME) or 0.0
+            if bar is not None:
+                bar.update(len(rows))
+            return True
+
+        failed_futures = []
+        queue = as_completed([submit(b) for b in batches])
+        # the client waits in short sleeps, not in Dask's blocking iteration: a signal is seen at once
+        while not stop and not queue.is_empty():
+            if not queue.has_ready():
+                time.sleep(0.02)
+                continue
+            for future in queue.next_batch(block=False):
+                if future.status != "finished":
+                    # held to the end: releasing a failed task while its points run again made Dask
+                    # cancel them now and then ("cancelled", no exception)
+                    failed_futures.append(future)
+                finished(future)
+        if stop:
+            # every point whose result reached the client is written; the rest is computed on resume
+            for future, batch in list(sent.values()):
                 if future.status == "finished":
-                    rows = future.result()
-                elif future.status == "cancelled" and cancelled.get(tuple(batch), 0) < MAX_CANCELLED:
-                    # Dask dropped the task (a lost dependency, say): no verdict on its points; sent again
-                    cancelled[tuple(batch)] = cancelled.get(tuple(batch), 0) + 1
-                    queue.add(submit(batch))
-                    return False
-                elif len(batch) > 1:  # the batch failed: its points one by one, so that only the bad one fails
-                    for pid in batch:
-                        queue.add(submit([pid]))
-                    return False
-                else:
-                    exc = future.exception() if future.status == "error" else _cancellation(future)
-                    status = "worker lost" if isinstance(exc, KilledWorker) else "failed"
-                    rows = [(batch[0], dict(dict.fromkeys(OUTCOME_COLUMNS), status=status, converged=False,
-                                            message=" ".join(f"{type(exc).__name__}: {exc}".split())))]
-                write_part(parts, axes, points, rows)
-                for _, row in rows:  # (this run's points: the throughput)
-                    computed["points"] += 1
-                    computed["steps"] += row["steps"] or 0
-                    computed["point_s"] += row["wall_time_s"] or 0.0
-                    computed["loop_s"] += row.get(LOOP_TIME) or 0.0
-                if bar is not None:
-                    bar.update(len(rows))
-                return True
-
-            failed_futures = []
-            queue = as_completed([submit(b) for b in batches])
-            # the client waits in short sleeps, not in Dask's blocking iteration: a signal is seen at once
-            while not stop and not queue.is_empty():
-                if not queue.has_ready():
-                    time.sleep(0.02)
-                    continue
-                for future in queue.next_batch(block=False):
-                    if future.status != "finished":
-                        # held to the end: releasing a failed task while its points run again made Dask
-                        # cancel them now and then ("cancelled", no exception)
-                        failed_futures.append(future)
                     finished(future)
-            if stop:
-                # every point whose result reached the client is written; the rest is computed on resume
-                for future, batch in list(sent.values()):
-                    if future.status == "finished":
-                        finished(future)
-                client.cancel([f for f, _ in sent.values()])
+            client.cancel([f for f, _ in sent.values()])
         if bar is not None:
             bar.close()
         table = read_parts(parts, len(points))

@@ -56,7 +56,7 @@ class SweepSpec:
         return cls(scenario, fmus, digests, timeout)
 
 
-_LOCAL = {}  # per process: the spec's FMU digests -> the scenario with local FMU paths
+_WRITTEN = set()  # per process: the digests of the FMU files found (or written) in the cache
 
 
 def fmu_cache():
@@ -66,15 +66,14 @@ def fmu_cache():
 
 
 def local_scenario(spec):
-    """The spec's scenario with its FMUs in this process's cache (written, or checked by digest,
-    once per process)."""
-    key = tuple(sorted(spec.digests.items()))
-    scenario = _LOCAL.get(key)
-    if scenario is not None:
-        return scenario
+    """The spec's scenario with its FMUs in this process's cache (each file written, or checked by
+    its digest, once per process). The scenario is the spec's own every time: a worker serves sweeps
+    of other scenarios over the same FMUs (another scheduler's client, ``sweep --versus``)."""
     folder = fmu_cache()
-    folder.mkdir(parents=True, exist_ok=True)
     for digest, data in spec.fmus.items():
+        if digest in _WRITTEN:
+            continue
+        folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"{digest}.fmu"
         # a file at the digest's path is taken only if it is those bytes (a stale or planted file is replaced)
         if not (path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == digest):
@@ -82,10 +81,10 @@ def local_scenario(spec):
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
             os.replace(tmp, path)  # atomic: another worker process may write the same bytes
+        _WRITTEN.add(digest)
     components = [Component(c.name, folder / f"{spec.digests[c.name]}.fmu", c.start_values)
                   for c in spec.scenario.components]
-    _LOCAL[key] = scenario = dataclasses.replace(spec.scenario, components=components)
-    return scenario
+    return dataclasses.replace(spec.scenario, components=components)
 
 
 def _number(value):
