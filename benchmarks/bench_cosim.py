@@ -221,7 +221,8 @@ def _plain_c(steps, fmu_dir, work):
     model = [str(sources / n) for n in ("unicycle_controller.c", "controller.c", "formulas.c", "branch_logic.c",
                                         "model_variables.c")]
     exe = Path(work) / "plain_loop"
-    subprocess.run([gcc, *COMMON_FLAGS, "-I", str(sources), str(ROOT / "benchmarks" / "plain_loop.c"), *model,
+    subprocess.run([gcc, *COMMON_FLAGS, "-I", str(sources), str(ROOT / "benchmarks" / "plain_loop.c"),
+                    str(ROOT / "benchmarks" / "plain_model.c"), *model,
                     "-lm", "-o", str(exe)], check=True)
     plant = next(c for c in sc.components if c.name == "plant")
     start = [plant.start_values.get(n) for n in ("x0", "y0", "theta0")]

@@ -98,7 +98,8 @@ def plain_c(fmu_dir, work, points, workers):
     model = [str(sources / n) for n in ("unicycle_controller.c", "controller.c", "formulas.c", "branch_logic.c",
                                         "model_variables.c")]
     exe = Path(work) / "plain_sweep"
-    subprocess.run([gcc, *COMMON_FLAGS, "-I", str(sources), str(ROOT / "benchmarks" / "plain_sweep.c"), *model, "-lm",
+    subprocess.run([gcc, *COMMON_FLAGS, "-I", str(sources), str(ROOT / "benchmarks" / "plain_sweep.c"),
+                    str(ROOT / "benchmarks" / "plain_model.c"), *model, "-lm",
                     "-o", str(exe)], check=True)
     steps = round(STOP_TIME / H)
     shares = [list(range(w, len(points), workers)) for w in range(workers)]

@@ -9,29 +9,13 @@
  *
  *     plain_loop STEPS H X0 Y0 THETA0     prints the final x, y, theta; stderr: loop_seconds <s>
  */
-#define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "formulas.h"
 #include "model.h"
-
-static double seconds_now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-/* what the model's parameter checks call (instance.c's, not linked: the loop checks nothing) */
-void require_positive(Problems *p, const ModelState *s, int index) { (void)p, (void)s, (void)index; }
-void require_finite(Problems *p, const ModelState *s, int index) { (void)p, (void)s, (void)index; }
-void add_problem(Problems *p, unsigned long names, const char *format, ...) { (void)p, (void)names, (void)format; }
-const char *format_real(char buf[32], double value) {
-    snprintf(buf, 32, "%.17g", value);
-    return buf;
-}
+#include "plain_model.h"
 
 int main(int argc, char **argv) {
     ModelState s;

@@ -15,33 +15,17 @@
  * nan), distance, heading error, path length, max |u1|, max |u2|, effort of u2, branch switches;
  * stderr: loop_seconds <s> (all points).
  */
-#define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "formulas.h"
 #include "model.h"
+#include "plain_model.h"
 
 #define PI 3.14159265358979323846
 #define STALL_STEPS 100
-
-static double seconds_now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-/* what the model's parameter checks call (instance.c's, not linked: nothing is checked) */
-void require_positive(Problems *p, const ModelState *s, int index) { (void)p, (void)s, (void)index; }
-void require_finite(Problems *p, const ModelState *s, int index) { (void)p, (void)s, (void)index; }
-void add_problem(Problems *p, unsigned long names, const char *format, ...) { (void)p, (void)names, (void)format; }
-const char *format_real(char buf[32], double value) {
-    snprintf(buf, 32, "%.17g", value);
-    return buf;
-}
 
 /* Python's float x % y for y > 0 (the result has the divisor's sign) */
 static double py_mod(double x, double y) {
