@@ -1,6 +1,7 @@
 """Sweeps (dipole_fmu.sweep): the points, one point's row, and sweeps on Dask: a real scheduler and
 workers as separate processes, a worker killed mid-sweep, a point that crashes its worker, resuming."""
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -223,6 +224,80 @@ def test_a_batch_on_reused_instances_gives_the_rows_point_by_point_and_a_failing
     times = ("wall_time_s", "loop_time_s")
     for mine, reference in zip(batch, alone):
         assert {k: v for k, v in mine.items() if k not in times} == {k: v for k, v in reference.items() if k not in times}
+
+
+def _in_c(monkeypatch):
+    """Count the points the C runs (CompiledBatch.run's rows that are not handed back)."""
+    from dipole_fmu.sweep import batch
+    counted, run = [0], batch.CompiledBatch.run
+
+    def counting(self, points):
+        rows = run(self, points)
+        counted[0] += sum(row is not None for row in rows)
+        return rows
+    monkeypatch.setattr(batch.CompiledBatch, "run", counting)
+    return counted
+
+
+def _without_times(row):
+    return {k: v for k, v in row.items() if k not in ("wall_time_s", "loop_time_s")}
+
+
+def test_a_batch_in_c_gives_the_rows_point_by_point(fig3, monkeypatch):
+    # the points after a batch's first in one C call (reset, start values, initialization, loop,
+    # statistics, goal and stall tests): the rows of the points one by one, every number; a value
+    # the FMU refuses (NaN) and the goal position (a stall) among them
+    from dipole_fmu.sweep.run import PointRunner
+    in_c = _in_c(monkeypatch)
+    rng = np.random.default_rng(29)
+    points = [{"plant.x0": float(x), "plant.y0": float(y), "plant.theta0": float(th)}
+              for x, y, th in zip(rng.uniform(-2, 2, 120), rng.uniform(-2, 2, 120), rng.uniform(-3.2, 3.2, 120))]
+    points[7] = {"plant.x0": 0.0, "plant.y0": 0.0, "plant.theta0": math.pi / 2}
+    points[30] = {"plant.x0": float("nan"), "plant.y0": 0.0, "plant.theta0": 0.0}
+    scenario = local_scenario(SweepSpec.of(fig3))
+    with PointRunner(scenario) as runner:
+        batch = runner.run_many(list(enumerate(points)))
+    assert [pid for pid, _ in batch] == list(range(len(points)))
+    alone = [run_point(scenario, values) for values in points]
+    assert {row["status"] for _, row in batch} == {"goal reached", "not converged", "stalled", "refused"}
+    for (_, mine), reference in zip(batch, alone):
+        assert _without_times(mine) == _without_times(reference)
+    assert in_c[0] == len(points) - 2  # (the first point, and the refused one: the Python path's)
+
+
+@pytest.mark.parametrize("mode,said", [(2, "fmi2Discard"), (3, "fmi2Error"), (4, "fmi2Fatal")])
+def test_a_point_whose_fmu_fails_in_a_batch_in_c_fails_alone(fmu_dir, tmp_path, monkeypatch, mode, said):
+    # the fault-injection plant fails at fail_time: the C hands the point back, the Python path
+    # makes its row (after fmi2Fatal the instances are made anew) and the C takes the rest
+    from dipole_fmu.sweep.run import PointRunner
+    in_c = _in_c(monkeypatch)
+    path = tmp_path / "faulty.toml"
+    path.write_text(_crash_scenario(tmp_path).read_text().replace("fail_mode = 5", f"fail_mode = {mode}").replace(
+        "stop_time = 2.0", "stop_time = 4.0"))
+    scenario = load_scenario(path, fmu_dir, backend="native").resolved()
+    points = [{"plant.fail_time": t, "plant.x0": x} for t, x in
+              ((9.0, 0.2), (9.0, 0.3), (0.5, 0.1), (9.0, -0.4), (1.25, 0.1), (9.0, 1.0), (9.0, -50.0))]
+    with PointRunner(scenario) as runner:
+        batch = [row for _, row in runner.run_many(list(enumerate(points)))]
+    alone = [run_point(scenario, values) for values in points]
+    assert [row["status"] == "failed" for row in batch] == [False, False, True, False, True, False, False]
+    assert said in batch[2]["message"] and said in batch[4]["message"]
+    for mine, reference in zip(batch, alone):
+        assert _without_times(mine) == _without_times(reference)
+    # the points after each failure: after fmi2Discard and fmi2Error on the reset instances; after
+    # fmi2Fatal from the point after the next (that one makes the instances anew)
+    assert in_c[0] == (2 if mode == 4 else 4)
+
+
+def test_a_time_limit_ends_a_point_in_a_batch_in_c(fmu_dir, tmp_path, monkeypatch):
+    from dipole_fmu.sweep.run import PointRunner
+    in_c = _in_c(monkeypatch)
+    scenario = load_scenario(_slow_and_fast(tmp_path, 1e5), fmu_dir, backend="native").resolved()
+    with PointRunner(scenario, timeout=0.2) as runner:
+        rows = [row for _, row in runner.run_many([(0, {"plant.fail_time": 1e9}), (1, {"plant.fail_time": 2e9})])]
+    assert in_c[0] == 1 and [row["status"] for row in rows] == ["timeout", "timeout"]
+    assert rows[1]["message"].startswith("the point's time limit of 0.2 s was reached at t = ")
+    assert 0 < rows[1]["steps"] < 1e8 and 0.2 <= rows[1]["wall_time_s"] < 1.0
 
 
 @pytest.mark.slow  # (over 5 s)

@@ -1,7 +1,8 @@
 """The compiled loop's C library (``native_loop.c``): its structs, defined once for C and ctypes,
 the source with them in place, and its build and load (once a process, into a cache). The step loop
 (``run_steps``, driven by :mod:`.compiled`), a run's row statistics (``count_rows``, for
-:mod:`.statistics`) and the stall test's scan (``scan_stall``, for :mod:`.stop`) live in it; this
+:mod:`.statistics`), the stall test's scan (``scan_stall``, for :mod:`.stop`) and a sweep batch's
+points on one set of instances (``run_batch``, for :mod:`dipole_fmu.sweep.batch`) live in it; this
 module depends on none of them.
 
 Where it is compiled: at first use, with the machine's C compiler, into
@@ -19,7 +20,7 @@ import os
 import re
 import subprocess
 import tempfile
-from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_void_p
+from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
 from ..compiler import find_c_compiler
@@ -84,7 +85,35 @@ STRUCTS = {
         ("int component", c_int),  # index of the component
         ("int call", c_int),  # index of the call's name (Python's list); -1: the doStep
         ("double t", c_double)],
+    "Instance": [  # a component's calls of a batch point's reset and initialization (FMI 2.0 or 3.0)
+        ("Component c", c_void_p), ("int fmi3", c_int),
+        ("void *reset", c_void_p), ("void *setup_experiment", c_void_p),  # (FMI 3.0: no setup_experiment)
+        ("void *enter_initialization", c_void_p), ("void *exit_initialization", c_void_p)],
+    "Setter": [  # one start value a batch point sets (a column of the points' values)
+        ("int instance", c_int), ("SetValues set", c_void_p), ("SetValues3 set3", c_void_p),
+        ("unsigned int vr", c_uint), ("int elem", c_int)],
+    "Batch": [  # a sweep batch's points on a master's instances and plan (run_batch)
+        ("const Plan *plan", c_void_p), ("double *previous", c_void_p),  # (the plan's, written)
+        ("double *rows", c_void_p), ("double *times", c_void_p), ("long capacity", c_long),  # the plan's chunk buffers
+        ("int n_instances", c_int), ("const Instance *instances", c_void_p),
+        ("const int *initialization_order", c_void_p),  # the scenario's component order (plan indices)
+        ("const int *setter_start", c_void_p),  # setters of initialization_order[i]: [setter_start[i], [i + 1])
+        ("int n_setters", c_int), ("const Setter *setters", c_void_p),
+        ("int n_exchanges", c_int),  # the plan's exchanges, propagated twice at initialization
+        ("double start", c_double), ("double stop", c_double),
+        ("int goal", c_int),  # 0: none, 1: a pose (x, y and a heading column), 2: the Euclidean distance
+        ("int n_state", c_int), ("const int *state", c_void_p), ("const double *goal_values", c_void_p),
+        ("double tolerance", c_double), ("double heading_tolerance", c_double), ("int opposite", c_int),
+        ("int n_inputs", c_int), ("const int *inputs", c_void_p), ("long stall_steps", c_long),
+        ("Tally *tally", c_void_p), ("double timeout", c_double)],  # a point's time limit (s; inf: none)
+    "Outcome": [  # a batch point's end (BATCH_* status), its rows, last time and times
+        ("int status", c_int), ("long rows", c_long), ("double last_time", c_double),
+        ("double wall", c_double), ("double loop", c_double)],
 }
+#: run_batch's outcome of a point (native_loop.c's BATCH_*): the run's end, or its row to be made by
+#: the Python path (an FMI call failed or refused; the goal's distance too near its tolerance to
+#: decide without Python's own functions)
+BATCH_STATUSES = {"completed": 0, "goal reached": 1, "stalled": 2, "timeout": 3, "failed": 4, "undecided": 5}
 #: native_loop.c's OP_* codes of the schedule's operations
 OPERATION_CODES = {GET: 0, SET: 1, STEP: 2}
 #: the C elements of the loop's buffers (native_loop.c's ELEM_*): doubles, 32-bit ints, bytes
@@ -100,7 +129,8 @@ def c_definitions():
     elements = {"ELEM_DOUBLE": ELEMENTS[ctypes.c_double], "ELEM_INT32": ELEMENTS[ctypes.c_int32],
                 "ELEM_BOOL": ELEMENTS[ctypes.c_bool]}
     operations = {f"OP_{code.upper()}": value for code, value in OPERATION_CODES.items()}
-    enums = [f"enum {{ {', '.join(f'{k} = {v}' for k, v in table.items())} }};" for table in (elements, operations)]
+    batch = {f"BATCH_{name.upper().replace(' ', '_')}": value for name, value in BATCH_STATUSES.items()}
+    enums = [f"enum {{ {', '.join(f'{k} = {v}' for k, v in table.items())} }};" for table in (elements, operations, batch)]
     structs = ["typedef struct {\n" + "".join(f"    {d};\n" for d, _ in fields) + f"}} {name};"
                for name, fields in STRUCTS.items()]
     return "\n".join(enums) + "\n\n" + "\n\n".join(structs)
@@ -110,7 +140,8 @@ def _ctypes_struct(name):
     return type(name, (Structure,), {"_fields_": [(_field_name(d), t) for d, t in STRUCTS[name]]})
 
 
-Exchange, Sampler, Stepper, Operation, Plan, Tally, Failure = (_ctypes_struct(n) for n in STRUCTS)
+Exchange, Sampler, Stepper, Operation, Plan, Tally, Failure, Instance, Setter, Batch, Outcome = (
+    _ctypes_struct(n) for n in STRUCTS)
 
 
 def loop_source():
@@ -155,6 +186,9 @@ def _native_loop():
             ints, longs, doubles = POINTER(c_int), POINTER(c_long), POINTER(c_double)
             lib.scan_stall.argtypes = [doubles, c_long, c_int, ints, c_int, ints, c_int, c_long, longs, doubles, ints]
             lib.scan_stall.restype = c_long
+            lib.run_batch.argtypes = [POINTER(Batch), doubles, c_long, POINTER(Outcome), doubles, doubles, doubles,
+                                      doubles, ints, longs, doubles, POINTER(Failure)]
+            lib.run_batch.restype = c_long
     return lib
 
 

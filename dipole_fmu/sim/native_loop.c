@@ -13,9 +13,12 @@
  * 32-bit ints (FMI 2.0's Integer, Enumeration and Boolean, FMI 3.0's Int32) or bytes (fmi3Boolean);
  * an exchange between two of them converts (Boolean to Boolean across the versions).
  */
+#define _POSIX_C_SOURCE 199309L /* (clock_gettime) */
 #include <math.h>
 #include <stdbool.h>
 #include <stddef.h>
+#include <string.h>
+#include <time.h>
 
 typedef void *Component;
 typedef int (*GetValues)(Component, const unsigned int *, size_t, void *);
@@ -24,6 +27,11 @@ typedef int (*GetValues3)(Component, const unsigned int *, size_t, void *, size_
 typedef int (*SetValues3)(Component, const unsigned int *, size_t, const void *, size_t);
 typedef int (*DoStep)(Component, double, double, int);
 typedef int (*DoStep3)(Component, double, double, bool, bool *, bool *, bool *, double *);
+typedef int (*Reset)(Component);
+typedef int (*SetupExperiment)(Component, int, double, double, int, double);
+typedef int (*EnterInitialization)(Component);
+typedef int (*EnterInitialization3)(Component, bool, double, double, bool, double);
+typedef int (*ExitInitialization)(Component);
 
 /* Generated from compiled.py (one definition for C and ctypes): a buffer's element (ELEMENTS), a
    schedule's operations (OPERATION_CODES) and the structs (STRUCTS). */
@@ -212,4 +220,190 @@ long scan_stall(const double *rows, long n, int n_columns, const int *state, int
         *has_last = 1;
     }
     return n;
+}
+
+/* ---- a sweep batch's points on one set of instances (dipole_fmu.sweep.batch) ---------------- */
+
+static double seconds_now(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t); /* (Python's time.perf_counter on Linux) */
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+/* Python's float x % y: fmod with the divisor's sign (CPython's float_rem) */
+static double py_mod(double x, double y) {
+    double m = fmod(x, y);
+    if (m != 0.0) {
+        if ((y < 0) != (m < 0)) m += y;
+    } else {
+        m = copysign(0.0, y);
+    }
+    return m;
+}
+
+/* StopCondition.reached (scenario/model.py) of a row: 1 reached, 0 not, -1 undecided: the distance
+   within 1e-12 of its tolerance, where C's hypot (or a sum in another order) may round otherwise
+   than Python's math.hypot: Python's path decides those. The heading's error is Python's, exactly. */
+static int goal_reached(const Batch *b, const double *row) {
+    double distance, margin;
+    int i;
+    if (b->goal == 1) {
+        const double dh = py_mod(row[b->state[2]] - b->goal_values[2] + PI, 2 * PI) - PI;
+        const double heading = b->opposite && fabs(dh) > PI / 2 ? PI - fabs(dh) : fabs(dh);
+        if (!(heading <= b->heading_tolerance)) return 0; /* (NaN included) */
+        distance = hypot(row[b->state[0]] - b->goal_values[0], row[b->state[1]] - b->goal_values[1]);
+    } else {
+        double sum = 0.0;
+        for (i = 0; i < b->n_state; i++) {
+            const double d = row[b->state[i]] - b->goal_values[i];
+            sum += d * d;
+        }
+        distance = sqrt(sum);
+    }
+    margin = 1e-12 * b->tolerance;
+    if (distance <= b->tolerance - margin) return 1;
+    if (!(distance <= b->tolerance + margin)) return 0; /* (NaN included) */
+    return -1;
+}
+
+static int set_start_value(const Instance *in, const Setter *s, double value) {
+    double d = value;
+    int i = (int)value;
+    bool flag = value != 0.0;
+    const void *buf = s->elem == ELEM_DOUBLE ? (const void *)&d : s->elem == ELEM_INT32 ? (const void *)&i : (const void *)&flag;
+    return s->set3 ? s->set3(in->c, &s->vr, 1, buf, 1) : s->set(in->c, &s->vr, 1, buf);
+}
+
+/* the master's _initialize: each component (the scenario's order) to initialization mode with its
+   start values, the connections propagated, initialization mode left (the stepping order), the
+   connections propagated again; 0 or the first status that is not OK */
+static int initialize(const Batch *b, const double *values) {
+    const Plan *p = b->plan;
+    int j, k, status, pass;
+    for (j = 0; j < b->n_instances; j++) {
+        const Instance *in = &b->instances[b->initialization_order[j]];
+        if (in->fmi3)
+            status = ((EnterInitialization3)in->enter_initialization)(in->c, false, 0.0, b->start, true, b->stop);
+        else if (!(status = ((SetupExperiment)in->setup_experiment)(in->c, 0, 0.0, b->start, 1, b->stop)))
+            status = ((EnterInitialization)in->enter_initialization)(in->c);
+        if (status) return status;
+        for (k = b->setter_start[j]; k < b->setter_start[j + 1]; k++)
+            if ((status = set_start_value(in, &b->setters[k], values[k]))) return status;
+    }
+    for (pass = 0; pass < 2; pass++) {
+        for (k = 0; k < b->n_exchanges; k++) {
+            const Exchange *e = &p->exchanges[k];
+            status = e->get3 ? e->get3(e->src, e->src_vr, e->n, e->buf, e->n) : e->get(e->src, e->src_vr, e->n, e->buf);
+            if (status || (status = set_values(e))) return status;
+        }
+        for (j = 0; pass == 0 && j < b->n_instances; j++)
+            if ((status = ((ExitInitialization)b->instances[j].exit_initialization)(b->instances[j].c))) return status;
+    }
+    return 0;
+}
+
+/* RunStatistics' accumulators from scratch */
+static void clear_tally(Tally *t) {
+    int j;
+    t->rows = 0;
+    t->last_time = 0.0;
+    for (j = 0; j < t->n_inputs; j++) t->effort[j] = 0.0;
+    for (j = 0; j < t->n_extreme; j++) t->minimum[j] = INFINITY, t->maximum[j] = -INFINITY, t->nan[j] = 0;
+    for (j = 0; j < t->n_switch; j++) t->switches[j] = 0;
+    for (j = 0; j < t->n_paths; j++) t->length[j] = 0.0;
+}
+
+/* a recorded row counted and tested as GoalTest tests it (the goal, then the stall count): the
+   point's BATCH_* status when the run ends on it, else -1 */
+static int row_ends(const Batch *b, double t, const double *row, long *still, double *last_state, int *has_last) {
+    int i, unchanged, verdict;
+    count_rows(b->tally, &t, row, 1);
+    if (b->goal) {
+        if ((verdict = goal_reached(b, row))) return verdict > 0 ? BATCH_GOAL_REACHED : BATCH_UNDECIDED;
+        if (b->n_inputs) {
+            unchanged = *has_last;
+            for (i = 0; unchanged && i < b->n_state; i++) unchanged = row[b->state[i]] == last_state[i];
+            for (i = 0; unchanged && i < b->n_inputs; i++) unchanged = row[b->inputs[i]] == 0.0;
+            *still = unchanged ? *still + 1 : 0;
+            for (i = 0; i < b->n_state; i++) last_state[i] = row[b->state[i]];
+            *has_last = 1;
+            if (*still >= b->stall_steps) return BATCH_STALLED;
+        }
+    }
+    return -1;
+}
+
+/* Points after points on the batch's instances: each reset, initialized with its `values` (a row of
+   n_setters a point), recorded at t0 and stepped by run_steps to its stop time, its goal or its
+   stall, or until its time limit, its rows counted and tested as the Python path does it. A point's
+   outcome in out[i], its last row, tallies (effort, extremes, switches, path lengths) in the out_
+   arrays at row i. Returns the points done: fewer than n_points after one whose FMI call failed
+   (its status BATCH_FAILED, *failure the loop's): its instances must be reset or made anew before
+   the rest. */
+long run_batch(const Batch *b, const double *values, long n_points, Outcome *out, double *out_rows, double *out_effort,
+               double *out_minimum, double *out_maximum, int *out_nan, long *out_switches, double *out_length,
+               Failure *failure) {
+    const Plan *p = b->plan;
+    Tally *t = b->tally;
+    const size_t nc = (size_t)p->n_columns;
+    long point;
+    int i, j;
+    for (point = 0; point < n_points; point++) {
+        Outcome *o = &out[point];
+        const double started = seconds_now(), deadline = started + b->timeout;
+        double last_state[16], loop_started;
+        long still = 0, k = 0;
+        int has_last = 0, status = 0, ended = -1;
+        o->status = BATCH_FAILED, o->rows = 0, o->last_time = b->start, o->loop = 0.0;
+        failure->status = 0;
+        for (j = 0; !status && j < b->n_instances; j++)
+            status = ((Reset)b->instances[j].reset)(b->instances[j].c);
+        if (!status) status = initialize(b, values + (size_t)point * (size_t)b->n_setters);
+        for (i = 0; !status && i < p->n_samplers; i++) { /* the row at t0 (every value got) */
+            const Sampler *s = &p->samplers[i];
+            size_t v;
+            if ((status = get_samples(s))) break;
+            for (v = 0; v < s->n; v++) b->previous[s->columns[v]] = element(s->buf, s->elem, v);
+        }
+        if (status) {
+            failure->status = status;
+            o->wall = seconds_now() - started;
+            return point + 1;
+        }
+        clear_tally(t);
+        ended = row_ends(b, p->start, b->previous, &still, last_state, &has_last);
+        loop_started = seconds_now();
+        while (ended < 0 && k < p->n) {
+            long asked, done;
+            if (seconds_now() >= deadline) {
+                ended = BATCH_TIMEOUT;
+                break;
+            }
+            asked = p->n - k < b->capacity ? p->n - k : b->capacity;
+            done = run_steps(p, k, k + asked, b->rows, b->times, b->capacity, failure);
+            for (i = 0; ended < 0 && i < done; i++)
+                ended = row_ends(b, b->times[i], b->rows + (size_t)i * nc, &still, last_state, &has_last);
+            if (ended < 0 && failure->status) {
+                o->rows = t->rows, o->last_time = t->last_time;
+                o->loop = seconds_now() - loop_started;
+                o->wall = seconds_now() - started;
+                return point + 1;
+            }
+            if (done) memcpy(b->previous, b->rows + (size_t)(done - 1) * nc, nc * sizeof(double));
+            k += done;
+        }
+        o->status = ended < 0 ? BATCH_COMPLETED : ended;
+        o->rows = t->rows, o->last_time = t->last_time;
+        memcpy(out_rows + (size_t)point * nc, t->last, nc * sizeof(double));
+        for (j = 0; j < t->n_inputs; j++) out_effort[(size_t)point * (size_t)t->n_inputs + (size_t)j] = t->effort[j];
+        for (j = 0; j < t->n_extreme; j++) {
+            const size_t at = (size_t)point * (size_t)t->n_extreme + (size_t)j;
+            out_minimum[at] = t->minimum[j], out_maximum[at] = t->maximum[j], out_nan[at] = t->nan[j];
+        }
+        for (j = 0; j < t->n_switch; j++) out_switches[(size_t)point * (size_t)t->n_switch + (size_t)j] = t->switches[j];
+        for (j = 0; j < t->n_paths; j++) out_length[(size_t)point * (size_t)t->n_paths + (size_t)j] = t->length[j];
+        o->loop = seconds_now() - loop_started;
+        o->wall = seconds_now() - started;
+    }
+    return n_points;
 }

@@ -123,6 +123,12 @@ class RunStatistics:
         self.rows += m
         self.last_time, self.last = float(times[-1]), as_rows(block[-1:], integer_columns)[0]
 
+    def tally(self):
+        """The C :class:`~.loop_library.Tally` over these accumulators (``count_rows`` updates them
+        in place), or None without the compiled library."""
+        compiled = self._compiled()
+        return compiled[1] if compiled else None
+
     def _compiled(self):
         """(the compiled loop's library, the Tally over these arrays), or None without the library."""
         if self._tally is None:

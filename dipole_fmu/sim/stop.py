@@ -120,10 +120,14 @@ class GoalTest:
             still = state == self._last and all(values[i] == 0 for i in self.inputs)
             self._still, self._last = (self._still + 1 if still else 0), state
             if self._still >= self.STALL_STEPS:
-                self.message = (f"stalled at t={t:.9g}: the inputs have been 0 and the state unchanged for "
-                                f"{self.STALL_STEPS} steps, short of the goal")
+                self.message = self.stall_message(t)
                 return RunStatus.STALLED
         return False
+
+    def stall_message(self, t):
+        """What a run that stalled at t says."""
+        return (f"stalled at t={t:.9g}: the inputs have been 0 and the state unchanged for {self.STALL_STEPS} steps, "
+                "short of the goal")
 
     def scan(self, block):
         """Take rows that do not reach the goal (a float array, one row per line, as the compiled

@@ -124,6 +124,7 @@ class PointRunner:
             reuse = scenario.master in FIXED_STEP_MASTERS and all(reusable(md) for md in scenario.descriptions.values())
         self.reuse = reuse
         self.master = None
+        self._point = None  # the last point run here: its scenario, columns, loops, statistics, stop test, names
 
     def __enter__(self):
         return self
@@ -147,6 +148,43 @@ class PointRunner:
             self.master = master
         return master
 
+    def run_many(self, points):
+        """The rows of ``points`` (``(point id, values)`` pairs), as :meth:`run` makes them: with
+        ``reuse``, after a point run here, the next ones in C calls on the same instances
+        (:class:`~dipole_fmu.sweep.batch.CompiledBatch`: the same rows); a point the C gives back
+        (a failure, an undecided distance) is run here, and the C takes the rest."""
+        from .batch import CompiledBatch
+        out, batch, i = [], None, 0
+        while i < len(points):
+            if batch is None or not batch.takes(points[i][1]):
+                pid, values = points[i]
+                self._point = None
+                out.append((pid, self.run(values)))
+                i += 1
+                batch = CompiledBatch.of(self, self._point) if self.reuse and self._point is not None else None
+                continue
+            rest = []
+            for _, values in points[i:]:
+                if not batch.takes(values):
+                    break
+                rest.append(values)
+            rows = batch.run(rest)
+            for (pid, values), row in zip(points[i:i + len(rows)], rows):
+                if row is None:  # (the Python path makes it; its instances are reset or made anew)
+                    row = self.run(values)
+                    batch = None
+                out.append((pid, row))
+            i += len(rows)
+            if batch is None and self._point is not None and self._resettable():  # (again, on these instances)
+                batch = CompiledBatch.of(self, self._point)
+        return out
+
+    def _resettable(self):
+        """Whether the kept instances can be reset (none had a fatal status)."""
+        from ..sim.instance import FATAL
+        return self.master is not None and all(inst.failed_status is None or inst.failed_status < FATAL
+                                               for inst in self.master.instances.values())
+
     def run(self, values):
         """The outcome of the point with ``values`` set (a dict of :data:`OUTCOME_COLUMNS`)."""
         started = time.perf_counter()
@@ -162,6 +200,7 @@ class PointRunner:
         stop = (GoalTest(sc.stop, [columns.index(s) for s in sc.stop.state],
                          [columns.index(c) for c in statistics["inputs"]]) if sc.stop is not None else None)
         peaks = statistics_columns(loops[:1], columns)["peaks"]  # (the point's peak wheel speed: its first loop's)
+        self._point = (sc, columns, loops, statistics, stop, set(values))  # (what a CompiledBatch is made of)
         writer = ResultWriter(None, columns, keep=False, statistics=statistics)
         master = self._master(sc, stop)
         timeout = self.timeout
@@ -177,28 +216,41 @@ class PointRunner:
             if not self.reuse:
                 master.free()
         if status == RunStatus.INTERRUPTED and master.stop_requested == "timeout":
-            status, message = "timeout", f"the point's time limit of {timeout:g} s was reached at t = {master.last_time!r}"
-        summary = summarize(sc, writer.stats, status, message, time.perf_counter() - started)
-        row[LOOP_TIME] = master.loop_seconds
-        goal = summary.get("goal") or {}
-        row.update(status=summary["status"], message=message, steps=summary["steps"], wall_time_s=summary["wall_time_s"],
-                   converged=bool(goal.get("reached")) if goal else None,
-                   time_to_goal=_number(goal.get("time_to_tolerance")), distance=_number(goal.get("distance")),
-                   heading_error=_number(goal.get("heading_error")))
-        if loops:
-            loop = loops[0]
-            extremes = summary["input_extremes"]
-            row.update(path_length=summary["path_length"].get(loop.plant),
-                       max_abs_u1=extremes.get(loop.column("u1"), {}).get("max_abs"),
-                       max_abs_u2=extremes.get(loop.column("u2"), {}).get("max_abs"),
-                       effort_u2=summary["control_effort"].get(loop.column("u2")),
-                       peak_wheel_speed=_peak_wheel_speed(loop, writer.stats.extremes()) if peaks else None,
-                       branch_switches=summary["branch_switches"].get(loop.column("branch")))
-        return row
+            status, message = "timeout", timeout_message(timeout, master.last_time)
+        return outcome_row(row, sc, loops, peaks, writer.stats, status, message, time.perf_counter() - started,
+                           master.loop_seconds)
+
+
+def timeout_message(timeout, t):
+    """A point's message when its time limit ended it at t."""
+    return f"the point's time limit of {timeout:g} s was reached at t = {t!r}"
+
+
+def outcome_row(row, sc, loops, peaks, stats, status, message, wall, loop_seconds):
+    """``row`` (a dict of :data:`OUTCOME_COLUMNS`) filled from a point's run: its statistics
+    (:class:`~dipole_fmu.sim.statistics.RunStatistics`), how it ended, its wall time and the wall
+    time of its step loop."""
+    summary = summarize(sc, stats, status, message, wall)
+    row[LOOP_TIME] = loop_seconds
+    goal = summary.get("goal") or {}
+    row.update(status=summary["status"], message=message, steps=summary["steps"], wall_time_s=summary["wall_time_s"],
+               converged=bool(goal.get("reached")) if goal else None,
+               time_to_goal=_number(goal.get("time_to_tolerance")), distance=_number(goal.get("distance")),
+               heading_error=_number(goal.get("heading_error")))
+    if loops:
+        loop = loops[0]
+        extremes = summary["input_extremes"]
+        row.update(path_length=summary["path_length"].get(loop.plant),
+                   max_abs_u1=extremes.get(loop.column("u1"), {}).get("max_abs"),
+                   max_abs_u2=extremes.get(loop.column("u2"), {}).get("max_abs"),
+                   effort_u2=summary["control_effort"].get(loop.column("u2")),
+                   peak_wheel_speed=_peak_wheel_speed(loop, stats.extremes()) if peaks else None,
+                   branch_switches=summary["branch_switches"].get(loop.column("branch")))
+    return row
 
 
 def run_batch(spec, points):
     """Run ``points`` (a list of ``(point id, {name: value})``) on this worker, on one set of FMU
     instances where they can be reset (:class:`PointRunner`): a list of ``(point id, row)``."""
     with PointRunner(local_scenario(spec), spec.timeout) as runner:
-        return [(pid, runner.run(values)) for pid, values in points]
+        return runner.run_many(points)
