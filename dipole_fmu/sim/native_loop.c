@@ -339,7 +339,8 @@ static int row_ends(const Batch *b, double t, const double *row, long *still, do
    outcome in out[i], its last row, tallies (effort, extremes, switches, path lengths) in the out_
    arrays at row i. Returns the points done: fewer than n_points after one whose FMI call failed
    (its status BATCH_FAILED, *failure the loop's): its instances must be reset or made anew before
-   the rest. */
+   the rest; failure->component is -1 when the failing call was the reset's, the initialization's or
+   the first row's. */
 long run_batch(const Batch *b, const double *values, long n_points, Outcome *out, double *out_rows, double *out_effort,
                double *out_minimum, double *out_maximum, int *out_nan, long *out_switches, double *out_length,
                Failure *failure) {
@@ -365,8 +366,9 @@ long run_batch(const Batch *b, const double *values, long n_points, Outcome *out
             if ((status = get_samples(s))) break;
             for (v = 0; v < s->n; v++) b->previous[s->columns[v]] = element(s->buf, s->elem, v);
         }
-        if (status) {
+        if (status) { /* (reset, initialization or the row at t0: which component's call is not said) */
             failure->status = status;
+            failure->component = -1;
             o->wall = seconds_now() - started;
             return point + 1;
         }

@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import NotCompilable
 from ..sim.compiled import by_version, element, function_address
 from ..sim.fmi_types import REAL
-from ..sim.instance import CO_SIMULATION
+from ..sim.instance import CO_SIMULATION, FATAL
 from ..sim.loop_library import BATCH_STATUSES, Batch, Failure, Instance, Outcome, Setter, native_loop
 from ..sim.master import RunStatus
 from ..sim.statistics import RunStatistics, as_rows
@@ -75,7 +75,8 @@ class CompiledBatch:
                 if kind.kind == REAL:
                     self.position[f"{comp.name}.{var}"] = len(base) - 1
             starts.append(len(setters))
-        if not names <= set(self.position):
+        self.names = frozenset(self.position)
+        if not names <= self.names:
             raise NotCompilable("a point sets values the first did not, or values that are not Real")
         self.base = np.array(base, dtype=float)
         self.setters = (Setter * max(len(setters), 1))(*setters)
@@ -129,7 +130,7 @@ class CompiledBatch:
 
     def takes(self, values):
         """Whether a point with ``values`` can run here (its names are Real values the first set)."""
-        return set(values) <= set(self.position)
+        return self.names.issuperset(values)
 
     def run(self, points):
         """Rows of ``points`` (dicts of values), as many as the C did: up to and including a point
@@ -156,6 +157,12 @@ class CompiledBatch:
         done = self.lib.run_batch(ctypes.byref(self.batch), ptr(values), n, outcomes, ptr(last), ptr(effort),
                                   ptr(minimum), ptr(maximum), ptr(nan, ints), ptr(switches, longs), ptr(length),
                                   ctypes.byref(self.failure))
+        if done and outcomes[done - 1].status == BATCH_STATUSES["failed"] and self.failure.status >= FATAL:
+            # the Python path must not reset an instance after fmi2Fatal (or fmi3Fatal): it frees them
+            failing = self.failure.component
+            for i, inst in enumerate(self.master.instances[name] for name in self.master.order):
+                if failing < 0 or i == failing:
+                    inst.failed_status = max(inst.failed_status or 0, self.failure.status)
         from .run import OUTCOME_COLUMNS, outcome_row, timeout_message
         rows, view, rows_of_last = [], self.view, as_rows(last[:done], self.integer_columns)
         for i in range(done):

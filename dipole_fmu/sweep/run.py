@@ -249,8 +249,23 @@ def outcome_row(row, sc, loops, peaks, stats, status, message, wall, loop_second
     return row
 
 
+#: per process: the sweep spec of the last batch and its runner (the next batch of that sweep runs on
+#: the same instances: none made a batch); another sweep's batch closes it
+_KEPT = []
+
+
 def run_batch(spec, points):
     """Run ``points`` (a list of ``(point id, {name: value})``) on this worker, on one set of FMU
-    instances where they can be reset (:class:`PointRunner`): a list of ``(point id, row)``."""
-    with PointRunner(local_scenario(spec), spec.timeout) as runner:
+    instances where they can be reset (:class:`PointRunner`, kept for the sweep's next batch): a
+    list of ``(point id, row)``."""
+    if not (_KEPT and _KEPT[0][0] is spec):  # (the spec held here: another sweep's cannot share its id)
+        while _KEPT:
+            _KEPT.pop()[1].close()
+        _KEPT.append((spec, PointRunner(local_scenario(spec), spec.timeout)))
+    runner = _KEPT[0][1]
+    try:
         return runner.run_many(points)
+    except BaseException:  # (not a point's problem: the runner is not kept)
+        _KEPT.clear()
+        runner.close()
+        raise
