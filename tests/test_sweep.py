@@ -254,6 +254,7 @@ def test_a_batch_in_c_gives_the_rows_point_by_point(fig3, monkeypatch):
               for x, y, th in zip(rng.uniform(-2, 2, 120), rng.uniform(-2, 2, 120), rng.uniform(-3.2, 3.2, 120))]
     points[7] = {"plant.x0": 0.0, "plant.y0": 0.0, "plant.theta0": math.pi / 2}
     points[30] = {"plant.x0": float("nan"), "plant.y0": 0.0, "plant.theta0": 0.0}
+    points[50] = {"plant.x0": -1.0}  # (other names: the scenario's y0 and theta0, by the Python path)
     scenario = local_scenario(SweepSpec.of(fig3))
     with PointRunner(scenario) as runner:
         batch = runner.run_many(list(enumerate(points)))
@@ -262,7 +263,8 @@ def test_a_batch_in_c_gives_the_rows_point_by_point(fig3, monkeypatch):
     assert {row["status"] for _, row in batch} == {"goal reached", "not converged", "stalled", "refused"}
     for (_, mine), reference in zip(batch, alone):
         assert _without_times(mine) == _without_times(reference)
-    assert in_c[0] == len(points) - 2  # (the first point, and the refused one: the Python path's)
+    # (by the Python path: the first point, the refused one, the one of other names and the one after it)
+    assert in_c[0] == len(points) - 4
 
 
 @pytest.mark.parametrize("mode,said", [(2, "fmi2Discard"), (3, "fmi2Error"), (4, "fmi2Fatal")])

@@ -14,8 +14,8 @@ and row are the Python path's), and one whose distance to the goal is within 1e-
 
 What it takes: the compiled loop library, a fixed-step master's compiled plan on instances it
 keeps, FMI 2.0 or 3.0 co-simulation, start values of types the loop exchanges, no plant with a
-peak wheel speed (its parameters are the point's), and the points' values of Real (Float64)
-variables the first point set too; otherwise every point runs one by one.
+peak wheel speed (its parameters are the point's), and points that set the same Real (Float64)
+variables as the first; otherwise the points run one by one.
 """
 from __future__ import annotations
 
@@ -75,9 +75,11 @@ class CompiledBatch:
                 if kind.kind == REAL:
                     self.position[f"{comp.name}.{var}"] = len(base) - 1
             starts.append(len(setters))
-        self.names = frozenset(self.position)
-        if not names <= self.names:
-            raise NotCompilable("a point sets values the first did not, or values that are not Real")
+        # the points set the names the first set (the scenario's start values with those in their
+        # place, in the order the first point's set them: every point's own order then)
+        self.names = frozenset(names)
+        if not self.names <= set(self.position):
+            raise NotCompilable("the points set values that are not Real")
         self.base = np.array(base, dtype=float)
         self.setters = (Setter * max(len(setters), 1))(*setters)
         self.order = (c_int * len(order))(*[index[c.name] for c in sc.components])
@@ -129,8 +131,8 @@ class CompiledBatch:
             return None
 
     def takes(self, values):
-        """Whether a point with ``values`` can run here (its names are Real values the first set)."""
-        return self.names.issuperset(values)
+        """Whether a point with ``values`` can run here (it sets the names the first point set)."""
+        return self.names == values.keys()
 
     def run(self, points):
         """Rows of ``points`` (dicts of values), as many as the C did: up to and including a point
