@@ -32,6 +32,7 @@ from ..sim.loop_library import BATCH_STATUSES, Batch, Failure, Instance, Outcome
 from ..sim.master import RunStatus
 from ..sim.statistics import RunStatistics, as_rows
 from ..sim.stop import GoalTest
+from .rows import OUTCOME_COLUMNS, outcome_row, timeout_message
 
 #: the C's status of a point -> how the run ended (a RunStatus, or the sweep's "timeout")
 _ENDED = {BATCH_STATUSES["completed"]: RunStatus.COMPLETED, BATCH_STATUSES["goal reached"]: RunStatus.GOAL_REACHED,
@@ -165,7 +166,6 @@ class CompiledBatch:
             for i, inst in enumerate(self.master.instances[name] for name in self.master.order):
                 if failing < 0 or i == failing:
                     inst.failed_status = max(inst.failed_status or 0, self.failure.status)
-        from .run import OUTCOME_COLUMNS, outcome_row, timeout_message
         rows, view, rows_of_last = [], self.view, as_rows(last[:done], self.integer_columns)
         for i in range(done):
             o = outcomes[i]

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -35,7 +34,8 @@ from ..signals import on_signals
 from .cluster import SweepWorkers
 from .folder import check_identity, digest, read_parts, sweep_identity, write_atomically, write_part
 from .points import SweepError, parse_axis
-from .run import LOOP_TIME, OUTCOME_COLUMNS, SweepSpec, run_batch
+from .rows import LOOP_TIME, OUTCOME_COLUMNS
+from .run import SweepSpec, run_batch
 
 #: points a batch holds at most (a converging fig3 point takes ~10 ms on native FMUs: a batch of
 #: 64 is ~0.5 s against Dask's ~1 ms a task)

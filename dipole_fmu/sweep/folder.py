@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import ResultWriteError
 from ..files import replaced_atomically
 from .points import SweepError
-from .run import OUTCOME_COLUMNS
+from .rows import OUTCOME_COLUMNS
 
 
 def digest(text):
