@@ -17,7 +17,8 @@ Files in the output folder:
 A batch whose task fails (its worker died ``retries`` times: a point that crashes its process, or
 workers lost) is sent again as single points; a single point that still fails is recorded as
 ``"worker lost"`` with Dask's message, and the rest of its batch keeps its results. A task Dask
-cancels on its own (no verdict on its points) is sent again, up to :data:`MAX_CANCELLED` times.
+cancels on its own (no verdict on its points), or one that failed because the workers holding the
+sweep's spec died (points crashing them), is sent again, up to :data:`MAX_CANCELLED` times.
 Batches run in the order of their points.
 """
 from __future__ import annotations
@@ -77,6 +78,16 @@ MAX_CANCELLED = 5
 
 def _spec(spec):
     return spec
+
+
+def _spec_lost(future):
+    """Whether a failed task failed for its spec's sake: the spec task was on the workers that died
+    (Dask's KilledWorker names the spec), not on its own points."""
+    from distributed import KilledWorker
+    if future.status != "error":
+        return False
+    exc = future.exception()
+    return isinstance(exc, KilledWorker) and str(getattr(exc, "task", "")).startswith("dipole-sweep-spec-")
 
 
 def _cancellation(future):
@@ -156,7 +167,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
 
         def submit(batch):
             attempt = attempts[tuple(batch)] = attempts.get(tuple(batch), -1) + 1
-            if specs[-1].status in ("cancelled", "lost"):  # Dask lost the spec itself: sent again
+            if specs[-1].status in ("cancelled", "lost", "error"):  # Dask lost the spec itself: sent again
                 specs.append(client.submit(_spec, spec, pure=False, key=f"dipole-sweep-spec-{token}-{len(specs)}"))
             # in the order of the points (tasks sent together would otherwise tie, in no set order)
             future = client.submit(run_batch, specs[-1], [(pid, points[pid]) for pid in batch],
@@ -170,8 +181,10 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
             _, batch = sent.pop(future.key)
             if future.status == "finished":
                 rows = future.result()
-            elif future.status == "cancelled" and cancelled.get(tuple(batch), 0) < MAX_CANCELLED:
-                # Dask dropped the task (a lost dependency, say): no verdict on its points; sent again
+            elif (future.status == "cancelled" or _spec_lost(future)) and (
+                    cancelled.get(tuple(batch), 0) < MAX_CANCELLED):
+                # Dask dropped the task (a lost dependency, say), or the spec it needs was on workers
+                # that died (points crashing them): no verdict on its points; sent again (the spec too)
                 cancelled[tuple(batch)] = cancelled.get(tuple(batch), 0) + 1
                 queue.add(submit(batch))
                 return False
