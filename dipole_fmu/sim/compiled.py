@@ -46,7 +46,8 @@ def by_version(instance, name):
     return (None, address) if name.startswith("fmi3") else (address, None)
 
 
-def _address(obj):
+def address(obj):
+    """The address of a ctypes object (an array, a struct), as the loop's structs hold it."""
     return ctypes.cast(obj, c_void_p).value
 
 
@@ -74,9 +75,9 @@ class CompiledPlan:
         exchange = []
         for e, reuse in zip(exchanges, self.reuse):
             (get, get3), (set_, set3) = by_version(e.src, e.get_name), by_version(e.dst, e.set_name)
-            exchange.append(Exchange(get, set_, get3, set3, e.src_c, e.dst_c, _address(e.src_vr), _address(e.dst_vr), e.n,
-                                     _address(e.buf), _address(e.dst_buf), index[e.src_name], index[e.dst_name],
-                                     call(e.get_name), call(e.set_name), None if reuse is None else _address(reuse),
+            exchange.append(Exchange(get, set_, get3, set3, e.src_c, e.dst_c, address(e.src_vr), address(e.dst_vr), e.n,
+                                     address(e.buf), address(e.dst_buf), index[e.src_name], index[e.dst_name],
+                                     call(e.get_name), call(e.set_name), None if reuse is None else address(reuse),
                                      element(e.src_kind), element(e.dst_kind)))
         self.exchanges = (Exchange * max(len(exchanges), 1))(*exchange)
         self.operations = (Operation * len(master.operations))(*[
@@ -91,12 +92,12 @@ class CompiledPlan:
         self.steppers = (Stepper * len(order))(*steppers)
         self.columns = [(c_int * s.n)(*s.columns) for s in master.samplers]
         self.copies = [None if s.copy is None else
-                       (c_void_p * s.n)(*[_address(e.buf) + j * ctypes.sizeof(e.buf._type_) for e, j in s.copy])
+                       (c_void_p * s.n)(*[address(e.buf) + j * ctypes.sizeof(e.buf._type_) for e, j in s.copy])
                        for s in master.samplers]
         self.samplers = (Sampler * max(len(master.samplers), 1))(*[
-            Sampler(*by_version(master.instances[s.name], s.get_name), s.component, _address(s.vr), s.n,
-                    _address(s.buf), element(s.fmi_type), _address(cols), index[s.name], call(s.get_name),
-                    None if copy is None else _address(copy))
+            Sampler(*by_version(master.instances[s.name], s.get_name), s.component, address(s.vr), s.n,
+                    address(s.buf), element(s.fmi_type), address(cols), index[s.name], call(s.get_name),
+                    None if copy is None else address(copy))
             for s, cols, copy in zip(master.samplers, self.columns, self.copies)])
         self.integer_columns = [i for s in master.samplers if s.kind != "real" for i in s.columns]
         n_columns = len(master.record)
@@ -110,10 +111,10 @@ class CompiledPlan:
         columns, goal = near.columns, near.goal
         self.near_columns, self.near_goal = (c_int * max(len(columns), 1))(*columns), (c_double * max(len(goal), 1))(*goal)
         heading = -1 if near.heading is None else near.heading
-        self.plan = Plan(len(master.operations), _address(self.operations), _address(self.steppers),
-                         _address(self.exchanges), len(master.samplers), _address(self.samplers),
+        self.plan = Plan(len(master.operations), address(self.operations), address(self.steppers),
+                         address(self.exchanges), len(master.samplers), address(self.samplers),
                          n_columns, times.start, times.step, times.stop, times.last_step, times.n,
-                         _address(self.previous), len(columns), _address(self.near_columns), _address(self.near_goal),
+                         address(self.previous), len(columns), address(self.near_columns), address(self.near_goal),
                          (near.tolerance * (1 + 1e-6)) ** 2, heading, near.heading_goal,
                          near.heading_tolerance * (1 + 1e-6) + 1e-12, near.opposite)
         self.n_columns = n_columns

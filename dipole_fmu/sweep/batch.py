@@ -25,7 +25,7 @@ from ctypes import c_double, c_int, c_long
 import numpy as np
 
 from ..errors import NotCompilable
-from ..sim.compiled import by_version, element, function_address
+from ..sim.compiled import address, by_version, element, function_address
 from ..sim.fmi_types import REAL
 from ..sim.instance import CO_SIMULATION, FATAL
 from ..sim.loop_library import BATCH_STATUSES, Batch, Failure, Instance, Outcome, Setter, native_loop
@@ -39,10 +39,6 @@ _ENDED = {BATCH_STATUSES["completed"]: RunStatus.COMPLETED, BATCH_STATUSES["goal
           BATCH_STATUSES["stalled"]: RunStatus.STALLED, BATCH_STATUSES["timeout"]: "timeout"}
 #: the state columns the C's stall test holds at most
 MAX_STATE = 16
-
-
-def _address(obj):
-    return ctypes.cast(obj, ctypes.c_void_p).value
 
 
 class CompiledBatch:
@@ -106,11 +102,11 @@ class CompiledBatch:
         self.stop = stop
         self.state, self.goal_values = (c_int * max(len(state), 1))(*state), (c_double * max(len(goal_values), 1))(*goal_values)
         self.inputs = (c_int * max(len(inputs), 1))(*inputs)
-        self.batch = Batch(ctypes.addressof(plan.plan), _address(plan.previous), _address(plan.rows),
-                           _address(plan.times), plan.chunk, len(order), _address(self.instances), _address(self.order),
-                           _address(self.starts), len(setters), _address(self.setters), len(master.all_exchanges),
-                           sc.start_time, sc.stop_time, goal, len(state), _address(self.state),
-                           _address(self.goal_values), tolerance, heading, opposite, len(inputs), _address(self.inputs),
+        self.batch = Batch(ctypes.addressof(plan.plan), address(plan.previous), address(plan.rows),
+                           address(plan.times), plan.chunk, len(order), address(self.instances), address(self.order),
+                           address(self.starts), len(setters), address(self.setters), len(master.all_exchanges),
+                           sc.start_time, sc.stop_time, goal, len(state), address(self.state),
+                           address(self.goal_values), tolerance, heading, opposite, len(inputs), address(self.inputs),
                            GoalTest.STALL_STEPS, ctypes.addressof(tally), timeout)
         self._tally = tally
         self.failure = Failure()
