@@ -1,6 +1,7 @@
 """Reliability through fmpy: bad inputs give fmi2Error (not a crash), outputs stay finite,
 parameters are refused or taken, FMU state round-trips, runs survive faults and interrupts."""
 import json
+import os
 import math
 import signal
 import subprocess
@@ -523,10 +524,12 @@ def test_an_fmu_that_unpacks_beyond_the_limit_is_refused(fmu, tmp_path, monkeypa
     copy = tmp_path / "Copy.fmu"  # new content: not in the cache yet
     from conftest import edited_fmu
     edited_fmu(fmu("UnicyclePlant"), copy, lambda name, data: data + b" " if name == "modelDescription.xml" else data)
-    folders = set(Path(__import__("tempfile").gettempdir()).glob("dipole_fmu_*"))
+    # this process's extractions (dipole_fmu_<pid>_...): another test worker's come and go meanwhile
+    mine = f"dipole_fmu_{os.getpid()}_*"
+    folders = set(Path(__import__("tempfile").gettempdir()).glob(mine))
     with pytest.raises(loaded.FmuLoadError, match="unpacks to .* bytes, more than 100,000"):
         loaded.load_fmu(copy)
-    assert set(Path(__import__("tempfile").gettempdir()).glob("dipole_fmu_*")) == folders  # nothing left
+    assert set(Path(__import__("tempfile").gettempdir()).glob(mine)) == folders  # nothing left
 
 
 @pytest.mark.parametrize("calls,refused", [
