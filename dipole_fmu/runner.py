@@ -212,6 +212,8 @@ def _run_locked(scenario, out_dir, progress, reference):
         message = master.message
     except (MasterError, ResultWriteError) as exc:
         status, message, error = RunStatus.FAILED, str(exc), exc
+    except Exception as exc:  # a defect: the summary still ends in a final status, then it propagates
+        status, message, error = RunStatus.FAILED, f"internal error: {type(exc).__name__}: {exc}", exc
     finally:
         master.free()
         if writer is not None:

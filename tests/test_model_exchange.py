@@ -296,3 +296,165 @@ def test_the_continuous_masters_jacobian_is_the_symbolic_one_and_an_implicit_met
         ContinuousMaster(sc.components, sc.connections, 1e-2, 3.0, record=sc.record, method=method).run(writer)
         rows[method] = np.array(writer.rows)
     assert np.max(np.abs(rows["Radau"] - rows["DOP853"])[:, :3]) < 1e-6
+
+
+# -- what broke under a hostile tester (issue 38): events close together, signals, sweeps, third-party FMUs --
+
+def _polar_fig3():
+    """Fig. 3's start under the polar baseline: its wrap and saturation events come in pairs."""
+    text = (SCENARIO_DIR / "fig3_unicycle.toml").read_text()
+    text = text.replace('"DipoleUnicycleController"', '"PolarUnicycleController"').replace(
+        "parameters = { k = 1.0, epsilon = 1e-3, heading_mode = 0 }", "parameters = {}").replace(
+        '"controller.h", "controller.d", ', "")
+    import tomllib
+    return tomllib.loads(text)
+
+
+@pytest.mark.parametrize("step", (0.1, 1.0))
+def test_two_events_within_one_output_interval_are_both_handled(fmi3_dir, tmp_path, step):
+    # brockett_x1_zero switches in quick succession; the polar loop's events come in pairs: before, an
+    # interval with no output row before the next event crashed the master (an internal error)
+    result = run_cosim("brockett_x1_zero", fmi3_dir, tmp_path / "b", backend="native", master="continuous", step=step)
+    assert result.summary["status"] == "goal reached" and result.summary["events"] >= 2
+    assert np.all(np.diff(result.time)[:-1] == pytest.approx(step))  # every output row, the goal's last
+    polar_run = run_cosim(_polar_fig3(), fmi3_dir, tmp_path / "p", backend="native", master="continuous", step=step)
+    assert polar_run.summary["status"] == "goal reached" and polar_run.summary["events"] >= 2
+
+
+@pytest.mark.parametrize("step", (1e-3, 0.1, 1.0))
+def test_the_polar_loop_under_the_continuous_master_is_its_continuous_reference(fmi3_dir, tmp_path, step):
+    # an indicator left exactly at 0 by an event fired again at once, and the step past that root was
+    # extrapolated until the indicator changed sign: 1.63 s later, the state moved along a straight line
+    result = run_cosim(_polar_fig3(), fmi3_dir, tmp_path, backend="native", master="continuous", step=step)
+    assert result.summary["status"] == "goal reached"
+    assert np.max(np.diff(result.time)) <= step * (1 + 1e-9)  # no row left out
+    t = result.time[:-1]  # (the grid rows; the last is the goal's)
+    exact = _polar_loop((0.1, 0.5, -math.pi / 2), t)
+    ours = np.column_stack([result[c][:-1] for c in ("plant.x", "plant.y", "plant.theta")])
+    far = np.hypot(exact[:, 0], exact[:, 1]) >= NEAR_GOAL
+    assert far.sum() >= max(1, 0.5 * len(far)) and np.max(np.abs(ours - exact)[far]) <= 1e-6
+
+
+@pytest.mark.slow  # (21 runs of the continuous master)
+@pytest.mark.parametrize("step", (1e-3, 0.1, 1.0))
+def test_every_shipped_scenario_and_the_polar_loop_run_continuous_at_any_output_step(fmi3_dir, tmp_path, step):
+    for name in SHIPPED + ["polar"]:
+        scenario = _polar_fig3() if name == "polar" else name
+        result = run_cosim(scenario, fmi3_dir, tmp_path / name, backend="native", master="continuous", step=step,
+                           stop_time=None if name != "two_robots" else 20.0)
+        assert result.summary["status"] in ("goal reached", "completed"), (name, result.summary["message"])
+
+
+@pytest.mark.parametrize("sets", (["plant.x0=3", "plant.y0=0.01", "plant.theta0=0.01", "--stop-time", "3000"],
+                                  ["controller.k=1e6", "--stop-time", "1"]))  # (long; stiff under DOP853)
+def test_a_signal_stops_a_continuous_run_between_events_keeping_its_rows(fmi3_dir, tmp_path, sets):
+    import json
+    import signal
+    import sys
+    import time
+    args = [a for s in sets for a in (("--set", s) if "=" in s else (s,))]
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "dipole_fmu.cli", "run", "fig3_unicycle", "--master", "continuous",
+                             "--no-figures", "--out", str(out), "--fmu-dir", str(fmi3_dir), *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:  # the run under way: its integration started
+        try:
+            if json.loads((out / "summary.json").read_text()).get("status") == "running":
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.1)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGTERM)
+    try:
+        stdout, stderr = proc.communicate(timeout=30)  # (a hang guard: the stop comes within a second)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail("SIGTERM did not stop the continuous run within 30 s")
+    assert proc.returncode == 143, stderr
+    assert "interrupted (SIGTERM)" in stderr and "Traceback" not in stderr
+    from dipole_fmu.sim.reading import read_results
+    data = read_results(out / "results.csv")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["interrupted_by"] == "SIGTERM"
+    assert len(data.time) >= 1 and summary["end_time"] == data.time[-1]  # (every row up to the stop is kept)
+    assert np.all(np.diff(data.time) > 0) and np.all(np.isfinite(data.columns["plant.x"]))
+
+
+def test_a_sweep_of_a_continuous_scenario_runs_its_points(fmi3_dir, tmp_path):
+    from dipole_fmu.cli import main
+    text = (SCENARIO_DIR / "fig3_unicycle.toml").read_text().replace('master = "gauss-seidel"', 'master = "continuous"')
+    path = tmp_path / "fig3_continuous.toml"
+    path.write_text(text.replace("stop_time = 30.0", "stop_time = 12.0").replace("step = 1e-3", "step = 1e-2"))
+    assert main(["sweep", str(path), "--grid", "plant.x0=-0.5:0.5:2", "--workers", "1", "--out", str(tmp_path / "s"),
+                 "--fmu-dir", str(fmi3_dir)]) == 0
+    import pyarrow.parquet
+    table = pyarrow.parquet.read_table(tmp_path / "s" / "points.parquet").to_pydict()
+    assert table["status"] == ["goal reached", "goal reached"]
+
+
+def _one_interface(fmu, keep, out):
+    """``fmu`` with only the ``keep`` interface ("ModelExchange" or "CoSimulation") declared."""
+    import re
+    import zipfile
+    drop = "CoSimulation" if keep == "ModelExchange" else "ModelExchange"
+    with zipfile.ZipFile(fmu) as z, zipfile.ZipFile(out, "w") as o:
+        for info in z.infolist():
+            data = z.read(info)
+            if info.filename == "modelDescription.xml":
+                data = re.sub(rf"<{drop}\b.*?</{drop}>".encode(), b"", data, flags=re.S)
+            o.writestr(info, data)
+    return out
+
+
+@pytest.fixture(scope="module")
+def dahlquist(tmp_path_factory):
+    from conftest import reference_fmu
+    return reference_fmu(tmp_path_factory, "Dahlquist", 2)
+
+
+@pytest.fixture(scope="module")
+def feedthrough3_fmu(tmp_path_factory):
+    from conftest import reference_fmu
+    return reference_fmu(tmp_path_factory, "Feedthrough", 3)
+
+
+def test_a_model_exchange_only_fmu_is_integrated_and_the_fixed_step_masters_say_what_runs_it(dahlquist, tmp_path):
+    from dipole_fmu.errors import FmuLoadError
+    from dipole_fmu.sim.continuous import ContinuousMaster
+    from dipole_fmu.sim.master import GaussSeidelMaster
+    from dipole_fmu.sim.results import ResultWriter
+    from dipole_fmu.sim.system import Component
+    me_only = _one_interface(dahlquist, "ModelExchange", tmp_path / "Dahlquist.fmu")
+    writer = ResultWriter(None, ["d.x"])
+    master = ContinuousMaster([Component("d", me_only, {"k": 0.5})], [], 0.25, 2.0, record=[("d", "x")])
+    assert master.run(writer) == "completed"
+    rows = np.array(writer.rows)
+    assert np.max(np.abs(rows[:, 0] - np.exp(-0.5 * np.arange(9) * 0.25))) <= 1e-9
+    with pytest.raises(FmuLoadError, match="no co-simulation interface .a Model Exchange FMU: --master continuous"):
+        GaussSeidelMaster([Component("d", me_only, {})], [], 0.25, 2.0).run(ResultWriter(None, []))
+    (tmp_path / "cs").mkdir()
+    cs_only = _one_interface(dahlquist, "CoSimulation", tmp_path / "cs" / "Dahlquist.fmu")
+    with pytest.raises(FmuLoadError) as info:
+        ContinuousMaster([Component("d", cs_only, {})], [], 0.25, 2.0).run(ResultWriter(None, []))
+    assert "no Model Exchange interface" in str(info.value) and "--backend native" not in str(info.value)
+    assert "a fixed-step master" in str(info.value)
+
+
+def test_discrete_inputs_are_set_only_at_events_under_the_continuous_master(dahlquist, feedthrough3_fmu):
+    # FMI forbids setting a discrete input in continuous-time mode (the Reference-FMUs refuse it):
+    # it is set at the initialization and the events, the continuous one at every evaluation
+    from dipole_fmu.sim.continuous import ContinuousMaster
+    from dipole_fmu.sim.results import ResultWriter
+    from dipole_fmu.sim.system import Component, Connection
+    conns = [Connection("d", "x", "f", "Float64_continuous_input"), Connection("d", "x", "f", "Float64_discrete_input")]
+    record = [("f", "Float64_continuous_output"), ("f", "Float64_discrete_output")]
+    writer = ResultWriter(None, [f"{c}.{v}" for c, v in record])
+    master = ContinuousMaster([Component("d", dahlquist, {}), Component("f", feedthrough3_fmu, {})], conns, 0.5, 2.0,
+                              record=record)
+    assert master.run(writer) == "completed"
+    rows = np.array(writer.rows)
+    assert np.max(np.abs(rows[:, 0] - np.exp(-0.5 * np.arange(5)))) <= 1e-9
+    assert np.all(rows[:, 1] == 1.0)  # (the value at the initialization: no event since)

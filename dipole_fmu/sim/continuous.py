@@ -1,16 +1,21 @@
 """The continuous master: a system of Model Exchange FMUs integrated as one ODE by scipy's
-``solve_ivp``, the FMUs' state events located by their event indicators.
+integrators, the FMUs' state events located by their event indicators.
 
 The continuous states of every component are one vector; the right-hand side sets the time and
-each component's states, moves the connected values in dependency order (a component's outputs are
-read once the inputs they depend on are set: :func:`~.system.stepping_order`) and gets the
-derivatives. Every event indicator of every component is a terminal event of the integration
-(``solve_ivp``'s root finding, any direction); at one the master steps to just past the root (where
-the indicator has its new sign: the FMUs decide their discrete states from the values there, as an
-importer whose integrator returns the right end of the root's bracket does), makes the event
-iteration (enter event mode, update the discrete states of every component and move the values
-until no update is asked for) and integrates on in continuous-time mode. The goal of the scenario
-(its stop condition) is a terminal event of its own: the run ends on the row at the goal's time.
+each component's states, moves the connected values into continuous inputs in dependency order (a
+component's outputs are read once the inputs they depend on are set:
+:func:`~.system.stepping_order`; a discrete input is set only in initialization and event mode, as
+the standard says) and gets the derivatives. The integrator (an :class:`scipy.integrate.OdeSolver`)
+is driven step by step as ``solve_ivp`` drives it, so that a row is written as soon as the
+integration passes it and a stop request (a signal, a time limit) is seen after every step. An event
+is an indicator whose domain (FMI's: z > 0 or z <= 0) changed over a step; its root is located in
+the step's dense output (``brentq``, ``solve_ivp``'s tolerances). At the first root of a step the
+master goes to just past it (where the indicator is in its new domain, never beyond the step: the
+FMUs decide their discrete states from the values there, as an importer whose integrator returns
+the right end of the root's bracket does), makes the event iteration (enter event mode, update the
+discrete states of every component and move the values until no update is asked for) and
+integrates on in continuous-time mode. The goal of the scenario (its stop condition) is an event of
+its own: the run ends on the row at the goal's time.
 
 Rows are recorded on the scenario's output grid (``t_k = t0 + k h``, :class:`~.time_grid.TimeGrid`),
 and the last one at the goal's time if the goal ends the run. The switches (a discrete output that
@@ -37,6 +42,24 @@ from .time_grid import TimeGrid, time_grid_problems
 
 #: events a run may have before it is refused as chattering (a Zeno run)
 MAX_EVENTS = 100_000
+
+#: the tolerance of an event's root in time (solve_ivp's: 4 ulp of 1)
+EPS = 4 * np.finfo(float).eps
+
+
+def _changed_domains(g, g_new, direction):
+    """The event functions whose domain (FMI's: z > 0 or z <= 0) changed from ``g`` to ``g_new``:
+    either way for ``direction`` 0, from > 0 to <= 0 for a negative one (the goal's margin). (Not
+    solve_ivp's rule, which also fires for a function that leaves 0 without changing its domain:
+    an indicator left at 0 by an event fired again at once, and the step past it ran away.)"""
+    before, after = g > 0, g_new > 0
+    return np.flatnonzero((before != after) & ((direction == 0) | (before & (direction < 0))))
+
+
+def _continuous_input(inst, name):
+    """Whether an input may be set in continuous-time mode: a Real (Float) of continuous variability."""
+    var = inst.variable(name)
+    return var.variability == "continuous" and var.type in ("Real", "Float32", "Float64")
 
 
 def _direct(inst, name, *argtypes):
@@ -71,7 +94,8 @@ def _value_call(inst, name, kind):
 
 class ContinuousMaster(RunEnding):
     """Integrate a system of Model Exchange FMUs (the constructor of the fixed-step masters;
-    ``step`` is the output interval, ``compiled`` is ignored).
+    ``step`` is the output interval; ``compiled`` and ``keep_instances`` are ignored: the instances
+    are made a run).
 
     ``method``: solve_ivp's method, DOP853 by default (the reference's: the loops are not stiff); an
     implicit one (``"Radau"``, ``"BDF"``, ``"LSODA"``) is given the system's Jacobian from the FMUs'
@@ -83,7 +107,7 @@ class ContinuousMaster(RunEnding):
     IMPLICIT = ("Radau", "BDF", "LSODA")
 
     def __init__(self, components, connections, step, stop_time, start_time=0.0, record=(),
-                 stop_condition=None, progress=None, compiled=None, method=None):
+                 stop_condition=None, progress=None, compiled=None, method=None, keep_instances=False):
         problems = time_grid_problems(step, start_time, stop_time)
         if problems:
             raise SystemDefinitionError("; ".join(problems))
@@ -119,9 +143,11 @@ class ContinuousMaster(RunEnding):
             order = stepping_order([c.name for c in self.components], self.connections,
                                    {n: i.model_description for n, i in self.instances.items()})
             self._flow = [e for name in order for e in self._exchanges_from(name)]
-            #: each exchange with its direct get and set
+            #: each exchange with its direct get and set; those into continuous inputs, the only
+            #: inputs that may be set in continuous-time mode (a discrete input only at an event)
             self._direct_flow = [(e, _value_call(e.src, e.get_name, e.src_kind), _value_call(e.dst, e.set_name, e.dst_kind))
                                  for e in self._flow]
+            self._continuous_flow = [d for d in self._direct_flow if _continuous_input(d[0].dst, d[0].dst_vars[0])]
             self._calls = {name: _Calls(inst) for name, inst in self.instances.items()}
             self._samplers = []
             by_call = {}
@@ -159,12 +185,15 @@ class ContinuousMaster(RunEnding):
                 src_kind, dst_kind = self.instances[src].fmi_type(c.src_var), dst.fmi_type(c.dst_var)
                 if src_kind.kind != dst_kind.kind:
                     raise SystemDefinitionError(f"{c}: a {src_kind.name} cannot be connected to a {dst_kind.name}")
-                groups.setdefault((c.dst, src_kind.get, dst_kind.set), []).append((c.src_var, c.dst_var))
-        return [Exchange(self.instances[src], self.instances[dst], pairs) for (dst, _, _), pairs in groups.items()]
+                key = (c.dst, src_kind.get, dst_kind.set, _continuous_input(dst, c.dst_var))
+                groups.setdefault(key, []).append((c.src_var, c.dst_var))
+        return [Exchange(self.instances[src], self.instances[key[0]], pairs) for key, pairs in groups.items()]
 
     # -- the FMUs as one ODE ---------------------------------------------------------------
-    def _propagate(self, t):
-        for e, get, put in self._direct_flow:
+    def _propagate(self, t, flow=None):
+        """Move the connected values in dependency order: every one (``flow`` None: in event and
+        initialization mode) or those of ``flow``."""
+        for e, get, put in self._direct_flow if flow is None else flow:
             status = get(*e.get_args)
             if status:
                 raise e.src.error(e.get_name, status, t)
@@ -194,7 +223,7 @@ class ContinuousMaster(RunEnding):
             buf, calls = self._buffers[inst.instance_name][0], self._calls[inst.instance_name]
             np.frombuffer(buf)[:] = x[part]
             calls.check("set states", calls.set_states(calls.component, buf, inst.nx), t)
-        self._propagate(t)
+        self._propagate(t, self._continuous_flow)
         self._at = (t, np.array(x, copy=True))
 
     def _rhs(self, t, x):
@@ -310,22 +339,19 @@ class ContinuousMaster(RunEnding):
         raise FmiCallError(self.components[0].name, "the event iteration", 0, "no fixed point after 100 updates", t,
                            "no fixed point")
 
-    def _past(self, t, x, indicator, above):
-        """(t', x') just past the root of ``indicator(t, x)`` at (t, x), where it is in FMI's other
-        domain than before the event (``above``: it was > 0; the domains are z > 0 and z <= 0): a
-        step of the derivatives, doubled from 1e-14 (1 + |t|) s until it is (the root is located
-        to a few ulp). The FMUs decide their discrete states there, as under an importer that stops
-        where the indicator has changed its domain."""
-        if (indicator(t, x) > 0) != above:
-            return t, x
-        dx = self._rhs(t, x)
-        tau = 1e-14 * (1.0 + abs(t))
-        for _ in range(60):
-            tn, xn = t + tau, x + tau * dx
-            if (indicator(tn, xn) > 0) != above:
+    def _past(self, t, sol, t_end, indicator, above):
+        """(t', x') just past the root ``t`` of ``indicator`` in the integrator's step that ends at
+        ``t_end`` (``sol``: the step's dense output), where the indicator is in FMI's other domain
+        than before the event (``above``: it was > 0; the domains are z > 0 and z <= 0): from the root
+        itself, steps doubled from 1e-14 (1 + |t|) s until it is, never past the step's end (where it
+        is, by the event's detection). The FMUs decide their discrete states there, as under an
+        importer that stops where the indicator has changed its domain."""
+        tn, tau = t, 1e-14 * (1.0 + abs(t))
+        while True:
+            xn = np.asarray(sol(tn), dtype=float)
+            if (indicator(tn, xn) > 0) != above or tn >= t_end:
                 return tn, xn
-            tau *= 2.0
-        return t, x
+            tn, tau = min(t + tau, t_end), 2.0 * tau
 
     # -- the run --------------------------------------------------------------------------
     def _initialize(self):
@@ -343,9 +369,28 @@ class ContinuousMaster(RunEnding):
         for inst in self.instances.values():
             inst.model_exchange("continuous-time mode", time=t0)
 
+    def _event_values(self, t, x):
+        """Every event function at (t, x): the components' event indicators, then the goal's margin."""
+        z = self._indicators(t, x) if self._n_z else np.empty(0)
+        return np.append(z, self._goal_margin(t, x)) if self._goal else z
+
+    def _solver(self, t, x, t_bound):
+        """A new :class:`scipy.integrate.OdeSolver` of :attr:`method` from (t, x) to ``t_bound``."""
+        import scipy.integrate  # (here: the fixed-step masters' runs and workers do not import it)
+        solver = getattr(scipy.integrate, self.method, None) if isinstance(self.method, str) else self.method
+        if not (isinstance(solver, type) and issubclass(solver, scipy.integrate.OdeSolver)):
+            raise SystemDefinitionError(f"method {self.method!r} is no solve_ivp method (RK45, RK23, DOP853, Radau, "
+                                        "BDF, LSODA)")
+        jac = {"jac": self.jacobian} if self.method in self.IMPLICIT else {}
+        return solver(self._rhs, t, x, t_bound, rtol=self.rtol, atol=self.atol, **jac)
+
     def run(self, writer):
-        """Initialize, integrate to the stop time (or the goal), record into ``writer``; the status."""
-        from scipy.integrate import solve_ivp  # (here: the fixed-step masters' runs and workers do not import it)
+        """Initialize, integrate to the stop time (or the goal), record into ``writer``; the status.
+
+        The integration is ``solve_ivp``'s loop, step by step on its solver (the same steps, event
+        roots and rows): each row is written when the integration passes it, and a stop request (a
+        signal, a time limit) is seen after every step of the integrator."""
+        from scipy.optimize import brentq  # (solve_ivp's root finder, with its tolerances)
 
         times = TimeGrid(self.start_time, self.step, self.stop_time)
         loop_start = None
@@ -359,58 +404,66 @@ class ContinuousMaster(RunEnding):
             stop = self.stop_condition
             if stop is not None and (outcome := stop(t, values)):
                 return self._stopped(outcome)
-            goal = getattr(stop, "stop", None) is not None
-            n_z = sum(i.nz for i in self._with_events)
-            events = []
-            for j in range(n_z):
-                def f(s, y, j=j):
-                    return self._indicators(s, y)[j]
-                f.terminal, f.direction = True, 0
-                events.append(f)
-            if goal:
-                def reached(s, y):
-                    return self._goal_margin(s, y)
-                reached.terminal, reached.direction = True, -1
-                events.append(reached)
-            k = 1
+            self._goal = getattr(stop, "stop", None) is not None
+            self._n_z = sum(i.nz for i in self._with_events)
+            #: each event function's direction (solve_ivp's): any for an indicator, falling for the goal
+            direction = np.append(np.zeros(self._n_z), [-1.0] if self._goal else [])
+            k = 1  # the next row's index on the grid
             loop_start = time.perf_counter()
-            while True:
-                if self._expired():
-                    return self._interrupted(t)
-                above = self._indicators(t, x) > 0 if n_z else np.empty(0, dtype=bool)
-                todo = np.asarray([times[i] for i in range(k, len(times))]) if k < len(times) else np.empty(0)
-                while len(todo) and todo[0] < t:  # (a grid point within the step past an event's root)
-                    todo, k = todo[1:], k + 1
-                jac = {"jac": self.jacobian} if self.method in self.IMPLICIT else {}
-                sol = solve_ivp(self._rhs, (t, times[len(times) - 1]), x, method=self.method, t_eval=todo,
-                                events=events or None, rtol=self.rtol, atol=self.atol, **jac)
-                if sol.status == -1:
-                    raise FmiCallError(self.components[0].name, "solve_ivp", 0, sol.message, t, "a failure")
-                for ti, yi in zip(sol.t, sol.y.T):
-                    values = self._row(float(ti), yi)
-                    writer.row(float(ti), values)
-                    self.last_time = float(ti)
+            while True:  # a segment: from the start or an event to the next event or the stop time
+                while k < len(times) and times[k] < t:  # (a grid point within the step past an event's root)
                     k += 1
-                    self.steps_done += 1
-                    if stop is not None and (outcome := stop(float(ti), values)):
-                        return self._stopped(outcome)
-                if sol.status == 0:
-                    self.status = RunStatus.COMPLETED
-                    return self.status
-                index = min((j for j, te in enumerate(sol.t_events) if len(te)), key=lambda j: sol.t_events[j][0])
-                t, x = float(sol.t_events[index][0]), np.asarray(sol.y_events[index][0], dtype=float)
+                solver = self._solver(t, x, times[len(times) - 1])
+                g = self._event_values(t, x)
+                while True:
+                    if self._expired():
+                        return self._interrupted(self.last_time)
+                    message = solver.step()
+                    if solver.status == "failed":
+                        raise FmiCallError(self.components[0].name, "the integration", 0,
+                                           f"{self.method}: {message}", solver.t, "a failure")
+                    t_old, t_new = solver.t_old, solver.t
+                    sol, index = None, None
+                    if len(direction):
+                        g_new = self._event_values(t_new, solver.y)
+                        active = _changed_domains(g, g_new, direction)
+                        if len(active):
+                            sol = solver.dense_output()
+                            roots = [brentq(lambda s, j=j: self._event_values(s, sol(s))[j], t_old, t_new,
+                                            xtol=EPS, rtol=EPS) for j in active]
+                            first = int(np.argmin(roots))  # (every event is terminal: the first one ends the segment)
+                            index, t_root, above = int(active[first]), roots[first], bool(g[active[first]] > 0)
+                            t_end, t_new = t_new, t_root
+                        g = g_new
+                    while k < len(times) and times[k] <= t_new:  # the rows the step passed (solve_ivp's t_eval)
+                        if sol is None:
+                            sol = solver.dense_output()
+                        tk = times[k]
+                        values = self._row(tk, sol(tk))
+                        writer.row(tk, values)
+                        self.last_time = tk
+                        k += 1
+                        self.steps_done += 1
+                        if stop is not None and (outcome := stop(tk, values)):
+                            return self._stopped(outcome)
+                    if index is not None:
+                        break
+                    if solver.status == "finished":
+                        self.status = RunStatus.COMPLETED
+                        return self.status
+                t = float(t_new)
                 self.events += 1
                 if self.events > MAX_EVENTS:
-                    raise FmiCallError(self.components[0].name, "solve_ivp", 0, f"more than {MAX_EVENTS} events "
-                                       "(the run chatters)", t, "a failure")
-                if goal and index == n_z:
-                    t, x = self._past(t, x, self._goal_margin, True)
+                    raise FmiCallError(self.components[0].name, "the integration", 0, f"more than {MAX_EVENTS} "
+                                       "events (the run chatters)", t, "a failure")
+                if self._goal and index == self._n_z:
+                    t, x = self._past(t, sol, t_end, self._goal_margin, True)
                     if self.last_time is None or t > self.last_time:
                         writer.row(t, self._row(t, x))
                         self.last_time = t
                         self.steps_done += 1
                     return self._stopped(True)
-                t, x = self._past(t, x, lambda s, y: self._indicators(s, y)[index], bool(above[index]))
+                t, x = self._past(t, sol, t_end, lambda s, y: self._indicators(s, y)[index], above)
                 self._event_iteration(t, x)
         except FmiCallError:
             self.status = RunStatus.FAILED

@@ -26,7 +26,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from ..errors import FmiCallError, FmuLoadError
 from .fmi_types import TYPES, fmi_version
-from .loaded import load_fmu
+from .loaded import interface_library, load_fmu
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 #: the interfaces an instance is made for
@@ -54,6 +54,15 @@ def _dispatch(env, instance_name, status, category, message):
 
 
 _DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)
+
+
+def _interface_advice(md, interface):
+    """What a user can do about an FMU without the ``interface`` a master needs."""
+    if interface == CO_SIMULATION:
+        return " (a Model Exchange FMU: --master continuous integrates it)"
+    if (md.generationTool or "").startswith("PythonFMU"):
+        return " (a pythonfmu FMU is co-simulation only: build it with --backend native)"
+    return " (a co-simulation FMU: a fixed-step master, gauss-seidel or jacobi, runs it)"
 
 
 class FmuInstance:
@@ -107,8 +116,7 @@ class FmuInstance:
                     else self.model_description.coSimulation)
         if declared is None:
             raise FmuLoadError(f"{self.path}: {self.model_description.modelName} has no {interface} interface"
-                               + (" (a pythonfmu FMU is co-simulation only: build it with --backend native)"
-                                  if interface == MODEL_EXCHANGE else ""))
+                               + _interface_advice(self.model_description, interface))
         #: the modelIdentifier of the interface
         self.model_identifier = declared.modelIdentifier
         #: Model Exchange: the numbers of continuous states and of event indicators
@@ -117,7 +125,7 @@ class FmuInstance:
         self._types = TYPES[self.fmi_version]
         self.unzip_dir = loaded.unzip_dir
         #: the FMU's library (ctypes), the one fmpy calls: the compiled loop takes its functions from it
-        self.library = loaded.library
+        self.library_path, self.library = interface_library(loaded, self.model_identifier)
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.messages = []
         self._freed = True  # until instantiated
@@ -374,7 +382,7 @@ class Fmi2Instance(FmuInstance):
         md = self.model_description
         kind = FMU2Model if self.interface == MODEL_EXCHANGE else FMU2Slave
         fmu = kind(guid=md.guid, unzipDirectory=self.unzip_dir, modelIdentifier=self.model_identifier,
-                   instanceName=self.instance_name, libraryPath=loaded.library_path)
+                   instanceName=self.instance_name, libraryPath=self.library_path)
         _INSTANCES[self._env_id] = self
         try:
             fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
@@ -416,7 +424,7 @@ class Fmi3Instance(FmuInstance):
         md = self.model_description
         kind = FMU3Model if self.interface == MODEL_EXCHANGE else FMU3Slave
         fmu = kind(guid=md.instantiationToken, unzipDirectory=self.unzip_dir, modelIdentifier=self.model_identifier,
-                   instanceName=self.instance_name, libraryPath=loaded.library_path)
+                   instanceName=self.instance_name, libraryPath=self.library_path)
         try:
             fmu.instantiate(loggingOn=logging_on,
                             logMessage=lambda env, status, category, message: self._log(status, category, message))

@@ -30,7 +30,8 @@ from ..errors import FmuLoadError
 
 @dataclass(frozen=True)
 class LoadedFmu:
-    """An FMU extracted and its co-simulation library loaded."""
+    """An FMU extracted and its library loaded (its co-simulation interface's, else its model
+    exchange interface's)."""
 
     path: Path
     digest: str
@@ -64,8 +65,8 @@ def load_fmu(path):
     Raises
     ------
     FmuLoadError
-        Not a zip file, no valid modelDescription, no co-simulation interface, or no binary for
-        this platform (or one that does not load).
+        Not a zip file, no valid modelDescription, neither a co-simulation nor a model-exchange
+        interface, or no binary for this platform (or one that does not load).
     """
     path = Path(path)
     try:
@@ -106,11 +107,11 @@ def _load(path, data, digest, folder):
     except Exception as exc:  # fmpy raises XML and validation errors alike
         raise FmuLoadError(f"{path}: invalid modelDescription.xml: {type(exc).__name__}: "
                            + " ".join(str(exc).split())[:300]) from None
-    if md.coSimulation is None:
-        raise FmuLoadError(f"{path}: {md.modelName} has no CoSimulation interface (a model-exchange "
-                           "FMU cannot be co-simulated here)")
+    interface = md.coSimulation or md.modelExchange  # (which one an instance needs, the instance checks)
+    if interface is None:
+        raise FmuLoadError(f"{path}: {md.modelName} has neither a CoSimulation nor a ModelExchange interface")
     here = platform_tuple if str(md.fmiVersion).startswith("3") else platform  # FMI 3.0's folders: x86_64-linux, ...
-    library = Path(folder) / "binaries" / here / (md.coSimulation.modelIdentifier + sharedLibraryExtension)
+    library = Path(folder) / "binaries" / here / (interface.modelIdentifier + sharedLibraryExtension)
     if not library.is_file():
         raise FmuLoadError(f"{path}: no binary for this platform ({here}): "
                            f"binaries/{here}/{library.name} is missing")
@@ -119,6 +120,27 @@ def _load(path, data, digest, folder):
     except OSError as exc:
         raise FmuLoadError(f"{path}: binaries/{here}/{library.name} does not load: {exc}") from None
     return LoadedFmu(path, digest, folder, md, str(library), handle)
+
+
+_OTHER_LIBRARIES = {}
+
+
+def interface_library(loaded, identifier):
+    """The path and handle of the library of an FMU's interface whose modelIdentifier is
+    ``identifier``: the loaded one, or (an FMU whose two interfaces have libraries of their own) the
+    other, loaded once."""
+    library = Path(loaded.library_path)
+    if library.name == identifier + sharedLibraryExtension:
+        return loaded.library_path, loaded.library
+    key = (loaded.digest, identifier)
+    if key not in _OTHER_LIBRARIES:
+        other = library.with_name(identifier + sharedLibraryExtension)
+        try:
+            _OTHER_LIBRARIES[key] = (str(other), ctypes.CDLL(str(other)))
+        except OSError as exc:
+            raise FmuLoadError(f"{loaded.path}: binaries/{library.parent.name}/{other.name} does not load: "
+                               f"{exc}") from None
+    return _OTHER_LIBRARIES[key]
 
 
 def loaded_count():
