@@ -17,10 +17,26 @@ from .commands import (DEFAULT_FMU_DIR, build_command, compare_command, cross_ch
 from .errors import DipoleError, UsageError
 
 class OneLineParser(argparse.ArgumentParser):
-    """argparse's parser, with a usage error in one line (and exit status 2), as every other error."""
+    """argparse's parser, with a usage error in one line (and exit status 2), as every other error, and
+    negative numbers as values (``--at -0.8,0.6,2.2``)."""
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def _parse_optional(self, arg_string):
+        # a negative number, or comma-separated numbers starting with one, is a value, never an option:
+        # --at -0.8,0.6,2.2 (argparse's own test takes -1 and -.5 only)
+        if arg_string.startswith("-") and _is_number(arg_string.split(",", 1)[0]):
+            return None
+        return super()._parse_optional(arg_string)
+
+
+def _is_number(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _number(kind, low, what, allow_inf=False):

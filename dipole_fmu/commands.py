@@ -337,7 +337,7 @@ def linearize_command(args):
     import dataclasses
     import tempfile
 
-    from .analysis.linearization import NotDifferentiable, convergence_rates, linearize
+    from .analysis.linearization import BESIDE, FIT_HIGH, FIT_LOW, NotDifferentiable, convergence_rates, linearize
     from .packaging.backends import BuiltinFmus
     from .runner import run_scenario
     from .scenario import find_scenario, load_scenario
@@ -356,8 +356,8 @@ def linearize_command(args):
         print(f"instead, the decay measured along {path.stem} from its start (continuous master, to "
               f"t = {ran.summary['end_time']:.6g} s):")
         for rate in convergence_rates(ran.t, ran.data, exc.loop):
-            print(f"  {rate.name} ~ exp(-{rate.rate:.4g} t)  (fitted where it is in [1e-7, 1e-2]: "
-                  f"t = {rate.start:.4g} .. {rate.end:.4g} s)")
+            print(f"  {rate.name} ~ exp(-{rate.rate:.4g} t)  (fitted where it is in [{FIT_LOW:g}, {FIT_HIGH:g}] "
+                  f"and r <= {FIT_HIGH:g}: t = {rate.start:.4g} .. {rate.end:.4g} s)")
         return 0
     names = [c.split(".", 1)[1] for c in result.states]
     print(f"closed loop {', '.join(result.states)} at {result.state}, branch {result.branch} ({result.branch_name}):")
@@ -365,6 +365,13 @@ def linearize_command(args):
     print(" " * (width + 9) + "".join(f"{'d/d' + n:>16}" for n in names))
     for name, row in zip(names, result.fmu):
         print(f"  d{name}/dt".ljust(width + 9) + "".join(f"{v:16.9g}" for v in row))
+    if result.across:
+        other = {}
+        for column, branch in result.across:
+            other.setdefault(branch, []).append(column)
+        beside = "; ".join(f"{b} a step beside it along {', '.join(c)}" for b, c in other.items())
+        print(f"the state lies on a switching surface: branch {result.branch_name} here, {beside} (a step of "
+              f"{BESIDE:g}, relative); this Jacobian is the {result.branch_name} side's")
     print(f"eigenvalues: {', '.join(f'{v:.6g}' for v in result.eigenvalues)}")
     print(f"from the FMUs' directional derivatives; the library's symbolic Jacobian differs by "
           f"{result.difference:.3g} (relative, Frobenius)")

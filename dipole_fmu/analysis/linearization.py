@@ -36,6 +36,9 @@ class Linearization(NamedTuple):
     """From the FMUs' directional derivatives."""
     symbolic: np.ndarray
     """From the library's symbolic Jacobians."""
+    across: tuple = ()
+    """On a switching surface: the other branches decided next to the state (:func:`branches_beside`),
+    as ``(state variable, branch name)``; the matrices are :attr:`branch`'s one side. Empty: on no surface."""
 
     @property
     def eigenvalues(self):
@@ -74,10 +77,72 @@ def symbolic_linearization(loop, state):
     controller, plant = loop.controller_model, loop.plant_model
     command = controller.law(*state, loop.gains)
     branch = command.branch
-    u = controller.law(*state, loop.gains, branch, hold=True)[:2]
-    f = np.array(plant.jacobian(list(state), list(u), loop.plant_parameters))
+    f = np.array(plant.jacobian(list(state), list(command[:2]), loop.plant_parameters))
     n = len(plant.states)
     return f[:, :n] + f[:, n:] @ np.array(controller.law_jacobian(*state, loop.gains, branch)), branch
+
+
+#: how far beside the state (relative, at least absolute) :func:`branches_beside` looks for another branch
+BESIDE = 1e-9
+
+
+def branches_beside(loop, state):
+    """The branches the law decides (from no branch, as at the state) a step of :data:`BESIDE` beside
+    ``state`` along each state variable, where they differ from the state's own: ``(state column,
+    branch number)`` pairs, empty unless the state lies on a switching surface (where the Jacobian is
+    one side's)."""
+    law, gains = loop.controller_model.law, loop.gains
+    here = law(*state, gains).branch
+    found = []
+    for i, column in enumerate(loop.states):
+        h = BESIDE * max(1.0, abs(state[i]))
+        for sign in (-1.0, 1.0):
+            q = list(state)
+            q[i] += sign * h
+            branch = law(*q, gains).branch
+            if branch != here and (column, branch) not in found:
+                found.append((column, branch))
+    return found
+
+
+def provides_directional_derivatives(fmu):
+    """Whether an FMU's Model Exchange interface declares directional derivatives (its
+    modelDescription.xml's flag: fmpy reads FMI 2.0's, not FMI 3.0's plural one)."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from ..packaging.model_description import DERIVATIVE_FLAGS
+    with zipfile.ZipFile(fmu) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    me = root.find("ModelExchange")
+    flag = DERIVATIVE_FLAGS.get(root.get("fmiVersion"), ("providesDirectionalDerivative",))[0]
+    return me is not None and me.get(flag) in ("true", "1")
+
+
+def check_loop_path(scenario, loop):
+    """Refuse (UsageError) a loop whose Jacobian the FMUs cannot give: its controller or plant without
+    directional derivatives, or a signal between them through another component (fed by the loop and
+    feeding it: its derivatives would be left out, the Jacobian wrong)."""
+    components = {c.name: c for c in scenario.components}
+    ends = {loop.plant: loop.controller, loop.controller: loop.plant}
+    fed = set(ends)  # what the loop's values reach
+    while True:
+        more = {c.dst for c in scenario.connections if c.src in fed} - fed
+        if not more:
+            break
+        fed |= more
+    through = [c for c in scenario.connections if c.dst in ends and c.src != ends[c.dst] and c.src in fed]
+    for name in dict.fromkeys([loop.controller, loop.plant, *(c.src for c in through)]):
+        if not provides_directional_derivatives(components[name].fmu):
+            via = next((c for c in through if c.src == name), None)
+            where = f" (it feeds {via.dst}.{via.dst_var})" if via else ""
+            raise UsageError(f"{scenario.path}: component {name}{where}: {components[name].fmu} provides no "
+                             "directional derivatives (its modelDescription.xml's ModelExchange does not declare "
+                             "them): no Jacobian of the loop")
+    if through:
+        c = through[0]
+        raise UsageError(f"{scenario.path}: {c.dst}.{c.dst_var} comes from {c.src}.{c.src_var}, not from the loop's "
+                         f"{ends[c.dst]}: linearize takes a loop whose controller and plant are connected directly")
 
 
 def fmu_linearization(scenario, loop, state):
@@ -135,6 +200,7 @@ def linearize(scenario, state, controller=None):
                          f"({', '.join(loop.plant_model.states)})")
     if at_goal(loop, state):
         raise NotDifferentiable(loop, "the state is at the goal")
+    check_loop_path(scenario, loop)
     try:
         fmu, branch = fmu_linearization(scenario, loop, state)
     except FmiCallError as exc:
@@ -142,8 +208,9 @@ def linearize(scenario, state, controller=None):
     symbolic, symbolic_branch = symbolic_linearization(loop, state)
     if symbolic_branch != branch:  # (the FMU's and the library's decisions are the same: tested)
         raise RuntimeError(f"the FMU decides branch {branch}, the library {symbolic_branch}")
-    name = loop.controller_model.branch_names().get(branch, str(branch))
-    return Linearization(loop.states, state, branch, name, fmu, symbolic)
+    names = loop.controller_model.branch_names()
+    across = tuple((column, names.get(b, str(b))) for column, b in branches_beside(loop, state))
+    return Linearization(loop.states, state, branch, names.get(branch, str(branch)), fmu, symbolic, across)
 
 
 class NotDifferentiable(Exception):
@@ -163,11 +230,16 @@ class Rate(NamedTuple):
     end: float
 
 
-def _fit(name, t, value, low=1e-7, high=1e-2):
-    """The decay rate of ``value`` over where it lies in [low, high] (a least-squares line through
-    log |value|), or None."""
+#: the rates are fitted where the fitted quantity lies in [FIT_LOW, FIT_HIGH] and the distance r to the
+#: goal is at most FIT_HIGH: near the goal, where the decay is the linear one
+FIT_LOW, FIT_HIGH = 1e-7, 1e-2
+
+
+def _fit(name, t, value, near):
+    """The decay rate of ``value`` over where it lies in [FIT_LOW, FIT_HIGH] and ``near`` holds (a
+    least-squares line through log |value|), or None."""
     value = np.abs(np.asarray(value, dtype=float))
-    inside = (value >= low) & (value <= high)
+    inside = (value >= FIT_LOW) & (value <= FIT_HIGH) & near
     if inside.sum() < 10:
         return None
     slope = np.polyfit(t[inside], np.log(value[inside]), 1)[0]
@@ -177,8 +249,9 @@ def _fit(name, t, value, low=1e-7, high=1e-2):
 def convergence_rates(t, data, loop):
     """The measured decay rates along a run (its times and columns by name) of the distance to the
     goal r, the heading error (the goal heading or its opposite, whichever is nearer: the paper's law
-    arrives at either) and the output h, each fitted where it lies in [1e-7, 1e-2], up to where r
-    falls below 1e-8."""
+    arrives at either) and the output h, each fitted where it lies in [FIT_LOW, FIT_HIGH] while r is
+    at most FIT_HIGH (near the goal: a heading error that small far from it decays otherwise), up to
+    where r falls below 1e-8."""
     t = np.asarray(t, dtype=float)
     position = [loop.plant_model.states.index(s) for s in loop.plant_model.position]
     q = np.column_stack([data[c] for c in loop.states])
@@ -187,10 +260,11 @@ def convergence_rates(t, data, loop):
     end = int(np.argmax(r < 1e-8)) if (r < 1e-8).any() else len(t)
     t, q, r = t[:end], q[:end], r[:end]
     data = {name: np.asarray(values)[:end] for name, values in data.items()}
-    rates = [_fit("r", t, r)]
+    near = r <= FIT_HIGH
+    rates = [_fit("r", t, r, near)]
     if loop.plant_model.path_plot == "plane":
         error = np.mod(q[:, 2] - loop.goal[2] + np.pi, 2 * np.pi) - np.pi
-        rates.append(_fit("heading error", t, np.minimum(np.abs(error), np.pi - np.abs(error))))
+        rates.append(_fit("heading error", t, np.minimum(np.abs(error), np.pi - np.abs(error)), near))
     if loop.column("h") in data:
-        rates.append(_fit("h", t, data[loop.column("h")]))
+        rates.append(_fit("h", t, data[loop.column("h")], near))
     return [rate for rate in rates if rate is not None]
