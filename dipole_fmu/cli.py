@@ -196,7 +196,7 @@ def make_parser():
     c = sub.add_parser("compare", help="compare a result with a reference result: exit 0 if it matches, 1 if "
                                        "not, with a one-line verdict and a figure of the variable that fails first")
     c.add_argument("result", type=Path, help="results.csv (or results.parquet) of a run")
-    c.add_argument("reference", type=Path, help="the reference result (CSV with time first, e.g. an FMI Cross-Check "
+    c.add_argument("reference", type=Path, help="the reference result (CSV with a time column first, e.g. an FMI Cross-Check "
                                                 "<Model>_ref.csv, or a Parquet folder)")
     c.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-9, the testing API's)")
     c.add_argument("--atol", type=float, default=None, help="absolute tolerance (default 1e-12, the testing API's)")

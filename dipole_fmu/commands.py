@@ -218,7 +218,7 @@ def export_ssp_command(args):
 
 
 def compare_command(args):
-    from .sim.reading import read_results
+    from .sim.reading import read_results, time_problem
     from .testing.assertions import ATOL, RTOL, compare_with_reference, tolerance_problems
 
     args.rtol = RTOL if args.rtol is None else args.rtol
@@ -240,6 +240,9 @@ def compare_command(args):
     for path, read_back in read.items():
         if not len(read_back.time):
             raise UsageError(f"{path}: no rows (a result file with its header only)")
+        problem = time_problem(read_back.time)
+        if problem:
+            raise UsageError(f"{path}: its rows cannot be aligned by time: {problem}")
     result, reference = read[args.result], read[args.reference]
     try:
         comparison = compare_with_reference(result, reference, args.rtol, args.atol, method=args.method)
@@ -252,14 +255,21 @@ def compare_command(args):
         from .analysis.plots import plot_comparison_variable
         figure = args.figure or Path(args.result).parent / f"compare_{name.replace('.', '_')}.png"
         try:
-            plot_comparison_variable(figure, name, result.time, result.columns[name], reference.time,
-                                     reference.columns[name], comparison.verdict, comparison.first_time,
-                                     args.rtol if args.method == "pointwise" else None, args.atol)
-        except (OSError, ValueError) as exc:
-            # the verdict stands (a mismatch stays exit 1); a match whose figure is lost is no success
-            print(f"dipole-fmu: error: {figure}: the figure was not written: "
-                  f"{getattr(exc, 'strerror', None) or exc}", file=sys.stderr)
+            _, clipped = plot_comparison_variable(figure, name, result.time, result.columns[name], reference.time,
+                                                  reference.columns[name], comparison.verdict, comparison.first_time,
+                                                  args.rtol if args.method == "pointwise" else None, args.atol)
+        except OSError as exc:
+            # the verdict stands (a mismatch stays exit 1); a match whose figure could not be written is no success
+            print(f"dipole-fmu: error: {figure}: the figure was not written: {exc.strerror or exc}", file=sys.stderr)
             return verdict or 2
+        except Exception as exc:  # what matplotlib cannot draw: the verdict is the command's, the figure is skipped
+            print(f"dipole-fmu: warning: {figure}: no figure (matplotlib cannot draw these values: "
+                  f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]})", file=sys.stderr)
+            return verdict
+        if clipped:
+            from .analysis.plots import CLIP
+            print(f"dipole-fmu: warning: {figure}: {clipped} value{'s' * (clipped > 1)} beyond +-{CLIP:g} drawn at "
+                  f"+-{CLIP:g}", file=sys.stderr)
         print(f"  figure of {name} in {figure}")
     return verdict
 

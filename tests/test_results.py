@@ -115,6 +115,21 @@ def test_a_csv_without_its_final_newline_keeps_its_last_row(tmp_path):
         read_results(tmp_path / "cut.csv")
 
 
+def test_read_results_refuses_a_file_whose_first_column_is_not_time_or_that_names_a_column_twice(tmp_path):
+    # (the first column was taken for the time whatever its name: a "time" column later hid it)
+    (tmp_path / "swapped.csv").write_text("plant.x,time,plant.y\n7,0,1\n9,1,2\n")
+    with pytest.raises(ValueError, match="its first column is 'plant.x', not time .*time is column 2"):
+        read_results(tmp_path / "swapped.csv")
+    (tmp_path / "twice.csv").write_text("time,plant.x,plant.x\n0,1,2\n")
+    with pytest.raises(ValueError, match="column 'plant.x' is named twice"):
+        read_results(tmp_path / "twice.csv")
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    pq.write_table(pa.table({"t": [0.0, 1.0], "x": [1.0, 2.0]}), tmp_path / "t.parquet")
+    with pytest.raises(ValueError, match="its first column is 't', not time"):
+        read_results(tmp_path / "t.parquet")
+
+
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])
 def test_read_results_returns_at_most_max_rows_and_refuses_no_rows(tmp_path, fmt):
     w = ResultWriter(tmp_path / f"r.{fmt}", ["a.n"], flush_every=50)

@@ -241,6 +241,52 @@ def test_compare_on_the_command_line_refuses_bad_input_in_one_line(tmp_path):
         assert cli.main(["compare", ref, ref, "--figure", str(tmp_path / "f.png")]) == 2
 
 
+def test_compare_refuses_a_reference_it_cannot_align_by_time_naming_the_file_and_the_column(tmp_path):
+    t = np.linspace(0.0, 1.0, 11)
+    result = _csv(tmp_path / "result.csv", ["time", "plant.x", "plant.y"], [(a, np.sin(a), np.cos(a)) for a in t])
+    # time second, every plant.x changed to 2x + 7: was "match" (plant.x taken for the time and dropped)
+    swapped = _csv(tmp_path / "swapped.csv", ["plant.x", "time", "plant.y"],
+                   [(2 * np.sin(a) + 7, a, np.cos(a)) for a in t])
+    for args in ((result, swapped), (swapped, result)):
+        r = cli_in_process("compare", *args)
+        assert r.returncode == 2 and r.stdout == "" and r.stderr.count("\n") == 1, (r.stdout, r.stderr)
+        assert f"{swapped}: not a result file" in r.stderr and "first column is 'plant.x', not time" in r.stderr
+    back = _csv(tmp_path / "back.csv", ["time", "plant.x", "plant.y"], [(a, 0.0, 0.0) for a in (0.0, 0.2, 0.1)])
+    r = cli_in_process("compare", result, back)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and f"{back}: its rows cannot be aligned by time: its time " \
+        "decreases from 0.2 to 0.1" in r.stderr, r.stderr
+    with pytest.raises(ValueError, match="the reference's rows cannot be aligned by time"):
+        compare_with_reference(_results(t, x=t), _results(t[::-1], x=t))
+
+
+def test_compare_keeps_its_verdict_whatever_the_figure_can_draw(tmp_path, saved_figures, monkeypatch):
+    import warnings
+    big = _csv(tmp_path / "big.csv", ["time", "a"], [(0, 1.7e308), (1, -1.7e308), (2, 1e308)])
+    other = _csv(tmp_path / "other.csv", ["time", "a"], [(0, 1.79e308), (1, -1.79e308), (2, -1e308)])
+    figure = tmp_path / "f.png"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # (numpy's overflow warnings were printed)
+        # was: "match", then exit 2 because the figure could not be drawn ("arange: cannot compute length")
+        r = cli_in_process("compare", big, other, "--atol", "1e308", "--rtol", "1e308", "--figure", figure)
+        assert r.returncode == 0 and r.stdout.startswith("match: ") and "every value equal" not in r.stdout, r
+        assert r.stderr == f"dipole-fmu: warning: {figure}: 9 values beyond +-1e+300 drawn at +-1e+300\n", r.stderr
+        top, bottom = saved_figures["f.png"].axes
+        assert max(abs(v) for line in top.get_lines() for v in line.get_ydata()) == 1e300
+        for args, code in (((big, big), 0), ((big, other), 1), ((big, other, "--atol", "1e307", "--rtol", "0"), 1)):
+            r = cli_in_process("compare", *args, "--figure", figure)
+            assert r.returncode == code and "beyond +-1e+300" in r.stderr and r.stderr.count("\n") == 1, (args, r)
+        # a figure matplotlib cannot draw at all: skipped in one line, the verdict kept
+        from matplotlib.figure import Figure
+
+        def cannot(self, *args, **kwargs):
+            raise ValueError("arange: cannot compute length")
+        monkeypatch.setattr(Figure, "savefig", cannot)
+        for args, code in (((big, big), 0), ((big, other), 1)):
+            r = cli_in_process("compare", *args, "--figure", figure)
+            assert r.returncode == code and r.stderr.count("\n") == 1 and "no figure (matplotlib cannot draw these " \
+                "values: ValueError: arange: cannot compute length)" in r.stderr, (args, r)
+
+
 @pytest.mark.parametrize("marker,want", [
     (dict(fmi=0), None), (dict(backend=""), None), (dict(fmi=False), None), (dict(fmi=3.5), None),
     (dict(fmi="3"), ("native", 3)), (dict(fmi="2.0"), ("native", 2)), (dict(fmi=3, backend="python"), ("python", 3)),

@@ -410,26 +410,53 @@ def known_unit(variable):
     return _UNIT_TEXT.get(next(iter(units)), next(iter(units))) if len(units) == 1 and None not in units else None
 
 
+#: the largest magnitude :func:`plot_comparison_variable` draws (matplotlib's axes overflow near the
+#: largest double): larger values, and infinities, are drawn there
+CLIP = 1e300
+
+
+def _clipped(values, count):
+    """``values`` within +-CLIP (infinities too; nan stays); ``count`` (a list) gets how many were not."""
+    values = np.asarray(values, dtype=float)
+    beyond = np.abs(values) > CLIP
+    count.append(int(beyond.sum()))
+    return np.where(beyond, np.copysign(CLIP, values), values)
+
+
 def plot_comparison_variable(path, name, time, values, ref_time, ref_values, verdict, first_time=None,
                              rtol=None, atol=None):
     """The figure of ``dipole-fmu compare``: one variable of a result over its reference (top) and
     their difference at the reference's times (bottom) within the tolerance band ``atol + rtol
     |reference|`` (shaded, when given), the first time it leaves the band marked, and the
-    reference's times the result does not reach said and shaded; written to ``path``."""
+    reference's times the result does not reach said and shaded; written to ``path``. Values beyond
+    +-:data:`CLIP` are drawn at it.
+
+    Returns
+    -------
+    (Path, int)
+        The figure's path and how many values were drawn at +-CLIP.
+    """
+    with quiet_numbers():
+        return _plot_comparison_variable(path, name, time, values, ref_time, ref_values, verdict, first_time,
+                                         rtol, atol)
+
+
+def _plot_comparison_variable(path, name, time, values, ref_time, ref_values, verdict, first_time, rtol, atol):
     plt = pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True, layout="constrained")
     unit = known_unit(name)
     suffix = f" ({unit})" if unit else " (unit not in the result file)"
-    top.plot(ref_time, ref_values, color="0.6", lw=3, label="reference")
-    top.plot(time, values, color="C0", lw=1, label="result")
+    clipped = []
+    top.plot(ref_time, _clipped(ref_values, clipped), color="0.6", lw=3, label="reference")
+    top.plot(time, _clipped(values, clipped), color="C0", lw=1, label="result")
     top.set_ylabel(short(name + suffix))
     common = (ref_time >= time[0]) & (ref_time <= time[-1])
     difference = np.interp(ref_time[common], time, values) - ref_values[common]
     if rtol is not None and atol is not None:
-        band = atol + rtol * np.abs(ref_values[common])
+        band = _clipped(atol + rtol * np.abs(ref_values[common]), [])  # (the band's own clipping: no value's)
         bottom.fill_between(ref_time[common], -band, band, color="C2", alpha=0.25, lw=0,
                             label=f"tolerance: {atol:g} + {rtol:g} |reference|")
-    bottom.plot(ref_time[common], difference, color="C3", lw=1, label="result - reference")
+    bottom.plot(ref_time[common], _clipped(difference, clipped), color="C3", lw=1, label="result - reference")
     bottom.set_ylabel(short(f"result - reference{f' ({unit})' if unit else ''}"))
     bottom.set_xlabel("time (s)")
     if time[-1] < ref_time[-1] or time[0] > ref_time[0]:
@@ -447,6 +474,8 @@ def plot_comparison_variable(path, name, time, values, ref_time, ref_values, ver
         ax.grid(True, alpha=0.3)
     legend_below(fig, (top, bottom))
     fig.suptitle(title(verdict, 100), fontsize=9)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    try:
+        fig.savefig(path, dpi=100)
+    finally:
+        plt.close(fig)
+    return Path(path), sum(clipped)

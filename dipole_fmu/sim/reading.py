@@ -38,11 +38,44 @@ def read_results(path, max_rows=None):
     Results
         ``(time, columns, every)``: times, columns by name (Integer columns as ints in Parquet,
         floats in CSV), the decimation n.
+
+    Raises
+    ------
+    ValueError
+        For a file that is no result: its first column not ``time``, a column named twice
+        (:func:`check_header`), a row that is not numbers, an incomplete last line.
     """
     path = Path(path)
     if path.is_dir() or path.suffix == ".parquet":
         return _read_parquet(path, max_rows)
     return _read_csv(path, max_rows)
+
+
+def check_header(names):
+    """Refuse (ValueError, naming the column) a header a result cannot have: a first column other
+    than ``time`` (the rows are aligned by it), a column named twice (one would hide the other)."""
+    if not names or names[0] != "time":
+        first = names[0] if names else ""
+        raise ValueError(f"its first column is {first[:80]!r}, not time (a result has the time first"
+                         + (f"; time is column {names.index('time') + 1})" if "time" in names else ")"))
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise ValueError(f"column {name[:80]!r} is named twice")
+        seen.add(name)
+
+
+def time_problem(time):
+    """Why the times of a result do not order its rows (not finite, or decreasing somewhere), or None."""
+    time = np.asarray(time, dtype=float)
+    bad = np.nonzero(~np.isfinite(time))[0]
+    if len(bad):
+        return f"its time {float(time[bad[0]])!r} (row {bad[0] + 1} after the header) is not finite"
+    back = np.nonzero(np.diff(time) < 0)[0]
+    if len(back):
+        return (f"its time decreases from {float(time[back[0]])!r} to {float(time[back[0] + 1])!r} (row {back[0] + 2} "
+                "after the header)")
+    return None
 
 
 def _picked(total, max_rows):
@@ -77,6 +110,7 @@ def _read_parquet(path, max_rows):
         raise ValueError(f"{path}: no result file in it (part-*.parquet)")
     table = pa.concat_tables(tables)
     names = table.column_names
+    check_header(names)
     arrays = [c.to_numpy() for c in table.columns]
     return Results(arrays[0].astype(float), dict(zip(names[1:], arrays[1:])), every)
 
@@ -84,6 +118,7 @@ def _read_parquet(path, max_rows):
 def _read_csv(path, max_rows):
     with open(path, newline="", encoding="utf-8") as f:
         header = next(csv.reader(f))
+        check_header(header)
         total = 0
         last = "\n"
         for line in f:

@@ -113,7 +113,8 @@ def compare_with_reference(result, reference, rtol=RTOL, atol=ATOL, variables=No
     Raises
     ------
     ValueError
-        For tolerances that are not finite numbers >= 0, or an unknown method.
+        For tolerances that are not finite numbers >= 0, an unknown method, or times that are not
+        finite and non-decreasing.
     """
     problems = tolerance_problems(rtol, atol)
     if problems:
@@ -122,6 +123,11 @@ def compare_with_reference(result, reference, rtol=RTOL, atol=ATOL, variables=No
         raise ValueError(f"unknown method {method!r}; choose from pointwise, band")
     time, columns = _columns(result)
     ref_time, ref_columns = _columns(reference)
+    from ..sim.reading import time_problem
+    for which, times in (("the result", time), ("the reference", ref_time)):
+        problem = time_problem(times)
+        if problem:
+            raise ValueError(f"{which}'s rows cannot be aligned by time: {problem}")
     names = list(variables) if variables is not None else list(ref_columns)
     missing = [n for n in names if n not in columns or n not in ref_columns]
     if missing:
@@ -142,9 +148,10 @@ def compare_with_reference(result, reference, rtol=RTOL, atol=ATOL, variables=No
                                  "use the same step and output interval, or method='band')")
     absent = None if present.all() else float(ref_time[int(np.argmin(present))])
     rows, ref_time = rows[present], ref_time[present]  # a band failure before a missing row is reported first
-    worst, failing, first = {}, {}, None
+    worst, failing, first, equal = {}, {}, None, True
     for name in names:
         got, want = columns[name][rows], ref_columns[name][present]
+        equal = equal and bool(np.all((got == want) | (np.isnan(got) & np.isnan(want))))
         excess = _excess(got, want, atol, rtol)
         k = int(np.argmax(excess))
         worst[name] = (float(excess[k]), float(ref_time[k]))
@@ -161,7 +168,7 @@ def compare_with_reference(result, reference, rtol=RTOL, atol=ATOL, variables=No
     if first is None:
         name = max(worst, key=lambda n: worst[n][0])
         closest = (f"closest to its band: {name}, {worst[name][0]:.3g} of it at t={worst[name][1]:.9g}"
-                   if worst[name][0] > 0 else "every value equal to the reference's")
+                   if not equal else "every value equal to the reference's")
         return Comparison(True, f"{len(names)} variable{'s' * (len(names) > 1)} within atol {atol:g} + rtol {rtol:g} "
                                 f"* |reference| at all {len(ref_time)} reference times ({closest})", name, None, worst,
                           failing)
@@ -184,6 +191,11 @@ def _excess(got, want, atol, rtol):
         difference = np.abs(got - want)
         band = atol + rtol * np.abs(want)
         ratio = np.where(band > 0, difference / np.where(band > 0, band, 1.0), np.where(difference == 0, 0.0, np.inf))
+        # near the largest double the difference or the band overflows: both halved, the ratio is the same
+        # and the halves are finite (the band's, or infinite: then the finite difference is within it)
+        overflow = np.isfinite(got) & finite & (np.isinf(difference) | np.isinf(band))
+        if overflow.any():
+            ratio = np.where(overflow, np.abs(0.5 * got - 0.5 * want) / (0.5 * atol + 0.5 * rtol * np.abs(want)), ratio)
         same = (got == want) | (np.isnan(got) & np.isnan(want))
         return np.where(finite, np.where(np.isnan(got), np.inf, ratio), np.where(same, 0.0, np.inf))
 

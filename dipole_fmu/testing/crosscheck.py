@@ -300,7 +300,7 @@ def _read_text(path):
 
 def _read_csv_file(path, what):
     """A cross-check CSV (time first, a header row, at least one row) as Results."""
-    from ..sim.reading import read_results
+    from ..sim.reading import read_results, time_problem
     _read_text(path)  # (exists, size)
     try:
         read = read_results(path)
@@ -309,8 +309,9 @@ def _read_csv_file(path, what):
                               f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]}") from None
     if not len(read.time):
         raise CrossCheckError(f"{path}: no rows")
-    if not (np.all(np.isfinite(read.time)) and np.all(np.diff(read.time) >= 0)):
-        raise CrossCheckError(f"{path}: its times are not finite and increasing")
+    problem = time_problem(read.time)
+    if problem:
+        raise CrossCheckError(f"{path}: {problem}")
     return read
 
 
