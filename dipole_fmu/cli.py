@@ -327,8 +327,25 @@ class _ClosedPipeTolerant:
         return getattr(self._stream, name)
 
 
+def _reopen_closed_streams():
+    """A standard stream closed when the command starts (``dipole-fmu list >&-``) becomes /dev/null,
+    as a reader gone (:class:`_ClosedPipeTolerant`): the command does its work, what it prints goes
+    nowhere, and no file it opens (a result file) takes the free descriptor that C code (an FMU's
+    printf) would write to."""
+    for fd, name, flags in ((0, "stdin", os.O_RDONLY), (1, "stdout", os.O_WRONLY), (2, "stderr", os.O_WRONLY)):
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, flags)  # (the lowest free descriptor: fd itself, those below are open)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+            setattr(sys, name, open(fd, "r" if fd == 0 else "w", encoding="utf-8", closefd=False))
+
+
 def console_main():
     """The ``dipole-fmu`` console script: :func:`main`, then exit without finalization."""
+    _reopen_closed_streams()
     sys.stdout = _ClosedPipeTolerant(sys.stdout)
     exit_without_finalization(main())
 

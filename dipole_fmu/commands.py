@@ -318,22 +318,30 @@ def cross_check_command(args):
 
 
 def list_command(args):
-    """The shipped scenarios (name, description) and the built-in models (role, inputs, outputs)."""
-    import tomllib
-
+    """The shipped scenarios (name, description) and the built-in models (role, inputs, outputs); a
+    scenario file that ``run`` would refuse is one line on stderr (exit status 2), the others listed."""
+    from .cli import one_line
+    from .errors import ScenarioError
     from .fmu.models import MODELS
     from .scenario import SCENARIO_DIR
+    from .scenario.loader import description_of, read_scenario_file
     print("scenarios (dipole-fmu run NAME):")
+    bad = 0
     for path in sorted(SCENARIO_DIR.glob("*.toml")):
-        description = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
-        print(f"  {path.stem:24} {description}")
+        try:
+            description = description_of(str(path), read_scenario_file(path))
+        except ScenarioError as exc:
+            bad += 1
+            print(f"dipole-fmu: {one_line(exc.cli_message())}", file=sys.stderr)
+            continue
+        print(f"  {one_line(path.stem):24} {one_line(description)}")
     print("models (the built-in FMUs, a scenario's components.NAME.fmu):")
     for name, model in MODELS.items():
         inputs = [v.name for v in model.interface if v.causality == "input"]
         outputs = [v.name for v in model.interface if v.causality == "output"]
         built = "" if model.built_by_default else " (the tests' own: built when named)"
         print(f"  {name:26} {model.role:10} inputs {', '.join(inputs) or '-'}; outputs {', '.join(outputs)}{built}")
-    return 0
+    return 2 if bad else 0
 
 
 def native_env_command(args):

@@ -186,6 +186,58 @@ def test_a_closed_stdout_ends_quietly_with_the_commands_own_status():
     assert p.wait() == 0 and err == ""
 
 
+def _bounded_memory():
+    """(a child's preexec_fn) 1 GiB of address space: a command that reads /dev/zero fails instead of
+    filling the machine."""
+    import resource
+    resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30))
+
+
+def test_list_reads_the_scenarios_folder_with_runs_checks_one_line_a_bad_file(tmp_path):
+    import os
+    folder = tmp_path / "scenarios"
+    folder.mkdir()
+    (folder / "a_good.toml").write_text('description = "red \\u001b[31m, bell \\u0007, tab \\t: escaped"\n')
+    (folder / "b_bom.toml").write_bytes(b'\xef\xbb\xbfdescription = "with a BOM, which run accepts"\n')
+    (folder / "c_latin1.toml").write_bytes(b'description = "caf\xe9"\n')
+    (folder / "d_syntax.toml").write_text('description = \n')
+    (folder / "e_zero.toml").symlink_to("/dev/zero")  # (read whole: 7.7 GB)
+    os.mkfifo(folder / "f_fifo.toml")  # (read: a hang)
+    (folder / "g_folder.toml").mkdir()
+    (folder / "h_number.toml").write_text("description = 5\n")
+    code = ("import sys, pathlib, dipole_fmu.scenario as s; s.SCENARIO_DIR = pathlib.Path(sys.argv[1]); "
+            "from dipole_fmu.cli import console_main; sys.argv[1:] = ['list']; console_main()")
+    r = subprocess.run([sys.executable, "-c", code, str(folder)], capture_output=True, text=True, timeout=30,
+                       preexec_fn=_bounded_memory)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    listed = [line.split()[0] for line in r.stdout.splitlines() if line.startswith("  ")]
+    assert listed[:2] == ["a_good", "b_bom"] and "DipoleUnicycleController" in listed, r.stdout  # (the models too)
+    assert "  a_good                   red \\x1b[31m, bell \\x07, tab \\t: escaped" in r.stdout.splitlines()
+    assert "\x1b" not in r.stdout and "\x07" not in r.stdout
+    errors = r.stderr.splitlines()
+    said = {"c_latin1": "not a UTF-8 text file", "d_syntax": "invalid TOML", "e_zero": "not a regular file",
+            "f_fifo": "not a regular file", "g_folder": "is a directory", "h_number": "description: expected a string"}
+    assert len(errors) == len(said), r.stderr
+    for line, (name, what) in zip(errors, said.items()):
+        assert line.startswith(f"dipole-fmu: error: {folder / name}.toml: ") and what in line, (name, line)
+
+
+def test_a_closed_standard_stream_is_as_a_reader_gone_for_every_command(fmu_dir, tmp_path):
+    # `dipole-fmu list >&-`: two tracebacks and exit 120 (Python's sys.stdout is None); run the same
+    for args, said in ((("list",), "scenarios (dipole-fmu run NAME):"),
+                       (("run", "fig7_brockett", "--no-figures", "--fmu-dir", fmu_dir, "--out", tmp_path / "run"),
+                        "results in")):
+        for closed in (">&-", "2>&-", ">&- 2>&-"):
+            command = " ".join(f"'{a}'" for a in map(str, args))
+            r = subprocess.run(["bash", "-c", f"'{sys.executable}' -c 'from dipole_fmu.cli import console_main; "
+                                f"console_main()' {command} {closed}"], capture_output=True, text=True, timeout=60)
+            assert r.returncode == 0, (args, closed, r)
+            assert r.stderr == "" and (said in r.stdout) == (closed == "2>&-"), (args, closed, r)
+    # the result file did not take the free descriptor 1 (the run's rows are all in it, and only they)
+    rows = (tmp_path / "run" / "results.csv").read_text().splitlines()
+    assert rows[0].startswith("time,") and all(line[0].isdigit() for line in rows[1:]) and len(rows) > 100
+
+
 def test_no_figures_writes_the_results_and_the_summary_only(fmu_dir, tmp_path):
     r = _cli("run", "fig7_brockett", "--stop-time", "0.5", "--no-figures", "--fmu-dir", fmu_dir, "--out", tmp_path / "o")
     assert r.returncode == 3, r.stderr  # (the goal is not reached in 0.5 s)

@@ -104,8 +104,19 @@ def load_scenario(path, fmus, check_parameters=True, allow_external_fmus=False, 
             raise ScenarioError(str(exc)) from None
         _fill(raw, simulation_defaults)
         return scenario_from_dict(raw, path, fmus, check_parameters, backend, fmi)
+    raw = read_scenario_file(path)
+    _fill(raw, simulation_defaults)
+    return scenario_from_dict(raw, path, fmus, check_parameters, backend, fmi)
+
+
+def read_scenario_file(path):
+    """The TOML structure of a scenario file, read with every check of :func:`_read_scenario_text`
+    (a regular file, its size, UTF-8 with or without a BOM); a :class:`ScenarioError` naming the file
+    for one that cannot be read or is no TOML."""
+    path = Path(path)
+    f = str(path)
     try:
-        raw = tomllib.loads(_read_scenario_text(path))
+        return tomllib.loads(_read_scenario_text(path))
     except FileNotFoundError:
         shipped = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
         raise ScenarioError(f"{f}: no such scenario file{hint(path.stem, shipped)}; shipped scenarios: "
@@ -120,8 +131,15 @@ def load_scenario(path, fmus, check_parameters=True, allow_external_fmus=False, 
         raise ScenarioError(f"{f}: invalid TOML: {exc}") from None
     except RecursionError:
         raise ScenarioError(f"{f}: invalid TOML: nested too deeply") from None
-    _fill(raw, simulation_defaults)
-    return scenario_from_dict(raw, path, fmus, check_parameters, backend, fmi)
+
+
+def description_of(f, raw):
+    """The ``description`` of a scenario's TOML structure (``""`` if none); a ScenarioError naming file
+    ``f`` if it is no string."""
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(f"{f}: description: expected a string, got {description!r}")
+    return description
 
 
 def _fill(raw, simulation_defaults):
@@ -210,9 +228,7 @@ def scenario_from_dict(raw, path, fmus, check_parameters=True, backend=None, fmi
     name = raw.get("name", path.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name in (".", ".."):
         raise ScenarioError(f"{f}: name: expected a simple name (letters, digits, '_', '-', '.'), got {name!r}")
-    description = raw.get("description", "")
-    if not isinstance(description, str):
-        raise ScenarioError(f"{f}: description: expected a string, got {description!r}")
+    description = description_of(f, raw)
     return Scenario(path=path, name=name, description=description, components=components, connections=connections,
                     master=master, step=step, start_time=start, stop_time=stop, record=record, stop=stop_cond,
                     descriptions=descriptions, backend=backend, fmus=fmus, record_every=record_every,
