@@ -188,9 +188,10 @@ def test_the_rates_at_the_goal_are_fitted_near_it_only():
                 ("plant.x", "plant.y", "plant.theta"), (0.0, 0.0, 0.0), {})
     t = np.linspace(0.0, 16.0, 16001)
     r = np.exp(-t)
-    near = 1e-2 * np.exp(-0.5 * (t - np.log(100.0)))
-    heading = np.where(r > 1e-2, 1e-2 * np.exp(-0.1 * (t - np.log(100.0))), near)
+    arrival = np.log(100.0)  # (r = 1e-2)
+    far = 5e-3 * np.exp(-0.1 * t)
+    heading = np.where(t < arrival, far, 5e-3 * np.exp(-0.1 * arrival) * np.exp(-0.5 * (t - arrival)))
     rates = {rate.name: rate for rate in convergence_rates(t, {"plant.x": r, "plant.y": 0 * t, "plant.theta": heading},
                                                            loop)}
-    assert abs(rates["heading error"].rate - 0.5) < 1e-6 and rates["heading error"].start >= np.log(100.0) - 1e-3
+    assert abs(rates["heading error"].rate - 0.5) < 1e-6 and rates["heading error"].start >= arrival - 1e-3
     assert abs(rates["r"].rate - 1.0) < 1e-6
