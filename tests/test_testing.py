@@ -275,7 +275,12 @@ def test_compare_keeps_its_verdict_whatever_the_figure_can_draw(tmp_path, saved_
         for args, code in (((big, big), 0), ((big, other), 1), ((big, other, "--atol", "1e307", "--rtol", "0"), 1)):
             r = cli_in_process("compare", *args, "--figure", figure)
             assert r.returncode == code and "beyond +-1e+300" in r.stderr and r.stderr.count("\n") == 1, (args, r)
-        # a figure matplotlib cannot draw at all: skipped in one line, the verdict kept
+        # a figure matplotlib cannot draw at all (times near the largest double, its axis overflows; drawing
+        # fails in any other way): skipped in one line, the verdict kept
+        far = _csv(tmp_path / "far.csv", ["time", "a"], [(-1.7e308, 1.0), (1.7e308, 2.0)])
+        r = cli_in_process("compare", far, far, "--figure", figure)
+        assert r.returncode == 0 and r.stdout.startswith("match: ") and r.stderr.count("\n") == 1, r
+        assert "no figure (matplotlib cannot draw these values" in r.stderr, r.stderr
         from matplotlib.figure import Figure
 
         def cannot(self, *args, **kwargs):

@@ -71,7 +71,7 @@ def time_problem(time):
     bad = np.nonzero(~np.isfinite(time))[0]
     if len(bad):
         return f"its time {float(time[bad[0]])!r} (row {bad[0] + 1} after the header) is not finite"
-    back = np.nonzero(np.diff(time) < 0)[0]
+    back = np.nonzero(time[1:] < time[:-1])[0]
     if len(back):
         return (f"its time decreases from {float(time[back[0]])!r} to {float(time[back[0] + 1])!r} (row {back[0] + 2} "
                 "after the header)")

@@ -62,11 +62,12 @@ def _columns(result):
 def _matching_rows(time, ref_time):
     """(index into ``time`` of each reference time, to 1e-9 of the result's step; whether the
     result has a row there)."""
-    tolerance = 1e-9 * (np.min(np.diff(time)) if len(time) > 1 else 1.0)
+    half, ref_half = 0.5 * time, 0.5 * ref_time  # (halved: no difference of two times overflows)
+    tolerance = 1e-9 * (np.min(np.diff(half)) if len(time) > 1 else 0.5)
     index = np.clip(np.searchsorted(time, ref_time), 0, len(time) - 1)
     left = np.clip(index - 1, 0, len(time) - 1)
-    nearest = np.where(np.abs(time[left] - ref_time) < np.abs(time[index] - ref_time), left, index)
-    return nearest, np.abs(time[nearest] - ref_time) <= tolerance
+    nearest = np.where(np.abs(half[left] - ref_half) < np.abs(half[index] - ref_half), left, index)
+    return nearest, np.abs(half[nearest] - ref_half) <= tolerance
 
 
 #: the tolerance of a result against its reference, for `dipole-fmu compare` and the testing API alike:
@@ -141,7 +142,8 @@ def compare_with_reference(result, reference, rtol=RTOL, atol=ATOL, variables=No
     if not len(time) or not len(ref_time):
         return Comparison(False, f"{'the result' if not len(time) else 'the reference'} has no rows")
     if method == "band":
-        return _band(time, columns, ref_time, ref_columns, names)
+        with np.errstate(all="ignore"):  # (fmpy's arithmetic near the largest double)
+            return _band(time, columns, ref_time, ref_columns, names)
     rows, present = _matching_rows(time, ref_time)
     if not present.any():
         return Comparison(False, "the result has no row at any of the reference's times (pointwise needs them: "
