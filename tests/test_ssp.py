@@ -97,7 +97,9 @@ def test_parameter_files_are_read(fig3_ssp, fmu_dir, tmp_path):
     # the controller's parameters moved into resources/controller.ssv (ssd:ParameterBinding source)
     def to_file(text):
         block = re.search(r"<ssd:ParameterBinding>.*?</ssd:ParameterBinding>", text, re.S).group(0)
-        return text.replace(block, '<ssd:ParameterBinding source="resources/controller.ssv" />', 1)
+        text = text.replace(block, '<ssd:ParameterBinding source="resources/controller.ssv" />', 1)
+        # (the plant's inputs' start values were consistent with k = 1.0, not 2.5: refused, so gone)
+        return re.sub(r'<ssv:Parameter name="u[12]">.*?</ssv:Parameter>', "", text, flags=re.S)
     with zipfile.ZipFile(fig3_ssp) as z:
         ssd = z.read(SSD).decode()
     pset = re.search(r"<ssv:ParameterSet .*?</ssv:ParameterSet>", ssd, re.S).group(0).replace("k = 1.0", "")
@@ -220,3 +222,44 @@ def test_a_sweep_takes_an_ssp_the_project_exported(fig3_ssp, fmu_dir, tmp_path):
     r = _cli("sweep", str(fig3_ssp), "--grid", "plant.x0=-1:1:2", "--stop-time", "1", "--backend", "native",
              "--workers", "1", "--out", str(tmp_path / "s"), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 0 and "2 of 2 points" in r.stdout, r.stderr
+
+
+def _start_value(name, value):
+    """An SSD edit: the first start value of ``name`` in a ParameterSet set to ``value``."""
+    def edit(text):
+        head, rest = text.split(f'<ssv:Parameter name="{name}">', 1)
+        old = re.search(r'value="[^"]*"', rest).group(0)
+        return f'{head}<ssv:Parameter name="{name}">' + rest.replace(old, f'value="{value}"', 1)
+    return edit
+
+
+@pytest.mark.parametrize("name,value,connection", [("x", "100", "plant.x -> controller.x"),
+                                                   ("u2", "50", "controller.u2 -> plant.u2")])
+@pytest.mark.parametrize("command", [("run",), ("run", "--master", "continuous"),
+                                     ("sweep", "--grid", "plant.x0=-1:1:2", "--workers", "1")])
+def test_a_start_value_of_a_connected_input_other_than_the_consistent_one_is_refused(fig3_ssp, fmu_dir, tmp_path,
+                                                                                   name, value, connection, command):
+    # (run, --master continuous and sweep dropped it without a word; the TOML path refuses it)
+    ssp = rewritten(fig3_ssp, tmp_path / "tampered.ssp", _start_value(name, value))
+    r = _cli(*command[:1], str(ssp), *command[1:], "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "o"),
+             cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert (f"{ssp}: {SSD}: parameter {connection.split(' -> ')[1]} = {float(value)!r} is a start value of an input "
+            f"driven by the connection {connection}, which starts it at ") in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_consistent_start_values_of_an_exported_ssp_are_taken(fig3_ssp, fmu_dir):
+    text = zipfile.ZipFile(fig3_ssp).read(SSD).decode()
+    assert '<ssv:Parameter name="x">' in text and '<ssv:Parameter name="u2">' in text  # (written for OMSimulator)
+    scenario = load_scenario(fig3_ssp, fmu_dir)
+    assert "x" not in scenario.component("controller").start_values  # (the connection gives them)
+
+
+def test_a_parameter_given_twice_is_refused(fig3_ssp, fmu_dir, tmp_path):
+    # (the last value was taken without a word)
+    ssp = rewritten(fig3_ssp, tmp_path / "twice.ssp", lambda t: t.replace(
+        "</ssv:Parameters>", '<ssv:Parameter name="k"><ssv:Real value="7.0" /></ssv:Parameter></ssv:Parameters>', 1))
+    r = _cli("run", str(ssp), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"{ssp}: {SSD}: parameter controller.k is given twice" in r.stderr, r.stderr

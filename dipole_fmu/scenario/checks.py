@@ -28,6 +28,26 @@ def check_not_driven(where, component, var, connections):
                                 "its value comes from there (set the source's parameters instead)")
 
 
+def check_connected_starts(f, scenario, starts):
+    """Refuse a start value that SSP file ``f`` gives an input a connection drives, by ``(component,
+    input)`` in ``starts``, unless it is the input's value at the end of the initialization (the
+    consistent start an exported archive carries for OMSimulator,
+    :meth:`~dipole_fmu.sim.master.FixedStepMaster.initial_inputs`): any other value would be dropped."""
+    if not starts:
+        return
+    from ..sim.master import GaussSeidelMaster
+    from .ssp import SSD
+    consistent = GaussSeidelMaster(scenario.components, scenario.connections, scenario.step, scenario.stop_time,
+                                   scenario.start_time).initial_inputs()
+    for (component, var), value in starts.items():
+        if value != consistent[(component, var)]:
+            c = next(c for c in scenario.connections if (c.dst, c.dst_var) == (component, var))
+            raise ScenarioError(f"{f}: {SSD}: parameter {component}.{var} = {value!r} is a start value of an input "
+                                f"driven by the connection {c}, which starts it at {consistent[(component, var)]!r} "
+                                "with the archive's parameters: another would be dropped (remove it, or set the "
+                                "source's parameters)")
+
+
 def check_model_parameters(where, fmus, md, values):
     """For our own FMUs, check the parameters with the model's own analysis before running
     (the FMU would refuse them at initialization anyway, with fmi2Error)."""

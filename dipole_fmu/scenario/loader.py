@@ -16,7 +16,7 @@ from pathlib import Path
 from ..errors import ScenarioError
 from ..sim.master import MASTERS
 from ..sim.system import Component
-from .checks import check_model_parameters, check_settable, connections_of, record_of, stop_of
+from .checks import check_connected_starts, check_model_parameters, check_settable, connections_of, record_of, stop_of
 from .fmus import component_fmu, fmu_provider
 from .model import Scenario, StopCondition
 from .values import check_keys, check_times, fmi_for, hint, number, output_format_for, record_every_for, typed
@@ -97,13 +97,16 @@ def load_scenario(path, fmus, check_parameters=True, allow_external_fmus=False, 
     path = Path(path)
     f = str(path)
     if path.suffix == ".ssp":
-        from .ssp import SspError, read_ssp
+        from .ssp import CONNECTED_STARTS, SspError, read_ssp
         try:
             raw = read_ssp(path, allow_external_fmus)
         except SspError as exc:
             raise ScenarioError(str(exc)) from None
         _fill(raw, simulation_defaults)
-        return scenario_from_dict(raw, path, fmus, check_parameters, backend, fmi)
+        starts = raw.pop(CONNECTED_STARTS)
+        scenario = scenario_from_dict(raw, path, fmus, check_parameters, backend, fmi)
+        check_connected_starts(f, scenario, starts)
+        return scenario
     raw = read_scenario_file(path)
     _fill(raw, simulation_defaults)
     return scenario_from_dict(raw, path, fmus, check_parameters, backend, fmi)

@@ -5,7 +5,7 @@ An exported ``.ssp`` is a zip with ``SystemStructure.ssd`` and the FMUs under ``
 The SSD holds the components, their connectors (inputs, outputs, parameters with types and
 units), the connections, the parameter values as inline ``ssv:ParameterSet`` bindings (with the
 start values of the connected inputs, their values at the end of the initialization: read back,
-they are dropped, the connections give them), and a ``DefaultExperiment``.  The system carries two annotations, as XML elements (SSP 1.0 allows no
+they must be those, the connections give them), and a ``DefaultExperiment``.  The system carries two annotations, as XML elements (SSP 1.0 allows no
 text content in an annotation):
 
 1. OMSimulator's own (type ``org.openmodelica``, first, since OMSimulator reads only the first
@@ -42,6 +42,9 @@ OMS_ANNOTATION_TYPE = "org.openmodelica"
 #: the value of a stop condition's tolerances, in the order of :class:`~dipole_fmu.scenario.StopCondition`
 STOP_TOLERANCES = ("position_tolerance", "heading_tolerance", "tolerance")
 SSD = "SystemStructure.ssd"
+#: the key of :func:`read_ssp`'s dictionary that holds the start values its bindings give connected
+#: inputs, by ``(component, input)`` (not a scenario key: the loader takes it out and checks them)
+CONNECTED_STARTS = "connected_starts"
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -213,14 +216,18 @@ class _Reader:
                         parsed = self.number(text, what, integer=kind == "Integer")
                     else:
                         raise SspError(f"{self.where}: {SSD}: {what}: {kind} values are not supported")
-                    values[name[len(prefix):] if prefix and name.startswith(prefix) else name] = parsed
+                    name = name[len(prefix):] if prefix and name.startswith(prefix) else name
+                    if name in values:  # (which one would count is no SSP rule: neither)
+                        raise SspError(f"{self.where}: {SSD}: parameter {component}.{name} is given twice")
+                    values[name] = parsed
         return values
 
 
 def read_ssp(path, allow_external_fmus=False):
     """Read an SSP archive into the scenario dictionary that :func:`scenario_from_dict` takes.
 
-    Only what the SSD references is extracted (the FMUs, ``.ssv`` parameter files), within
+    The start values its bindings give inputs that connections drive are under
+    :data:`CONNECTED_STARTS`, not among the components' parameters. Only what the SSD references is extracted (the FMUs, ``.ssv`` parameter files), within
     :data:`MAX_SSD_BYTES`, :data:`MAX_FMU_BYTES` and :data:`MAX_EXTRACTED_BYTES`, into a temporary
     folder that lives until the process ends (removed at once if reading fails).  An FMU outside
     the archive is refused unless ``allow_external_fmus``.
@@ -275,10 +282,13 @@ def _read(reader):
         raw["connections"].append({"from": f"{c.get('startElement')}.{c.get('startConnector')}",
                                    "to": f"{c.get('endElement')}.{c.get('endConnector')}"})
     # a binding's value of an input a connection drives is a start value the connection replaces at
-    # initialization (an exported archive has the consistent ones, for OMSimulator: ssp_export): not kept
+    # initialization (an exported archive has the consistent ones, for OMSimulator: ssp_export): set
+    # apart, for the loader to check that it is the consistent one (:data:`CONNECTED_STARTS`)
     driven = {(c.get("endElement"), c.get("endConnector"))
               for c in system.iterfind(f"{qualified('ssd:Connections')}/{qualified('ssd:Connection')}")}
+    raw[CONNECTED_STARTS] = {}
     for name, comp in raw["components"].items():
+        raw[CONNECTED_STARTS].update({(name, k): v for k, v in comp["parameters"].items() if (name, k) in driven})
         comp["parameters"] = {k: v for k, v in comp["parameters"].items() if (name, k) not in driven}
     sim = {}
     experiment = root.find(qualified("ssd:DefaultExperiment"))
