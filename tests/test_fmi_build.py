@@ -222,3 +222,63 @@ def test_a_process_that_ran_a_pythonfmu_fmu_still_builds_complete_ones(fmu, tmp_
         """)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
+
+
+@pytest.mark.parametrize("link", [False, True])
+def test_a_folder_in_an_fmus_place_is_refused_and_left_as_it_was(tmp_path, link):
+    # (it once swallowed the FMU: "built X.fmu", the file moved inside the folder)
+    from dipole_fmu.errors import BuildError
+    from dipole_fmu.packaging.backends import build, fmu_path
+    for backend in ("native", "python"):
+        where = fmu_path(tmp_path / "fmus", "UnicyclePlant", backend)
+        where.parent.mkdir(parents=True, exist_ok=True)
+        folder = tmp_path / f"folder-{backend}"
+        folder.mkdir()
+        (folder / "mine.txt").write_text("kept")
+        if link:
+            where.symlink_to(folder, target_is_directory=True)
+        else:
+            folder.rename(where)
+            folder = where
+        with pytest.raises(BuildError, match=f"^{where}: a folder is where the FMU goes"):
+            build("UnicyclePlant", tmp_path / "fmus", backend, fmi=2)
+        assert sorted(p.name for p in folder.iterdir()) == ["mine.txt"]
+
+
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_an_fmu_changed_since_its_build_is_stale_not_up_to_date(fmu_dir, backend, tmp_path):
+    # (a truncated binary was "up to date", and the run then died of SIGBUS)
+    from conftest import edited_fmu
+    from dipole_fmu.packaging.backends import built_info, fmu_path, held_platforms
+    built = fmu_path(fmu_dir, "UnicyclePlant", backend)
+    binary = "binaries/linux64/UnicyclePlant.so"
+    for n, edit in enumerate([lambda name, data: data[:len(data) // 2] if name == binary else data,
+                              lambda name, data: data + b"\0" if name == "modelDescription.xml" else data]):
+        damaged = fmu_path(tmp_path / str(n), "UnicyclePlant", backend)
+        damaged.parent.mkdir(parents=True)
+        edited_fmu(built, damaged, edit)
+        assert built_info(damaged) is None and is_stale("UnicyclePlant", damaged, backend)
+        assert held_platforms("UnicyclePlant", tmp_path / str(n), backend) == []  # (build() then rebuilds it)
+    with zipfile.ZipFile(built) as z, zipfile.ZipFile(tmp_path / "more.fmu", "w") as out:
+        for item in z.infolist():
+            out.writestr(item, z.read(item))
+        out.writestr("binaries/linux64/extra.so", b"")  # a member added
+    assert built_info(tmp_path / "more.fmu") is None
+    assert not is_stale("UnicyclePlant", built, backend) and built_info(built)["backend"] == backend  # (the intact one)
+
+
+def test_every_library_module_an_fmu_is_made_from_is_in_its_source_digest(monkeypatch):
+    # (editing core/, Brockett's band default say, left the native FMUs "up to date" with the old starts)
+    from pathlib import Path
+    import dipole_fmu
+    from dipole_fmu.packaging.backends import current_digest
+    package = Path(dipole_fmu.__file__).parent
+    files = sorted(p for folder in ("core", "fmu") for p in (package / folder).glob("*.py"))
+    files += [package / "packaging" / n for n in ("model_description.py", "documentation.py")]
+    real = Path.read_bytes
+    for backend in ("native", "python"):
+        before = current_digest("DipoleBrockettController", backend)
+        for edited in files:
+            monkeypatch.setattr(Path, "read_bytes", lambda self: real(self) + (b"#" if self == edited else b""))
+            assert current_digest("DipoleBrockettController", backend) != before, (backend, edited)
+            monkeypatch.setattr(Path, "read_bytes", real)

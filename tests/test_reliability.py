@@ -532,6 +532,24 @@ def test_an_fmu_that_unpacks_beyond_the_limit_is_refused(fmu, tmp_path, monkeypa
     assert set(Path(__import__("tempfile").gettempdir()).glob(mine)) == folders  # nothing left
 
 
+@pytest.mark.parametrize("member", ["../evil.txt", "resources/../../evil.txt", "/tmp/evil.txt", "c:evil.txt",
+                                    "resources\\evil.txt"])
+def test_an_fmu_with_a_member_outside_its_folder_is_refused_naming_it(fmu, tmp_path, member):
+    # (refused as "invalid modelDescription.xml: Exception: Illegal path ... <_io.BytesIO object at 0x...>")
+    import zipfile
+    from dipole_fmu.sim import loaded
+    bad = tmp_path / "Bad.fmu"
+    with zipfile.ZipFile(fmu("UnicyclePlant")) as z, zipfile.ZipFile(bad, "w") as out:
+        for item in z.infolist():
+            out.writestr(item, z.read(item))
+        out.writestr(member, b"x")
+    with pytest.raises(loaded.FmuLoadError) as info:
+        loaded.load_fmu(bad)
+    assert str(info.value) == (f"{bad}: member {member!r} is not a path inside the FMU (an absolute path, a drive, "
+                               "a backslash or '..'): refused")
+    assert not (tmp_path / "evil.txt").exists()
+
+
 @pytest.mark.parametrize("calls,refused", [
     (["exit"], "fmi2ExitInitializationMode: not allowed in instantiated"),
     (["terminate"], "fmi2Terminate: not allowed in instantiated"),

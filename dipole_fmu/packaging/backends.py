@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import functools
 import io
-import json
 import zipfile
 from pathlib import Path
 
-from .common import BUILD_INFO, FMUS, FMUS_BY_NAME, BuildError
+from .common import FMUS, FMUS_BY_NAME, BuildError, build_record, refuse_folder
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "FMI_VERSIONS", "BuildError", "BuiltinFmus", "FMUS", "FMUS_BY_NAME",
            "backend_dir", "declared_description", "build", "build_all", "built_digest", "built_info", "current_digest", "fmu_path", "is_stale"]
@@ -77,8 +76,8 @@ def build(model_name, fmu_dir, backend=DEFAULT_BACKEND, platforms=None, report=N
         raise BuildError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
     fmi = check_fmi_version(fmi)
     report = report or (lambda line: None)
+    where = refuse_folder(fmu_path(fmu_dir, model_name, backend, fmi))  # (before any work: refused anyway)
     held = held_platforms(model_name, fmu_dir, backend, fmi)
-    where = fmu_path(fmu_dir, model_name, backend, fmi)
     if backend == "native":
         wanted, skipped = choose_platforms(platforms, fmi)
         if set(wanted) <= set(held) and not force:
@@ -113,12 +112,9 @@ def build_all(fmu_dir, names=None, backend=DEFAULT_BACKEND, platforms=None, repo
 
 
 def built_info(fmu_path):
-    """The build record of an FMU we built (a dict), or None (not built by us)."""
-    try:
-        with zipfile.ZipFile(fmu_path) as z:
-            return json.loads(z.read(BUILD_INFO))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
-        return None
+    """The build record of an FMU we built (a dict), or None (not built by us, or changed since it
+    was built: :func:`~.common.build_record`)."""
+    return build_record(fmu_path)
 
 
 def built_digest(fmu_path):
@@ -135,7 +131,8 @@ def current_digest(model_name, backend=DEFAULT_BACKEND, fmi=2):
 
 
 def is_stale(model_name, fmu_path, backend=DEFAULT_BACKEND, fmi=2):
-    """True if ``fmu_path`` is missing or was built from other sources than the current ones."""
+    """True if ``fmu_path`` is missing, was built from other sources than the current ones, or is
+    not as it was built (a member changed, missing or added)."""
     return built_digest(fmu_path) != current_digest(model_name, backend, fmi)
 
 

@@ -27,7 +27,6 @@ native`` writes ``out/fmus/native/<model>.fmu``, with ``--fmi 3`` ``out/fmus/fmi
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import shutil
 import tempfile
@@ -39,7 +38,7 @@ from pathlib import Path
 from .. import __version__
 from ..fmu.interface import FIRST_VALUE_REFERENCE, INPUT, INTEGER, LOCAL, OUTPUT, PARAMETER, value_references
 from ..fmu.models import MODELS
-from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, fmu_source_dir
+from .common import FMUS_BY_NAME, BuildError, fmu_source_dir, place, seal
 from .documentation import fmu_documentation
 from .model_description import complete_model_description
 from .platforms import HOST_PLATFORM, PLATFORMS_BY_FMI
@@ -70,11 +69,13 @@ def fmi_headers_dir():
 
 
 def _generator_files():
-    """The Python the generated C comes from (part of the source digest)."""
+    """The Python the generated C, its start values and its compilation come from (part of the
+    source digest): the build's modules, the models' declarations (``fmu/``) and the laws and plants
+    they take their starts and formulas from (``core/``)."""
     package = Path(__file__).resolve().parents[1]
     return [package / rel for rel in ("packaging/codegen.py", "packaging/native.py", "packaging/model_description.py",
-                                      "packaging/documentation.py")] + sorted(
-        (package / "fmu").glob("*.py"))
+                                      "packaging/documentation.py", "packaging/platforms.py")] + sorted(
+        p for folder in ("core", "fmu") for p in (package / folder).glob("*.py"))
 
 
 def native_source_digest(model_name, fmi=2):
@@ -353,8 +354,6 @@ def _package(model_name, model_guid, digest, sources, c_files, binaries, folder,
     (stage / "modelDescription.xml").write_bytes(xml)
     info = {"model_name": model_name, "source_digest": digest, "backend": "native", "fmi_version": f"{fmi}.0",
             "platforms": list(binaries)}
-    (stage / BUILD_INFO).parent.mkdir(parents=True)
-    (stage / BUILD_INFO).write_text(json.dumps(info, indent=2))
     for name, data in fmu_documentation(MODELS[model_name], fmi, digest, "native").items():
         (stage / name).parent.mkdir(parents=True, exist_ok=True)
         (stage / name).write_bytes(data)
@@ -363,10 +362,8 @@ def _package(model_name, model_guid, digest, sources, c_files, binaries, folder,
         for path in sorted(stage.rglob("*")):
             if path.is_file():
                 z.write(path, path.relative_to(stage).as_posix())
+    seal(target, info)
     problems = validate_fmu(str(target))
     if problems:
         raise BuildError(f"{model_name}: the built native FMU does not validate: " + "; ".join(problems))
-    folder.mkdir(parents=True, exist_ok=True)
-    final = folder / f"{model_name}.fmu"
-    shutil.move(str(target), final)
-    return final
+    return place(target, folder / f"{model_name}.fmu")

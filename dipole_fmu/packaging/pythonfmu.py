@@ -25,7 +25,6 @@ For each FMU the build
 5. validates the result with ``fmpy.validate_fmu`` and refuses to leave an invalid FMU.
 """
 import hashlib
-import json
 import shutil
 import string
 import subprocess
@@ -38,7 +37,7 @@ from pathlib import Path
 
 from ..fmu.interface import FIRST_VALUE_REFERENCE, INTEGER, REAL, value_references
 from ..fmu.models import MODELS
-from .common import BUILD_INFO, FMUS_BY_NAME, BuildError, FmuSource, c_compiler, fmu_source_dir
+from .common import FMUS_BY_NAME, BuildError, FmuSource, c_compiler, fmu_source_dir, place, seal
 from .documentation import fmu_documentation
 from .model_description import complete_model_description
 
@@ -48,6 +47,8 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 #: (``core/``) and the FMI-facing models (``fmu/``), every module of both.
 CORE_FILES = tuple(sorted(p.relative_to(PACKAGE_ROOT).as_posix() for folder in ("core", "fmu")
                           for p in (PACKAGE_ROOT / folder).glob("*.py")))
+#: The build's own modules (what they write into every FMU is part of its source digest).
+BUILD_FILES = ("packaging/pythonfmu.py", "packaging/model_description.py", "packaging/documentation.py")
 SHIM_INFO = "resources/dipole_shim.txt"
 
 
@@ -80,7 +81,8 @@ def source_digest(source: FmuSource, fmi=2):
     h.update(source.model_name.encode() + b"\0" + (fmu_source_dir() / version.template).read_bytes())
     for rel in (version.shim, "shim_core.h", f"native/fmi{fmi}_not_provided.h"):
         h.update((fmu_source_dir() / rel).read_bytes())
-    h.update((PACKAGE_ROOT / "packaging" / "documentation.py").read_bytes())  # (its documentation and icon)
+    for rel in BUILD_FILES:  # (its build: the modelDescription, the shim's table, its documentation and icon)
+        h.update(rel.encode() + b"\0" + (PACKAGE_ROOT / rel).read_bytes() + b"\0")
     return h.hexdigest()
 
 
@@ -238,16 +240,14 @@ def build_fmu(model_name, out_dir, fmi=2):
         replacements[SHIM_INFO] = shim_info(model_class, token, fmi)
         info = {"model_name": model_name, "source_digest": digest, "backend": "python", "fmi_version": f"{fmi}.0",
                 "bundle": bundle_name(digest), "status_shim": True}
-        replacements[BUILD_INFO] = json.dumps(info, indent=2)
         replacements.update(fmu_documentation(model_class, fmi, digest, "python"))
         _rewrite_zip(target, replacements, drop=unshimmed)
+        seal(target, info)
         from fmpy.validation import validate_fmu  # (here: a command that builds nothing starts without fmpy)
         problems = validate_fmu(str(target))
         if problems:
             raise BuildError(f"{model_name}: the built FMU does not validate: " + "; ".join(problems))
-        final = out_dir / f"{model_name}.fmu"
-        shutil.move(str(target), final)
-    return final
+        return place(target, out_dir / f"{model_name}.fmu")
 
 
 #: The backends an FMU is built with: ``python`` (pythonfmu, the default) and ``native`` (C, no

@@ -98,7 +98,11 @@ def _load(path, data, digest, folder):
             unpacked = sum(info.file_size for info in archive.infolist())
             if unpacked > MAX_FMU_UNPACKED_BYTES:  # sizes are enforced while reading, too
                 raise FmuLoadError(f"{path}: unpacks to {unpacked:,} bytes, more than {MAX_FMU_UNPACKED_BYTES:,}")
-        extract(io.BytesIO(data), unzipdir=folder)  # fmpy checks the member names (no zip slip)
+            outside = next((n for n in archive.namelist() if not member_inside(n)), None)
+            if outside is not None:
+                raise FmuLoadError(f"{path}: member {outside!r} is not a path inside the FMU (an absolute path, "
+                                   "a drive, a backslash or '..'): refused")
+        extract(io.BytesIO(data), unzipdir=folder)
         md = read_model_description(folder)
     except (zipfile.BadZipFile, OSError) as exc:
         raise FmuLoadError(f"{path}: not a readable FMU (zip) file: {exc}") from None
@@ -141,6 +145,12 @@ def interface_library(loaded, identifier):
             raise FmuLoadError(f"{loaded.path}: binaries/{library.parent.name}/{other.name} does not load: "
                                f"{exc}") from None
     return _OTHER_LIBRARIES[key]
+
+
+def member_inside(name):
+    """Whether zip member ``name`` unpacks inside the folder it is unpacked into: a relative path of
+    forward slashes, no drive, no ``..`` (the FMI standard's rule for an FMU's paths)."""
+    return not (name.startswith("/") or "\\" in name or ":" in name or ".." in name.split("/"))
 
 
 def loaded_count():
