@@ -88,6 +88,50 @@ def test_bad_wheel_parameters_are_refused_at_initialization(fmu):
                                      "parameter saturation = 3 must be 0 (scale) or 1 (clip)")
 
 
+@pytest.mark.parametrize("values,message", [
+    ({"r": 5e-324}, "parameters r = 5e-324, b = 0.3: a command of 1 m/s and 1 rad/s turns the wheels at "
+                    "(1 + b/2)/r = inf rad/s, which must be finite"),
+    ({"b": 1e308}, "parameters r = 0.05, b = 1e+308: a command of 1 m/s and 1 rad/s turns the wheels at "
+                   "(1 + b/2)/r = inf rad/s, which must be finite"),
+    ({"b": 5e-324, "saturation": CLIP}, "parameters r = 0.05, b = 5e-324, w_max = 20.0: the clipped wheels turn "
+                                        "the robot at up to 2*r*w_max/b = inf rad/s, which must be finite"),
+])
+def test_wheel_parameters_for_which_no_step_is_finite_are_refused_at_initialization(fmu, values, message):
+    # (r = 5e-324 was taken: every step OK, w_R and w_L NaN in every row, the robot never moving)
+    from fmpy.fmi1 import FMICallException
+    from dipole_fmu.sim.instance import FmuInstance
+    with FmuInstance(fmu("DifferentialDrivePlant"), "p") as p:
+        with pytest.raises(FMICallException):
+            p.initialize(**values)
+        assert p.messages[-1][2] == f"DifferentialDrivePlant: {message}"
+
+
+def test_a_tiny_track_width_that_never_clips_is_taken(fmu):
+    from dipole_fmu.sim.instance import FmuInstance
+    with FmuInstance(fmu("DifferentialDrivePlant"), "p") as p:  # (scaled: the turn rate is the command's)
+        p.initialize(b=5e-324, saturation=SCALE)
+        p.set(u1=0.0, u2=1.0)
+        p.doStep(0.0, 0.01)
+        assert all(math.isfinite(v) for v in p.get(*APPLIED, *POSE))
+
+
+def test_a_step_whose_wheel_speeds_overflow_is_refused_and_the_pose_kept(fmu):
+    # (valid parameters, a command the doubles cannot turn into wheel speeds: no NaN in the outputs)
+    from fmpy.fmi1 import FMICallException
+    from dipole_fmu.sim.instance import FmuInstance
+    with FmuInstance(fmu("DifferentialDrivePlant"), "p") as p:
+        p.initialize(r=1e-300)
+        p.set(u1=1e10, u2=0.0)
+        with pytest.raises(FMICallException):
+            p.doStep(0.0, 0.01)
+        assert p.last_message() == ("DifferentialDrivePlant: doStep at t=0.0 refused: the applied values would not "
+                                    "be finite ([0.0, 0.0, 0.0, nan, nan]) with u1 = 10000000000.0, u2 = 0.0; "
+                                    "kept [0.1, 0.5, -1.5707963267948966]")
+        assert p.get(*POSE) == [0.1, 0.5, -math.pi / 2] and p.get(*APPLIED) == [0.0, 0.0, 1.0, 0.0, 0.0]
+        p.set(u1=1.0)
+        p.doStep(0.0, 0.01)  # and the instance goes on
+
+
 def test_the_applied_speeds_start_at_rest_and_follow_the_last_step(fmu):
     from dipole_fmu.sim.instance import FmuInstance
     with FmuInstance(fmu("DifferentialDrivePlant"), "p") as p:

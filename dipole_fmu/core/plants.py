@@ -193,10 +193,25 @@ def differential_drive_jacobian(x, u, params):
 
 
 def differential_drive_problems(r, b, w_max, saturation):
-    """The problems of the differential drive's parameters (an empty list if they are valid)."""
+    """The problems of the differential drive's parameters (an empty list if they are valid): each
+    finite and > 0, and none for which a step of a unit command (1 m/s, 1 rad/s) cannot be finite:
+    its wheel speed ``(1 + b/2)/r`` must be finite (a tiny radius, a huge track width: inf, and the
+    applied wheels ``s w = 0 inf`` NaN), and when the wheels are clipped their largest turn rate
+    ``2 r w_max / b`` (a tiny track width: inf) too. The C checks the same, in the same words."""
     problems = positive("r", r) + positive("b", b) + positive("w_max", w_max)
     if saturation not in (SCALE, CLIP):
         problems.append(Problem(("saturation",), f"parameter saturation = {saturation!r} must be 0 (scale) or 1 (clip)"))
+    if problems:
+        return problems
+    wheels = (1.0 + b / 2.0) / r
+    if not math.isfinite(wheels):
+        problems.append(Problem(("r", "b"), f"parameters r = {r!r}, b = {b!r}: a command of 1 m/s and 1 rad/s "
+                                f"turns the wheels at (1 + b/2)/r = {wheels!r} rad/s, which must be finite"))
+    turn = 2.0 * r * w_max / b
+    if saturation == CLIP and not math.isfinite(turn):
+        problems.append(Problem(("r", "b", "w_max"), f"parameters r = {r!r}, b = {b!r}, w_max = {w_max!r}: the "
+                                f"clipped wheels turn the robot at up to 2*r*w_max/b = {turn!r} rad/s, which must "
+                                "be finite"))
     return problems
 
 

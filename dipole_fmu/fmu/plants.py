@@ -117,13 +117,17 @@ class PlantModel(FmuModel):
             state = list(type(self).step(*self.state, *inputs, *self.step_parameter_values(), step_size))
         except (ValueError, OverflowError):  # math.sin(inf): "math domain error"; C gives nan
             state = [math.nan] * len(self.state)
+        held = ", ".join(f"{n} = {v!r}" for n, v in zip(self.inputs, inputs))
         if not all(math.isfinite(v) for v in state):  # finite inputs, but the state overflows
-            held = ", ".join(f"{n} = {v!r}" for n, v in zip(self.inputs, inputs))
             return self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: the state would not be "
                                f"finite ({state!r}) with {held} over {step_size!r} s; kept {self.state!r}")
-        self.state = state
+        applied = self.applied_now
         if self.applied is not None:
-            self.applied_now = list(type(self).applied(*inputs, *self.step_parameter_values()))
+            applied = list(type(self).applied(*inputs, *self.step_parameter_values()))
+            if not all(math.isfinite(v) for v in applied):  # (wheel speeds beyond the doubles)
+                return self.refuse(f"{self.model_name}: doStep at t={current_time!r} refused: the applied values "
+                                   f"would not be finite ({applied!r}) with {held}; kept {self.state!r}")
+        self.state, self.applied_now = state, applied
         return True
 
     def internal_state(self):

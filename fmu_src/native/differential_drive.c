@@ -96,10 +96,26 @@ void differential_drive_jacobian(double x, double y, double theta, double u1, do
 }
 
 void differential_drive_problems(Problems *p, const ModelState *s) {
+    const double r = s->real[VAR_r], b = s->real[VAR_b], w_max = s->real[VAR_w_max];
+    const int before = p->count;
+    double wheels, turn;
+    char a[32], c[32], d[32], e[32];
     require_positive(p, s, VAR_r);
     require_positive(p, s, VAR_b);
     require_positive(p, s, VAR_w_max);
     if (s->integer[VAR_saturation] != 0 && s->integer[VAR_saturation] != 1)
         add_problem(p, BIT(VAR_saturation), "parameter saturation = %d must be 0 (scale) or 1 (clip)",
                     (int)s->integer[VAR_saturation]);
+    if (p->count > before) return;
+    /* none for which a step of a unit command cannot be finite (as the Python, in the same words) */
+    wheels = (1.0 + b / 2.0) / r;
+    if (!isfinite(wheels))
+        add_problem(p, BIT(VAR_r) | BIT(VAR_b), "parameters r = %s, b = %s: a command of 1 m/s and 1 rad/s turns the "
+                    "wheels at (1 + b/2)/r = %s rad/s, which must be finite", format_real(a, r), format_real(c, b),
+                    format_real(d, wheels));
+    turn = 2.0 * r * w_max / b;
+    if (s->integer[VAR_saturation] == 1 && !isfinite(turn))
+        add_problem(p, BIT(VAR_r) | BIT(VAR_b) | BIT(VAR_w_max), "parameters r = %s, b = %s, w_max = %s: the clipped "
+                    "wheels turn the robot at up to 2*r*w_max/b = %s rad/s, which must be finite", format_real(a, r),
+                    format_real(c, b), format_real(d, w_max), format_real(e, turn));
 }

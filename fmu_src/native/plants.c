@@ -90,23 +90,36 @@ void model_advance(ModelState *s, double t, double h, StepResult *result) {
     size_t used = 0;
     int i;
     PLANT_STEP(x, s, h, next);
+    held[0] = '\0';
+    for (i = 0; i < N_INPUTS && used < sizeof held; i++)
+        used += (size_t)snprintf(held + used, sizeof held - used, "%s%s = %s", i ? ", " : "",
+                                 model_variables[inputs[i]].name, format_real(number, s->real[inputs[i]]));
     for (i = 0; i < N_STATES; i++)
         if (!isfinite(next[i])) break;
     if (i < N_STATES) { /* finite inputs, the state overflows */
-        held[0] = '\0';
-        for (i = 0; i < N_INPUTS && used < sizeof held; i++)
-            used += (size_t)snprintf(held + used, sizeof held - used, "%s%s = %s", i ? ", " : "",
-                                     model_variables[inputs[i]].name, format_real(number, s->real[inputs[i]]));
         result->status = STATUS_ERROR;
         snprintf(result->message, sizeof result->message, "doStep at t=%s refused: the state would not be finite "
                  "(%s) with %s over %s s; kept %s", format_real(tt, t), format_list(n, sizeof n, next, N_STATES),
                  held, format_real(hh, h), format_list(o, sizeof o, x, N_STATES));
         return;
     }
-    memcpy(x, next, sizeof next);
 #ifdef N_APPLIED
-    PLANT_APPLIED(s, s->internal.applied);
+    {
+        double now[N_APPLIED];
+        PLANT_APPLIED(s, now);
+        for (i = 0; i < N_APPLIED; i++)
+            if (!isfinite(now[i])) break;
+        if (i < N_APPLIED) { /* wheel speeds beyond the doubles */
+            result->status = STATUS_ERROR;
+            snprintf(result->message, sizeof result->message, "doStep at t=%s refused: the applied values would not "
+                     "be finite (%s) with %s; kept %s", format_real(tt, t), format_list(n, sizeof n, now, N_APPLIED),
+                     held, format_list(o, sizeof o, x, N_STATES));
+            return;
+        }
+        memcpy(s->internal.applied, now, sizeof now);
+    }
 #endif
+    memcpy(x, next, sizeof next);
 }
 
 void model_before_step(const ModelState *s, double t, double h, StepResult *result) {
