@@ -225,6 +225,25 @@ def test_a_pythonfmu_fmu_is_refused_by_the_continuous_master_naming_it(fmi3_dir,
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
+def test_a_huge_array_size_is_named_whole_not_modulo_2_to_the_32(fmi3_dir, fmi):
+    # ("4294967295 continuous states given" for SIZE_MAX, "0 event indicators" for 2^63)
+    controller = FmuInstance(fmu_path(fmi3_dir, "DipoleUnicycleController", "native", fmi), "c", interface=MODEL_EXCHANGE)
+    plant = FmuInstance(fmu_path(fmi3_dir, "UnicyclePlant", "native", fmi), "p", interface=MODEL_EXCHANGE)
+    try:
+        buf = (ctypes.c_double * 4)()
+        for inst, call, size, what in [(controller, "event indicators", 1 << 63, "event indicators given, this FMU has 4"),
+                                       (plant, "set states", (1 << 64) - 1, "continuous states given, this FMU has 3")]:
+            inst.initialize(0.0, 1.0)
+            inst.model_exchange("continuous-time mode")
+            with pytest.raises(Exception):
+                inst.model_exchange(call, buf, ctypes.c_size_t(size))
+            assert f": {size} {what}" in inst.last_message(), inst.last_message()
+    finally:
+        controller.free()
+        plant.free()
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
 def test_the_interfaces_keep_to_their_own_calls(fmi3_dir, fmi):
     me = FmuInstance(fmu_path(fmi3_dir, "DipoleUnicycleController", "native", fmi), "me", interface=MODEL_EXCHANGE)
     cs = FmuInstance(fmu_path(fmi3_dir, "DipoleUnicycleController", "native", fmi), "cs")

@@ -179,9 +179,10 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 /* -- values ---------------------------------------------------------------------------------- */
 /* scalar variables: as many values as value references */
 static int counts_match(Instance *c, const char *call, size_t nvr, size_t nValues) {
+    char n1[24], n2[24];
     if (nvr == nValues) return 1;
-    refuse(c, "%s: %u values for %u value references (every variable is a scalar)", call, (unsigned)nValues,
-           (unsigned)nvr);
+    refuse(c, "%s: %s values for %s value references (every variable is a scalar)", call, format_size(n1, nValues),
+           format_size(n2, nvr));
     return 0;
 }
 
@@ -241,11 +242,12 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    char n1[24], n2[24], n3[24], n4[24];
     USABLE3("fmi3GetDirectionalDerivative");
     if (nSeed != nKnowns || nSensitivity != nUnknowns)
-        return (fmi3Status)refuse(c, "fmi3GetDirectionalDerivative: %u seed values for %u knowns, %u sensitivities for "
-                                  "%u unknowns (every variable is a scalar)", (unsigned)nSeed, (unsigned)nKnowns,
-                                  (unsigned)nSensitivity, (unsigned)nUnknowns);
+        return (fmi3Status)refuse(c, "fmi3GetDirectionalDerivative: %s seed values for %s knowns, %s sensitivities for "
+                                  "%s unknowns (every variable is a scalar)", format_size(n1, nSeed),
+                                  format_size(n2, nKnowns), format_size(n3, nSensitivity), format_size(n4, nUnknowns));
     return (fmi3Status)instance_directional_derivative(c, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns,
                                                        nKnowns, seed, sensitivity, 0);
 }
@@ -253,11 +255,12 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                     const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                     size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    char n1[24], n2[24], n3[24], n4[24];
     USABLE3("fmi3GetAdjointDerivative");
     if (nSeed != nUnknowns || nSensitivity != nKnowns)
-        return (fmi3Status)refuse(c, "fmi3GetAdjointDerivative: %u seed values for %u unknowns, %u sensitivities for "
-                                  "%u knowns (every variable is a scalar)", (unsigned)nSeed, (unsigned)nUnknowns,
-                                  (unsigned)nSensitivity, (unsigned)nKnowns);
+        return (fmi3Status)refuse(c, "fmi3GetAdjointDerivative: %s seed values for %s unknowns, %s sensitivities for "
+                                  "%s knowns (every variable is a scalar)", format_size(n1, nSeed),
+                                  format_size(n2, nUnknowns), format_size(n3, nSensitivity), format_size(n4, nKnowns));
     return (fmi3Status)instance_directional_derivative(c, "fmi3GetAdjointDerivative", unknowns, nUnknowns, knowns,
                                                        nKnowns, seed, sensitivity, 1);
 }

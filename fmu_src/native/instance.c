@@ -50,6 +50,15 @@ const char *format_real(char buf[32], double value) {
     return buf;
 }
 
+const char *format_size(char buf[24], size_t value) {
+    char digits[24];
+    int n = 0, i;
+    do digits[n++] = (char)('0' + (int)(value % 10)); while ((value /= 10) != 0);
+    for (i = 0; i < n; i++) buf[i] = digits[n - 1 - i];
+    buf[n] = '\0';
+    return buf;
+}
+
 void add_problem(Problems *p, unsigned long names, const char *format, ...) {
     va_list ap;
     if (p->count >= MAX_PROBLEMS) return;
@@ -319,8 +328,9 @@ Status instance_get(Instance *c, const char *call, int want_integer, const char 
                     size_t nvr, double *real, int *integer) {
     double out_real[N_VARIABLES];
     int out_integer[N_VARIABLES];
+    char n1[24];
     size_t i;
-    if (nvr && (!vr || (!real && !integer))) return refuse(c, "%s: null pointer for %u values", call, (unsigned)nvr);
+    if (nvr && (!vr || (!real && !integer))) return refuse(c, "%s: null pointer for %s values", call, format_size(n1, nvr));
     if (!instance_allows(c, CALL_GET, call)) return STATUS_ERROR;
     /* every reference is checked before any output is evaluated: a refused get changes nothing */
     if (!all_references(c, call, vr, nvr, want_integer, type, real != NULL)) return STATUS_ERROR;
@@ -398,8 +408,9 @@ static Status set_value(Instance *c, unsigned int index, double value) {
 Status instance_set(Instance *c, const char *call, int want_integer, const char *type, const unsigned int vr[],
                     size_t nvr, const double *real, const int *integer) {
     ModelState before;
+    char n1[24];
     size_t i;
-    if (nvr && (!vr || (!real && !integer))) return refuse(c, "%s: null pointer for %u values", call, (unsigned)nvr);
+    if (nvr && (!vr || (!real && !integer))) return refuse(c, "%s: null pointer for %s values", call, format_size(n1, nvr));
     if (!all_references(c, call, vr, nvr, want_integer, type, 0)) return STATUS_ERROR;
     /* all or nothing: a value refused leaves every value of the call as it was. Inputs, and parameters
        before initialization, are checked each by itself: every value is checked, then all are stored.
@@ -424,8 +435,9 @@ Status instance_set(Instance *c, const char *call, int want_integer, const char 
 }
 
 Status instance_no_such_type(Instance *c, const char *call, const char *type, const unsigned int vr[], size_t nvr) {
+    char n1[24];
     size_t i;
-    if (nvr && !vr) return refuse(c, "%s: null pointer for %u values", call, (unsigned)nvr);
+    if (nvr && !vr) return refuse(c, "%s: null pointer for %s values", call, format_size(n1, nvr));
     for (i = 0; i < nvr; i++) check_reference(c, call, vr[i], -1, type);
     return nvr ? STATUS_ERROR : STATUS_OK;
 }
@@ -507,13 +519,14 @@ Status instance_directional_derivative(Instance *c, const char *call, const unsi
     double J[N_UNKNOWNS * N_KNOWNS];
     int rows[N_UNKNOWNS + 1], columns[N_KNOWNS + 1];
     const int me = c->s.interface == INTERFACE_MODEL_EXCHANGE;
+    char n1[24], n2[24];
     size_t i, j;
     if (c->s.mode == MODE_INSTANTIATED) return refuse(c, "%s: not allowed in %s", call, MODE_NAMES[c->s.mode]);
     if ((n_unknowns && !unknowns) || (n_knowns && !knowns) || ((n_unknowns || n_knowns) && (!seed || !sensitivity)))
         return refuse(c, "%s: null pointer", call);
     if (n_unknowns > N_UNKNOWNS || n_knowns > N_KNOWNS)
-        return refuse(c, "%s: %u unknowns and %u knowns, this FMU has %d and %d", call, (unsigned)n_unknowns,
-                      (unsigned)n_knowns, N_UNKNOWNS, N_KNOWNS);
+        return refuse(c, "%s: %s unknowns and %s knowns, this FMU has %d and %d", call, format_size(n1, n_unknowns),
+                      format_size(n2, n_knowns), N_UNKNOWNS, N_KNOWNS);
     for (i = 0; i < n_unknowns; i++) {
         rows[i] = position(unknown_indices, N_UNKNOWNS, unknowns[i]);
         if (rows[i] < 0 || (!me && is_local(index_of(unknowns[i]))))
@@ -529,7 +542,7 @@ Status instance_directional_derivative(Instance *c, const char *call, const unsi
                           N_CONTINUOUS_STATES && me ? " and continuous states" : "");
     }
     for (j = 0; j < (adjoint ? n_unknowns : n_knowns); j++)
-        if (!isfinite(seed[j])) return refuse(c, "%s: seed %u is not finite", call, (unsigned)j);
+        if (!isfinite(seed[j])) return refuse(c, "%s: seed %s is not finite", call, format_size(n1, j));
     model_jacobian(&c->s, J);
     for (i = 0; i < n_unknowns; i++)
         for (j = 0; j < n_knowns; j++)
@@ -558,13 +571,14 @@ Status instance_directional_derivative(Instance *c, const char *call, const unsi
    `expected` numbers, else refused */
 static int allows_array(Instance *c, Call call, const char *name, const void *array, size_t n, size_t expected,
                         const char *what) {
+    char n1[24], n2[24];
     if (!instance_allows(c, call, name)) return 0;
     if (n != expected) {
-        refuse(c, "%s: %u %s given, this FMU has %u", name, (unsigned)n, what, (unsigned)expected);
+        refuse(c, "%s: %s %s given, this FMU has %s", name, format_size(n1, n), what, format_size(n2, expected));
         return 0;
     }
     if (n && !array) {
-        refuse(c, "%s: null pointer for %u values", name, (unsigned)n);
+        refuse(c, "%s: null pointer for %s values", name, format_size(n1, n));
         return 0;
     }
     return 1;
@@ -618,12 +632,12 @@ Status instance_set_time(Instance *c, const char *call, double time) {
 }
 
 Status instance_set_continuous_states(Instance *c, const char *call, const double x[], size_t nx) {
-    char v[32];
+    char v[32], n1[24];
     size_t i;
     if (!allows_array(c, CALL_SET_CONTINUOUS_STATES, call, x, nx, N_CONTINUOUS_STATES, "continuous states")) return STATUS_ERROR;
     for (i = 0; i < nx; i++) /* all or nothing */
         if (!isfinite(x[i]))
-            return refuse(c, "%s refused: state %u = %s is not finite; kept the states", call, (unsigned)i,
+            return refuse(c, "%s refused: state %s = %s is not finite; kept the states", call, format_size(n1, i),
                           format_real(v, x[i]));
     if (nx) memcpy(model_continuous_states(&c->s), x, nx * sizeof *x);
     return STATUS_OK;
@@ -795,21 +809,24 @@ Status instance_state_size(Instance *c, const char *call, const void *state, siz
 }
 
 Status instance_serialize_state(Instance *c, const char *call, const void *state, unsigned char *out, size_t size) {
+    char n1[24], n2[24];
     if (!out) return refuse(c, "%s: null pointer", call);
     if (!state || !held(c, state)) return not_held(c, call, state);
     if (size < sizeof(StoredState))
-        return refuse(c, "%s: %u bytes given, a state needs %u", call, (unsigned)size, (unsigned)sizeof(StoredState));
+        return refuse(c, "%s: %s bytes given, a state needs %s", call, format_size(n1, size),
+                      format_size(n2, sizeof(StoredState)));
     memcpy(out, state, sizeof(StoredState));
     return STATUS_OK;
 }
 
 Status instance_deserialize_state(Instance *c, const char *call, const unsigned char *in, size_t size, void **state) {
     StoredState probe, *st;
+    char n1[24], n2[24];
     if (!in || !state) return refuse(c, "%s: null pointer", call);
     if (*state && !held(c, *state)) return not_held(c, call, *state);
     if (size != sizeof(StoredState))
-        return refuse(c, "%s refused: %u bytes are no serialized state of %s (one has %u bytes)", call,
-                      (unsigned)size, MODEL_NAME, (unsigned)sizeof(StoredState));
+        return refuse(c, "%s refused: %s bytes are no serialized state of %s (one has %s bytes)", call,
+                      format_size(n1, size), MODEL_NAME, format_size(n2, sizeof(StoredState)));
     memcpy(&probe, in, sizeof probe); /* its values are checked when it is set */
     if (!is_ours(&probe))
         return refuse(c, "%s refused: not a state of %s (it is of another FMU or build)", call, MODEL_NAME);

@@ -111,6 +111,8 @@ typedef struct {
 void add_problem(Problems *p, unsigned long names, const char *format, ...);
 /* shortest text that reads back as the same double (Python's repr for most values) */
 const char *format_real(char buf[32], double value);
+/* a size in decimal, whole (printf's %zu is C99, but not every C library of the platforms has it) */
+const char *format_size(char buf[24], size_t value);
 /* parameter <name> = <value> must be a finite number > 0 / must be finite */
 void require_positive(Problems *p, const ModelState *s, int index);
 void require_finite(Problems *p, const ModelState *s, int index);
