@@ -270,7 +270,8 @@ def main(argv=None):
         message = ("interrupted outside the run (an FMU being built is discarded: FMUs are built in a "
                    "temporary folder and moved into place; results written so far are complete)")
     if message:
-        print(f"dipole-fmu: {one_line(message)}", file=sys.stderr)
+        from .commands import say  # (one write with its newline)
+        say(one_line(message))
     return code
 
 

@@ -14,8 +14,10 @@ DEFAULT_FMU_DIR = Path("out") / "fmus"
 
 
 def say(line):
-    """A line about what the command does besides its work (a first use's build), on stderr."""
-    print(f"dipole-fmu: {line}", file=sys.stderr)
+    """A line about what the command does besides its work (a first use's build), on stderr: one
+    write with its newline (stderr writes through, and ``print`` writes the newline apart: an
+    interrupt between the two left the line open)."""
+    sys.stderr.write(f"dipole-fmu: {line}\n")
 
 
 def build_command(args):

@@ -262,3 +262,21 @@ def test_a_build_with_nothing_to_do_says_up_to_date_and_rewrites_nothing(tmp_pat
             "binaries/linux64/UnicyclePlant.so", "binaries/win64/UnicyclePlant.dll"]
     r = _cli("build", "--out", out, "--fmu", "UnicyclePlant", "--platforms", "linux64", "--force")
     assert r.returncode == 0 and r.stdout.splitlines()[0] == f"built {fmu} (linux64, win64)"  # (still both)
+
+
+def test_a_line_said_on_stderr_is_written_whole_with_its_newline(monkeypatch):
+    # (stderr writes through: print wrote the newline apart, and an interrupted first-use build left
+    # "dipole-fmu: building ... into out/fmus/native" open)
+    from dipole_fmu.commands import say
+    writes = []
+
+    class Recorder:
+        def write(self, text):
+            writes.append(text)
+            return len(text)
+
+        def flush(self):
+            pass
+    monkeypatch.setattr(sys, "stderr", Recorder())
+    say("building UnicyclePlant (native, FMI 2.0) for linux64 into out/fmus/native")
+    assert writes == ["dipole-fmu: building UnicyclePlant (native, FMI 2.0) for linux64 into out/fmus/native\n"]

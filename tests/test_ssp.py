@@ -263,3 +263,17 @@ def test_a_parameter_given_twice_is_refused(fig3_ssp, fmu_dir, tmp_path):
     r = _cli("run", str(ssp), "--fmu-dir", str(fmu_dir), cwd=tmp_path)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert f"{ssp}: {SSD}: parameter controller.k is given twice" in r.stderr, r.stderr
+
+
+def test_an_export_onto_a_full_disk_names_the_file_and_leaves_nothing(fmu_dir, tmp_path, monkeypatch):
+    # (it said "error: No space left on device", naming no file)
+    import errno
+    import os
+
+    def full(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr(zipfile.ZipFile, "write", full)
+    target = tmp_path / "out" / "fig3.ssp"
+    r = _cli("export-ssp", "fig3_unicycle", "--fmu-dir", str(fmu_dir), "-o", str(target), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr == f"dipole-fmu: error: {target}: No space left on device\n", r.stderr
+    assert list(target.parent.iterdir()) == []  # (no half archive, no temporary file)

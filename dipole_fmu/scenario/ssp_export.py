@@ -162,10 +162,15 @@ def export_ssp(scenario, target):
     target.parent.mkdir(parents=True, exist_ok=True)
     # written beside the target and renamed over it: a failure never leaves half an archive
     from ..files import replaced_atomically
-    with replaced_atomically(target) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr(SSD, xml)
-        for arcname, fmu in sources.items():
-            z.write(fmu, arcname)
+    try:
+        with replaced_atomically(target) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr(SSD, xml)
+            for arcname, fmu in sources.items():
+                z.write(fmu, arcname)
+    except OSError as exc:
+        if exc.filename is not None:  # (an FMU that cannot be read, the folder: the error names it)
+            raise
+        raise OSError(exc.errno, exc.strerror or str(exc), str(target)) from None  # (a full disk: name the file)
     return target
 
 
