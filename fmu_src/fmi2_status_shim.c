@@ -72,6 +72,7 @@ static const char *load_inner_locked(void) {
     handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!handle) { snprintf(lib_error, sizeof lib_error, "%s", dlerror()); return lib_error; }
     FMI2_FUNCTIONS(LOAD)
+    shim_guard_exit(info.dli_fname, handle); /* (shim_core.h: pythonfmu's exit-time use-after-free) */
     lib = handle; /* (only once every function is there) */
     return NULL;
 }

@@ -18,6 +18,7 @@
 #ifndef DIPOLE_SHIM_CORE_H
 #define DIPOLE_SHIM_CORE_H
 
+#include <dlfcn.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -34,6 +35,33 @@ static const char *shim_load_once(const char *(*load)(void)) {
     err = load();
     pthread_mutex_unlock(&lock);
     return err;
+}
+
+/* pythonfmu's exit-time use-after-free, kept out of every host. pythonfmu 0.7 and pythonfmu3 0.3.4
+   keep their interpreter state in a static std::shared_ptr (PySlaveInstance.cpp) that two things
+   release at exit: its C++ static destructor (an exit handler, registered when the binary is loaded)
+   and finalizePythonInterpreter (`pyState = nullptr`, called by the binary's
+   __attribute__((destructor)), which runs later, in _dl_fini). The second release reads and
+   decrements the control block the first one freed: memcheck's invalid reads, and glibc's
+   "corrupted unsorted chunks" / "corrupted double-linked list" aborts when that chunk lies in a
+   free list. The shim calls finalizePythonInterpreter itself from an exit handler registered after
+   loading the inner binary, so that it runs before that static destructor (exit handlers run in
+   reverse order of registration): the pointer is then null for both later releases, and the
+   interpreter is finalized (or, in a Python host, left to its owner) exactly as before, only once.
+   The shim makes itself undeletable first (RTLD_NODELETE): the handler is the shim's code, and
+   glibc runs a library's exit handlers when the library is unloaded, which would finalize the
+   interpreter under the other FMUs of a C host; the inner binary is never unloaded either.
+   `own` is the shim's own file, `inner` the handle of the loaded inner binary. */
+static void (*shim_inner_finalize)(void) = NULL;
+
+static void shim_finalize_inner(void) {
+    if (shim_inner_finalize) shim_inner_finalize();
+}
+
+static void shim_guard_exit(const char *own, void *inner) {
+    if (shim_inner_finalize || !dlopen(own, RTLD_LAZY | RTLD_NOLOAD | RTLD_NODELETE)) return;
+    shim_inner_finalize = (void (*)(void))dlsym(inner, "finalizePythonInterpreter");
+    if (shim_inner_finalize) atexit(shim_finalize_inner);
 }
 
 /* the resources folder of a resource location, decoded, without a trailing separator; returns 0 if

@@ -282,3 +282,54 @@ def test_every_library_module_an_fmu_is_made_from_is_in_its_source_digest(monkey
             monkeypatch.setattr(Path, "read_bytes", lambda self: real(self) + (b"#" if self == edited else b""))
             assert current_digest("DipoleBrockettController", backend) != before, (backend, edited)
             monkeypatch.setattr(Path, "read_bytes", real)
+
+
+#: a process that runs python FMUs through fmpy in-process (the host is Python) and exits normally
+FMPY_IN_PROCESS = textwrap.dedent("""
+    import sys
+    from fmpy import simulate_fmu
+    for path in sys.argv[1:]:
+        simulate_fmu(path, stop_time=0.05, step_size=0.01)
+    print("ran", len(sys.argv) - 1)
+""")
+EXIT_LOOP = ("DipoleUnicycleController", "UnicyclePlant")
+
+
+def memcheck_errors_at_exit(log):
+    """The invalid reads and writes in a memcheck log whose stack is in an FMU's binaries or in the
+    process's exit (the errors of loading numpy's libraries, in ld.so, are not)."""
+    blocks, block = [], []
+    for line in log.splitlines():
+        text = line.split("== ", 1)[-1] if line.startswith("==") else line
+        if text.strip():
+            block.append(text)
+        elif block:
+            blocks.append(block)
+            block = []
+    return ["\n".join(b) for b in blocks if b[0].startswith("Invalid ")
+            and any(w in s for s in b for w in ("/binaries/", "_dl_fini", "__run_exit_handlers"))]
+
+
+@pytest.mark.slow  # (the process under valgrind: 20-60 s)
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_memcheck_finds_no_invalid_access_at_exit_of_a_process_that_ran_python_fmus(fmi3_dir, tmp_path, fmi):
+    # pythonfmu's binary released its interpreter state twice at exit (its static destructor, then
+    # finalizePythonInterpreter at unload: fmu_src/shim_core.h): glibc aborted the host now and then
+    from dipole_fmu.packaging.backends import fmu_path
+    valgrind = shutil.which("valgrind") or pytest.skip("valgrind is not installed")
+    log = tmp_path / "memcheck.log"
+    paths = [str(fmu_path(fmi3_dir, name, "python", fmi)) for name in EXIT_LOOP]
+    r = subprocess.run([valgrind, "--tool=memcheck", f"--log-file={log}", sys.executable, "-c", FMPY_IN_PROCESS,
+                        *paths], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and r.stdout.split() == ["ran", "2"], r.stderr[-2000:]
+    assert memcheck_errors_at_exit(log.read_text()) == []
+
+
+@pytest.mark.slow  # (5 processes)
+def test_processes_that_ran_the_python_fmi3_fmus_through_fmpy_exit_0(fmi3_dir):
+    from dipole_fmu.packaging.backends import fmu_path
+    paths = [str(fmu_path(fmi3_dir, name, "python", 3)) for name in EXIT_LOOP]
+    for _ in range(5):
+        r = subprocess.run([sys.executable, "-c", FMPY_IN_PROCESS, *paths], capture_output=True, text=True,
+                           timeout=300)
+        assert (r.returncode, r.stdout.split()) == (0, ["ran", "2"]), r.stderr[-2000:]
