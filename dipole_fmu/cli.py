@@ -13,8 +13,9 @@ import sys
 from pathlib import Path
 
 from .commands import (DEFAULT_FMU_DIR, build_command, compare_command, cross_check_command, export_ssp_command,
-                       linearize_command, list_command, native_env_command, run_command, sweep_command)
+                       linearize_command, list_command, native_env_command, one_line, run_command, say, sweep_command)
 from .errors import DipoleError, UsageError
+
 
 class OneLineParser(argparse.ArgumentParser):
     """argparse's parser, with a usage error in one line (and exit status 2), as every other error, and
@@ -270,14 +271,8 @@ def main(argv=None):
         message = ("interrupted outside the run (an FMU being built is discarded: FMUs are built in a "
                    "temporary folder and moved into place; results written so far are complete)")
     if message:
-        from .commands import say  # (one write with its newline)
-        say(one_line(message))
+        say(one_line(message))  # (one write with its newline)
     return code
-
-
-def one_line(text):
-    """A message on one line: a control character (a newline in a component name) as its escape."""
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 
 def exit_without_finalization(code):

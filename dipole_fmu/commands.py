@@ -13,6 +13,11 @@ from .errors import UsageError
 DEFAULT_FMU_DIR = Path("out") / "fmus"
 
 
+def one_line(text):
+    """A message on one line: a control character (a newline in a component name) as its escape."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
 def say(line):
     """A line about what the command does besides its work (a first use's build), on stderr: one
     write with its newline (stderr writes through, and ``print`` writes the newline apart: an
@@ -322,7 +327,6 @@ def cross_check_command(args):
 def list_command(args):
     """The shipped scenarios (name, description) and the built-in models (role, inputs, outputs); a
     scenario file that ``run`` would refuse is one line on stderr (exit status 2), the others listed."""
-    from .cli import one_line
     from .errors import ScenarioError
     from .fmu.models import MODELS
     from .scenario import SCENARIO_DIR

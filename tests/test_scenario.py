@@ -387,7 +387,7 @@ def test_long_text_is_cut_in_figures(fmu_dir, tmp_path):
 
 @pytest.mark.parametrize("edit,message", [
     (lambda name, data: __import__("re").sub(rb"<CoSimulation[^>]*/>", b"", data) if name == "modelDescription.xml"
-     else data, "has no CoSimulation interface"),
+     else data, "has neither a CoSimulation nor a ModelExchange interface"),
     (lambda name, data: None if name.startswith("binaries/linux64/") else data, "no binary for this platform (linux64)"),
     (lambda name, data: b"not a library" if name == "binaries/linux64/UnicyclePlant.so" else data, "does not load"),
 ])
