@@ -3,6 +3,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,13 @@ from dipole_fmu.packaging.backends import BACKENDS, FMUS_BY_NAME, build_all, fmu
 from dipole_fmu.packaging.platforms import HOST_PLATFORM
 
 pytest_plugins = ["pytester"]  # the pytest plugin's own tests run pytest in pytest
+
+# hypothesis fails an example that takes over 200 ms by default: a loaded machine's scheduling, not
+# the code under test; the examples' hang guard is the test's own
+from hypothesis import settings as _hypothesis_settings  # noqa: E402
+
+_hypothesis_settings.register_profile("dipole", deadline=None)
+_hypothesis_settings.load_profile("dipole")
 
 
 #: the third-party co-simulation engines a test of these modules runs (besides the tools of fmi_tool)
@@ -65,8 +73,36 @@ BUILDS = {"fmi2": lambda out: _build_fmus(out, 2, [HOST_PLATFORM[2]]),
           "fmi3": lambda out: _build_fmus(out, 3, [HOST_PLATFORM[3]])}
 
 
+def _test_cache():
+    """The tests' cache folder (``~/.cache/dipole-fmu/test-fmus``), kept across test sessions."""
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "dipole-fmu" / "test-fmus"
+
+
+def _build_cached(which, out):
+    """Fill ``out`` as :data:`BUILDS` ``[which]`` does, by way of a folder of the tests' cache kept
+    across test sessions (``session-<key>/<which>``, one per checkout and interpreter): ``build_all``
+    rebuilds there only the FMUs whose sources changed (the others are "up to date"), under a lock
+    (two test runs of one checkout build it one after the other), then the folder is copied."""
+    import fcntl
+    import hashlib
+    from importlib import metadata
+    versions = [metadata.version(p) for p in ("pythonfmu", "pythonfmu3")]  # (their builders write the python FMUs)
+    key = hashlib.sha256(repr((str(Path(__file__).resolve().parents[1]), sys.prefix, versions)).encode())
+    cache = _test_cache() / f"session-{key.hexdigest()[:12]}"
+    cache.mkdir(parents=True, exist_ok=True)
+    os.utime(cache)
+    for old in _test_cache().glob("session-*"):  # those of checkouts unused for a month (~6 MB each)
+        if old != cache and time.time() - old.stat().st_mtime > 30 * 86400:
+            shutil.rmtree(old, ignore_errors=True)
+    with open(cache / f"{which}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        BUILDS[which](cache / which)
+        shutil.copytree(cache / which, out, dirs_exist_ok=True)
+
+
 def _built_once(tmp_path_factory, name):
-    """The folder :data:`BUILDS` ``[name]`` fills, built once a test session: by the first pytest-xdist
+    """The folder :data:`BUILDS` ``[name]`` fills, made once a test session (from the FMUs of
+    :func:`_build_cached`, rebuilt only where their sources changed): by the first pytest-xdist
     worker that asks for it (the others wait on a lock, in the folder the workers share; one that would
     wait builds another folder meanwhile, so that two workers build at once), then copied, so that
     each worker's tests may change their own copy."""
@@ -83,7 +119,7 @@ def _built_once(tmp_path_factory, name):
                 return None  # another worker is building it
             if not (shared / ".complete").is_file():
                 shutil.rmtree(shared, ignore_errors=True)
-                BUILDS[which](shared)
+                _build_cached(which, shared)
                 (shared / ".complete").touch()
         return shared
 
@@ -232,7 +268,7 @@ def cross_dir(tmp_path_factory, fmi3_dir):
     here = sorted(name for name, p in PLATFORMS.items() if p.missing() is None)
     key = hashlib.sha256(repr((here, [current_digest(name, backend, fmi) for fmi in (2, 3) for backend in BACKENDS
                                       for name in sorted(FMUS_BY_NAME)])).encode()).hexdigest()[:16]
-    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "dipole-fmu" / "test-fmus"
+    cache = _test_cache()
     out = cache / f"cross-{key}"
     if not out.is_dir():
         cache.mkdir(parents=True, exist_ok=True)
@@ -280,24 +316,110 @@ def _missing(reason):
     pytest.skip(reason)
 
 
-def _fmi_tool(name):
-    """Path of a third-party FMI tool: on PATH, in the tools' cache, or built there now from the
-    sources in third_party/fmi-tools (once: the cache keeps it)."""
+def _tools_prefix():
+    """Where build.sh puts the tools (its default PREFIX)."""
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fmi-checkers"
+
+
+def _tool_path(name):
+    """Path of a third-party FMI tool on PATH or in the tools' cache, or None."""
     found = shutil.which(name)
     if found:
         return Path(found)
-    prefix = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fmi-checkers"
-    target, folder = FMI_TOOLS[name]
-    path = prefix / folder / name
-    command = f"bash third_party/fmi-tools/build.sh {target}"
-    built = ""
-    if not path.is_file():
+    path = _tools_prefix() / FMI_TOOLS[name][1] / name
+    return path if path.is_file() else None
+
+
+#: how long each target of build.sh takes on 2 cores (its own estimates), said when it is built
+TOOL_BUILD_TIMES = {"checkers": "about 30 s", "omsimulator": "about 3-5 minutes"}
+#: the environment variable by which a failed build of a target is known to the test workers (which
+#: then skip its tests instead of building it again)
+_BUILD_FAILED = "DIPOLE_TESTS_FMI_TOOLS_BUILD_FAILED_{}"
+
+
+def _build_tools(target, say=lambda line: None):
+    """Build ``target`` of third_party/fmi-tools/build.sh into the tools' cache unless its tools are
+    there, under a lock in the cache: one build at a time, however many test workers and pytest runs
+    want it (the others wait, then find it built). Returns what a failed build said, else None;
+    ``say(line)`` hears what is built, for how long, and who is waited for."""
+    import fcntl
+    names = [name for name, (t, _) in FMI_TOOLS.items() if t == target]
+    failed = os.environ.get(_BUILD_FAILED.format(target.upper()))
+    if failed is not None or all(map(_tool_path, names)):
+        return failed
+    prefix = _tools_prefix()
+    prefix.mkdir(parents=True, exist_ok=True)
+    with open(prefix / f".build-{target}.lock", "a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            say(f"dipole-fmu tests: waiting for another run's build of {' and '.join(names)}")
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        if all(map(_tool_path, names)):
+            return None
+        say(f"dipole-fmu tests: building {' and '.join(names)} from third_party/fmi-tools into {prefix} "
+            f"(once; {TOOL_BUILD_TIMES[target]} on 2 cores)")
+        start = time.monotonic()
         r = subprocess.run(["bash", str(FMI_TOOLS_DIR / "build.sh"), target], capture_output=True, text=True)
-        built = f"; the build said: {' '.join(r.stderr.split())[-300:]}" if r.returncode else ""
-    if path.is_file():
+        if r.returncode == 0 and all(map(_tool_path, names)):
+            say(f"dipole-fmu tests: built {' and '.join(names)} in {time.monotonic() - start:.0f} s")
+            return None
+        failed = " ".join((r.stderr or r.stdout).split())[-300:] or f"exit status {r.returncode}"
+        os.environ[_BUILD_FAILED.format(target.upper())] = failed  # (the workers started after this inherit it)
+        say(f"dipole-fmu tests: the build of {' and '.join(names)} failed (their tests "
+            f"{'fail' if os.environ.get('DIPOLE_REQUIRE_FMI_TOOLS') else 'skip'}): {failed}")
+        return failed
+
+
+def _tool_builds_wanted(config):
+    """The targets of build.sh whose tools this run's tests may run: the tests that run a tool are
+    ``external`` (which ``-m`` may deselect), and their files ask for it, ``fmi_tool("NAME")`` (of
+    the files and folders given)."""
+    import re
+    from _pytest.mark.expression import Expression
+    if config.option.markexpr:
+        expression = Expression.compile(config.option.markexpr)
+        if not any(expression.evaluate(lambda mark, **_: mark in {"external", *other})
+                   for other in ((), ("slow",), ("emulated",), ("slow", "emulated"))):
+            return []
+    files = []
+    for arg in config.args:
+        path = config.invocation_params.dir / arg.split("::")[0]
+        if not path.exists():  # (--pyargs, or what pytest will refuse)
+            return list(TOOL_BUILD_TIMES)
+        files += sorted(path.rglob("test_*.py")) if path.is_dir() else [path]
+    texts = [f.read_text(errors="replace") for f in files]
+    return [target for target in TOOL_BUILD_TIMES if any(re.search(rf"fmi_tool\(\s*[\"']{re.escape(name)}[\"']", text)
+                                                         for name, (t, _) in FMI_TOOLS.items() if t == target
+                                                         for text in texts)]
+
+
+def pytest_sessionstart(session):
+    """The third-party tools this run's tests use built before the tests start, once, here: in the
+    pytest-xdist controller before it starts its workers, or without xdist (:func:`_build_tools`),
+    with one line saying what is built (also under ``-q``)."""
+    config = session.config
+    if hasattr(config, "workerinput") or config.option.collectonly or config.option.showfixtures \
+            or config.option.show_fixtures_per_test:
+        return
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    say = reporter.write_line if reporter is not None else lambda line: print(line, file=sys.stderr, flush=True)
+    for target in _tool_builds_wanted(config):
+        _build_tools(target, say)
+
+
+def _fmi_tool(name):
+    """Path of a third-party FMI tool: on PATH, in the tools' cache, or built there now from the
+    sources in third_party/fmi-tools (once: the cache keeps it; usually built before the tests
+    started, :func:`pytest_sessionstart`)."""
+    target = FMI_TOOLS[name][0]
+    failed = _build_tools(target)
+    path = _tool_path(name)
+    if path is not None:
         return path
-    _missing(f"{name} could not be built here: run {command} (it needs cmake, make, gcc and g++; Debian: "
-             f"apt-get install cmake make gcc g++){built}")
+    said = f"; the build said: {failed}" if failed else ""
+    _missing(f"{name} could not be built here: run bash third_party/fmi-tools/build.sh {target} (it needs cmake, "
+             f"make, gcc and g++; Debian: apt-get install cmake make gcc g++){said}")
 
 
 @pytest.fixture(scope="session")
