@@ -26,6 +26,9 @@ sphinx_gallery_conf = {
     "download_all_examples": False,
     "remove_config_comments": True,
 }
+# smart quotes, but no dashes: `--` stays `--` where an argparse help text (the CLI reference) names an
+# option in plain text ("--backend", not "–backend")
+smartquotes_action = "qe"
 myst_heading_anchors = 3  # links to a page's sections by their titles
 myst_enable_extensions = ["colon_fence"]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}  # (the gallery writes reST)

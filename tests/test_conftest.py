@@ -94,3 +94,9 @@ def test_a_tool_that_cannot_be_built_is_tried_once_and_its_tests_skip(tmp_path):
     assert sorted(line.split()[1] for line in log if line.startswith("build")) == ["checkers", "omsimulator"], log
     assert "the build of fmuCheck.linux64 and fmusim failed (their tests skip): no compiler for checkers" in out
     assert "fmusim could not be built here: run bash third_party/fmi-tools/build.sh checkers" in out, out
+
+
+def test_hypothesis_examples_have_no_deadline():
+    # (its default, 200 ms an example, fails a test whose process a loaded machine did not schedule)
+    from hypothesis import settings
+    assert settings.default.deadline is None and settings().deadline is None

@@ -1,5 +1,6 @@
 """The documentation site (docs/): its reference pages are made from the code they document (the
 CLI's parsers, the models' declarations) and the build has no warning and no broken internal link."""
+import os
 import shutil
 import subprocess
 import sys
@@ -29,21 +30,37 @@ def test_the_fmu_reference_states_what_the_model_descriptions_declare():
     assert all(f"## {name}\n" in text for name in MODELS)
 
 
-@pytest.mark.slow  # (a Sphinx build, ~5 s: the whole suite, and CI's own docs build after it)
-def test_the_docs_build_without_warnings_and_their_references_follow_the_code(tmp_path):
-    # (the gallery's scripts are not run here, `plot_gallery=0`: CI's docs build, README
-    # "Documentation", runs them with warnings as errors; here the only warnings allowed are
-    # the gallery's images that were therefore not made)
+#: the gallery's script the docs' tests run (a sweep: what prints the most of a command's output)
+GALLERY_RUN = "plot_wheel_limits"
+
+
+@pytest.fixture(scope="module")
+def built_site(tmp_path_factory):
+    """The site built from a copy of docs/ (``-q``; its stderr, the HTML folder), of the gallery's
+    scripts only :data:`GALLERY_RUN` run (CI's docs build, README "Documentation", runs them all
+    with warnings as errors), with caches of its own (the gallery's FMUs built): as on a new machine."""
     pytest.importorskip("sphinx")
     pytest.importorskip("sphinxarg")
     pytest.importorskip("sphinx_gallery")
+    tmp_path = tmp_path_factory.mktemp("site")
     source = tmp_path / "docs"
     shutil.copytree(DOCS, source, ignore=shutil.ignore_patterns("_build", "_generated", "gallery", "sg_*"))
-    r = subprocess.run([sys.executable, "-m", "sphinx", "--keep-going", "-q", "-D", "plot_gallery=0", "-b", "html",
-                        str(source), str(tmp_path / "html")], capture_output=True, text=True)
-    warnings = [line for line in r.stderr.splitlines() if "WARNING" in line and "gallery/images/sphx_glr_" not in line]
-    assert r.returncode == 0 and not warnings, r.stderr[-3000:]
-    cli = (tmp_path / "html" / "cli.html").read_text()
+    r = subprocess.run([sys.executable, "-m", "sphinx", "--keep-going", "-q", "-D",
+                        f"sphinx_gallery_conf.filename_pattern=/{GALLERY_RUN}", "-b", "html", str(source),
+                        str(tmp_path / "html")], capture_output=True, text=True,
+                       env=dict(os.environ, DIPOLE_FMU_CACHE=str(tmp_path / "cache")), timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return r.stderr, tmp_path / "html"
+
+
+@pytest.mark.slow  # (a Sphinx build and a gallery script, ~20 s: the whole suite, and CI's own docs build after it)
+def test_the_docs_build_without_warnings_and_their_references_follow_the_code(built_site):
+    # (the only warnings allowed: the gallery's images that were not made, of the scripts not run)
+    stderr, html = built_site
+    warnings = [line for line in stderr.splitlines() if "WARNING" in line and "gallery/images/sphx_glr_" not in line]
+    assert not warnings, stderr[-3000:]
+    assert (html / "_images" / f"sphx_glr_{GALLERY_RUN}_001.png").is_file()  # (it ran)
+    cli = (html / "cli.html").read_text()
     from dipole_fmu.cli import make_parser
     parser = make_parser()
     commands = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction").choices
@@ -51,10 +68,31 @@ def test_the_docs_build_without_warnings_and_their_references_follow_the_code(tm
         for action in sub._actions:
             for option in action.option_strings:
                 assert option in cli, (name, option)  # every option of every command, from the parser
-    fmus = (tmp_path / "html" / "fmus.html").read_text()
+    fmus = (html / "fmus.html").read_text()
     for name, model in MODELS.items():
         assert name in fmus and all(f"<code class=\"docutils literal notranslate\"><span class=\"pre\">{v.name}"
                                     in fmus for v in model.interface), name
+
+
+@pytest.mark.slow  # (the site of built_site)
+def test_the_built_docs_hold_no_path_of_the_build_machine(built_site, tmp_path_factory):
+    # (what the gallery's commands print, their folders and the FMUs' cache, is shown on its pages)
+    _, html = built_site
+    machine = {str(html.parent), str(DOCS.parent), str(Path.home()) + "/", str(tmp_path_factory.getbasetemp())}
+    found = [(page.relative_to(html), path) for page in sorted(html.rglob("*.html")) for path in machine
+             if path in page.read_text()]
+    assert not found, found
+
+
+@pytest.mark.slow  # (the site of built_site)
+def test_the_cli_reference_writes_options_with_two_hyphens(built_site):
+    # (Sphinx's smart quotes made "--backend" of a help text "\u2013backend")
+    import html as entities
+    import re
+    _, html = built_site
+    text = entities.unescape(re.sub(r"<[^>]+>", " ", (html / "cli.html").read_text()))
+    assert "--backend native --backend python" in text and "--scheduler-file" in text
+    assert not re.findall(r"[\u2013\u2014]\w", text), re.findall(r".{30}[\u2013\u2014]\w+", text)
 
 
 def test_the_readme_figure_is_what_the_gallery_script_makes_now(fmu_dir, tmp_path):
