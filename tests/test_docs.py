@@ -133,3 +133,46 @@ def test_every_fmu_carries_its_documentation_and_icon(fmi3_dir, backend, fmi):
             assert f"<tr><td>{v.name}</td><td>{v.causality}</td>" in page and f"<td>{v.unit or '1'}</td>" in page, v.name
         if name in ("DipoleUnicycleController", "UnicyclePlant"):  # the equations, from the core module's text
             assert "Derivation" in page or "exact solutions" in page, name
+
+
+def _readme_commands(section):
+    """The commands of a section of the README (its indented lines that run a program, continuation
+    lines joined; of a ``a && b`` line, the last command)."""
+    readme = (DOCS.parent / "README.md").read_text()
+    text = readme.split(f"\n## {section}\n", 1)[1].split("\n## ", 1)[0].replace("\\\n", " ")
+    lines = [line.strip().split(" && ")[-1].removeprefix(".venv/bin/") for line in text.splitlines()
+             if line.startswith("    ")]
+    return [line for line in lines if line.split(" ", 1)[0] in ("dipole-fmu", "fmpy", "printf", "cat")]
+
+
+@pytest.mark.slow  # (the README's runs and sweeps, ~20 s)
+def test_the_readme_examples_leave_the_checkout_clean_and_the_set_up_run_intact(fmu_dir, tmp_path):
+    # in a checkout of the README and .gitignore, as a user runs them: one after the other, the
+    # FMUs as the set-up's first use built them (out/fmus)
+    checkout = tmp_path / "checkout"
+    checkout.mkdir()
+    for name in ("README.md", ".gitignore"):
+        shutil.copy(DOCS.parent / name, checkout / name)
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-C", str(checkout)]
+    for args in (["init", "-q"], ["add", "-A"], ["commit", "-qm", "checkout"]):
+        subprocess.run(git + args, check=True, capture_output=True)
+    shutil.copytree(fmu_dir, checkout / "out" / "fmus")
+    prelude = (f'set -e\ndipole-fmu() {{ "{sys.executable}" -m dipole_fmu.cli "$@"; }}\n'
+               f'fmpy() {{ "{sys.executable}" -m fmpy.cli "$@"; }}\n')
+
+    def run(commands):
+        r = subprocess.run(["bash", "-c", prelude + "\n".join(commands)], cwd=checkout, capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, (commands, r.stderr[-2000:])
+
+    set_up, examples = _readme_commands("Set-up"), _readme_commands("Three quick examples")
+    assert set_up[0] == "dipole-fmu run" and len(examples) == 8, (set_up, examples)
+    run(set_up[:1])
+    first = checkout / "out" / "fig3_unicycle"
+    made = {p.relative_to(first): p.read_bytes() for p in first.rglob("*") if p.is_file()}
+    assert first / "results.csv" in [first / p for p in made]
+    run(examples)
+    now = {p.relative_to(first): p.read_bytes() for p in first.rglob("*") if p.is_file()}
+    changed = sorted(str(p) for p in {*made, *now} if made.get(p) != now.get(p))  # (in the set-up run's folder)
+    status = subprocess.run(git + ["status", "--porcelain", "--untracked-files=all"], capture_output=True, text=True)
+    assert not changed and status.stdout == "", (changed, status.stdout)

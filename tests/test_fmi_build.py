@@ -168,7 +168,7 @@ def test_readme_fmpy_simulate_example_prints_what_the_readme_shows(fmu_dir, back
     fmu = lambda name: fmu_path(fmu_dir, name, backend)  # noqa: E731
     from pathlib import Path
     readme = (Path(__file__).parents[1] / "README.md").read_text()
-    shown = readme.split("    cat plant.csv\n", 1)[1].split('    "time"', 1)[1].split("\n\n", 1)[0]
+    shown = readme.split("    cat out/plant.csv\n", 1)[1].split('    "time"', 1)[1].split("\n\n", 1)[0]
     expected = ['"time"' + shown.splitlines()[0]] + [line.strip() for line in shown.splitlines()[1:]]
     (tmp_path / "u.csv").write_text("time,u1,u2\n0,0.5,0.2\n5,0.5,0.2\n")
     r = subprocess.run([sys.executable, "-m", "fmpy.cli", "simulate", str(fmu("UnicyclePlant")), "--input-file",
