@@ -347,6 +347,8 @@ def _build_tools(target, say=lambda line: None):
     failed = os.environ.get(_BUILD_FAILED.format(target.upper()))
     if failed is not None or all(map(_tool_path, names)):
         return failed
+    if not (FMI_TOOLS_DIR / "build.sh").is_file():
+        return f"no {FMI_TOOLS_DIR / 'build.sh'} (the repository's third_party/ is incomplete)"
     prefix = _tools_prefix()
     prefix.mkdir(parents=True, exist_ok=True)
     with open(prefix / f".build-{target}.lock", "a") as lock:
