@@ -149,6 +149,8 @@ def _readme_commands(section):
 def test_the_readme_examples_leave_the_checkout_clean_and_the_set_up_run_intact(fmu_dir, tmp_path):
     # in a checkout of the README and .gitignore, as a user runs them: one after the other, the
     # FMUs as the set-up's first use built them (out/fmus)
+    if shutil.which("git") is None:
+        pytest.skip("no git on this machine")
     checkout = tmp_path / "checkout"
     checkout.mkdir()
     for name in ("README.md", ".gitignore"):
