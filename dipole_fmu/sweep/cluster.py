@@ -2,6 +2,7 @@
 address; its workers ended (and their semaphores released) when the sweep ends or is stopped."""
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 from contextlib import ExitStack, contextmanager
@@ -10,6 +11,9 @@ from pathlib import Path
 from .points import SweepError
 
 
+#: how long a local worker whose process died is waited for before its nanny is closed (Dask's: 15 s);
+#: its nanny restarts it, and a nanny that gave up is started again by :meth:`SweepWorkers.revive`
+LOCAL_WORKER_KEPT_S = 86400
 #: the protocols of a Dask scheduler address a sweep connects to (inproc is one process's own)
 SCHEDULER_PROTOCOLS = ("tcp", "tls", "ws", "wss", "ucx")
 
@@ -54,6 +58,7 @@ def _end_local_workers(cluster):
     import psutil
     processes = []
     for nanny in list(cluster.workers.values()):
+        nanny.close_gracefully(reason="the sweep was stopped")  # (not restarted: its close then waits for none)
         pid = getattr(getattr(getattr(nanny, "process", None), "process", None), "pid", None)
         try:
             if pid:
@@ -101,8 +106,12 @@ def dask_client(workers=None, scheduler=None, retries=2, stop=None):
     warnings_before = os.environ.get("PYTHONWARNINGS")
     os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [warnings_before,
                                                            "ignore::UserWarning:multiprocessing.resource_tracker"]))
+    # the nanny restarts a worker whose process died; Dask's cluster would close a nanny whose worker
+    # is not back 15 s after a death ("lost-worker-timeout", meant for batch jobs), and with it the
+    # last worker of a sweep whose points crash it again and again: the sweep then waited for ever
     with dask.config.set({"distributed.scheduler.allowed-failures": retries, "distributed.worker.daemon": False,
-                          "distributed.scheduler.worker-saturation": 1.0}):
+                          "distributed.scheduler.worker-saturation": 1.0,
+                          "distributed.deploy.lost-worker-timeout": f"{LOCAL_WORKER_KEPT_S}s"}):
         # (the scheduler's HTTP server on a free port: Dask's 8787 may be taken, and it warns then)
         try:
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
@@ -126,6 +135,22 @@ def dask_client(workers=None, scheduler=None, retries=2, stop=None):
                     raise
 
 
+async def _restart(cluster, names):
+    """Start the local cluster's workers ``names`` anew (on its event loop)."""
+    from distributed.core import Status
+    for name in names:
+        nanny = cluster.workers.pop(name, None)
+        if nanny is not None and nanny.status == Status.failed:
+            try:
+                await nanny.close(timeout=5)
+            except Exception:  # noqa: BLE001 (what failed is replaced)
+                pass
+    try:
+        await cluster._correct_state()  # (SpecCluster: the workers of its spec that it lacks)
+    except Exception:  # noqa: BLE001 (a worker that died while starting again: the next look restarts it)
+        pass
+
+
 class SweepWorkers:
     """The Dask client one or more sweeps run on (``sweep --versus`` runs its rules' sweeps, and their
     extended passes, on one cluster): :func:`dask_client`, entered when a sweep first asks for it
@@ -138,6 +163,7 @@ class SweepWorkers:
         self.stop = {}
         self._stack = ExitStack()
         self._client = None
+        self._restarting = None  # (a restart of local workers under way: a concurrent future)
 
     def client(self):
         if self._client is None:
@@ -145,11 +171,37 @@ class SweepWorkers:
         return self._client
 
     def close(self):
+        self._settle()
         self._client = None
         self._stack.close()
+
+    def _settle(self):
+        """Wait for a restart of workers under way (its workers are then the cluster's, ended with it)."""
+        if self._restarting is not None:
+            try:
+                self._restarting.result(timeout=30)
+            except Exception:  # noqa: BLE001 (see _restart)
+                pass
+            self._restarting = None
+
+    def revive(self):
+        """Start again the local workers whose nanny gave up (Dask's nanny restarts a worker whose
+        process died, but not one that died while starting: a point that crashes it at once) or that
+        Dask's cluster closed; the number of workers started, 0 where none was missing (and always on
+        a scheduler's workers, which are not the sweep's)."""
+        from distributed.core import Status
+        cluster = getattr(self._client, "cluster", None)
+        if cluster is None or (self._restarting is not None and not self._restarting.done()):
+            return 0
+        missing = [name for name in cluster.worker_spec if name not in cluster.workers
+                   or cluster.workers[name].status in (Status.closed, Status.failed)]
+        if missing:
+            self._restarting = asyncio.run_coroutine_threadsafe(_restart(cluster, missing), cluster.loop.asyncio_loop)
+        return len(missing)
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
+        self._settle()
         return self._stack.__exit__(*exc)

@@ -5,10 +5,11 @@ Files in the output folder:
 
 * ``sweep.json``: what the sweep is (the scenario's hash, the grid or sample, the FMUs' hashes,
   the backend). A sweep into a folder that holds another sweep is refused, naming what changed.
-* ``points/part-<first>-<last>.parquet``: the rows of one finished batch (or of one point), written
-  by the client beside and renamed into place; a batch that Dask runs twice (retries, lost workers)
-  replaces its own file, so no point is lost or written twice. Re-running skips the points found
-  there.
+* ``points/part-<first>-<last>.parquet``: the rows of the batches (or single points) that ended
+  within :data:`PART_S`, written by the client beside and renamed into place; each task's rows are
+  written once, whatever Dask ran twice (retries, lost workers), so no point is lost or written
+  twice. Re-running skips the points found there. A sweep's end replaces more than
+  :data:`CONSOLIDATE_PARTS` parts by one.
 * ``points.parquet`` (and ``points.csv`` with ``csv=True``): every row, by point id, at the end.
 * ``summary.json``: counts, the fraction converged, the worst points, the backend, wall time, and
   the throughput of the points this run computed (points/s, steps/s, the share of their time in
@@ -19,7 +20,10 @@ workers lost) is sent again as single points; a single point that still fails is
 ``"worker lost"`` with Dask's message, and the rest of its batch keeps its results. A task Dask
 cancels on its own (no verdict on its points), or one that failed because the workers holding the
 sweep's spec died (points crashing them), is sent again, up to :data:`MAX_CANCELLED` times.
-Batches run in the order of their points.
+Batches run in the order of their points, :data:`IN_FLIGHT` tasks a worker sent at a time. The
+local workers are looked at every :data:`WORKERS_LOOK_S`: a worker Dask no longer restarts (one
+that died while starting) is started again (:meth:`~.cluster.SweepWorkers.revive`); if no task
+ends however often they are started, the points still to do are recorded as ``"worker lost"``.
 """
 from __future__ import annotations
 
@@ -33,7 +37,8 @@ from ..runner import output_lock
 from ..files import write_json
 from ..signals import on_signals
 from .cluster import SweepWorkers
-from .folder import check_identity, digest, read_parts, sweep_identity, write_atomically, write_part
+from .folder import (check_identity, consolidate_parts, digest, latest_rows, part_files, read_parts, sweep_identity,
+                     write_atomically, write_part)
 from .points import SweepError, parse_axis
 from .rows import LOOP_TIME, OUTCOME_COLUMNS
 from .run import SweepSpec, run_batch
@@ -74,6 +79,26 @@ def _stopping(flag):
 #: times a batch is sent again after Dask cancelled it (not an error of its points: it gets no
 #: verdict from that, so it does not count against ``retries``)
 MAX_CANCELLED = 5
+
+
+#: tasks a worker sent at a time
+IN_FLIGHT = 3
+#: seconds of rows a part of the output folder holds at most
+PART_S = 1.0
+#: parts in the output folder beyond which a sweep's end replaces them by one
+CONSOLIDATE_PARTS = 64
+#: seconds between two looks at the local workers (:meth:`~.cluster.SweepWorkers.revive`)
+WORKERS_LOOK_S = 1.0
+#: local workers started again in a row, beyond those the tasks under way may cost (each its
+#: ``retries + 1`` deaths), after which a sweep records its points still to do as "worker lost"
+MAX_RESTARTS = 5
+
+
+def lost_rows(batch, message, status="worker lost"):
+    """The rows of points that got no result (``status``: "worker lost", or "failed"), with
+    ``message``."""
+    return [(pid, dict(dict.fromkeys(OUTCOME_COLUMNS), status=status, converged=False,
+                       message=" ".join(str(message).split()))) for pid in batch]
 
 
 def _spec(spec):
@@ -144,7 +169,7 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
         old = check_identity(out_dir / "sweep.json", identity)
         parts = out_dir / "points"
         parts.mkdir(parents=True, exist_ok=True)
-        done_table = read_parts(parts, len(points))
+        done_table = read_parts(parts, len(points), axes)
         done = set(done_table.column("id").to_pylist()) if done_table is not None else set()
         if old is not None and old.get("point_timeout_s", identity["point_timeout_s"]) != identity["point_timeout_s"]:
             # another time limit: the points that ran out of time are computed again under it
@@ -194,10 +219,9 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
                 return False
             else:
                 exc = future.exception() if future.status == "error" else _cancellation(future)
-                status = "worker lost" if isinstance(exc, KilledWorker) else "failed"
-                rows = [(batch[0], dict(dict.fromkeys(OUTCOME_COLUMNS), status=status, converged=False,
-                                        message=" ".join(f"{type(exc).__name__}: {exc}".split())))]
-            write_part(parts, axes, points, rows)
+                rows = lost_rows(batch, f"{type(exc).__name__}: {exc}",
+                                 "worker lost" if isinstance(exc, KilledWorker) else "failed")
+            written.extend(rows)
             for _, row in rows:  # (this run's points: the throughput)
                 computed["points"] += 1
                 computed["steps"] += row["steps"] or 0
@@ -207,28 +231,73 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
                 bar.update(len(rows))
             return True
 
+        def write(at_once=False):
+            """The rows received as one part, every :data:`PART_S` (a part a batch made thousands of
+            files, each read again at the end: minutes, a signal unanswered meanwhile)."""
+            nonlocal last_part
+            if written and (at_once or time.monotonic() - last_part >= PART_S):
+                tables.append(write_part(parts, axes, points, written))
+                written.clear()
+                last_part = time.monotonic()
+
+        written, tables, last_part = [], [done_table] if done_table is not None else [], time.monotonic()
         failed_futures = []
-        queue = as_completed([submit(b) for b in batches])
+        todo = iter(batches)
+        # a few tasks a worker sent at a time, more as they end (all sent at once, a large sweep took
+        # minutes to send them, a signal unanswered meanwhile): a signal is seen between any two
+        in_flight = IN_FLIGHT * n_workers
+        queue = as_completed()
+        # local workers started again since a task last ended (workers that cannot start: see below)
+        restarted, look = 0, time.monotonic() + WORKERS_LOOK_S
         # the client waits in short sleeps, not in Dask's blocking iteration: a signal is seen at once
-        while not stop and not queue.is_empty():
+        while not stop:
+            while len(sent) < in_flight and not stop:
+                batch = next(todo, None)
+                if batch is None:
+                    break
+                queue.add(submit(batch))
+            if queue.is_empty():
+                break
+            write()
             if not queue.has_ready():
+                if time.monotonic() >= look:
+                    restarted += on.revive()
+                    look = time.monotonic() + WORKERS_LOOK_S
+                    if restarted > n_workers * (on.retries + 1) + MAX_RESTARTS:
+                        # no task ends however often they are started: the points still to do are lost
+                        lost = list(sent.values())
+                        client.cancel([f for f, _ in lost])
+                        for _, batch in lost + [(None, b) for b in todo]:
+                            written.extend(lost_rows(batch, f"the sweep's local workers died {restarted} times "
+                                                            "while starting, and no task ended"))
+                        sent.clear()
+                        break
                 time.sleep(0.02)
                 continue
+            restarted = 0
             for future in queue.next_batch(block=False):
                 if future.status != "finished":
                     # held to the end: releasing a failed task while its points run again made Dask
                     # cancel them now and then ("cancelled", no exception)
                     failed_futures.append(future)
                 finished(future)
+                if stop:  # (the rest of these: below)
+                    break
         if stop:
             # every point whose result reached the client is written; the rest is computed on resume
             for future, batch in list(sent.values()):
                 if future.status == "finished":
                     finished(future)
             client.cancel([f for f, _ in sent.values()])
+        write(at_once=True)
         if bar is not None:
             bar.close()
-        table = read_parts(parts, len(points))
+        # every row, from what was read and written (not read again: thousands of parts, minutes)
+        import pyarrow as pa
+        table = latest_rows(pa.concat_tables(tables)) if tables else None
+        files = part_files(parts)
+        if len(files) > CONSOLIDATE_PARTS:
+            consolidate_parts(parts, table, files)
         wall = time.perf_counter() - started
         summary = summarize_sweep(table, len(points), scenario, wall, n_workers, size)
         summary["throughput"] = throughput(computed, wall)
@@ -257,15 +326,20 @@ def throughput(computed, wall):
 
 
 def summarize_sweep(table, total, scenario, wall, workers, batch_size, worst=10):
-    """Counts, the fraction converged and the worst points of the rows written."""
-    rows = table.to_pylist() if table is not None else []
-    converged = [r for r in rows if r["converged"]]
-    statuses = {}
-    for r in rows:
-        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-    slowest = sorted(converged, key=lambda r: -r["time_to_goal"])[:worst]
-    not_converged = [r for r in rows if not r["converged"]][:worst]
-    return {"scenario": scenario.name, "backend": scenario.backend, "points": total, "done": len(rows),
-            "statuses": statuses, "fraction_converged": len(converged) / len(rows) if rows else None,
+    """Counts, the fraction converged and the worst points of the rows written (in table
+    operations: a million rows in a fraction of a second)."""
+    import pyarrow.compute as pc
+    done = table.num_rows if table is not None else 0
+    statuses, converged, slowest, not_converged = {}, 0, [], []
+    if done:
+        for count in pc.value_counts(table.column("status")).to_pylist():  # (in the order first met)
+            statuses[count["values"]] = count["counts"]
+        ok = pc.fill_null(table.column("converged"), False)
+        converged = pc.sum(ok).as_py() or 0
+        reached = table.filter(ok)
+        slowest = reached.take(pc.sort_indices(reached, [("time_to_goal", "descending")])[:worst]).to_pylist()
+        not_converged = table.filter(pc.invert(ok)).slice(0, worst).to_pylist()
+    return {"scenario": scenario.name, "backend": scenario.backend, "points": total, "done": done,
+            "statuses": statuses, "fraction_converged": converged / done if done else None,
             "worst_not_converged": not_converged, "slowest_converged": slowest, "wall_time_s": wall,
             "workers": workers, "batch_size": batch_size}

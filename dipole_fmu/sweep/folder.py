@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import ResultWriteError
 from ..files import replaced_atomically
 from .points import SweepError
-from .rows import OUTCOME_COLUMNS
+from .rows import OUTCOME_COLUMNS, STATUSES
 
 
 def digest(text):
@@ -67,13 +67,55 @@ def _schema(axes):
 
 
 def write_part(folder, axes, points, rows):
-    """The rows of finished points (``(id, row)``) as one Parquet file, named by their ids."""
+    """The rows of finished points (``(id, row)``) as one Parquet file, named by their first and
+    last ids (``part-<first>-<last>.parquet``, ``-<n>`` added where a part of that name exists: a
+    point computed again, after a time limit changed, is in the newer file); returns them as a
+    pyarrow Table."""
     import pyarrow as pa
     import pyarrow.parquet as pq
     records = [{"id": pid, **points[pid], **row} for pid, row in rows]
     table = pa.Table.from_pylist(records, schema=_schema(axes))
     ids = [pid for pid, _ in rows]
-    write_atomically(folder / f"part-{min(ids):08d}-{max(ids):08d}.parquet", lambda f: pq.write_table(table, f))
+    write_table_part(folder, table, f"part-{min(ids):08d}-{max(ids):08d}")
+    return table
+
+
+def write_table_part(folder, table, name):
+    """``table`` as the part ``<name>.parquet`` of ``folder`` (``<name>-<n>.parquet`` where that
+    exists); its path."""
+    import pyarrow.parquet as pq
+    path, n = folder / f"{name}.parquet", 1
+    while path.exists():
+        path, n = folder / f"{name}-{n}.parquet", n + 1
+    write_atomically(path, lambda f: pq.write_table(table, f))
+    return path
+
+
+def part_files(folder):
+    """The parts in ``folder``, the oldest first."""
+    folder = Path(folder)
+    return sorted(folder.glob("part-*.parquet"), key=lambda f: (f.stat().st_mtime_ns, f.name)) \
+        if folder.is_dir() else []
+
+
+def consolidate_parts(folder, table, files):
+    """Replace the parts ``files`` (every part of ``folder``) by one holding ``table`` (their rows,
+    one per point): a resume reads one file, not the thousands a long sweep wrote. The new part is
+    written first (the newest wins), the old ones removed after."""
+    ids = table.column("id")
+    new = write_table_part(Path(folder), table, f"part-{ids[0].as_py():08d}-{ids[-1].as_py():08d}")
+    for f in files:
+        if f != new:
+            f.unlink(missing_ok=True)
+
+
+def latest_rows(table):
+    """One row per point id, the last of each (the part written last wins), by point id."""
+    import numpy as np
+    import pyarrow as pa
+    ids = table.column("id").to_numpy()
+    _, last = np.unique(ids[::-1], return_index=True)
+    return table.take(pa.array(len(ids) - 1 - last))
 
 
 def write_atomically(path, write):
@@ -85,20 +127,20 @@ def write_atomically(path, write):
         raise ResultWriteError(f"{path}: cannot write: {exc.strerror or exc}") from None
 
 
-def read_parts(folder, total=None):
+def read_parts(folder, total=None, axes=None):
     """Every row written so far, one per point id (the file written last wins): a pyarrow Table by
     point id, or None.
 
-    With ``total`` (the sweep's number of points) a part that is not the sweep's (unreadable,
-    another schema, ids missing or outside 0 .. total - 1) raises SweepError naming the file."""
+    With ``total`` (the sweep's number of points) and ``axes`` (its axes) a part that is not the
+    sweep's (unreadable, other columns, ids missing or outside 0 .. total - 1, a status no point
+    has) raises SweepError naming the file."""
     import pyarrow as pa
-    import pyarrow.compute  # noqa: F401 (pa.compute)
+    import pyarrow.compute as pc
     import pyarrow.parquet as pq
-    folder = Path(folder)
-    files = sorted(folder.glob("part-*.parquet"), key=lambda f: (f.stat().st_mtime_ns, f.name)) \
-        if folder.is_dir() else []
+    files = part_files(folder)
     if not files:
         return None
+    schema = _schema(axes) if axes is not None else None
     tables = []
     for f in files:
         try:
@@ -108,19 +150,22 @@ def read_parts(folder, total=None):
         except (OSError, ValueError, pa.ArrowException) as exc:
             raise SweepError(f"{f}: not a part of this sweep ({' '.join(str(exc).split())[:200]}); remove it to "
                              "compute its points again") from None
-        if tables and table.schema != tables[0].schema:
-            raise SweepError(f"{f}: not a part of this sweep (its columns differ from {files[0].name}'s); remove it "
-                             "to compute its points again")
+        expected = schema or (tables[0].schema if tables else None)
+        if expected is not None and table.schema != expected:
+            raise SweepError(f"{f}: not a part of this sweep (its columns are not this sweep's); remove it to "
+                             "compute its points again")
         ids = table.column("id") if "id" in table.column_names else None
         if ids is None or not pa.types.is_integer(ids.type) or ids.null_count:
             raise SweepError(f"{f}: not a part of this sweep (no whole-number point id in every row); remove it to "
                              "compute its points again")
-        if total is not None and len(ids) and not (0 <= pa.compute.min(ids).as_py() and
-                                                   pa.compute.max(ids).as_py() < total):
+        if total is not None and len(ids) and not (0 <= pc.min(ids).as_py() and pc.max(ids).as_py() < total):
             raise SweepError(f"{f}: holds point ids outside this sweep's 0 .. {total - 1}; remove it to compute its "
                              "points again")
+        if schema is not None:
+            foreign = pc.unique(table.column("status")).to_pylist()
+            foreign = [s for s in foreign if s not in STATUSES]
+            if foreign:
+                raise SweepError(f"{f}: not a part of this sweep (status {foreign[0]!r}, which no point has); remove "
+                                 "it to compute its points again")
         tables.append(table)
-    table = pa.concat_tables(tables)
-    ids = table.column("id").to_pylist()
-    last = {pid: i for i, pid in enumerate(ids)}
-    return table.take(pa.array(sorted(last.values(), key=lambda i: ids[i])))  # by point id
+    return latest_rows(pa.concat_tables(tables))

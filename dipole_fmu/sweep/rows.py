@@ -2,12 +2,16 @@
 point-by-point path, :mod:`.run`, and the batch in C, :mod:`.batch`)."""
 from __future__ import annotations
 
-from ..runner import summarize
+from ..runner import NOT_CONVERGED, summarize
+from ..sim.stop import RunStatus
 
 #: the row's columns after the overridden values, in order
 OUTCOME_COLUMNS = ("status", "converged", "time_to_goal", "distance", "heading_error", "path_length",
                    "max_abs_u1", "max_abs_u2", "peak_wheel_speed", "effort_u2", "branch_switches", "steps", "wall_time_s",
                    "message")
+#: the statuses a point's row has (a part holding another is not a sweep's)
+STATUSES = (RunStatus.GOAL_REACHED, NOT_CONVERGED, RunStatus.COMPLETED, RunStatus.STALLED, RunStatus.FAILED,
+            RunStatus.INTERRUPTED, "refused", "timeout", "worker lost")
 #: what a point's row carries beside its columns, for the sweep's summary only (not in the table): the
 #: wall time of its step loop
 LOOP_TIME = "loop_time_s"
