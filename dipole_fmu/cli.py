@@ -40,15 +40,16 @@ def _is_number(text):
     return True
 
 
-def _number(kind, low, what, allow_inf=False):
-    """An argparse type: ``kind`` (int or float) of at least ``low`` (``what`` says so in the error)."""
+def _number(kind, low, what, allow_inf=False, above=False):
+    """An argparse type: ``kind`` (int or float) of at least ``low`` (``above``: more than ``low``;
+    ``what`` says so in the error)."""
     def parse(text):
         try:
             value = kind(text)
         except (ValueError, OverflowError):
             raise argparse.ArgumentTypeError(f"{what}, got {text!r}") from None
-        if kind is float and math.isnan(value) or value < low or (kind is float and math.isinf(value)
-                                                                   and not allow_inf):
+        if kind is float and math.isnan(value) or value < low or (above and value == low) or (
+                kind is float and math.isinf(value) and not allow_inf):
             raise argparse.ArgumentTypeError(f"{what}, got {text!r}")
         return value
     parse.__name__ = what
@@ -59,7 +60,7 @@ def _number(kind, low, what, allow_inf=False):
 POSITIVE_COUNT = _number(int, 1, "must be a whole number >= 1")
 SEED = _number(int, 0, "must be a whole number >= 0")
 RETRIES = _number(int, 0, "must be a whole number >= 0")
-TIMEOUT = _number(float, 1e-9, "must be a number of seconds > 0, or inf for no limit", allow_inf=True)
+TIMEOUT = _number(float, 0.0, "must be a number of seconds > 0, or inf for no limit", allow_inf=True, above=True)
 EXTEND = _number(float, 1.0, "must be a finite number >= 1")
 
 
@@ -169,8 +170,8 @@ def make_parser():
     w.add_argument("--versus", choices=["polar"],
                    help="also run the classical polar-coordinates law (Aicardi et al. 1995) over the same points "
                         "and write a side-by-side comparison (the same exact-heading rule for both)")
-    w.add_argument("--extend", type=EXTEND, default=10.0, metavar="X",
-                   help="with --versus: run the points that did not converge again with X times the stop time, "
+    w.add_argument("--extend", type=EXTEND, metavar="X",
+                   help="with --versus only: run the points that did not converge again with X times the stop time, "
                         "to tell the slower than the stop time from those that do not converge (default 10; "
                         "1: no second run)")
     fmu_options(w)

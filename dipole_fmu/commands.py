@@ -133,6 +133,9 @@ def sweep_command(args):
     from .sweep.execute import run_sweep, scenario_axes
     from .sweep.points import sweep_points
 
+    if args.extend is not None and not args.versus:
+        raise UsageError("--extend: only with --versus (it runs the points of the comparison that did not converge "
+                         "again, for longer)")
     backend = args.backend  # (None: the scenario's simulation.backend, native by default)
     path = find_scenario(args.scenario or DEFAULT_SCENARIO)
     fmus = BuiltinFmus(args.fmu_dir, report=say)
@@ -147,6 +150,12 @@ def sweep_command(args):
                                  simulation_defaults={"step": args.step, "stop_time": args.stop_time}, backend=backend,
                                  fmi=args.fmi)
         runs = {None: (None, scenario.with_overrides(None, args.step, args.stop_time, args.set or ()))}
+    longer = {}  # (--versus: each rule's longer run, refused before any point where it makes no time grid)
+    if args.versus:
+        from .sweep.versus import EXTENDED, extended_scenario
+        extend = EXTENDED if args.extend is None else args.extend
+        if extend > 1:
+            longer = {rule: extended_scenario(scenario, extend) for rule, (_, scenario) in runs.items()}
     first = next(iter(runs.values()))[1]
     out = args.out or Path("out") / f"sweep_{first.name if not args.versus else path.stem + '_versus_polar'}"
     tables, extended = {}, {}
@@ -174,20 +183,19 @@ def sweep_command(args):
                 tables[rule] = table
             summary = run_sweep(scenario, axes, points, where, batch_size=args.batch_size, timeout=args.timeout,
                                 samples=args.samples, seed=args.seed, csv=args.csv, after=figures, on=on)
-            if args.versus and args.extend > 1 and rule in tables and not summary.get("interrupted_by"):
+            if rule in longer and rule in tables and not summary.get("interrupted_by"):
                 from .sweep.versus import not_converged
                 ids = not_converged(tables[rule])
                 extended[rule] = None  # (none to run again)
-                longer = scenario.with_overrides(None, None, scenario.stop_time * args.extend, ())
                 if ids:
                     print(f"  {len(ids)} points not converged by {scenario.stop_time:g} s: run again to "
-                          f"{longer.stop_time:g} s (--extend {args.extend:g}) into {where / 'extended'}")
+                          f"{longer[rule].stop_time:g} s (--extend {extend:g}) into {where / 'extended'}")
 
                 def keep(table, summary, rule=rule):
                     extended[rule] = table
                 if ids:
-                    summary = run_sweep(longer, axes, [points[i] for i in ids], where / "extended",
-                                        batch_size=args.batch_size, timeout=args.timeout * args.extend, csv=args.csv,
+                    summary = run_sweep(longer[rule], axes, [points[i] for i in ids], where / "extended",
+                                        batch_size=args.batch_size, timeout=args.timeout * extend, csv=args.csv,
                                         after=keep, subset=ids, on=on)
             fraction = summary["fraction_converged"]
             if summary.get("resumed"):
@@ -203,7 +211,7 @@ def sweep_command(args):
                 return exit_status(summary["interrupted_by"])
     if args.versus:
         from .sweep.versus import compare, plot_comparison, write_comparison
-        rows = compare(tables, extended if args.extend > 1 else None)
+        rows = compare(tables, extended if longer else None)
         write_comparison(out, rows)
         heading = next((a.name for a in axes if a.name.endswith(".theta0")), None)
         plot_comparison(out, tables, heading, f"{path.stem}: the same {len(points)} initial states under each rule "

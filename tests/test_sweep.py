@@ -603,13 +603,23 @@ def test_a_sweep_has_a_size_limit_refused_before_anything_is_allocated(fmu_dir, 
     ("--seed", "-1", "--seed: must be a whole number >= 0"), ("--batch-size", "-1", "must be a whole number >= 1"),
     ("--batch-size", "0", "must be a whole number >= 1"), ("--workers", "-1", "must be a whole number >= 1"),
     ("--workers", "0", "must be a whole number >= 1"), ("--timeout", "nan", "must be a number of seconds > 0"),
-    ("--timeout", "-5", "must be a number of seconds > 0"), ("--retries", "-1", "must be a whole number >= 0"),
+    ("--timeout", "-5", "must be a number of seconds > 0"), ("--timeout", "0", "must be a number of seconds > 0"),
+    ("--retries", "-1", "must be a whole number >= 0"),
+    ("--extend", "5", "--extend: only with --versus"), ("--extend", "0.5", "must be a finite number >= 1"),
     ("--samples", "0", "must be a whole number >= 1")])
 def test_sweep_options_that_make_no_sense_are_refused(tmp_path, option, value, said):
     r = cli_in_process("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", option, value, "--out", tmp_path / "o",
              cwd=tmp_path)
     assert r.returncode == 2 and said in r.stderr and r.stderr.count("\n") == 1, r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_a_longer_run_versus_cannot_make_is_refused_before_any_point(fmu_dir, tmp_path):
+    r = cli_in_process("sweep", "fig3_unicycle", "--grid", "plant.x0=-1:1:3", "--versus", "polar", "--extend", "1e300",
+                       "--backend", "native", "--out", tmp_path / "o", "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "--extend 1e+300: the longer run to 3e+301 s: " in r.stderr and "steps" in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists() and "points on" not in r.stdout  # (no point, no cluster)
 
 
 @pytest.mark.parametrize("scheduler,said", [
@@ -643,6 +653,10 @@ def test_resuming_over_parts_that_are_not_the_sweeps_is_refused_naming_the_part(
            "null id": lambda p: pq.write_table(good.set_column(0, "id", pa.array([None] * len(good), pa.int64())), p),
            "string id": lambda p: pq.write_table(good.set_column(0, "id", pa.array(["x"] * len(good))), p),
            "id outside": lambda p: pq.write_table(good.set_column(0, "id", pa.array([7] * len(good), pa.int64())), p),
+           "forged status": lambda p: pq.write_table(good.set_column(good.schema.get_field_index("status"), "status",
+                                                                     pa.array(["forged"] * len(good))), p),
+           "other column types": lambda p: pq.write_table(good.cast(pa.schema(
+               [f.with_type(pa.float32()) if f.name == "distance" else f for f in good.schema])), p),
            "a folder": lambda p: p.mkdir()}
     for case, make in bad.items():
         extra = out / "points" / "part-00000090-00000090.parquet"
@@ -661,7 +675,7 @@ def test_a_resume_with_another_time_limit_computes_the_timed_out_points_again(fm
     out = tmp_path / "s"
     base = ["sweep", str(_slow_and_fast(tmp_path, 20.0)), "--grid", "plant.fail_time=0.5:1e9:2", "--backend", "native",
             "--workers", 1, "--out", out, "--fmu-dir", fmu_dir]
-    r = _cli(*base, "--timeout", 1e-6, cwd=tmp_path, timeout=300)
+    r = _cli(*base, "--timeout", 1e-300, cwd=tmp_path, timeout=300)  # (any time > 0: the point's limit at once)
     assert r.returncode == 0, r.stderr
     assert [row["status"] for row in pq.read_table(out / "points.parquet").to_pylist()][1] == "timeout"
     r = _cli(*base, "--timeout", "inf", cwd=tmp_path, timeout=300)

@@ -87,6 +87,17 @@ def versus_scenarios(path, fmus, backend, step=None, stop_time=None, sets=(), gr
 EXTENDED = 10.0
 
 
+def extended_scenario(scenario, extend):
+    """``scenario`` with ``extend`` times its stop time (``--extend``); refused in one line naming the
+    option where that makes no time grid (before any point runs)."""
+    from ..sim.time_grid import time_grid_problems
+    stop_time = scenario.stop_time * extend
+    problems = time_grid_problems(scenario.step, scenario.start_time, stop_time)
+    if problems:
+        raise SweepError(f"--extend {extend:g}: the longer run to {stop_time:g} s: {problems[0]}")
+    return scenario.with_overrides(None, None, stop_time, ())
+
+
 def _median(values):
     return float(np.median(values)) if len(values) else None
 
