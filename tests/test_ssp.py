@@ -78,6 +78,25 @@ def test_a_failed_read_leaves_no_extraction_behind(fig3_ssp, tmp_path, monkeypat
     assert list((tmp_path / "tmp").iterdir()) == []
 
 
+def test_the_extraction_of_a_process_killed_after_reading_an_ssp_is_removed_by_the_next(fig3_ssp, tmp_path):
+    # a sweep or a run killed (SIGKILL, or SIGTERM before its handlers) left dipole_fmu_ssp_* for
+    # ever: its name said no process; now it names its process, and the next one removes it
+    import os
+    import signal
+    from dipole_fmu.sim import loaded
+    code = ("import os, sys; from dipole_fmu.scenario.ssp import read_ssp; read_ssp(sys.argv[1]); "
+            "print(os.getpid(), flush=True); os.kill(os.getpid(), 9)")
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    r = subprocess.run([sys.executable, "-c", code, str(fig3_ssp)], capture_output=True, text=True, env=env)
+    assert r.returncode == -signal.SIGKILL, r.stderr
+    left = [p.name for p in tmp_path.iterdir() if p.name.startswith("dipole_fmu_ssp_")]
+    assert len(left) == 1 and left[0].startswith(f"dipole_fmu_ssp_{r.stdout.strip()}_"), left
+    code = "from dipole_fmu.sim.loaded import remove_orphaned_extractions; print(remove_orphaned_extractions())"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert r.stdout.strip() == "1" and not [p for p in tmp_path.iterdir() if p.name.startswith("dipole_fmu_ssp_")]
+    assert loaded.SSP_PREFIX == "dipole_fmu_ssp_"
+
+
 @pytest.mark.parametrize("edit,message", [
     (lambda t: t.replace('value="1.0"', 'value="fast"', 1), "parameter controller.k: expected a number, got 'fast'"),
     (lambda t: t.replace('<ssv:Integer value="0"', '<ssv:Integer value="0.5"', 1),

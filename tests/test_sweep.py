@@ -510,8 +510,10 @@ def test_a_sweep_sent_sigterm_mid_batch_stops_at_once_and_resumes_without_duplic
     args = [sys.executable, "-m", "dipole_fmu.cli", "sweep", str(_slow_and_fast(tmp_path, 1e5)), "--grid",
             "plant.x0=-1:1:3", "--grid", "plant.fail_time=0.5:1e9:2", "--backend", "native", "--workers", "2",
             "--batch-size", "1", "--out", str(out), "--fmu-dir", str(fmu_dir)]
+    tmp = tmp_path / "tmp"  # (the sweep's TMPDIR: its workers' extractions)
+    tmp.mkdir()
     sweep = subprocess.Popen(args + ["--timeout", "inf"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             cwd=tmp_path)
+                             cwd=tmp_path, env={**os.environ, "TMPDIR": str(tmp)})
     deadline = time.time() + 120
     while time.time() < deadline and not list((out / "points").glob("part-*")):
         time.sleep(0.02)
@@ -524,6 +526,8 @@ def test_a_sweep_sent_sigterm_mid_batch_stops_at_once_and_resumes_without_duplic
     assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr, stderr
     _, alive = psutil.wait_procs(family, timeout=30)  # (waited for, not slept through)
     assert [p.pid for p in alive if p.is_running() and p.status() != psutil.STATUS_ZOMBIE] == []
+    # the FMUs the ended workers extracted are removed (they were left in TMPDIR)
+    assert [p.name for p in tmp.iterdir() if p.name.startswith("dipole_fmu_")] == []
     rows = [row for p in sorted((out / "points").glob("part-*")) for row in pq.read_table(p).to_pylist()]
     written = sorted(row["id"] for row in rows)
     assert written and set(written) <= {0, 2, 4} and len(written) == len(set(written)), [  # the fast ones it received

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import atexit
 import math
+import os
 import shutil
 import tempfile
 import zipfile
@@ -239,7 +240,8 @@ def read_ssp(path, allow_external_fmus=False):
     path = Path(path)
     if not path.is_file():
         raise SspError(f"{path}: no such SSP file")
-    folder = Path(tempfile.mkdtemp(prefix="dipole_fmu_ssp_"))
+    from ..sim.loaded import SSP_PREFIX  # (named by this process: removed by the next, should this one be killed)
+    folder = Path(tempfile.mkdtemp(prefix=f"{SSP_PREFIX}{os.getpid()}_"))
     try:
         with zipfile.ZipFile(path) as archive:
             raw = _read(_Reader(path, archive, folder, allow_external_fmus))

@@ -57,6 +57,8 @@ def file_digest(path):
 
 #: extraction folders: <temp>/dipole_fmu_<process id>_<digest>_<random>
 _PREFIX = "dipole_fmu_"
+#: an SSP archive's (:func:`dipole_fmu.scenario.ssp.read_ssp`): <temp>/dipole_fmu_ssp_<process id>_<random>
+SSP_PREFIX = "dipole_fmu_ssp_"
 
 
 def load_fmu(path):
@@ -165,20 +167,29 @@ def remove_extractions():
 
 
 def remove_orphaned_extractions():
-    """Remove the extraction folders of processes that ended without their exit handlers (killed,
-    aborted, ``os._exit``: a sweep's ended workers, say), named by their process id; returns how
-    many."""
+    """Remove the extraction folders (FMUs' and SSP archives') of processes that ended without their
+    exit handlers (killed, aborted, ``os._exit``: a sweep's ended workers, say), named by their
+    process id; returns how many."""
     removed = 0
     try:
         entries = list(os.scandir(tempfile.gettempdir()))  # (a scan of names: a glob of the folder took 10 ms)
     except OSError:
         return 0
     for entry in entries:
-        pid = entry.name[len(_PREFIX):].split("_", 1)[0] if entry.name.startswith(_PREFIX) else ""
-        if pid.isdigit() and entry.name.count("_") >= 4 and int(pid) != os.getpid() and not _process_exists(int(pid)):
+        pid = _owner(entry.name)
+        if pid is not None and pid != os.getpid() and not _process_exists(pid):
             shutil.rmtree(entry.path, ignore_errors=True)
             removed += 1
     return removed
+
+
+def _owner(name):
+    """The process id in the name of an extraction folder, or None (not one)."""
+    for prefix, underscores in ((SSP_PREFIX, 4), (_PREFIX, 4)):
+        if name.startswith(prefix):
+            pid = name[len(prefix):].split("_", 1)[0]
+            return int(pid) if pid.isdigit() and name.count("_") >= underscores else None
+    return None
 
 
 def _process_exists(pid):

@@ -133,6 +133,11 @@ def dask_client(workers=None, scheduler=None, retries=2, stop=None):
             except Exception:  # noqa: BLE001 (its workers are ended: what is left is Dask's own cleanup)
                 if not stop:
                     raise
+            finally:
+                # the FMUs extracted by workers that ended without their exit handlers: ended here,
+                # or crashed by a point with no worker after them to remove them
+                from ..sim.loaded import remove_orphaned_extractions
+                remove_orphaned_extractions()
 
 
 async def _restart(cluster, names):
