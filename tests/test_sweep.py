@@ -514,14 +514,17 @@ def test_a_sweep_sent_sigterm_mid_batch_stops_at_once_and_resumes_without_duplic
     tmp.mkdir()
     sweep = subprocess.Popen(args + ["--timeout", "inf"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              cwd=tmp_path, env={**os.environ, "TMPDIR": str(tmp)})
-    deadline = time.time() + 120
-    while time.time() < deadline and not list((out / "points").glob("part-*")):
-        time.sleep(0.02)
-    time.sleep(1.0)  # both workers in a slow point now
-    family = psutil.Process(sweep.pid).children(recursive=True)
-    assert len(family) >= 2
-    sweep.send_signal(signal.SIGTERM)
-    stdout, stderr = sweep.communicate(timeout=30)  # (the hang guard; the slow points would take minutes)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not list((out / "points").glob("part-*")):
+            time.sleep(0.02)
+        time.sleep(1.0)  # both workers in a slow point now
+        family = psutil.Process(sweep.pid).children(recursive=True)
+        assert len(family) >= 2
+        sweep.send_signal(signal.SIGTERM)
+        stdout, stderr = sweep.communicate(timeout=30)  # (the hang guard; the slow points would take minutes)
+    finally:
+        sweep.kill()  # (a sweep that did not stop: not left running)
     assert sweep.returncode == 143, (sweep.returncode, stderr)
     assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr, stderr
     _, alive = psutil.wait_procs(family, timeout=30)  # (waited for, not slept through)
@@ -554,11 +557,14 @@ def test_a_large_sweep_of_short_points_stops_on_sigterm_and_keeps_its_rows(fmu_d
                               "plant.x0=-1:1:1000", "--grid", "plant.y0=-1:1:100", "--stop-time", "0.002", "--backend",
                               "native", "--workers", "2", "--out", str(out), "--fmu-dir", str(fmu_dir)],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    deadline = time.time() + 120
-    while time.time() < deadline and not list((out / "points").glob("part-*")):
-        time.sleep(0.02)
-    sweep.send_signal(signal.SIGTERM)
-    stdout, stderr = sweep.communicate(timeout=30)  # (the hang guard)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not list((out / "points").glob("part-*")):
+            time.sleep(0.02)
+        sweep.send_signal(signal.SIGTERM)
+        stdout, stderr = sweep.communicate(timeout=30)  # (the hang guard)
+    finally:
+        sweep.kill()  # (a sweep that did not stop: not left running)
     assert sweep.returncode == 143 and "interrupted by SIGTERM" in stderr and "Traceback" not in stderr, stderr
     ids = [i for p in (out / "points").glob("part-*") for i in pq.read_table(p).column("id").to_pylist()]
     table = pq.read_table(out / "points.parquet")
