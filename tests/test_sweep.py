@@ -387,13 +387,13 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(fig3, fmu_dir, tmp_path):
             "native", "--workers", "1", "--out", str(out), "--fmu-dir", str(fmu_dir), "--batch-size", "2"]
     sweep = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     deadline = time.time() + 120
-    while time.time() < deadline and len(list((out / "points").glob("part-*"))) < 3:
+    while time.time() < deadline and not list((out / "points").glob("part-*")):
         time.sleep(0.02)
     sweep.send_signal(signal.SIGINT)
     stdout, stderr = sweep.communicate(timeout=120)
     assert sweep.returncode == 130 and "interrupted by SIGINT" in stderr and "Traceback" not in stderr, stderr
     first = pq.read_table(out / "points.parquet").column("id").to_pylist()
-    assert 3 <= len(first) < 84
+    assert 2 <= len(first) < 84
     r = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     points = sweep_points([parse_axis(g, {"plant.theta0": "rad"}.get) for g in GRID[1::2]])

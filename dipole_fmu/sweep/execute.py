@@ -240,7 +240,8 @@ def run_sweep(scenario, axes, points, out_dir, workers=None, scheduler=None, bat
                 written.clear()
                 last_part = time.monotonic()
 
-        written, tables, last_part = [], [done_table] if done_table is not None else [], time.monotonic()
+        # (the first batch's rows at once, then a part a PART_S at most)
+        written, tables, last_part = [], [done_table] if done_table is not None else [], -math.inf
         failed_futures = []
         todo = iter(batches)
         # a few tasks a worker sent at a time, more as they end (all sent at once, a large sweep took
