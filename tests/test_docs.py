@@ -1,6 +1,7 @@
 """The documentation site (docs/): its reference pages are made from the code they document (the
 CLI's parsers, the models' declarations) and the build has no warning and no broken internal link."""
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -145,7 +146,7 @@ def _readme_commands(section):
     return [line for line in lines if line.split(" ", 1)[0] in ("dipole-fmu", "fmpy", "printf", "cat")]
 
 
-@pytest.mark.slow  # (the README's runs and sweeps, ~20 s)
+@pytest.mark.slow  # (the README's runs and sweeps, ~30 s)
 def test_the_readme_examples_leave_the_checkout_clean_and_the_set_up_run_intact(fmu_dir, tmp_path):
     # in a checkout of the README and .gitignore, as a user runs them: one after the other, the
     # FMUs as the set-up's first use built them (out/fmus)
@@ -173,7 +174,10 @@ def test_the_readme_examples_leave_the_checkout_clean_and_the_set_up_run_intact(
     first = checkout / "out" / "fig3_unicycle"
     made = {p.relative_to(first): p.read_bytes() for p in first.rglob("*") if p.is_file()}
     assert first / "results.csv" in [first / p for p in made]
-    run(examples)
+    # the sweeps on a grid of 2 a value instead of 7 x 7 x 4 (the same command, folders and files: 8 points
+    # a rule instead of 196, ~60 s less)
+    run([re.sub(r"=([^=:\s]+):([^:\s]+):\d+", r"=\1:\2:2", c) if c.startswith("dipole-fmu sweep") else c
+         for c in examples])
     now = {p.relative_to(first): p.read_bytes() for p in first.rglob("*") if p.is_file()}
     changed = sorted(str(p) for p in {*made, *now} if made.get(p) != now.get(p))  # (in the set-up run's folder)
     status = subprocess.run(git + ["status", "--porcelain", "--untracked-files=all"], capture_output=True, text=True)

@@ -72,9 +72,26 @@ def seal(fmu_path, info):
         z.writestr(BUILD_INFO, json.dumps({**info, "contents": contents}, indent=2))
 
 
+#: the build records found, by the FMU file's path and stat (a file changed since is read again)
+_RECORDS = {}
+
+
 def build_record(fmu_path):
     """The build record (a dict) of an FMU we built and that is as built: every member there with the
-    bytes :func:`seal` recorded, no other; None otherwise (missing, not ours, damaged, changed)."""
+    bytes :func:`seal` recorded, no other; None otherwise (missing, not ours, damaged, changed).
+    Checked once a process for each state of the file (its path, inode, size and modification time:
+    a sweep or a test session asks thousands of times)."""
+    try:
+        st = os.stat(fmu_path)
+    except OSError:
+        return None
+    key = (os.fspath(fmu_path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    if key not in _RECORDS:
+        _RECORDS[key] = _read_build_record(fmu_path)
+    return _RECORDS[key]
+
+
+def _read_build_record(fmu_path):
     try:
         with zipfile.ZipFile(fmu_path) as z:
             record = json.loads(z.read(BUILD_INFO))
